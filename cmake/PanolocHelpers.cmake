@@ -1,0 +1,17 @@
+# panoloc_test(name [LIBS lib...] [LABELS label...] [TIMEOUT seconds])
+# Registers the side-by-side unit test `name.cc` (e.g. panorama_model_test.cc)
+# as an executable linked against GoogleTest and the given libraries.
+function(panoloc_test name)
+  if(NOT PANOLOC_BUILD_TESTS)
+    return()
+  endif()
+  cmake_parse_arguments(ARG "" "TIMEOUT" "LIBS;LABELS" ${ARGN})
+  add_executable(${name} ${name}.cc)
+  target_link_libraries(${name} PRIVATE ${ARG_LIBS} GTest::gtest GTest::gtest_main GTest::gmock)
+  add_test(NAME ${name} COMMAND ${name})
+  if(NOT ARG_TIMEOUT)
+    set(ARG_TIMEOUT 300)
+  endif()
+  set_tests_properties(${name} PROPERTIES TIMEOUT ${ARG_TIMEOUT}
+                       LABELS "${ARG_LABELS}")
+endfunction()

@@ -1,0 +1,24 @@
+add_library(panoloc_core STATIC
+  alignment.cc
+  camera.cc
+  color_calibration.cc
+  goto_controller.cc
+  horizon.cc
+  image.cc
+  multi_spot.cc
+  panorama_model.cc
+  scan_planner.cc
+  sector_features.cc
+)
+target_include_directories(panoloc_core PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(panoloc_core PUBLIC Eigen3::Eigen)
+set_target_properties(panoloc_core PROPERTIES POSITION_INDEPENDENT_CODE ON)
+
+panoloc_test(alignment_test LIBS panoloc_core)
+panoloc_test(camera_test LIBS panoloc_core)
+panoloc_test(color_calibration_test LIBS panoloc_core)
+panoloc_test(goto_controller_test LIBS panoloc_core)
+panoloc_test(multi_spot_test LIBS panoloc_core)
+panoloc_test(panorama_model_test LIBS panoloc_core)
+panoloc_test(scan_planner_test LIBS panoloc_core)
+panoloc_test(sector_features_test LIBS panoloc_core)

@@ -1,0 +1,49 @@
+#ifndef PANOLOC_CORE_CAMERA_H_
+#define PANOLOC_CORE_CAMERA_H_
+
+#include <string>
+
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+
+namespace panoloc::core {
+
+// Pinhole camera intrinsics. The principal point is the image centre, pixels are square.
+struct CameraIntrinsics {
+  int width = 416;                   // pixels
+  int height = 320;                  // pixels
+  double horizontal_fov_deg = 56.9;  // degrees, the ERS-7 nose camera
+
+  // Focal length in pixels.
+  double FocalPx() const;
+  double Cx() const { return 0.5 * width; }
+  double Cy() const { return 0.5 * height; }
+  // Empty when valid, otherwise a message naming the bad field.
+  std::string Validate() const;
+};
+
+// Joint and body state at the time a frame was captured. All angles in radians.
+// Conventions: the body frame is gravity aligned with x forward, y left, z up. Head pan is
+// positive to the left (counter-clockwise seen from above); neck tilt and head tilt are positive
+// looking up. Body roll is a right-handed rotation about the forward axis (right side down);
+// body pitch is a right-handed rotation about the left axis (nose down).
+struct JointState {
+  double neck_tilt = 0.0;  // ERS-7 "tilt1", at the neck base, about the body's y axis
+  double head_pan = 0.0;   // about the neck's z axis, after neck tilt
+  double head_tilt = 0.0;  // ERS-7 "tilt2" (nod), about the head's y axis, after pan
+  double body_roll = 0.0;
+  double body_pitch = 0.0;
+  // Rate of head pan (rad/s) during the exposure, for the rolling-shutter skew; 0 if unknown.
+  double head_pan_rate = 0.0;
+};
+
+// Rotation from camera coordinates (x right, y down, z along the optical axis) to the
+// body's heading-aligned, gravity-aligned frame (x forward, y left, z up).
+Eigen::Matrix3d CameraToBody(const JointState& joints);
+
+// Rotation about z (counter-clockwise seen from above) by `yaw` radians.
+Eigen::Matrix3d YawRotation(double yaw);
+
+}  // namespace panoloc::core
+
+#endif  // PANOLOC_CORE_CAMERA_H_

@@ -1,0 +1,62 @@
+#ifndef PANOLOC_CORE_GOTO_CONTROLLER_H_
+#define PANOLOC_CORE_GOTO_CONTROLLER_H_
+
+#include <string>
+
+#include <Eigen/Core>
+
+namespace panoloc::core {
+
+// Arrival rule: the estimated distance to the target stays below arrival_radius_m for
+// arrival_updates consecutive updates. No-progress rule: abort when the best distance so far has
+// not improved by at least progress_min_m within progress_window_s, or after timeout_s.
+struct GotoOptions {
+  double arrival_radius_m = 0.12;
+  int arrival_updates = 5;
+  double max_forward_speed_m_s = 0.2;
+  double max_turn_rate_rad_s = 1.0;
+  double heading_gain = 1.5;           // turn rate per radian of heading error
+  double distance_gain = 0.8;          // forward speed per metre of distance
+  double turn_in_place_deg = 50.0;     // no forward motion while the heading error is larger
+  double progress_min_m = 0.05;
+  double progress_window_s = 30.0;
+  double timeout_s = 180.0;
+  std::string Validate() const;
+};
+
+struct WalkCommand {
+  double forward_m_s = 0.0;
+  double turn_rate_rad_s = 0.0;  // CCW positive
+};
+
+enum class GotoStatus { kRunning, kArrived, kNoProgress, kTimeout };
+const char* GotoStatusName(GotoStatus status);
+
+struct GotoDecision {
+  WalkCommand command;
+  GotoStatus status = GotoStatus::kRunning;
+  double distance_m = 0.0;
+  double bearing_to_target_rad = 0.0;  // relative to the robot's heading, CCW positive
+};
+
+// Walks toward a target from a position estimate. Pure: time comes in as a value.
+class GotoController {
+ public:
+  explicit GotoController(const GotoOptions& options);
+  // `displacement`: target minus robot position in the map frame (metres); `heading_rad`: the
+  // robot's heading estimate in the map frame; `time_s`: any monotonic time.
+  GotoDecision Update(const Eigen::Vector2d& displacement, double heading_rad, double time_s);
+  void Reset();
+
+ private:
+  GotoOptions options_;
+  bool started_ = false;
+  double start_time_ = 0.0;
+  double best_distance_ = 0.0;
+  double best_time_ = 0.0;
+  int inside_count_ = 0;
+};
+
+}  // namespace panoloc::core
+
+#endif  // PANOLOC_CORE_GOTO_CONTROLLER_H_
