@@ -34,6 +34,8 @@ class MatchModel {
   MatchModel(const PanoramaModel& model, const AlignmentOptions& options);
   // log Corr between an observed signature and learned sector `sector` (equation 3, as a sum).
   float LogCorrelation(const SectorSignature& sig, int sector) const;
+  // The same for all 80 learned sectors at once; `out` has room for kNumSectors floats.
+  void LogCorrelationAll(const SectorSignature& sig, float* out) const;
   bool empty() const { return log_p_.empty(); }
 
  private:
@@ -47,7 +49,7 @@ struct AlignmentResult {
   int noise_offset_sectors = 0;
   double path_correlation = 0.0;   // sum of corr along the best path
   double noise_correlation = 0.0;  // sum of corr along the noise path
-  double snr = 0.0;                // equation (5), >= 1
+  double snr = 0.0;                // equation (5); normally >= 1
   // log Corr summed along each of the 80 diagonals (index = offset): the alignment cost curve.
   std::vector<double> offset_log_likelihood;
   // The correlation matrix: rows = observed sectors (in FrameFeatures order), columns = the 80

@@ -38,7 +38,11 @@ struct JointState {
 };
 
 // Rotation from camera coordinates (x right, y down, z along the optical axis) to the
-// body's heading-aligned, gravity-aligned frame (x forward, y left, z up).
+// body's heading-aligned, gravity-aligned frame (x forward, y left, z up):
+//   Rx(body_roll) * Ry(body_pitch) * Ry(-neck_tilt) * Rz(head_pan) * Ry(-head_tilt) * R_axes,
+// with right-handed elementary rotations and R_axes mapping camera z to body x, camera x to
+// body -y and camera y to body -z. Translations (neck height, head length) do not matter for
+// directions, the horizon and azimuths, so they are not modelled here.
 Eigen::Matrix3d CameraToBody(const JointState& joints);
 
 // Rotation about z (counter-clockwise seen from above) by `yaw` radians.

@@ -23,9 +23,10 @@ inline constexpr double kSectorWidthDeg = 360.0 / kNumSectors;
 // Scan-lines start on the horizon (or at the image border where the horizon lies outside the
 // image) and run perpendicular to it, toward the sky, until they leave the image or reach
 // max_elevation_deg. One scan-line every scanline_spacing_px along the horizon; each belongs to
-// the sector of its horizon point's azimuth. Along a scan-line we read one sample every
-// sample_step_px and count each ordered pair (class at sample k, class at sample k+1),
-// including equal classes (the diagonal measures how much of the sector a class covers).
+// the sector of the azimuth of its middle point. Along a scan-line we read one sample every
+// sample_step_px, at (k + 0.5) steps from its start, and count each ordered pair (class at
+// sample k, class at sample k+1), including equal classes (the diagonal measures how much of
+// the sector a class covers).
 //
 // Frequency and bins: freq(i, j) = count(i, j) * 100 / samples, i.e. pairs per 100 samples, so
 // that a sector cut by the image border is comparable with a whole one. Bins are logarithmic
@@ -48,8 +49,9 @@ using SectorSignature = std::array<uint8_t, kNumPairs>;
 struct SectorObservation {
   int sector = 0;     // 0..79, sector k spans azimuth [k*4.5, (k+1)*4.5) degrees in the frame
   int scanlines = 0;  // scan-lines that contributed
-  int samples = 0;    // samples read
+  int samples = 0;    // sample pairs counted
   SectorSignature bins{};
+  std::array<uint16_t, kNumPairs> counts{};  // raw pair counts before discretisation
 };
 
 // The sectors one frame sees, sorted by sector index.

@@ -1,0 +1,66 @@
+#include "core/goto_controller.h"
+
+#include <cmath>
+#include <numbers>
+
+#include <gtest/gtest.h>
+
+namespace panoloc::core {
+namespace {
+
+TEST(GotoControllerTest, TurnsInPlaceTowardATargetBehind) {
+  GotoController c(GotoOptions{});
+  const GotoDecision d = c.Update(Eigen::Vector2d(-1, 0), 0.0, 0.0);
+  EXPECT_EQ(d.status, GotoStatus::kRunning);
+  EXPECT_DOUBLE_EQ(d.command.forward_m_s, 0.0);
+  EXPECT_NEAR(std::abs(d.command.turn_rate_rad_s), 1.0, 1e-12);  // saturated
+  EXPECT_NEAR(d.distance_m, 1.0, 1e-12);
+}
+
+TEST(GotoControllerTest, WalksForwardTowardATargetAhead) {
+  GotoController c(GotoOptions{});
+  const GotoDecision d = c.Update(Eigen::Vector2d(0.0, 2.0), std::numbers::pi / 2, 0.0);
+  EXPECT_NEAR(d.bearing_to_target_rad, 0.0, 1e-12);
+  EXPECT_NEAR(d.command.forward_m_s, 0.2, 1e-12);
+  EXPECT_NEAR(d.command.turn_rate_rad_s, 0.0, 1e-12);
+  // A target ahead and to the left: turn left (CCW) while walking.
+  const GotoDecision e = c.Update(Eigen::Vector2d(-0.5, 2.0), std::numbers::pi / 2, 0.1);
+  EXPECT_GT(e.command.turn_rate_rad_s, 0.0);
+  EXPECT_GT(e.command.forward_m_s, 0.0);
+}
+
+TEST(GotoControllerTest, ClosedLoopReachesTheTargetAndArrives) {
+  GotoOptions o;
+  GotoController c(o);
+  Eigen::Vector2d pos(0, 0);
+  double heading = 2.0;
+  const Eigen::Vector2d target(1.5, -0.7);
+  const double dt = 1.0 / 30;
+  GotoStatus status = GotoStatus::kRunning;
+  int steps = 0;
+  for (; steps < 30 * 120 && status == GotoStatus::kRunning; ++steps) {
+    const GotoDecision d = c.Update(target - pos, heading, steps * dt);
+    status = d.status;
+    heading += d.command.turn_rate_rad_s * dt;
+    pos += d.command.forward_m_s * dt * Eigen::Vector2d(std::cos(heading), std::sin(heading));
+  }
+  EXPECT_EQ(status, GotoStatus::kArrived);
+  EXPECT_LT((target - pos).norm(), o.arrival_radius_m);
+}
+
+TEST(GotoControllerTest, AbortsWithoutProgress) {
+  GotoOptions o;
+  o.progress_window_s = 5.0;
+  GotoController c(o);
+  GotoStatus status = GotoStatus::kRunning;
+  double t = 0;
+  for (; t < 10 && status == GotoStatus::kRunning; t += 0.1) {
+    status = c.Update(Eigen::Vector2d(1, 0), 0.0, t).status;  // the robot never gets closer
+  }
+  EXPECT_EQ(status, GotoStatus::kNoProgress);
+  EXPECT_NEAR(t, 5.1, 0.15);
+  EXPECT_STREQ(GotoStatusName(status), "no progress");
+}
+
+}  // namespace
+}  // namespace panoloc::core

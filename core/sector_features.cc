@@ -1,0 +1,199 @@
+#include "core/sector_features.h"
+
+#include <algorithm>
+#include <cmath>
+#include <numbers>
+#include <sstream>
+#include <stdexcept>
+
+namespace panoloc::core {
+
+std::string SectorFeatureOptions::Validate() const {
+  std::ostringstream err;
+  if (!(scanline_spacing_px >= 0.5 && scanline_spacing_px <= 64)) {
+    err << "sector_features.scanline_spacing_px must be in [0.5, 64], got " << scanline_spacing_px;
+  } else if (!(sample_step_px >= 0.5 && sample_step_px <= 16)) {
+    err << "sector_features.sample_step_px must be in [0.5, 16], got " << sample_step_px;
+  } else if (!(max_elevation_deg > 0 && max_elevation_deg <= 90)) {
+    err << "sector_features.max_elevation_deg must be in (0, 90], got " << max_elevation_deg;
+  } else if (min_scanlines_per_sector < 1) {
+    err << "sector_features.min_scanlines_per_sector must be >= 1, got "
+        << min_scanlines_per_sector;
+  } else if (min_samples_per_sector < 1) {
+    err << "sector_features.min_samples_per_sector must be >= 1, got " << min_samples_per_sector;
+  } else if (!(bin_edges[0] > 0 && bin_edges[0] < bin_edges[1] && bin_edges[1] < bin_edges[2])) {
+    err << "sector_features.bin_edges must be positive and increasing";
+  }
+  return err.str();
+}
+
+int SectorOfAzimuth(double azimuth_rad) {
+  constexpr double kTwoPi = 2.0 * std::numbers::pi;
+  double a = std::fmod(azimuth_rad, kTwoPi);
+  if (a < 0) a += kTwoPi;
+  const int s = static_cast<int>(a / kTwoPi * kNumSectors);
+  return std::clamp(s, 0, kNumSectors - 1);
+}
+
+int FrequencyBin(double freq, const SectorFeatureOptions& options) {
+  if (freq <= 0.0) return 0;
+  if (freq < options.bin_edges[0]) return 1;
+  if (freq < options.bin_edges[1]) return 2;
+  if (freq < options.bin_edges[2]) return 3;
+  return 4;
+}
+
+namespace {
+
+struct SectorAccumulator {
+  int scanlines = 0;
+  int samples = 0;
+  std::array<uint16_t, kNumPairs> counts{};
+};
+
+// Clips the ray origin + t * dir, t >= 0, to the open image rectangle; returns false if it misses.
+bool ClipToImage(const Eigen::Vector2d& origin, const Eigen::Vector2d& dir, double w, double h,
+                 double* t0, double* t1) {
+  double lo = 0.0, hi = 1e9;
+  const double eps = 1e-6;
+  for (int axis = 0; axis < 2; ++axis) {
+    const double o = origin[axis];
+    const double d = dir[axis];
+    const double max = (axis == 0 ? w : h) - eps;
+    if (std::abs(d) < 1e-12) {
+      if (o < 0 || o > max) return false;
+      continue;
+    }
+    double a = (0 - o) / d;
+    double b = (max - o) / d;
+    if (a > b) std::swap(a, b);
+    lo = std::max(lo, a);
+    hi = std::min(hi, b);
+  }
+  *t0 = lo;
+  *t1 = hi;
+  return hi > lo;
+}
+
+template <typename ClassAt>
+FrameFeatures Extract(ClassAt class_at, const ViewGeometry& geometry,
+                      const SectorFeatureOptions& options) {
+  FrameFeatures out;
+  const auto horizon = geometry.ComputeHorizon();
+  if (!horizon) return out;
+  const CameraIntrinsics& cam = geometry.intrinsics();
+  const double w = cam.width, h = cam.height;
+  const double f = cam.FocalPx();
+  const Eigen::Matrix3d& r = geometry.camera_to_world();
+  const Eigen::Vector3d up_cam = r.transpose() * Eigen::Vector3d::UnitZ();
+  const double sin_max = std::sin(options.max_elevation_deg * std::numbers::pi / 180.0);
+  auto sin_elevation = [&](const Eigen::Vector2d& q) {
+    const Eigen::Vector3d ray((q.x() - cam.Cx()) / f, (q.y() - cam.Cy()) / f, 1.0);
+    return up_cam.dot(ray) / ray.norm();
+  };
+
+  // Horizon points cover the image: project the corners onto the horizon direction.
+  double s_min = 1e18, s_max = -1e18;
+  for (const Eigen::Vector2d& corner :
+       {Eigen::Vector2d(0, 0), Eigen::Vector2d(w, 0), Eigen::Vector2d(0, h), Eigen::Vector2d(w, h)}) {
+    const double s = (corner - horizon->point).dot(horizon->direction);
+    s_min = std::min(s_min, s);
+    s_max = std::max(s_max, s);
+  }
+
+  std::array<SectorAccumulator, kNumSectors> acc{};
+  const double step = options.sample_step_px;
+  const double half = 0.5 * options.scanline_spacing_px;
+  for (double s = s_min + half; s < s_max; s += options.scanline_spacing_px) {
+    const Eigen::Vector2d origin = horizon->point + s * horizon->direction;
+    double t0, t1;
+    if (!ClipToImage(origin, horizon->up, w, h, &t0, &t1)) continue;
+    // Stop at max_elevation: elevation grows monotonically along the scan-line; bisect.
+    if (sin_elevation(origin + t1 * horizon->up) > sin_max) {
+      double lo = t0, hi = t1;
+      if (sin_elevation(origin + lo * horizon->up) >= sin_max) continue;
+      for (int it = 0; it < 30; ++it) {
+        const double mid = 0.5 * (lo + hi);
+        (sin_elevation(origin + mid * horizon->up) > sin_max ? hi : lo) = mid;
+      }
+      t1 = lo;
+    }
+    const int n = static_cast<int>((t1 - t0) / step);
+    if (n < 2) continue;
+    const Eigen::Vector2d mid = origin + (0.5 * (t0 + t1)) * horizon->up;
+    const int sector = SectorOfAzimuth(geometry.Azimuth(mid.x(), mid.y()));
+    SectorAccumulator& a = acc[sector];
+    ++a.scanlines;
+    int prev = -1;
+    for (int k = 0; k < n; ++k) {
+      const Eigen::Vector2d q = origin + (t0 + (k + 0.5) * step) * horizon->up;
+      const int x = static_cast<int>(q.x());
+      const int y = static_cast<int>(q.y());
+      const int c = class_at(x, y);
+      if (c >= kNumClasses) {
+        prev = -1;
+        continue;
+      }
+      if (prev >= 0) {
+        uint16_t& cnt = a.counts[prev * kNumClasses + c];
+        if (cnt < 65535) ++cnt;
+        ++a.samples;
+      }
+      prev = c;
+    }
+  }
+
+  for (int k = 0; k < kNumSectors; ++k) {
+    const SectorAccumulator& a = acc[k];
+    if (a.scanlines < options.min_scanlines_per_sector ||
+        a.samples < options.min_samples_per_sector) {
+      continue;
+    }
+    SectorObservation obs;
+    obs.sector = k;
+    obs.scanlines = a.scanlines;
+    obs.samples = a.samples;
+    obs.counts = a.counts;
+    const double scale = 100.0 / a.samples;
+    for (int p = 0; p < kNumPairs; ++p) {
+      obs.bins[p] = static_cast<uint8_t>(FrequencyBin(a.counts[p] * scale, options));
+    }
+    out.sectors.push_back(obs);
+  }
+  return out;
+}
+
+}  // namespace
+
+FrameFeatures ExtractSectorFeatures(const std::vector<uint8_t>& classes,
+                                    const ViewGeometry& geometry,
+                                    const SectorFeatureOptions& options) {
+  const int w = geometry.intrinsics().width;
+  if (classes.size() != static_cast<size_t>(w) * geometry.intrinsics().height) {
+    throw std::invalid_argument("class image size does not match the camera intrinsics");
+  }
+  return Extract([&](int x, int y) { return classes[static_cast<size_t>(y) * w + x]; }, geometry,
+                 options);
+}
+
+FrameFeatures ExtractSectorFeatures(const YCbCrImage& image, const ColorTable& table,
+                                    const ViewGeometry& geometry,
+                                    const SectorFeatureOptions& options) {
+  if (!image.IsConsistent() || image.width != geometry.intrinsics().width ||
+      image.height != geometry.intrinsics().height) {
+    throw std::invalid_argument("frame is " + std::to_string(image.width) + "x" +
+                                std::to_string(image.height) + ", camera intrinsics say " +
+                                std::to_string(geometry.intrinsics().width) + "x" +
+                                std::to_string(geometry.intrinsics().height));
+  }
+  const int w = image.width;
+  const uint8_t* d = image.data.data();
+  return Extract(
+      [&](int x, int y) {
+        const uint8_t* p = d + (static_cast<size_t>(y) * w + x) * 3;
+        return table.Classify(p[0], p[1], p[2]);
+      },
+      geometry, options);
+}
+
+}  // namespace panoloc::core
