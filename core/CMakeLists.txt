@@ -26,3 +26,9 @@ panoloc_test(sector_features_test LIBS panoloc_core panoloc_core_testing)
 # Test fixtures shared by core's tests, benchmarks and demos.
 add_library(panoloc_core_testing STATIC testing/synthetic_panorama.cc)
 target_link_libraries(panoloc_core_testing PUBLIC panoloc_core)
+
+if(PANOLOC_BUILD_BENCHMARKS)
+  add_executable(panoloc_core_benchmark core_benchmark.cc)
+  target_link_libraries(panoloc_core_benchmark PRIVATE panoloc_core panoloc_core_testing
+                        benchmark::benchmark)
+endif()

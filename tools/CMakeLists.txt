@@ -1,0 +1,2 @@
+add_executable(panorama_demo panorama_demo.cc)
+target_link_libraries(panorama_demo PRIVATE panoloc_core panoloc_core_testing)
