@@ -34,7 +34,10 @@ if(PANOLOC_BUILD_BENCHMARKS)
 endif()
 
 # Modules, in dependency order (ARCHITECTURE.md). A folder joins the build when it has content.
-foreach(module core proto storage sim daemon client tools tests)
+# PANOLOC_MODULES limits the build to some of them (e.g. "core;tools" while hacking on core).
+set(PANOLOC_MODULES "core;proto;storage;sim;daemon;client;tools;tests" CACHE STRING
+    "Modules to build, in dependency order")
+foreach(module ${PANOLOC_MODULES})
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${module}/CMakeLists.txt)
     add_subdirectory(${module})
   endif()

@@ -4,6 +4,7 @@ add_library(panoloc_core STATIC
   color_calibration.cc
   goto_controller.cc
   horizon.cc
+  localizer.cc
   image.cc
   multi_spot.cc
   panorama_model.cc
@@ -17,6 +18,7 @@ set_target_properties(panoloc_core PROPERTIES POSITION_INDEPENDENT_CODE ON)
 panoloc_test(alignment_test LIBS panoloc_core panoloc_core_testing)
 panoloc_test(camera_test LIBS panoloc_core panoloc_core_testing)
 panoloc_test(color_calibration_test LIBS panoloc_core panoloc_core_testing)
+panoloc_test(localizer_test LIBS panoloc_core panoloc_core_testing)
 panoloc_test(goto_controller_test LIBS panoloc_core panoloc_core_testing)
 panoloc_test(multi_spot_test LIBS panoloc_core panoloc_core_testing)
 panoloc_test(panorama_model_test LIBS panoloc_core panoloc_core_testing)
