@@ -1,5 +1,6 @@
 add_library(panoloc_core STATIC
   alignment.cc
+  calibration_procedure.cc
   camera.cc
   color_calibration.cc
   goto_controller.cc
@@ -16,6 +17,7 @@ target_link_libraries(panoloc_core PUBLIC Eigen3::Eigen)
 set_target_properties(panoloc_core PROPERTIES POSITION_INDEPENDENT_CODE ON)
 
 panoloc_test(alignment_test LIBS panoloc_core panoloc_core_testing)
+panoloc_test(calibration_procedure_test LIBS panoloc_core panoloc_core_testing)
 panoloc_test(camera_test LIBS panoloc_core panoloc_core_testing)
 panoloc_test(color_calibration_test LIBS panoloc_core panoloc_core_testing)
 panoloc_test(localizer_test LIBS panoloc_core panoloc_core_testing)
