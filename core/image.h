@@ -2,6 +2,7 @@
 #define PANOLOC_CORE_IMAGE_H_
 
 #include <cassert>
+#include <cstddef>
 #include <cstdint>
 #include <vector>
 
