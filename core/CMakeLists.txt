@@ -1,12 +1,16 @@
 add_library(panoloc_core STATIC
   alignment.cc
+  appearance_model.cc
+  bearing_refinement.cc
   calibration_procedure.cc
   camera.cc
   color_calibration.cc
   goto_controller.cc
+  heading_filter.cc
   horizon.cc
   localizer.cc
   image.cc
+  mcl.cc
   multi_spot.cc
   panorama_model.cc
   scan_planner.cc
@@ -17,11 +21,15 @@ target_link_libraries(panoloc_core PUBLIC Eigen3::Eigen)
 set_target_properties(panoloc_core PROPERTIES POSITION_INDEPENDENT_CODE ON)
 
 panoloc_test(alignment_test LIBS panoloc_core panoloc_core_testing)
+panoloc_test(appearance_model_test LIBS panoloc_core panoloc_core_testing)
+panoloc_test(bearing_refinement_test LIBS panoloc_core panoloc_core_testing)
 panoloc_test(calibration_procedure_test LIBS panoloc_core panoloc_core_testing)
 panoloc_test(camera_test LIBS panoloc_core panoloc_core_testing)
 panoloc_test(color_calibration_test LIBS panoloc_core panoloc_core_testing)
 panoloc_test(localizer_test LIBS panoloc_core panoloc_core_testing)
 panoloc_test(goto_controller_test LIBS panoloc_core panoloc_core_testing)
+panoloc_test(heading_filter_test LIBS panoloc_core panoloc_core_testing)
+panoloc_test(mcl_test LIBS panoloc_core panoloc_core_testing)
 panoloc_test(multi_spot_test LIBS panoloc_core panoloc_core_testing)
 panoloc_test(panorama_model_test LIBS panoloc_core panoloc_core_testing)
 panoloc_test(scan_planner_test LIBS panoloc_core panoloc_core_testing)
@@ -35,4 +43,6 @@ if(PANOLOC_BUILD_BENCHMARKS)
   add_executable(panoloc_core_benchmark core_benchmark.cc)
   target_link_libraries(panoloc_core_benchmark PRIVATE panoloc_core panoloc_core_testing
                         benchmark::benchmark)
+  add_executable(panoloc_filters_benchmark filters_benchmark.cc)
+  target_link_libraries(panoloc_filters_benchmark PRIVATE panoloc_core benchmark::benchmark)
 endif()

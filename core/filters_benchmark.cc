@@ -1,0 +1,116 @@
+// Google Benchmark timings of the filters beyond the paper (issue 5): the Monte Carlo update
+// with every spot every frame, its prediction, and the heading filter.
+#include <benchmark/benchmark.h>
+
+#include <cmath>
+#include <numbers>
+#include <vector>
+
+#include "core/appearance_model.h"
+#include "core/bearing_refinement.h"
+#include "core/heading_filter.h"
+#include "core/internal/seeded_random.h"
+#include "core/mcl.h"
+#include "core/sector_features.h"
+
+namespace panoloc::core {
+namespace {
+
+constexpr double kDeg = std::numbers::pi / 180.0;
+
+// A V-shaped alignment cost curve peaked at `rotation_deg`, with noise.
+std::vector<double> Curve(double rotation_deg, internal::SeededRandom* rng) {
+  std::vector<double> c(kNumSectors);
+  for (int k = 0; k < kNumSectors; ++k) {
+    double d = std::fmod(std::abs(k - rotation_deg / kSectorWidthDeg), double{kNumSectors});
+    d = std::min(d, kNumSectors - d);
+    c[k] = -600.0 - 400.0 * d + 10.0 * rng->Normal();
+  }
+  return c;
+}
+
+struct MclFixture {
+  AppearanceModel model;
+  std::vector<std::vector<double>> curves;
+  std::vector<MclMeasurement> measurements;
+
+  explicit MclFixture(int spots) {
+    internal::SeededRandom rng(1);
+    const Eigen::Vector2d truth(0.2, -0.3);
+    for (int s = 0; s < spots; ++s) {
+      const Eigen::Vector2d p(1.2 * std::cos(s * 2 * std::numbers::pi / spots),
+                              1.2 * std::sin(s * 2 * std::numbers::pi / spots));
+      curves.push_back(Curve(40.0 + 3.0 * rng.Normal(), &rng));
+      MclMeasurement m;
+      m.spot_position = p;
+      m.confidence = model.ExpectedConfidence((p - truth).norm());
+      m.snr = 1.0 / (1.0 - m.confidence);
+      m.appearance = &model;
+      measurements.push_back(m);
+    }
+    for (int s = 0; s < spots; ++s) measurements[s].offset_log_likelihood = curves[s];
+  }
+};
+
+MapBounds Room() {
+  MapBounds b;
+  b.min = Eigen::Vector2d(-1.5, -1.5);
+  b.max = Eigen::Vector2d(1.5, 1.5);
+  return b;
+}
+
+// One frame's measurement update (weighting, recovery, resampling when due).
+void BM_MclUpdate(benchmark::State& state) {
+  const MclFixture f(static_cast<int>(state.range(1)));
+  MclOptions o;
+  o.num_particles = static_cast<int>(state.range(0));
+  MonteCarloLocalizer mcl(o);
+  mcl.Initialize(Room());
+  for (auto _ : state) {
+    mcl.Predict(Eigen::Vector3d(0.0, 0.0, 0.0));  // no motion: measures Update alone
+    benchmark::DoNotOptimize(mcl.Update(f.measurements));
+  }
+  state.SetItemsProcessed(state.iterations() * state.range(0) * state.range(1));
+}
+BENCHMARK(BM_MclUpdate)
+    ->Args({500, 4})
+    ->Args({500, 20})
+    ->Args({2000, 20})
+    ->Unit(benchmark::kMicrosecond);
+
+void BM_MclPredict(benchmark::State& state) {
+  MclOptions o;
+  o.num_particles = static_cast<int>(state.range(0));
+  MonteCarloLocalizer mcl(o);
+  mcl.Initialize(Room());
+  for (auto _ : state) mcl.Predict(Eigen::Vector3d(0.007, 0.001, 0.01));
+}
+BENCHMARK(BM_MclPredict)->Arg(500)->Unit(benchmark::kMicrosecond);
+
+void BM_HeadingFilterPredictUpdate(benchmark::State& state) {
+  internal::SeededRandom rng(2);
+  const std::vector<double> curve = Curve(123.0, &rng);
+  HeadingFilter f;
+  for (auto _ : state) {
+    f.Predict(0.6 * kDeg);
+    benchmark::DoNotOptimize(f.Update(curve, 0.0, 10.0));
+  }
+}
+BENCHMARK(BM_HeadingFilterPredictUpdate)->Unit(benchmark::kMicrosecond);
+
+void BM_BearingModes(benchmark::State& state) {
+  internal::SeededRandom rng(3);
+  const std::vector<double> curve = Curve(77.0, &rng);
+  std::vector<BearingMode> modes;
+  const BearingRefinementOptions o;
+  for (auto _ : state) {
+    BearingModes(curve, 2.0, o, &modes);
+    benchmark::DoNotOptimize(modes.data());
+  }
+}
+BENCHMARK(BM_BearingModes);
+
+}  // namespace
+}  // namespace panoloc::core
+
+BENCHMARK_MAIN();

@@ -1,0 +1,439 @@
+#include "core/mcl.h"
+
+#include <Eigen/Cholesky>
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <numbers>
+#include <sstream>
+#include <stdexcept>
+
+namespace panoloc::core {
+namespace {
+
+constexpr double kPi = std::numbers::pi;
+constexpr double kTwoPi = 2.0 * std::numbers::pi;
+constexpr double kDegToRad = std::numbers::pi / 180.0;
+const double kInvSqrtTwoPi = 1.0 / std::sqrt(2.0 * std::numbers::pi);
+
+// Wraps into [-pi, pi) without fmod (the argument is within a few turns).
+inline double FastWrap(double a) { return a - kTwoPi * std::floor((a + kPi) / kTwoPi); }
+
+// AMCL's measure of a turn for the noise: walking backwards is a small turn, not a half turn.
+double TurnForNoise(double rot) {
+  const double a = std::abs(WrapRad(rot));
+  return std::min(a, kPi - a);
+}
+
+}  // namespace
+
+std::string MclOptions::Validate() const {
+  std::ostringstream err;
+  if (num_particles < 10) {
+    err << "mcl.num_particles must be >= 10, got " << num_particles;
+  } else if (!(alpha1 >= 0.0 && std::isfinite(alpha1))) {
+    err << "mcl.alpha1 must be >= 0, got " << alpha1;
+  } else if (!(alpha2 >= 0.0 && std::isfinite(alpha2))) {
+    err << "mcl.alpha2 must be >= 0, got " << alpha2;
+  } else if (!(alpha3 >= 0.0 && std::isfinite(alpha3))) {
+    err << "mcl.alpha3 must be >= 0, got " << alpha3;
+  } else if (!(alpha4 >= 0.0 && std::isfinite(alpha4))) {
+    err << "mcl.alpha4 must be >= 0, got " << alpha4;
+  } else if (!(alpha_fast > 0.0 && alpha_fast <= 1.0)) {
+    err << "mcl.alpha_fast must be in (0, 1], got " << alpha_fast;
+  } else if (!(alpha_slow > 0.0 && alpha_slow < alpha_fast)) {
+    err << "mcl.alpha_slow must be in (0, mcl.alpha_fast = " << alpha_fast << "), got "
+        << alpha_slow;
+  } else if (!(resample_ess_fraction > 0.0 && resample_ess_fraction <= 1.0)) {
+    err << "mcl.resample_ess_fraction must be in (0, 1], got " << resample_ess_fraction;
+  } else if (!(roughening_xy_m >= 0.0 && std::isfinite(roughening_xy_m))) {
+    err << "mcl.roughening_xy_m must be >= 0, got " << roughening_xy_m;
+  } else if (!(roughening_heading_deg >= 0.0 && std::isfinite(roughening_heading_deg))) {
+    err << "mcl.roughening_heading_deg must be >= 0, got " << roughening_heading_deg;
+  } else if (!(regularization >= 0.0 && std::isfinite(regularization))) {
+    err << "mcl.regularization must be >= 0, got " << regularization;
+  } else if (!(heading_outlier_weight >= 0.0 && heading_outlier_weight < 1.0)) {
+    err << "mcl.heading_outlier_weight must be in [0, 1), got " << heading_outlier_weight;
+  } else if (!(recovery_heading_from_measurement >= 0.0 &&
+               recovery_heading_from_measurement <= 1.0)) {
+    err << "mcl.recovery_heading_from_measurement must be in [0, 1], got "
+        << recovery_heading_from_measurement;
+  } else if (std::string e = bearing.Validate(); !e.empty()) {
+    err << "mcl." << e;
+  }
+  return err.str();
+}
+
+std::string MapBounds::Validate() const {
+  std::ostringstream err;
+  if (!(min.allFinite() && max.allFinite() && min.x() < max.x() && min.y() < max.y())) {
+    err << "bounds must have min < max in x and y, got min (" << min.x() << ", " << min.y()
+        << ") max (" << max.x() << ", " << max.y() << ")";
+  }
+  return err.str();
+}
+
+Eigen::Vector3d OdometryDelta(const Eigen::Vector3d& from, const Eigen::Vector3d& to) {
+  const double c = std::cos(from.z()), s = std::sin(from.z());
+  const double dx = to.x() - from.x(), dy = to.y() - from.y();
+  return {c * dx + s * dy, -s * dx + c * dy, WrapRad(to.z() - from.z())};
+}
+
+MonteCarloLocalizer::MonteCarloLocalizer(const MclOptions& options)
+    : options_(options), rng_(options.seed) {
+  if (const std::string e = options_.Validate(); !e.empty()) {
+    throw std::invalid_argument("MonteCarloLocalizer: " + e);
+  }
+  const size_t n = options_.num_particles;
+  for (auto* v : {&x_, &y_, &theta_, &w_, &loglik_, &nx_, &ny_, &ntheta_}) v->resize(n);
+  order_.resize(n);
+}
+
+void MonteCarloLocalizer::Initialize(const MapBounds& bounds) {
+  if (const std::string e = bounds.Validate(); !e.empty()) {
+    throw std::invalid_argument("MonteCarloLocalizer::Initialize: " + e);
+  }
+  bounds_ = bounds;
+  const int n = options_.num_particles;
+  for (int i = 0; i < n; ++i) {
+    x_[i] = rng_.Uniform(bounds_.min.x(), bounds_.max.x());
+    y_[i] = rng_.Uniform(bounds_.min.y(), bounds_.max.y());
+    theta_[i] = rng_.Uniform(-kPi, kPi);
+    w_[i] = 1.0 / n;
+  }
+  initialized_ = true;
+  global_pending_ = true;
+  num_averaged_ = 0;
+}
+
+void MonteCarloLocalizer::InitializeAround(const Eigen::Vector3d& pose,
+                                           const Eigen::Vector3d& stddev, const MapBounds& bounds) {
+  if (const std::string e = bounds.Validate(); !e.empty()) {
+    throw std::invalid_argument("MonteCarloLocalizer::InitializeAround: " + e);
+  }
+  if (!(pose.allFinite() && stddev.allFinite() && (stddev.array() >= 0.0).all())) {
+    throw std::invalid_argument(
+        "MonteCarloLocalizer::InitializeAround: pose and stddev must be finite, stddev >= 0");
+  }
+  bounds_ = bounds;
+  const int n = options_.num_particles;
+  for (int i = 0; i < n; ++i) {
+    x_[i] = pose.x() + stddev.x() * rng_.Normal();
+    y_[i] = pose.y() + stddev.y() * rng_.Normal();
+    theta_[i] = WrapRad(pose.z() + stddev.z() * rng_.Normal());
+    w_[i] = 1.0 / n;
+  }
+  initialized_ = true;
+  global_pending_ = false;
+  num_averaged_ = 0;
+}
+
+void MonteCarloLocalizer::Predict(const Eigen::Vector3d& delta) {
+  if (!initialized_) return;
+  const double trans = std::hypot(delta.x(), delta.y());
+  if (trans == 0.0 && delta.z() == 0.0) return;
+  const double rot1 = trans < 1e-6 ? 0.0 : std::atan2(delta.y(), delta.x());
+  const double rot2 = WrapRad(delta.z() - rot1);
+  const double r1 = TurnForNoise(rot1), r2 = TurnForNoise(rot2);
+  const double a1 = options_.alpha1, a2 = options_.alpha2, a3 = options_.alpha3,
+               a4 = options_.alpha4;
+  double var_rot1, var_trans, var_rot2;
+  if (options_.motion_noise == MotionNoiseModel::kLinear) {
+    var_rot1 = a1 * r1 + a2 * trans;
+    var_trans = a3 * trans + a4 * (r1 + r2);
+    var_rot2 = a1 * r2 + a2 * trans;
+  } else {
+    var_rot1 = a1 * r1 * r1 + a2 * trans * trans;
+    var_trans = a3 * trans * trans + a4 * (r1 * r1 + r2 * r2);
+    var_rot2 = a1 * r2 * r2 + a2 * trans * trans;
+  }
+  const double s_rot1 = std::sqrt(var_rot1), s_trans = std::sqrt(var_trans),
+               s_rot2 = std::sqrt(var_rot2);
+  const int n = options_.num_particles;
+  for (int i = 0; i < n; ++i) {
+    const double h1 = rot1 - s_rot1 * rng_.Normal();
+    const double t = trans - s_trans * rng_.Normal();
+    const double h2 = rot2 - s_rot2 * rng_.Normal();
+    const double dir = theta_[i] + h1;
+    x_[i] += t * std::cos(dir);
+    y_[i] += t * std::sin(dir);
+    theta_[i] = FastWrap(dir + h2);
+  }
+}
+
+inline void MonteCarloLocalizer::Lookup(const Prepared& m, double x, double y, double* log_conf,
+                                        double* var_a) const {
+  const double dx = x - m.sx, dy = y - m.sy;
+  const double d = std::sqrt(dx * dx + dy * dy);
+  const double u = std::clamp((d - m.d_min) * m.inv_step, 0.0, kTableSize - 1.000001);
+  const int k = static_cast<int>(u);
+  const double f = u - k;
+  const double* llc = &tables_[m.table];
+  const double* s2a = llc + kTableSize;
+  *log_conf = llc[k] + f * (llc[k + 1] - llc[k]);
+  *var_a = s2a[k] + f * (s2a[k + 1] - s2a[k]);
+}
+
+inline double MonteCarloLocalizer::HeadingDensity(const Prepared& m, double var_a,
+                                                  double theta) const {
+  double p = 0.0;
+  for (int j = m.mode_begin; j < m.mode_end; ++j) {
+    const Mode& mode = modes_[j];
+    const double e = FastWrap(theta - mode.mean_rad);
+    const double var = mode.var_rad2 + var_a;
+    p += mode.weight * std::exp(-0.5 * e * e / var) / std::sqrt(var);
+  }
+  return kInvSqrtTwoPi * p;
+}
+
+inline double MonteCarloLocalizer::LogLikelihood(const Prepared& m, double x, double y,
+                                                 double theta) const {
+  double log_conf, var_a;
+  Lookup(m, x, y, &log_conf, &var_a);
+  const double eps = options_.heading_outlier_weight;
+  const double p_heading = (1.0 - eps) * HeadingDensity(m, var_a, theta) + eps / kTwoPi;
+  return log_conf + std::log(p_heading);
+}
+
+double MonteCarloLocalizer::TotalLogLikelihood(double x, double y, double theta) const {
+  double ll = 0.0;
+  for (const Prepared& m : prepared_) ll += LogLikelihood(m, x, y, theta);
+  return ll;
+}
+
+bool MonteCarloLocalizer::Update(std::span<const MclMeasurement> measurements) {
+  last_injected_ = 0;
+  last_resampled_ = false;
+  if (!initialized_) return false;
+  // 1. Prepare each usable measurement: modes in the map frame, tables over distance.
+  prepared_.clear();
+  modes_.clear();
+  tables_.clear();
+  best_measurement_ = -1;
+  for (const MclMeasurement& z : measurements) {
+    BearingModes(z.offset_log_likelihood, z.snr, options_.bearing, &bearing_modes_);
+    if (bearing_modes_.empty() || !std::isfinite(z.confidence) || !z.spot_position.allFinite() ||
+        !std::isfinite(z.odom_heading_rad)) {
+      continue;
+    }
+    const AppearanceModel& model = z.appearance ? *z.appearance : default_appearance_;
+    Prepared p;
+    p.sx = z.spot_position.x();
+    p.sy = z.spot_position.y();
+    p.d_min = model.eval_min_distance_m();
+    const double step = (model.eval_max_distance_m() - p.d_min) / (kTableSize - 1);
+    p.inv_step = 1.0 / step;
+    p.table = static_cast<int>(tables_.size());
+    p.mode_begin = static_cast<int>(modes_.size());
+    p.confidence = z.confidence;
+    for (const BearingMode& b : bearing_modes_) {
+      modes_.push_back({z.spot_frame_rad + z.odom_heading_rad + b.rotation_rad,
+                        b.sigma_rad * b.sigma_rad, b.weight});
+    }
+    p.mode_end = static_cast<int>(modes_.size());
+    tables_.resize(tables_.size() + 2 * kTableSize);
+    double* llc = &tables_[p.table];
+    for (int k = 0; k < kTableSize; ++k) {
+      const double d = p.d_min + k * step;
+      llc[k] = model.LogLikelihood(z.confidence, d);
+      const double s = model.BearingSigmaDeg(d) * kDegToRad;
+      llc[kTableSize + k] = s * s;
+    }
+    if (best_measurement_ < 0 || z.confidence > prepared_[best_measurement_].confidence) {
+      best_measurement_ = static_cast<int>(prepared_.size());
+    }
+    prepared_.push_back(p);
+  }
+  if (prepared_.empty()) return false;
+  const int n = options_.num_particles;
+  const int num_spots = static_cast<int>(prepared_.size());
+  if (global_pending_) {
+    // The first frame after a uniform start: draw the particles as recovery particles, with
+    // prior weights that undo the heading proposal.
+    for (int i = 0; i < n; ++i) w_[i] = DrawRandomParticle(&x_[i], &y_[i], &theta_[i]);
+    Normalize();
+    global_pending_ = false;
+  }
+
+  // 2. Likelihoods, the prior-weighted average and the posterior weights.
+  double max_ll = -std::numeric_limits<double>::infinity();
+  for (int i = 0; i < n; ++i) {
+    loglik_[i] = TotalLogLikelihood(x_[i], y_[i], theta_[i]);
+    if (w_[i] > 0.0) max_ll = std::max(max_ll, loglik_[i]);
+  }
+  double sum = 0.0;
+  for (int i = 0; i < n; ++i) {
+    w_[i] *= std::exp(loglik_[i] - max_ll);
+    sum += w_[i];
+  }
+  // sum > 0: the particle attaining max_ll had weight > 0 and contributes exp(0) times it.
+  const double log_avg = max_ll + std::log(sum);
+  for (int i = 0; i < n; ++i) w_[i] /= sum;
+
+  // 3. Augmented recovery.
+  const double w_avg = std::exp(log_avg / num_spots);
+  // Running means until there are 1 / alpha values to average.
+  ++num_averaged_;
+  const double inv = 1.0 / num_averaged_;
+  w_slow_ += std::max(options_.alpha_slow, inv) * (w_avg - w_slow_);
+  w_fast_ += std::max(options_.alpha_fast, inv) * (w_avg - w_fast_);
+  const double p_random = w_slow_ > 0.0 ? std::max(0.0, 1.0 - w_fast_ / w_slow_) : 0.0;
+  const int num_random = std::min(n, static_cast<int>(p_random * n + rng_.Uniform()));
+
+  // 4. Resample or replace.
+  if (EffectiveSampleSize() < options_.resample_ess_fraction * n) {
+    Resample(num_random, log_avg);
+  } else if (num_random > 0) {
+    ReplaceLightest(num_random, log_avg);
+  }
+  last_injected_ = num_random;
+  return true;
+}
+
+double MonteCarloLocalizer::DrawRandomParticle(double* x, double* y, double* theta) {
+  *x = rng_.Uniform(bounds_.min.x(), bounds_.max.x());
+  *y = rng_.Uniform(bounds_.min.y(), bounds_.max.y());
+  const double r = options_.recovery_heading_from_measurement;
+  if (best_measurement_ < 0 || r == 0.0) {
+    *theta = rng_.Uniform(-kPi, kPi);
+    return 1.0;
+  }
+  const Prepared& m = prepared_[best_measurement_];
+  double log_conf, var_a;
+  Lookup(m, *x, *y, &log_conf, &var_a);
+  if (rng_.Uniform() < r) {
+    // A mode by weight, then a heading with the mode's width at this distance from the spot.
+    double u = rng_.Uniform();
+    int j = m.mode_begin;
+    while (j + 1 < m.mode_end && u > modes_[j].weight) {
+      u -= modes_[j].weight;
+      ++j;
+    }
+    *theta = FastWrap(modes_[j].mean_rad + std::sqrt(modes_[j].var_rad2 + var_a) * rng_.Normal());
+  } else {
+    *theta = rng_.Uniform(-kPi, kPi);
+  }
+  // Uniform heading density over the proposal's.
+  const double q = r * HeadingDensity(m, var_a, *theta) + (1.0 - r) / kTwoPi;
+  return 1.0 / (kTwoPi * q);
+}
+
+// Relative to a resampled particle (weight 1 / n): its likelihood over the frame's prior-weighted
+// average, times the importance ratio of its heading.
+double MonteCarloLocalizer::RandomParticleWeight(double x, double y, double theta, double ratio,
+                                                 double log_avg) const {
+  const double rel = std::min(TotalLogLikelihood(x, y, theta) - log_avg, 700.0);
+  return ratio * std::exp(rel) / options_.num_particles;
+}
+
+void MonteCarloLocalizer::Resample(int num_random, double log_avg) {
+  const int n = options_.num_particles;
+  const int draws = n - num_random;
+  // Regularisation (a regularised particle filter): each copy is moved by a Gaussian kernel
+  // whose covariance is h^2 times the weighted covariance of the set before resampling, plus
+  // the fixed roughening.
+  Eigen::Matrix3d jitter = Eigen::Matrix3d::Zero();
+  if (options_.regularization > 0.0) {
+    const double h =
+        options_.regularization * 0.9686 * std::pow(static_cast<double>(n), -1.0 / 7.0);
+    jitter = h * h * Estimate().covariance;
+  }
+  const double xy = options_.roughening_xy_m;
+  const double th = options_.roughening_heading_deg * kDegToRad;
+  jitter.diagonal() += Eigen::Vector3d(xy * xy, xy * xy, th * th);
+  jitter.diagonal().array() += 1e-18;
+  const Eigen::Matrix3d chol = jitter.llt().matrixL();
+  // Low-variance resampling of `draws` particles.
+  if (draws > 0) {
+    const double step = 1.0 / draws;
+    double u = rng_.Uniform() * step;
+    double c = w_[0];
+    int i = 0;
+    for (int m = 0; m < draws; ++m) {
+      while (u > c && i + 1 < n) c += w_[++i];
+      const Eigen::Vector3d e = chol * Eigen::Vector3d(rng_.Normal(), rng_.Normal(), rng_.Normal());
+      nx_[m] = x_[i] + e.x();
+      ny_[m] = y_[i] + e.y();
+      ntheta_[m] = FastWrap(theta_[i] + e.z());
+      u += step;
+    }
+  }
+  for (int m = 0; m < draws; ++m) w_[m] = 1.0 / n;
+  for (int m = draws; m < n; ++m) {
+    const double ratio = DrawRandomParticle(&nx_[m], &ny_[m], &ntheta_[m]);
+    w_[m] = RandomParticleWeight(nx_[m], ny_[m], ntheta_[m], ratio, log_avg);
+  }
+  x_.swap(nx_);
+  y_.swap(ny_);
+  theta_.swap(ntheta_);
+  Normalize();
+  last_resampled_ = true;
+}
+
+void MonteCarloLocalizer::ReplaceLightest(int num_random, double log_avg) {
+  const int n = options_.num_particles;
+  for (int i = 0; i < n; ++i) order_[i] = i;
+  std::nth_element(order_.begin(), order_.begin() + (num_random - 1), order_.end(),
+                   [this](int a, int b) { return w_[a] < w_[b] || (w_[a] == w_[b] && a < b); });
+  // Posterior weights are normalised: a resampled particle would have 1 / n.
+  for (int r = 0; r < num_random; ++r) {
+    const int i = order_[r];
+    const double ratio = DrawRandomParticle(&x_[i], &y_[i], &theta_[i]);
+    w_[i] = RandomParticleWeight(x_[i], y_[i], theta_[i], ratio, log_avg);
+  }
+  Normalize();
+}
+
+void MonteCarloLocalizer::Normalize() {
+  double sum = 0.0;
+  for (double w : w_) sum += w;
+  if (!(sum > 0.0) || !std::isfinite(sum)) {
+    std::fill(w_.begin(), w_.end(), 1.0 / w_.size());
+    return;
+  }
+  for (double& w : w_) w /= sum;
+}
+
+double MonteCarloLocalizer::EffectiveSampleSize() const {
+  if (!initialized_) return 0.0;
+  double s2 = 0.0;
+  for (double w : w_) s2 += w * w;
+  return s2 > 0.0 ? 1.0 / s2 : 0.0;
+}
+
+MclEstimate MonteCarloLocalizer::Estimate() const {
+  MclEstimate e;
+  if (!initialized_) return e;
+  const int n = options_.num_particles;
+  double mx = 0.0, my = 0.0, c = 0.0, s = 0.0;
+  for (int i = 0; i < n; ++i) {
+    mx += w_[i] * x_[i];
+    my += w_[i] * y_[i];
+    c += w_[i] * std::cos(theta_[i]);
+    s += w_[i] * std::sin(theta_[i]);
+  }
+  const double mt = std::atan2(s, c);
+  Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
+  for (int i = 0; i < n; ++i) {
+    const Eigen::Vector3d v(x_[i] - mx, y_[i] - my, WrapRad(theta_[i] - mt));
+    cov += w_[i] * v * v.transpose();
+  }
+  e.valid = true;
+  e.pose = Eigen::Vector3d(mx, my, WrapRad(mt));
+  e.covariance = cov;
+  e.effective_sample_size = EffectiveSampleSize();
+  return e;
+}
+
+std::vector<MclParticle> MonteCarloLocalizer::Particles() const {
+  std::vector<MclParticle> out;
+  if (!initialized_) return out;
+  out.resize(options_.num_particles);
+  for (int i = 0; i < options_.num_particles; ++i) {
+    out[i].pose = Eigen::Vector3d(x_[i], y_[i], theta_[i]);
+    out[i].weight = w_[i];
+  }
+  return out;
+}
+
+}  // namespace panoloc::core

@@ -1,0 +1,211 @@
+#ifndef PANOLOC_CORE_MCL_H_
+#define PANOLOC_CORE_MCL_H_
+
+#include <Eigen/Core>
+#include <cstdint>
+#include <optional>
+#include <span>
+#include <string>
+#include <vector>
+
+#include "core/appearance_model.h"
+#include "core/bearing_refinement.h"
+#include "core/internal/seeded_random.h"
+
+namespace panoloc::core {
+
+// How the odometry noise of one Predict scales with the motion. Both follow
+// sample_motion_model_odometry (Probabilistic Robotics, table 5.6): the motion is split into a
+// turn rot1 toward the direction of travel, a straight line trans and a final turn rot2, each
+// perturbed by a zero-mean Gaussian; AMCL's rule treats walking backwards as a small rot1.
+enum class MotionNoiseModel {
+  // Variances linear in the motion: var(rot1) = a1 |rot1| + a2 |trans|, var(trans) = a3 |trans|
+  // + a4 (|rot1| + |rot2|), var(rot2) = a1 |rot2| + a2 |trans|. Independent of how often Predict
+  // is called (the sim's odometry noise has this form). Units: a1 rad, a2 rad^2/m, a3 m,
+  // a4 m^2/rad.
+  kLinear,
+  // The book's: variances a1 rot1^2 + a2 trans^2, a3 trans^2 + a4 (rot1^2 + rot2^2), and
+  // a1 rot2^2 + a2 trans^2. Depends on the step size: call Predict at a fixed motion interval.
+  kSquared,
+};
+
+// Options of Monte Carlo localization over (x, y, heading) in the spots' map frame.
+//
+// Measurement model, per particle and per spot matched this frame, at the particle's distance
+// d from the spot:
+//   heading:    p_h = (1 - e) sum_j w_j N(wrap(theta - mu_j); 0, sigma_j^2 + sigma_a(d)^2)
+//                     + e / (2 pi)
+//     with the curve's modes j (BearingModes: weight w_j, sigma_j) moved to map headings
+//     mu_j = spot_frame + odometry heading + rotation_j, sigma_a(d) the spot's
+//     AppearanceModel::BearingSigmaDeg and e = heading_outlier_weight;
+//   confidence: AppearanceModel::Likelihood(frame confidence, d).
+// The particle's weight is multiplied by the product of both over the spots. The appearance
+// functions of d are tabulated per Update on 64 distances over each model's evaluation range and
+// interpolated linearly.
+//
+// Recovery (Probabilistic Robotics table 8.3, as in AMCL): w_avg is the prior-weighted mean
+// likelihood of the frame, taken to the power 1 / (spots matched) so that frames with different
+// numbers of spots compare; w_slow and w_fast follow it with rates alpha_slow and alpha_fast
+// (both start at the first frame's value), and a fraction max(0, 1 - w_fast / w_slow) of the
+// particles is replaced by random ones: uniform in the map bounds, the heading drawn from this
+// frame's most confident spot's bearing modes (with probability
+// recovery_heading_from_measurement; otherwise uniform). A random particle x gets weight
+// L(x) / w_avg^M relative to a resampled one, so that poor random particles do not move the
+// estimate. When the effective sample size is below resample_ess_fraction * N the set is
+// resampled (low-variance) with the random particles among the draws, then roughened; otherwise
+// the random particles replace the lightest ones.
+struct MclOptions {
+  int num_particles = 500;  // >= 10
+  MotionNoiseModel motion_noise = MotionNoiseModel::kLinear;
+  // Defaults for kLinear: 0.07 rad of heading per sqrt(rad) turned, 0.045 rad per sqrt(m) and
+  // 0.1 m per sqrt(m) walked: about twice the sim's odometry noise.
+  double alpha1 = 0.005;               // rotation noise from rotation, >= 0
+  double alpha2 = 0.002;               // rotation noise from translation, >= 0
+  double alpha3 = 0.01;                // translation noise from translation, >= 0
+  double alpha4 = 0.001;               // translation noise from rotation, >= 0
+  double alpha_slow = 0.001;           // (0, 1), < alpha_fast
+  double alpha_fast = 0.1;             // (0, 1]
+  double resample_ess_fraction = 0.5;  // (0, 1]
+  // After resampling each copy is moved by a Gaussian with covariance h^2 C + diag(r_xy^2,
+  // r_xy^2, r_heading^2): C the weighted covariance of the set before resampling, h =
+  // regularization * 0.97 N^(-1/7) (the optimal bandwidth of a regularised particle filter in 3
+  // dimensions, 0.4 for 500 particles), r the fixed roughening. It keeps a set that collapsed on
+  // a sharp likelihood exploring at the scale of its own uncertainty.
+  double regularization = 1.0;                     // >= 0; 0: fixed roughening only
+  double roughening_xy_m = 0.005;                  // >= 0
+  double roughening_heading_deg = 0.25;            // >= 0
+  double heading_outlier_weight = 0.05;            // e above, [0, 1)
+  double recovery_heading_from_measurement = 0.8;  // [0, 1]
+  BearingRefinementOptions bearing;  // the curve's modes (temperature, widths, SNR inflation)
+  uint32_t seed = 1;
+  std::string Validate() const;
+};
+
+// An axis-aligned rectangle of the map, metres.
+struct MapBounds {
+  Eigen::Vector2d min = Eigen::Vector2d::Zero();
+  Eigen::Vector2d max = Eigen::Vector2d::Zero();
+  std::string Validate() const;  // min < max in both coordinates, finite
+};
+
+// One spot's verdict on the current frame, as the filter needs it. The pointed-to curve and
+// model must outlive the Update call.
+struct MclMeasurement {
+  Eigen::Vector2d spot_position = Eigen::Vector2d::Zero();  // map frame, metres
+  double spot_frame_rad = 0.0;  // orientation of the spot's frame in the map frame
+  // The frame's alignment cost curve against this spot (AlignmentResult::offset_log_likelihood,
+  // kNumSectors values): rotation from the odometry frame to the spot's frame.
+  std::span<const double> offset_log_likelihood;
+  std::optional<double> snr;      // the frame's SNR (equation 5): widens the modes when low
+  double odom_heading_rad = 0.0;  // the body's odometry heading at capture
+  double confidence = 0.0;        // the frame's confidence for this spot (as the model's samples)
+  const AppearanceModel* appearance = nullptr;  // null: the default AppearanceModel
+};
+
+struct MclEstimate {
+  bool valid = false;                              // false before initialisation
+  Eigen::Vector3d pose = Eigen::Vector3d::Zero();  // x, y (m), heading (rad, (-pi, pi])
+  // Weighted covariance of (x, y, heading); heading deviations wrapped around the mean.
+  Eigen::Matrix3d covariance = Eigen::Matrix3d::Zero();
+  double effective_sample_size = 0.0;  // 1 / sum w^2, in [1, N]
+};
+
+struct MclParticle {
+  Eigen::Vector3d pose = Eigen::Vector3d::Zero();
+  double weight = 0.0;  // normalised
+};
+
+// Particle filter over the robot's pose in the map frame of the learned spots: predicted with
+// odometry, weighted by every matched spot's bearing curve and match confidence through the
+// spot's AppearanceModel, with AMCL-style augmented recovery so that a kidnapped robot is found
+// again. Deterministic for a given seed and input sequence. Update does not allocate once its
+// buffers have grown to the largest frame seen.
+class MonteCarloLocalizer {
+ public:
+  // Throws std::invalid_argument for invalid options.
+  explicit MonteCarloLocalizer(const MclOptions& options = {});
+
+  // Uniform over `bounds`, uniform heading; `bounds` also limits the recovery particles.
+  void Initialize(const MapBounds& bounds);
+  // Gaussian around `pose` (x, y, heading) with standard deviations `stddev` (m, m, rad).
+  void InitializeAround(const Eigen::Vector3d& pose, const Eigen::Vector3d& stddev,
+                        const MapBounds& bounds);
+  bool initialized() const { return initialized_; }
+
+  // Odometry motion since the last Predict: (dx, dy, dtheta), dx, dy in metres in the previous
+  // odometry pose's frame (x forward, y left), dtheta in radians CCW. See OdometryDelta.
+  void Predict(const Eigen::Vector3d& odometry_delta);
+
+  // Weights the particles with this frame's measurements (invalid or flat curves are skipped),
+  // then recovers and resamples as needed. Returns whether any measurement was used.
+  bool Update(std::span<const MclMeasurement> measurements);
+
+  MclEstimate Estimate() const;
+  double EffectiveSampleSize() const;
+  // A copy of the particle set (for display and tests).
+  std::vector<MclParticle> Particles() const;
+
+  double w_slow() const { return w_slow_; }
+  double w_fast() const { return w_fast_; }
+  int last_injected() const { return last_injected_; }  // random particles of the last Update
+  bool last_resampled() const { return last_resampled_; }
+  const MapBounds& bounds() const { return bounds_; }
+  const MclOptions& options() const { return options_; }
+
+ private:
+  struct Mode {
+    double mean_rad;  // map heading
+    double var_rad2;  // the mode's own variance
+    double weight;
+  };
+  struct Prepared {
+    double sx, sy;           // spot position
+    double d_min, inv_step;  // distance grid
+    int table;               // offset of this measurement's tables in tables_
+    int mode_begin, mode_end;
+    double confidence;
+  };
+  static constexpr int kTableSize = 64;
+
+  // log p_conf and sigma_a^2 at the particle's distance from the measurement's spot.
+  void Lookup(const Prepared& m, double x, double y, double* log_conf, double* var_a) const;
+  // The modes' mixture density at map heading theta, widened by var_a.
+  double HeadingDensity(const Prepared& m, double var_a, double theta) const;
+  double LogLikelihood(const Prepared& m, double x, double y, double theta) const;
+  double TotalLogLikelihood(double x, double y, double theta) const;
+  // Draws a recovery particle; returns the uniform heading density over the proposal's.
+  double DrawRandomParticle(double* x, double* y, double* theta);
+  double RandomParticleWeight(double x, double y, double theta, double ratio, double log_avg) const;
+  void Resample(int num_random, double log_avg);
+  void ReplaceLightest(int num_random, double log_avg);
+  void Normalize();
+
+  MclOptions options_;
+  internal::SeededRandom rng_;
+  MapBounds bounds_;
+  bool initialized_ = false;
+  std::vector<double> x_, y_, theta_, w_;
+  // Scratch, reused across updates.
+  std::vector<double> loglik_;
+  std::vector<double> nx_, ny_, ntheta_;
+  std::vector<int> order_;
+  std::vector<Prepared> prepared_;
+  std::vector<Mode> modes_;
+  std::vector<BearingMode> bearing_modes_;
+  std::vector<double> tables_;  // per prepared measurement: kTableSize log p_conf, then sigma_a^2
+  int best_measurement_ = -1;
+  double w_slow_ = 0.0, w_fast_ = 0.0;
+  int num_averaged_ = 0;
+  bool global_pending_ = false;  // Initialize(bounds) called, no frame used since
+  int last_injected_ = 0;
+  bool last_resampled_ = false;
+  AppearanceModel default_appearance_;
+};
+
+// The motion from odometry pose `from` to `to` (both (x, y, heading) in the odometry frame),
+// expressed in `from`'s frame, as Predict takes it.
+Eigen::Vector3d OdometryDelta(const Eigen::Vector3d& from, const Eigen::Vector3d& to);
+
+}  // namespace panoloc::core
+
+#endif  // PANOLOC_CORE_MCL_H_
