@@ -1,2 +1,13 @@
 add_executable(panorama_demo panorama_demo.cc)
 target_link_libraries(panorama_demo PRIVATE panoloc_core panoloc_core_testing)
+
+if(TARGET panoloc_sim)
+  find_package(nlohmann_json 3 REQUIRED)
+  add_library(panoloc_eval_lib STATIC eval/runner.cc eval/experiments.cc)
+  target_link_libraries(panoloc_eval_lib PUBLIC panoloc_core panoloc_sim nlohmann_json::nlohmann_json)
+  add_executable(panoloc-eval panoloc_eval.cc)
+  target_link_libraries(panoloc-eval PRIVATE panoloc_eval_lib)
+  # The plotting script sits next to the binary.
+  configure_file(plot_eval.py ${CMAKE_CURRENT_BINARY_DIR}/plot_eval.py COPYONLY)
+  panoloc_test(experiments_test LIBS panoloc_eval_lib)
+endif()

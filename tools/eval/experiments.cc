@@ -1,0 +1,584 @@
+#include "tools/eval/experiments.h"
+
+#include <algorithm>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <numbers>
+#include <random>
+#include <sstream>
+#include <stdexcept>
+
+#include <Eigen/Dense>
+
+#include "core/alignment.h"
+#include "sim/image_io.h"
+#include "sim/kinematics.h"
+#include "sim/renderer.h"
+
+namespace panoloc::eval {
+namespace {
+
+using nlohmann::json;
+constexpr double kDeg = std::numbers::pi / 180.0;
+
+double WrapRad(double a) { return std::remainder(a, 2 * std::numbers::pi); }
+
+std::shared_ptr<const sim::World> LoadWorld(const std::string& name_or_path,
+                                            const std::string& fallback) {
+  const std::string name = name_or_path.empty() ? fallback : name_or_path;
+  if (name.find('/') != std::string::npos || name.find(".textproto") != std::string::npos) {
+    return sim::LoadWorldFile(name);
+  }
+  return sim::BuiltinWorld(name);
+}
+
+Eigen::Vector2d RoomCentre(const sim::World& w) {
+  return 0.5 * (w.min_corner() + w.max_corner());
+}
+
+sim::Pose2 SpotPose(const sim::World& w) {
+  for (const char* n : {"spot", "centre", "center", "start"}) {
+    if (auto p = w.FindPose(n)) return {p->x_m, p->y_m, p->heading_rad};
+  }
+  const Eigen::Vector2d c = RoomCentre(w);
+  return {c.x(), c.y(), 0.0};
+}
+
+// One orientation estimate from one spot's model, by one method.
+struct Estimate {
+  bool valid = false;
+  double heading_deg = 0.0;  // in the spot's frame
+  double snr = 0.0;
+  double confidence = 0.0;
+};
+
+class OrientationMethod {
+ public:
+  virtual ~OrientationMethod() = default;
+  virtual Estimate Update(const core::FrameFeatures& features, double odom_heading_rad) = 0;
+};
+
+// The paper: every frame aligned on its own against the spot (sections 2.1-2.2).
+class PaperOrientation : public OrientationMethod {
+ public:
+  explicit PaperOrientation(const core::PanoramaModel& model)
+      : localizer_(core::LocalizerOptions{},
+                   {{"spot", Eigen::Vector2d::Zero(), 1.0,
+                     std::make_shared<core::MatchModel>(model, core::AlignmentOptions{})}}) {}
+  Estimate Update(const core::FrameFeatures& features, double odom_heading_rad) override {
+    const core::LocalizationResult r = localizer_.Update(features, odom_heading_rad);
+    Estimate e;
+    if (r.matches.empty() || !r.matches[0].valid) return e;
+    e.valid = true;
+    e.heading_deg = r.matches[0].heading_deg;
+    e.snr = r.matches[0].snr;
+    e.confidence = r.matches[0].confidence;
+    return e;
+  }
+
+ private:
+  core::Localizer localizer_;
+};
+
+std::unique_ptr<OrientationMethod> MakeOrientation(const std::string& method,
+                                                   const core::PanoramaModel& model) {
+  if (method == "paper") return std::make_unique<PaperOrientation>(model);
+  throw std::invalid_argument("unknown method '" + method + "'");
+}
+
+double Median(std::vector<double> v) {
+  if (v.empty()) return 0.0;
+  std::sort(v.begin(), v.end());
+  const size_t n = v.size();
+  return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
+}
+
+double Percentile(std::vector<double> v, double p) {
+  if (v.empty()) return 0.0;
+  std::sort(v.begin(), v.end());
+  const double idx = p / 100.0 * (v.size() - 1);
+  const size_t lo = static_cast<size_t>(std::floor(idx));
+  const size_t hi = std::min(lo + 1, v.size() - 1);
+  return v[lo] + (idx - lo) * (v[hi] - v[lo]);
+}
+
+// Summary of the samples of one method that carry error_deg.
+json SummariseErrors(const json& samples, const std::string& method) {
+  std::vector<double> abs_err;
+  double min_err = 0, max_err = 0;
+  int invalid = 0;
+  for (const json& s : samples) {
+    if (s["method"] != method) continue;
+    if (!s.value("valid", true)) {
+      ++invalid;
+      continue;
+    }
+    const double e = s["error_deg"];
+    abs_err.push_back(std::abs(e));
+    min_err = std::min(min_err, e);
+    max_err = std::max(max_err, e);
+  }
+  json out;
+  out["samples"] = abs_err.size();
+  out["invalid"] = invalid;
+  out["max_abs_error_deg"] = abs_err.empty() ? 0.0 : *std::max_element(abs_err.begin(), abs_err.end());
+  out["median_abs_error_deg"] = Median(abs_err);
+  out["min_error_deg"] = min_err;
+  out["max_error_deg"] = max_err;
+  return out;
+}
+
+// Calibrates and learns the spot where the robot stands; reports progress.
+struct Setup {
+  std::unique_ptr<Runner> runner;
+  LearnedSpot spot;
+  double spot_frame_heading = 0.0;  // world heading of the spot frame's x axis
+};
+
+Setup CalibrateAndLearn(std::shared_ptr<const sim::World> world, const ExperimentConfig& config,
+                        sim::Pose2 pose, const ProgressFn& progress) {
+  Setup s;
+  RunnerOptions ro = config.runner;
+  ro.robot.seed = config.seed;
+  s.runner = std::make_unique<Runner>(world, ro, pose);
+  const core::CalibrationResult cal = s.runner->Calibrate();
+  if (progress) {
+    progress("calibrated: camera setting " + std::to_string(cal.camera_setting) + ", " +
+             std::to_string(cal.samples) + " pixels, EM " +
+             std::to_string(cal.mixture.iterations) + " iterations");
+  }
+  s.spot_frame_heading = s.runner->OdometryFrameHeading();
+  s.spot = s.runner->LearnSpot();
+  if (progress) {
+    std::ostringstream m;
+    m << "learned spot at (" << pose.x << ", " << pose.y << "): " << s.spot.frames
+      << " frames, " << s.spot.seconds << " s simulated" << (s.spot.complete ? "" : " (incomplete)");
+    progress(m.str());
+  }
+  return s;
+}
+
+// Puts the robot at `pose` (a kidnapping: odometry is not told), lets the head settle, and
+// gives the settled frames to every method. Returns one estimate per method.
+std::vector<Estimate> Observe(Runner& runner, sim::Pose2 pose,
+                              std::vector<std::unique_ptr<OrientationMethod>>& methods,
+                              int frames) {
+  runner.robot().Teleport(pose);
+  runner.Hold(0.0, 0.0, 3);
+  std::vector<Estimate> out(methods.size());
+  for (int i = 0; i < frames; ++i) {
+    const sim::SimFrame& f = runner.Step();
+    const core::FrameFeatures feats = runner.Features(f);
+    for (size_t m = 0; m < methods.size(); ++m) out[m] = methods[m]->Update(feats, f.odometry.heading);
+  }
+  return out;
+}
+
+json Header(const std::string& experiment, const sim::World& world, const ExperimentConfig& c) {
+  json j;
+  j["experiment"] = experiment;
+  j["world"] = world.name;
+  j["seed"] = c.seed;
+  j["methods"] = c.methods;
+  j["schema_version"] = 1;
+  return j;
+}
+
+std::vector<std::unique_ptr<OrientationMethod>> MakeAll(const ExperimentConfig& c,
+                                                        const core::PanoramaModel& model) {
+  std::vector<std::unique_ptr<OrientationMethod>> methods;
+  for (const auto& m : c.methods) methods.push_back(MakeOrientation(m, model));
+  return methods;
+}
+
+// Heading samples along a list of poses, shared by translation, grid and panoset.
+json HeadingSample(const std::string& method, const Estimate& e, double truth_deg) {
+  json s;
+  s["method"] = method;
+  s["valid"] = e.valid;
+  s["true_deg"] = truth_deg;
+  s["estimated_deg"] = e.heading_deg;
+  s["error_deg"] = e.valid ? core::WrapDeg(e.heading_deg - truth_deg) : 0.0;
+  s["snr"] = e.snr;
+  s["confidence"] = e.confidence;
+  return s;
+}
+
+}  // namespace
+
+const std::vector<std::string>& KnownMethods() {
+  static const std::vector<std::string> known = {"paper"};
+  return known;
+}
+
+void CheckMethods(const std::vector<std::string>& methods) {
+  if (methods.empty()) throw std::invalid_argument("no method given");
+  for (const auto& m : methods) {
+    if (std::find(KnownMethods().begin(), KnownMethods().end(), m) == KnownMethods().end()) {
+      std::string known;
+      for (const auto& k : KnownMethods()) known += (known.empty() ? "" : ", ") + k;
+      throw std::invalid_argument("unknown method '" + m + "' (known: " + known + ")");
+    }
+  }
+}
+
+json RunRotation(const ExperimentConfig& config, const ProgressFn& progress) {
+  CheckMethods(config.methods);
+  auto world = LoadWorld(config.world, "living_room");
+  const sim::Pose2 spot = SpotPose(*world);
+  Setup s = CalibrateAndLearn(world, config, spot, progress);
+  auto methods = MakeAll(config, s.spot.model);
+  json out = Header("rotation", *world, config);
+  out["samples"] = json::array();
+  const double base = s.runner->robot().true_pose().heading;
+  const double step = config.quick ? 15.0 : 5.0;
+  for (double a = 0; a <= 90.0 + 1e-9; a += step) {
+    const sim::Pose2 pose{spot.x, spot.y, WrapRad(base + a * kDeg)};
+    const auto est = Observe(*s.runner, pose, methods, 5);
+    const double truth = core::WrapDeg((pose.heading - s.spot_frame_heading) / kDeg);
+    for (size_t m = 0; m < methods.size(); ++m) {
+      json j = HeadingSample(config.methods[m], est[m], truth);
+      j["rotation_deg"] = a;
+      out["samples"].push_back(j);
+    }
+    if (progress) progress("rotation " + std::to_string(static_cast<int>(a)) + " deg done");
+  }
+  for (const auto& m : config.methods) out["summary"][m] = SummariseErrors(out["samples"], m);
+  out["paper"] = {{"max_abs_error_deg", 4.5}};
+  return out;
+}
+
+json RunTranslation(const ExperimentConfig& config, const ProgressFn& progress) {
+  CheckMethods(config.methods);
+  auto world = LoadWorld(config.world, "childs_room");
+  const sim::Pose2 spot = SpotPose(*world);
+  // The line: the world's line_start -> line_end poses when it has them (the paper's lines),
+  // otherwise along x through the spot, offset sideways by --offset; --length overrides.
+  Eigen::Vector2d a(spot.x - 0.75, spot.y + config.offset_m), b(spot.x + 0.75, spot.y + config.offset_m);
+  double heading = spot.heading;
+  const auto ls = world->FindPose("line_start");
+  const auto le = world->FindPose("line_end");
+  if (ls && le) {
+    a = {ls->x_m, ls->y_m};
+    b = {le->x_m, le->y_m};
+    heading = ls->heading_rad;
+  }
+  if (config.length_m > 0) {
+    const Eigen::Vector2d mid = 0.5 * (a + b), dir = (b - a).normalized();
+    a = mid - 0.5 * config.length_m * dir;
+    b = mid + 0.5 * config.length_m * dir;
+  }
+  const double length = (b - a).norm();
+  const Eigen::Vector2d dir = (b - a) / length;
+  Setup s = CalibrateAndLearn(world, config, spot, progress);
+  auto methods = MakeAll(config, s.spot.model);
+  json out = Header("translation", *world, config);
+  out["config"] = {{"line_start", {a.x(), a.y()}}, {"line_end", {b.x(), b.y()}},
+                   {"length_m", length}, {"heading_deg", heading / kDeg}, {"step_m", config.step_m}};
+  out["samples"] = json::array();
+  const Eigen::Vector2d spot_xy(spot.x, spot.y);
+  const double spot_along = (spot_xy - a).dot(dir);
+  const double step = config.quick ? std::max(config.step_m, length / 6) : config.step_m;
+  int skipped = 0;
+  for (double t = 0; t <= length + 1e-9; t += step) {
+    const Eigen::Vector2d p = a + t * dir;
+    const sim::Pose2 pose{p.x(), p.y(), heading};
+    if (world->Collides(p, 0.15, 0.3)) {
+      ++skipped;
+      continue;
+    }
+    const auto est = Observe(*s.runner, pose, methods, 5);
+    const double truth = core::WrapDeg((pose.heading - s.spot_frame_heading) / kDeg);
+    for (size_t m = 0; m < methods.size(); ++m) {
+      json j = HeadingSample(config.methods[m], est[m], truth);
+      j["position_m"] = t - spot_along;
+      j["x_m"] = pose.x;
+      j["y_m"] = pose.y;
+      j["distance_m"] = (p - spot_xy).norm();
+      out["samples"].push_back(j);
+    }
+  }
+  if (progress) progress("translation: " + std::to_string(skipped) + " positions blocked");
+  out["skipped_positions"] = skipped;
+  for (const auto& m : config.methods) out["summary"][m] = SummariseErrors(out["samples"], m);
+  out["paper"] = world->name == "office"
+                     ? json{{"note", "error stays low 4 m away: repeating desks"}}
+                     : json{{"max_error_deg", 12.1}, {"min_error_deg", -8.6}};
+  return out;
+}
+
+json RunGrid(const ExperimentConfig& config, const ProgressFn& progress) {
+  CheckMethods(config.methods);
+  auto world = LoadWorld(config.world, "robocup_field");
+  const sim::Pose2 spot = SpotPose(*world);
+  Setup s = CalibrateAndLearn(world, config, spot, progress);
+  auto methods = MakeAll(config, s.spot.model);
+  json out = Header("grid", *world, config);
+  const int nx = config.quick ? 5 : 11, ny = config.quick ? 3 : 9;
+  out["config"] = {{"nx", nx}, {"ny", ny}, {"step_m", config.grid_step_m}};
+  out["samples"] = json::array();
+  std::mt19937 rng(config.seed * 7919u + 1);
+  int skipped = 0;
+  for (int iy = 0; iy < ny; ++iy) {
+    for (int ix = 0; ix < nx; ++ix) {
+      const double x = spot.x + (ix - (nx - 1) / 2.0) * config.grid_step_m;
+      const double y = spot.y + (iy - (ny - 1) / 2.0) * config.grid_step_m;
+      const double heading = WrapRad((rng() / 4294967296.0) * 2 * std::numbers::pi);
+      if (world->Collides({x, y}, 0.15, 0.3)) {
+        ++skipped;
+        continue;
+      }
+      const auto est = Observe(*s.runner, {x, y, heading}, methods, 5);
+      const double truth = core::WrapDeg((heading - s.spot_frame_heading) / kDeg);
+      for (size_t m = 0; m < methods.size(); ++m) {
+        json j = HeadingSample(config.methods[m], est[m], truth);
+        j["x_m"] = x;
+        j["y_m"] = y;
+        j["distance_m"] = std::hypot(x - spot.x, y - spot.y);
+        out["samples"].push_back(j);
+      }
+    }
+    if (progress) progress("grid row " + std::to_string(iy + 1) + "/" + std::to_string(ny));
+  }
+  out["skipped_positions"] = skipped;
+  for (const auto& m : config.methods) {
+    json sum = SummariseErrors(out["samples"], m);
+    // Least-squares fit |error| = a + b d + c d^2 and SNR = a + b d + c d^2.
+    std::vector<double> d, e, snr;
+    for (const json& smp : out["samples"]) {
+      if (smp["method"] != m || !smp["valid"]) continue;
+      d.push_back(smp["distance_m"]);
+      e.push_back(std::abs(smp["error_deg"].get<double>()));
+      snr.push_back(smp["snr"]);
+    }
+    if (d.size() >= 3) {
+      Eigen::MatrixXd a(d.size(), 3);
+      Eigen::VectorXd be(d.size()), bs(d.size());
+      for (size_t i = 0; i < d.size(); ++i) {
+        a.row(i) << 1.0, d[i], d[i] * d[i];
+        be[i] = e[i];
+        bs[i] = snr[i];
+      }
+      const Eigen::Vector3d ce = a.colPivHouseholderQr().solve(be);
+      const Eigen::Vector3d cs = a.colPivHouseholderQr().solve(bs);
+      sum["fit_abs_error_deg"] = {ce[0], ce[1], ce[2]};
+      sum["fit_snr"] = {cs[0], cs[1], cs[2]};
+    }
+    out["summary"][m] = sum;
+  }
+  out["paper"] = {{"note", "error grows roughly as a second-order polynomial of distance"}};
+  return out;
+}
+
+json RunReturn(const ExperimentConfig& config, const ProgressFn& progress) {
+  CheckMethods(config.methods);
+  auto world = LoadWorld(config.world, "robocup_field");
+  const sim::Pose2 c = SpotPose(*world);
+  const double r = config.spot_distance_m;
+  const std::vector<Eigen::Vector2d> spots = {
+      {c.x + r, c.y}, {c.x, c.y + r}, {c.x - r, c.y}, {c.x, c.y - r}};
+  json out = Header("return", *world, config);
+  const int trials = config.quick ? 3 : config.trials;
+  out["config"] = {{"trials", trials}, {"spot_distance_m", r},
+                   {"kidnap_radius_m", config.kidnap_radius_m}, {"target", {c.x, c.y}}};
+  out["samples"] = json::array();
+  for (const std::string& method : config.methods) {
+    RunnerOptions ro = config.runner;
+    ro.robot.seed = config.seed;
+    Runner runner(world, ro, {spots[0].x(), spots[0].y(), 0.0});
+    runner.Calibrate();
+    std::vector<core::LocalizerSpot> learned;
+    for (size_t i = 0; i < spots.size(); ++i) {
+      runner.robot().Teleport({spots[i].x(), spots[i].y(), runner.robot().true_pose().heading});
+      const LearnedSpot ls = runner.LearnSpot();
+      learned.push_back({"spot" + std::to_string(i), spots[i], 1.0,
+                         std::make_shared<core::MatchModel>(ls.model, core::AlignmentOptions{})});
+      if (progress) progress(method + ": learned spot " + std::to_string(i + 1) + "/4");
+    }
+    core::Localizer localizer(core::LocalizerOptions{}, learned);
+    // Memorise the target: stand at the centre and look around.
+    runner.robot().Teleport({c.x, c.y, runner.robot().true_pose().heading});
+    const double limit = config.runner.scan.head_pan_limit_deg * kDeg;
+    for (int i = 0; i < 120; ++i) {
+      runner.robot().SetHeadTarget((i / 30) % 2 ? -limit : limit, 0, 0);
+      const sim::SimFrame& f = runner.Step();
+      localizer.Update(runner.Features(f), f.odometry.heading);
+    }
+    const std::vector<double> target = localizer.multi_spot().confidences();
+    std::mt19937 rng(config.seed * 104729u + 3);
+    auto uniform = [&] { return rng() / 4294967296.0; };
+    for (int t = 0; t < trials; ++t) {
+      sim::Pose2 start;
+      do {
+        const double a = uniform() * 2 * std::numbers::pi;
+        const double rad = config.kidnap_radius_m * std::sqrt(uniform());
+        start = {c.x + rad * std::cos(a), c.y + rad * std::sin(a),
+                 WrapRad(uniform() * 2 * std::numbers::pi)};
+      } while (world->Collides({start.x, start.y}, 0.2, 0.3));
+      runner.robot().Teleport(start);
+      const double t0 = runner.last().time_s;
+      const core::GotoStatus status = runner.WalkTo(
+          [&](const sim::SimFrame& f) -> std::optional<std::pair<Eigen::Vector2d, double>> {
+            const core::LocalizationResult lr = localizer.Update(runner.Features(f), f.odometry.heading);
+            const auto disp = localizer.multi_spot().DisplacementToTarget(target);
+            if (!disp || !lr.heading_rad) return std::nullopt;
+            return std::make_pair(*disp, *lr.heading_rad);
+          },
+          config.quick ? 40.0 : 90.0);
+      const sim::Pose2 end = runner.robot().true_pose();
+      json s;
+      s["method"] = method;
+      s["trial"] = t;
+      s["start"] = {start.x, start.y, start.heading / kDeg};
+      s["final"] = {end.x, end.y};
+      s["final_distance_m"] = std::hypot(end.x - c.x, end.y - c.y);
+      s["start_distance_m"] = std::hypot(start.x - c.x, start.y - c.y);
+      s["status"] = core::GotoStatusName(status);
+      s["seconds"] = runner.last().time_s - t0;
+      out["samples"].push_back(s);
+      if (progress) {
+        std::ostringstream m;
+        m << method << ": trial " << t + 1 << "/" << trials << " " << core::GotoStatusName(status)
+          << ", stopped " << s["final_distance_m"].get<double>() << " m from the target";
+        progress(m.str());
+      }
+    }
+  }
+  for (const auto& m : config.methods) {
+    std::vector<double> dist, xs, ys;
+    int arrived = 0;
+    for (const json& s : out["samples"]) {
+      if (s["method"] != m) continue;
+      dist.push_back(s["final_distance_m"]);
+      xs.push_back(s["final"][0]);
+      ys.push_back(s["final"][1]);
+      arrived += s["status"] == "arrived";
+    }
+    double mx = 0, my = 0;
+    for (size_t i = 0; i < xs.size(); ++i) mx += xs[i] / xs.size(), my += ys[i] / ys.size();
+    double var = 0;
+    for (size_t i = 0; i < xs.size(); ++i) var += (std::pow(xs[i] - mx, 2) + std::pow(ys[i] - my, 2)) / xs.size();
+    out["summary"][m] = {{"trials", dist.size()},
+                         {"arrived", arrived},
+                         {"median_final_distance_m", Median(dist)},
+                         {"p95_final_distance_m", Percentile(dist, 95)},
+                         {"max_final_distance_m", dist.empty() ? 0.0 : *std::max_element(dist.begin(), dist.end())},
+                         {"mean_final", {mx, my}},
+                         {"bias_m", std::hypot(mx - c.x, my - c.y)},
+                         {"spread_rms_m", std::sqrt(var)}};
+  }
+  out["paper"] = {{"note", "not as accurate as traditional approaches; drift to the upper right"}};
+  return out;
+}
+
+bool RenderEquirectangular(std::shared_ptr<const sim::World> world, double x, double y, double z,
+                           double yaw_rad, int width, const std::string& png_path,
+                           std::string* error) {
+  const int height = width / 2;
+  core::CameraIntrinsics cam;
+  cam.width = cam.height = 512;
+  cam.horizontal_fov_deg = 70.0;
+  sim::Renderer renderer(world, cam);
+  // 12 yaws x 5 tilts of perspective views; every equirectangular pixel samples the view whose
+  // axis is nearest to its direction.
+  struct View {
+    Eigen::Matrix3d world_from_camera;
+    sim::RgbImage rgb;
+  };
+  std::vector<View> views;
+  Eigen::Matrix3d axes;
+  axes << 0, 0, 1, -1, 0, 0, 0, -1, 0;
+  for (int ti = -2; ti <= 2; ++ti) {
+    for (int yi = 0; yi < 12; ++yi) {
+      View v;
+      v.world_from_camera =
+          sim::RotZ(yi * 30.0 * kDeg) * sim::RotY(-ti * 30.0 * kDeg) * axes;
+      sim::CameraPose pose;
+      pose.position = Eigen::Vector3d(x, y, z);
+      pose.world_from_camera = v.world_from_camera;
+      renderer.RenderRgb(pose, sim::RenderSettings{}, &v.rgb);
+      views.push_back(std::move(v));
+    }
+  }
+  const double f = cam.FocalPx();
+  sim::RgbImage out(width, height);
+  for (int row = 0; row < height; ++row) {
+    const double el = (0.5 - (row + 0.5) / height) * std::numbers::pi;
+    for (int col = 0; col < width; ++col) {
+      // Centre column at yaw; columns to the right are clockwise (decreasing azimuth).
+      const double az = yaw_rad - ((col + 0.5) / width - 0.5) * 2 * std::numbers::pi;
+      const Eigen::Vector3d dir(std::cos(el) * std::cos(az), std::cos(el) * std::sin(az), std::sin(el));
+      const View* best = nullptr;
+      double best_dot = -2;
+      for (const View& v : views) {
+        const double d = v.world_from_camera.col(2).dot(dir);
+        if (d > best_dot) best_dot = d, best = &v;
+      }
+      const Eigen::Vector3d c = best->world_from_camera.transpose() * dir;
+      const int u = std::clamp(static_cast<int>(cam.Cx() + f * c.x() / c.z()), 0, cam.width - 1);
+      const int w = std::clamp(static_cast<int>(cam.Cy() + f * c.y() / c.z()), 0, cam.height - 1);
+      std::copy_n(best->rgb.Pixel(u, w), 3, out.Pixel(col, row));
+    }
+  }
+  return sim::SavePng(png_path, out, error);
+}
+
+json RunPanoset(const ExperimentConfig& config, const ProgressFn& progress) {
+  CheckMethods(config.methods);
+  std::string manifest = config.manifest;
+  std::string source = "manifest";
+  if (manifest.empty()) {
+    // A synthetic set: 360-degree renderings of a room world at 5 capture points.
+    auto room = LoadWorld(config.world, "living_room");
+    const Eigen::Vector2d c = RoomCentre(*room);
+    const std::filesystem::path dir = std::filesystem::path(config.out_dir) / "panoset";
+    std::filesystem::create_directories(dir);
+    std::ofstream csv(dir / "manifest.csv");
+    csv << "image,x_m,y_m,yaw_deg\n";
+    const std::vector<Eigen::Vector2d> points = {c, c + Eigen::Vector2d(0.5, 0), c + Eigen::Vector2d(0, 0.5),
+                                                 c + Eigen::Vector2d(-1.0, 0), c + Eigen::Vector2d(0, -1.0)};
+    for (size_t i = 0; i < points.size(); ++i) {
+      const std::string name = "capture" + std::to_string(i) + ".png";
+      std::string err;
+      const double yaw_deg = 30.0 * i;
+      if (!RenderEquirectangular(room, points[i].x(), points[i].y(), 0.25, yaw_deg * kDeg, 2048,
+                                 (dir / name).string(), &err)) {
+        throw std::runtime_error("cannot write " + name + ": " + err);
+      }
+      csv << name << "," << points[i].x() << "," << points[i].y() << "," << yaw_deg << "\n";
+      if (progress) progress("rendered " + name);
+    }
+    csv.close();
+    manifest = (dir / "manifest.csv").string();
+    source = "synthetic from " + room->name;
+  }
+  auto world = sim::LoadPanoramaSet(manifest);
+  if (world->captures.empty()) throw std::runtime_error(manifest + ": no captures");
+  const auto& learn_at = world->captures[0];
+  Setup s = CalibrateAndLearn(world, config, {learn_at.x_m, learn_at.y_m, 0.0}, progress);
+  auto methods = MakeAll(config, s.spot.model);
+  json out = Header("panoset", *world, config);
+  out["config"] = {{"manifest", manifest}, {"source", source}, {"learned_at", 0}};
+  out["samples"] = json::array();
+  const double yaw_step = config.quick ? 90.0 : 30.0;
+  for (size_t ci = 0; ci < world->captures.size(); ++ci) {
+    const auto& cap = world->captures[ci];
+    for (double yaw = 0; yaw < 360.0 - 1e-9; yaw += yaw_step) {
+      const sim::Pose2 pose{cap.x_m, cap.y_m, WrapRad(yaw * kDeg)};
+      const auto est = Observe(*s.runner, pose, methods, 5);
+      const double truth = core::WrapDeg((pose.heading - s.spot_frame_heading) / kDeg);
+      for (size_t m = 0; m < methods.size(); ++m) {
+        json j = HeadingSample(config.methods[m], est[m], truth);
+        j["capture"] = ci;
+        j["distance_m"] = std::hypot(cap.x_m - learn_at.x_m, cap.y_m - learn_at.y_m);
+        out["samples"].push_back(j);
+      }
+    }
+    if (progress) progress("capture " + std::to_string(ci + 1) + "/" + std::to_string(world->captures.size()));
+  }
+  for (const auto& m : config.methods) out["summary"][m] = SummariseErrors(out["samples"], m);
+  return out;
+}
+
+}  // namespace panoloc::eval

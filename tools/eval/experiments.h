@@ -1,0 +1,61 @@
+#ifndef PANOLOC_TOOLS_EVAL_EXPERIMENTS_H_
+#define PANOLOC_TOOLS_EVAL_EXPERIMENTS_H_
+
+// The paper's section 3 experiments on the fake robot. Each returns a JSON document (schema in
+// docs/eval.md): {experiment, world, seed, methods, config, samples[], summary{method: {...}}}.
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "tools/eval/runner.h"
+
+namespace panoloc::eval {
+
+struct ExperimentConfig {
+  std::string world;                      // built-in name or a world file; empty: the default
+  uint32_t seed = 1;
+  std::vector<std::string> methods = {"paper"};
+  bool quick = false;                     // fewer samples, for tests and smoke runs
+  // translation
+  double length_m = 0.0;                  // 0: the experiment's default for the world
+  double offset_m = 0.0;                  // distance of the line from the spot
+  double step_m = 0.1;
+  // grid
+  double grid_step_m = 0.3;
+  // return
+  int trials = 50;
+  double spot_distance_m = 1.0;
+  double kidnap_radius_m = 1.5;
+  // panoset
+  std::string manifest;                   // empty: a synthetic set rendered from `world`
+  std::string out_dir = ".";              // where a synthetic panorama set is written
+  RunnerOptions runner;
+};
+
+// Progress lines go to this callback (e.g. stderr); may be empty.
+using ProgressFn = std::function<void(const std::string&)>;
+
+nlohmann::json RunRotation(const ExperimentConfig& config, const ProgressFn& progress);
+nlohmann::json RunTranslation(const ExperimentConfig& config, const ProgressFn& progress);
+nlohmann::json RunGrid(const ExperimentConfig& config, const ProgressFn& progress);
+nlohmann::json RunReturn(const ExperimentConfig& config, const ProgressFn& progress);
+nlohmann::json RunPanoset(const ExperimentConfig& config, const ProgressFn& progress);
+
+// The methods the experiments know; an unknown name is an error naming the known ones.
+const std::vector<std::string>& KnownMethods();
+// Throws std::invalid_argument for an unknown method.
+void CheckMethods(const std::vector<std::string>& methods);
+
+// Writes an equirectangular 360-degree RGB image seen from (x, y) at camera height `z` in a room
+// world: width x width/2 pixels, centre column at world heading `yaw_rad`, columns to the right
+// clockwise. Returns false with a message on failure.
+bool RenderEquirectangular(std::shared_ptr<const sim::World> world, double x, double y, double z,
+                           double yaw_rad, int width, const std::string& png_path,
+                           std::string* error);
+
+}  // namespace panoloc::eval
+
+#endif  // PANOLOC_TOOLS_EVAL_EXPERIMENTS_H_

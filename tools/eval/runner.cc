@@ -1,0 +1,116 @@
+#include "tools/eval/runner.h"
+
+#include <cmath>
+#include <numbers>
+#include <stdexcept>
+
+#include "core/horizon.h"
+
+namespace panoloc::eval {
+namespace {
+constexpr double kDeg = std::numbers::pi / 180.0;
+}
+
+sim::CameraSetting SettingFromIndex(int index) { return {index / 3, index % 3}; }
+
+Runner::Runner(std::shared_ptr<const sim::World> world, const RunnerOptions& options,
+               sim::Pose2 start)
+    : world_(std::move(world)),
+      options_(options),
+      robot_(std::make_unique<sim::FakeRobot>(world_, options.robot, start)) {
+  Step();
+}
+
+sim::SimFrame& Runner::Step() {
+  last_ = robot_->Step();
+  return last_;
+}
+
+core::CalibrationResult Runner::Calibrate() {
+  core::CalibrationProcedure proc(options_.calibration);
+  core::CalibrationCommand cmd = proc.Start();
+  robot_->SetWalk(0, 0);
+  while (!cmd.done) {
+    robot_->SetCameraSetting(SettingFromIndex(cmd.camera_setting));
+    robot_->SetHeadTarget(cmd.head_pan_target_rad, 0.0, 0.0);
+    const sim::SimFrame& f = Step();
+    cmd = proc.OnFrame(f.image, f.joints.head_pan);
+  }
+  robot_->SetCameraSetting(SettingFromIndex(cmd.camera_setting));
+  table_ = proc.result().table;
+  return proc.result();
+}
+
+core::FrameFeatures Runner::Features(const sim::SimFrame& frame) const {
+  if (table_.empty()) throw std::logic_error("Features() before Calibrate()");
+  const core::ViewGeometry g =
+      core::ViewGeometry::FromJoints(options_.robot.intrinsics, frame.joints,
+                                     frame.odometry.heading, options_.robot.readout_time_s);
+  return core::ExtractSectorFeatures(frame.image, table_, g, options_.features);
+}
+
+LearnedSpot Runner::LearnSpot() {
+  LearnedSpot out;
+  out.true_pose = robot_->true_pose();
+  core::ScanPlanner planner(options_.scan);
+  core::SpotLearner learner;
+  const double t0 = last_.time_s;
+  core::ScanCommand cmd = planner.Next(learner.model().seen(), last_.joints.head_pan, 0.0, 0.0);
+  while (!cmd.done) {
+    robot_->SetHeadTarget(cmd.head_pan_target_rad, cmd.head_tilt_rad, 0.0);
+    robot_->SetWalk(0.0, cmd.body_turn_rate_rad_s);
+    const sim::SimFrame& f = Step();
+    learner.Add(Features(f), f.odometry.heading);
+    cmd = planner.Next(learner.model().seen(), f.joints.head_pan, learner.body_turned_rad(),
+                       f.time_s - t0);
+  }
+  robot_->SetWalk(0, 0);
+  out.model = learner.model();
+  out.frames = learner.frames();
+  out.seconds = last_.time_s - t0;
+  out.complete = cmd.complete;
+  return out;
+}
+
+const sim::SimFrame& Runner::Hold(double pan_rad, double tilt_rad, int frames) {
+  robot_->SetWalk(0, 0);
+  robot_->SetHeadTarget(pan_rad, tilt_rad, 0.0);
+  for (int i = 0; i < frames; ++i) Step();
+  return last_;
+}
+
+double Runner::OdometryFrameHeading() const {
+  return std::remainder(robot_->true_pose().heading - last_.odometry.heading,
+                        2 * std::numbers::pi);
+}
+
+core::GotoStatus Runner::WalkTo(const EstimateFn& estimate, double max_seconds) {
+  core::GotoOptions go = options_.go_to;
+  go.timeout_s = std::min(go.timeout_s, max_seconds);
+  core::GotoController controller(go);
+  const double limit = options_.scan.head_pan_limit_deg * kDeg;
+  int sweep = 1;
+  const double t_start = last_.time_s;
+  while (true) {
+    const sim::SimFrame& f = Step();
+    if (f.time_s - t_start > max_seconds) break;
+    if (sweep > 0 && f.joints.head_pan >= limit - 2 * kDeg) sweep = -1;
+    if (sweep < 0 && f.joints.head_pan <= -limit + 2 * kDeg) sweep = 1;
+    robot_->SetHeadTarget(sweep * limit, options_.scan.head_tilt_deg * kDeg, 0.0);
+    const auto est = estimate(f);
+    if (!est) {
+      robot_->SetWalk(0, 0);
+      continue;
+    }
+    const core::GotoDecision d = controller.Update(est->first, est->second, f.time_s);
+    if (d.status != core::GotoStatus::kRunning) {
+      robot_->SetWalk(0, 0);
+      return d.status;
+    }
+    robot_->SetWalk(d.command.forward_m_s, d.command.turn_rate_rad_s);
+  }
+  robot_->SetWalk(0, 0);
+  return core::GotoStatus::kTimeout;
+}
+
+}  // namespace panoloc::eval

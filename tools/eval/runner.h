@@ -1,0 +1,85 @@
+#ifndef PANOLOC_TOOLS_EVAL_RUNNER_H_
+#define PANOLOC_TOOLS_EVAL_RUNNER_H_
+
+// Drives the fake robot through the paper's procedures with core's code: calibration, learning
+// a spot by turning head and body (ScanPlanner), holding still, and walking to a target
+// (GotoController). panoloc-eval's experiments are built from these steps.
+
+#include <functional>
+#include <memory>
+#include <optional>
+
+#include "core/calibration_procedure.h"
+#include "core/goto_controller.h"
+#include "core/localizer.h"
+#include "core/panorama_model.h"
+#include "core/scan_planner.h"
+#include "core/sector_features.h"
+#include "sim/fake_robot.h"
+#include "sim/world.h"
+
+namespace panoloc::eval {
+
+struct RunnerOptions {
+  sim::FakeRobotOptions robot;
+  core::SectorFeatureOptions features;
+  core::CalibrationOptions calibration;
+  core::ScanOptions scan;
+  core::GotoOptions go_to;
+};
+
+struct LearnedSpot {
+  core::PanoramaModel model;  // sectors in the odometry frame
+  int frames = 0;
+  double seconds = 0.0;       // simulated
+  bool complete = false;
+  sim::Pose2 true_pose;       // where the robot stood (world frame)
+};
+
+class Runner {
+ public:
+  Runner(std::shared_ptr<const sim::World> world, const RunnerOptions& options, sim::Pose2 start);
+
+  sim::FakeRobot& robot() { return *robot_; }
+  const RunnerOptions& options() const { return options_; }
+  const sim::SimFrame& last() const { return last_; }
+  sim::SimFrame& Step();
+
+  // The paper's calibration phase; sets the colour table and the camera setting.
+  core::CalibrationResult Calibrate();
+  bool calibrated() const { return !table_.empty(); }
+  const core::ColorTable& table() const { return table_; }
+
+  // Sector features of a frame in the odometry frame. Precondition: calibrated.
+  core::FrameFeatures Features(const sim::SimFrame& frame) const;
+
+  // Learns a spot where the robot stands: head sweeps while the body turns (ScanPlanner).
+  LearnedSpot LearnSpot();
+
+  // Stops walking, points the head and steps `frames` frames; returns the last frame.
+  const sim::SimFrame& Hold(double pan_rad, double tilt_rad, int frames);
+
+  // World heading (truth) of the odometry frame's x axis.
+  double OdometryFrameHeading() const;
+
+  // Walks toward a target with a position/heading estimate recomputed every frame by
+  // `estimate` (which returns the displacement to the target and the heading, in the map frame,
+  // or nothing while it has no estimate). The head sweeps side to side. Returns the final status.
+  using EstimateFn =
+      std::function<std::optional<std::pair<Eigen::Vector2d, double>>(const sim::SimFrame&)>;
+  core::GotoStatus WalkTo(const EstimateFn& estimate, double max_seconds);
+
+ private:
+  std::shared_ptr<const sim::World> world_;
+  RunnerOptions options_;
+  std::unique_ptr<sim::FakeRobot> robot_;
+  sim::SimFrame last_;
+  core::ColorTable table_;
+};
+
+// The camera setting index (gain * 3 + shutter) as the fake robot's setting.
+sim::CameraSetting SettingFromIndex(int index);
+
+}  // namespace panoloc::eval
+
+#endif  // PANOLOC_TOOLS_EVAL_RUNNER_H_

@@ -1,0 +1,216 @@
+// panoloc-eval: the paper's section 3 experiments on the fake robot, reproducible.
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <sstream>
+#include <string>
+#include <unistd.h>
+
+#include "tools/eval/experiments.h"
+
+namespace {
+
+using nlohmann::json;
+using panoloc::eval::ExperimentConfig;
+
+const char kUsage[] = R"(usage: panoloc-eval EXPERIMENT [options]
+
+Runs one of the paper's experiments (Visser, Sturm, Groen, section 3) on the fake robot, writes
+OUT/EXPERIMENT.json (schema: docs/eval.md) and OUT/EXPERIMENT.png, and prints a summary table.
+
+experiments:
+  rotation      learn a spot, turn the robot over 90 degrees in 5-degree steps (figure 4a)
+  translation   move along a line through the spot (figure 4b; office: figure 5a)
+  grid          99 locations around the spot, error and SNR against distance (figure 5b)
+  return        4 spots 1 m from the centre, kidnap and walk back to the centre (figure 6)
+  panoset       learn at a capture point of a 360-photo set, query the others
+
+options:
+  --world NAME|FILE   built-in world or world file (defaults: rotation living_room,
+                      translation childs_room, grid and return robocup_field, panoset
+                      living_room rendered into a synthetic set)
+  --seed N            seed of the fake robot and of the experiment (default 1)
+  --method LIST       comma-separated methods to compare in one run (default paper)
+  --out DIR           output folder (default .)
+  --quick             fewer samples (smoke runs and tests)
+  --no-plot           do not draw the PNG
+  --length M          translation: line length in metres (default 1.5; office 14)
+  --offset M          translation: distance of the line from the spot (default 0; office 0.8)
+  --step M            translation: spacing of the positions (default 0.1)
+  --grid-step M       grid: spacing (default 0.3)
+  --trials N          return: number of kidnappings (default 50)
+  --manifest CSV      panoset: a panorama set "image,x_m,y_m,yaw_deg"
+  -h, --help          this text
+)";
+
+[[noreturn]] void Die(const std::string& msg) {
+  std::fprintf(stderr, "panoloc-eval: %s\n", msg.c_str());
+  std::exit(1);
+}
+
+double ParseDouble(const std::string& flag, const std::string& v) {
+  try {
+    size_t used = 0;
+    const double d = std::stod(v, &used);
+    if (used != v.size()) throw std::invalid_argument(v);
+    return d;
+  } catch (const std::exception&) {
+    Die(flag + " needs a number, got '" + v + "'");
+  }
+}
+
+std::vector<std::string> Split(const std::string& s) {
+  std::vector<std::string> out;
+  std::stringstream ss(s);
+  for (std::string item; std::getline(ss, item, ',');) {
+    if (!item.empty()) out.push_back(item);
+  }
+  return out;
+}
+
+std::string Fmt(double v, int prec = 2) {
+  char buf[64];
+  std::snprintf(buf, sizeof buf, "%.*f", prec, v);
+  return buf;
+}
+
+void PrintSummary(const json& r) {
+  const std::string exp = r["experiment"];
+  std::printf("\n%s on %s, seed %d\n", exp.c_str(), r["world"].get<std::string>().c_str(),
+              r["seed"].get<int>());
+  if (exp == "return") {
+    std::printf("%-8s %7s %8s %12s %12s %10s %10s\n", "method", "trials", "arrived", "median_m",
+                "p95_m", "bias_m", "spread_m");
+    for (auto& [m, s] : r["summary"].items()) {
+      std::printf("%-8s %7d %8d %12s %12s %10s %10s\n", m.c_str(), s["trials"].get<int>(),
+                  s["arrived"].get<int>(), Fmt(s["median_final_distance_m"], 3).c_str(),
+                  Fmt(s["p95_final_distance_m"], 3).c_str(), Fmt(s["bias_m"], 3).c_str(),
+                  Fmt(s["spread_rms_m"], 3).c_str());
+    }
+  } else {
+    std::printf("%-8s %8s %8s %14s %14s %10s %10s\n", "method", "samples", "invalid", "max_abs_deg",
+                "median_abs_deg", "min_deg", "max_deg");
+    for (auto& [m, s] : r["summary"].items()) {
+      std::printf("%-8s %8d %8d %14s %14s %10s %10s\n", m.c_str(), s["samples"].get<int>(),
+                  s["invalid"].get<int>(), Fmt(s["max_abs_error_deg"]).c_str(),
+                  Fmt(s["median_abs_error_deg"]).c_str(), Fmt(s["min_error_deg"]).c_str(),
+                  Fmt(s["max_error_deg"]).c_str());
+      if (s.contains("fit_abs_error_deg")) {
+        const auto& c = s["fit_abs_error_deg"];
+        std::printf("         fit |error| = %s + %s d + %s d^2 (degrees, d in metres)\n",
+                    Fmt(c[0]).c_str(), Fmt(c[1]).c_str(), Fmt(c[2]).c_str());
+      }
+    }
+  }
+  if (r.contains("paper")) std::printf("paper: %s\n", r["paper"].dump().c_str());
+}
+
+std::string PlotScript(const char* argv0) {
+  std::error_code ec;
+  const auto exe = std::filesystem::read_symlink("/proc/self/exe", ec);
+  for (const auto& dir : {exe.parent_path(), std::filesystem::path(argv0).parent_path()}) {
+    const auto p = dir / "plot_eval.py";
+    if (std::filesystem::exists(p)) return p.string();
+  }
+  return "";
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  if (argc < 2) {
+    std::fputs(kUsage, stderr);
+    return 1;
+  }
+  std::string experiment = argv[1];
+  if (experiment == "-h" || experiment == "--help") {
+    std::fputs(kUsage, stdout);
+    return 0;
+  }
+  ExperimentConfig config;
+  bool plot = true;
+  for (int i = 2; i < argc; ++i) {
+    const std::string a = argv[i];
+    auto value = [&]() -> std::string {
+      if (i + 1 >= argc) Die(a + " needs a value");
+      return argv[++i];
+    };
+    if (a == "-h" || a == "--help") {
+      std::fputs(kUsage, stdout);
+      return 0;
+    } else if (a == "--world") {
+      config.world = value();
+    } else if (a == "--seed") {
+      config.seed = static_cast<uint32_t>(ParseDouble(a, value()));
+    } else if (a == "--method") {
+      config.methods = Split(value());
+    } else if (a == "--out") {
+      config.out_dir = value();
+    } else if (a == "--quick") {
+      config.quick = true;
+    } else if (a == "--no-plot") {
+      plot = false;
+    } else if (a == "--length") {
+      config.length_m = ParseDouble(a, value());
+    } else if (a == "--offset") {
+      config.offset_m = ParseDouble(a, value());
+    } else if (a == "--step") {
+      config.step_m = ParseDouble(a, value());
+    } else if (a == "--grid-step") {
+      config.grid_step_m = ParseDouble(a, value());
+    } else if (a == "--trials") {
+      config.trials = static_cast<int>(ParseDouble(a, value()));
+    } else if (a == "--manifest") {
+      config.manifest = value();
+    } else {
+      Die("unknown option '" + a + "' (try --help)");
+    }
+  }
+  try {
+    panoloc::eval::CheckMethods(config.methods);
+  } catch (const std::exception& e) {
+    Die(e.what());
+  }
+  auto progress = [](const std::string& line) { std::fprintf(stderr, "  %s\n", line.c_str()); };
+  json result;
+  try {
+    if (experiment == "rotation") {
+      result = panoloc::eval::RunRotation(config, progress);
+    } else if (experiment == "translation") {
+      result = panoloc::eval::RunTranslation(config, progress);
+    } else if (experiment == "grid") {
+      result = panoloc::eval::RunGrid(config, progress);
+    } else if (experiment == "return") {
+      result = panoloc::eval::RunReturn(config, progress);
+    } else if (experiment == "panoset") {
+      result = panoloc::eval::RunPanoset(config, progress);
+    } else {
+      Die("unknown experiment '" + experiment + "' (rotation, translation, grid, return, panoset)");
+    }
+  } catch (const std::exception& e) {
+    Die(e.what());
+  }
+  std::filesystem::create_directories(config.out_dir);
+  const std::string json_path = (std::filesystem::path(config.out_dir) / (experiment + ".json")).string();
+  std::ofstream(json_path) << result.dump(1) << "\n";
+  std::printf("wrote %s\n", json_path.c_str());
+  PrintSummary(result);
+  if (plot) {
+    const std::string script = PlotScript(argv[0]);
+    const std::string png = (std::filesystem::path(config.out_dir) / (experiment + ".png")).string();
+    const char* python = access("/usr/bin/python3", X_OK) == 0 ? "/usr/bin/python3" : "python3";
+    if (script.empty()) {
+      std::fprintf(stderr, "panoloc-eval: plot_eval.py not found next to the binary; no figure\n");
+    } else {
+      const std::string cmd = std::string(python) + " '" + script + "' '" + json_path + "' '" + png + "'";
+      if (std::system(cmd.c_str()) != 0) {
+        std::fprintf(stderr, "panoloc-eval: plotting failed (is python3-matplotlib installed?)\n");
+        return 3;
+      }
+      std::printf("wrote %s\n", png.c_str());
+    }
+  }
+  return 0;
+}
