@@ -1,0 +1,712 @@
+// panoloc: the command-line client of panolocd (docs/daemon.md, "CLI").
+
+#include "client/cli.h"
+
+#include <algorithm>
+#include <cmath>
+#include <csignal>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <functional>
+#include <iomanip>
+#include <iostream>
+#include <sstream>
+
+#include <google/protobuf/util/json_util.h>
+
+namespace panoloc::cli {
+
+using namespace std::chrono_literals;
+
+std::atomic<bool> g_interrupted{false};
+
+namespace {
+extern "C" void OnSigint(int) { g_interrupted = true; }
+}  // namespace
+
+void InstallInterruptHandler() { std::signal(SIGINT, OnSigint); }
+
+Args::Args(const std::vector<std::string>& argv, const std::map<std::string, int>& flags) {
+  for (size_t i = 0; i < argv.size(); ++i) {
+    const std::string& a = argv[i];
+    if (a.size() > 2 && a.rfind("--", 0) == 0) {
+      const std::string name = a.substr(2);
+      auto it = flags.find(name);
+      if (it == flags.end()) throw UsageError{"unknown option '" + a + "'"};
+      std::vector<std::string> vals;
+      for (int k = 0; k < it->second; ++k) {
+        if (i + 1 >= argv.size()) {
+          throw UsageError{"option '" + a + "' needs " + std::to_string(it->second) +
+                           " value(s)"};
+        }
+        vals.push_back(argv[++i]);
+      }
+      values_[name] = vals;
+    } else if (a == "--") {
+      positional_.insert(positional_.end(), argv.begin() + static_cast<std::ptrdiff_t>(i) + 1,
+                         argv.end());
+      break;
+    } else {
+      positional_.push_back(a);
+    }
+  }
+}
+
+void Args::ExpectPositional(size_t min, size_t max) const {
+  if (positional_.size() < min) throw UsageError{"missing argument(s)"};
+  if (positional_.size() > max) {
+    throw UsageError{"unexpected argument '" + positional_[max] + "'"};
+  }
+}
+
+double ParseDouble(const std::string& text, const std::string& what) {
+  try {
+    size_t used = 0;
+    const double v = std::stod(text, &used);
+    if (used == text.size() && std::isfinite(v)) return v;
+  } catch (const std::exception&) {
+  }
+  throw UsageError{what + " must be a number, got '" + text + "'"};
+}
+
+uint64_t ParseUint(const std::string& text, const std::string& what) {
+  if (!text.empty() && text.find_first_not_of("0123456789") == std::string::npos &&
+      text.size() < 20) {
+    return std::stoull(text);
+  }
+  throw UsageError{what + " must be a non-negative integer, got '" + text + "'"};
+}
+
+void ParseEndpoint(const std::string& text, std::string* host, uint16_t* port) {
+  std::string h, p;
+  if (!text.empty() && text[0] == '[') {
+    const auto close = text.find(']');
+    if (close == std::string::npos || close + 1 >= text.size() || text[close + 1] != ':') {
+      throw UsageError{"bad address '" + text + "': expected [IPV6]:PORT"};
+    }
+    h = text.substr(1, close - 1);
+    p = text.substr(close + 2);
+  } else {
+    const auto colon = text.rfind(':');
+    if (colon == std::string::npos) throw UsageError{"bad address '" + text + "': expected HOST:PORT"};
+    h = text.substr(0, colon);
+    p = text.substr(colon + 1);
+  }
+  const uint64_t n = ParseUint(p, "the port");
+  if (h.empty() || n == 0 || n > 65535) throw UsageError{"bad address '" + text + "'"};
+  *host = h;
+  *port = static_cast<uint16_t>(n);
+}
+
+std::string FormatDeg(double deg) {
+  std::ostringstream s;
+  s << std::fixed << std::setprecision(1) << deg << " deg";
+  return s.str();
+}
+
+std::unique_ptr<client::SocketClient> ConnectOrReport(const GlobalOptions& g,
+                                                      const std::string& host, uint16_t port,
+                                                      const std::string& token) {
+  client::ConnectOptions o;
+  o.host = host;
+  o.port = port;
+  o.token = token.empty() ? client::DefaultToken() : token;
+  o.client_name = "panoloc-cli";
+  std::unique_ptr<client::SocketClient> c;
+  client::Status s = client::SocketClient::Connect(o, &c);
+  if (!s.ok()) {
+    std::cerr << "panoloc: " << s.ToString() << "\n";
+    if (s.code == proto::Status::UNAVAILABLE) {
+      std::cerr << "panoloc: is panolocd running? (start it with `panolocd`, or use "
+                   "--connect HOST:PORT)\n";
+    }
+    return nullptr;
+  }
+  return c;
+}
+
+int Refused(const std::string& command, const client::Status& status) {
+  std::cerr << "panoloc: " << command << ": " << status.ToString() << "\n";
+  if (status.code == proto::Status::UNAVAILABLE || status.code == proto::Status::DEADLINE_EXCEEDED) {
+    return kExitConnection;
+  }
+  return kExitRefused;
+}
+
+int WaitGoalAndReport(client::Client* c, uint64_t goal_id, const std::string& label,
+                      double timeout_s, std::ostream& out, proto::GoalInfo* result) {
+  out << label << ": goal " << goal_id << " accepted" << std::endl;
+  std::string last_phase;
+  double last_fraction = -1.0;
+  double last_elapsed = -1e9;
+  bool cancel_sent = false;
+  const auto deadline = std::chrono::steady_clock::now() +
+                        std::chrono::milliseconds(static_cast<int64_t>(timeout_s * 1000));
+  proto::GoalInfo info;
+  auto on_progress = [&](const proto::GoalProgress& p) {
+    const bool walking = p.kind() == proto::GoalInfo::GO_TO;
+    const bool print = p.phase() != last_phase || p.fraction() >= last_fraction + 0.1 ||
+                       (walking && p.elapsed_s() >= last_elapsed + 2.0);
+    if (!print) return;
+    last_phase = p.phase();
+    last_fraction = p.fraction();
+    last_elapsed = p.elapsed_s();
+    out << "  " << std::left << std::setw(18) << p.phase() << std::right << std::setw(4)
+        << static_cast<int>(100 * p.fraction() + 0.5) << "%  t+" << std::fixed
+        << std::setprecision(1) << p.elapsed_s() << " s";
+    if (p.kind() == proto::GoalInfo::LEARN_SPOT) {
+      out << "  coverage " << static_cast<int>(100 * p.coverage() + 0.5) << "%";
+    }
+    if (walking) {
+      out << "  distance " << std::setprecision(2) << p.distance_m() << " m, bearing "
+          << FormatDeg(p.bearing_to_target_deg()) << ", confidence " << std::setprecision(2)
+          << p.confidence();
+    }
+    out << std::endl;
+  };
+  while (true) {
+    if (g_interrupted && !cancel_sent) {
+      cancel_sent = true;
+      out << label << ": canceling goal " << goal_id << std::endl;
+      client::Status s = c->CancelGoal(goal_id);
+      if (!s.ok()) out << label << ": cancel: " << s.ToString() << std::endl;
+    }
+    client::Status s = c->WaitGoal(goal_id, 250ms, on_progress, &info);
+    if (s.ok()) break;
+    if (s.code != proto::Status::DEADLINE_EXCEEDED) {
+      std::cerr << "panoloc: " << label << ": " << s.ToString() << "\n";
+      return kExitConnection;
+    }
+    if (std::chrono::steady_clock::now() > deadline) {
+      std::cerr << "panoloc: " << label << ": goal " << goal_id << " did not finish within "
+                << timeout_s << " s (it keeps running; `panoloc cancel " << goal_id
+                << "` stops it)\n";
+      return kExitConnection;
+    }
+  }
+  if (result) *result = info;
+  const std::string state = proto::GoalInfo::State_Name(info.state());
+  std::string lower = state;
+  for (auto& ch : lower) ch = static_cast<char>(std::tolower(ch));
+  out << label << ": " << lower << (info.reason().empty() ? "" : ": " + info.reason())
+      << std::endl;
+  return info.state() == proto::GoalInfo::SUCCEEDED ? kExitOk : kExitGoalFailed;
+}
+
+namespace {
+
+struct Command {
+  const char* name;
+  const char* usage;  // after "panoloc NAME"
+  const char* help;
+  std::map<std::string, int> flags;
+  size_t min_positional;
+  size_t max_positional;
+  std::function<int(client::Client*, const Args&, const GlobalOptions&)> run;
+};
+
+std::string Json(const google::protobuf::Message& m) {
+  std::string out;
+  google::protobuf::util::JsonPrintOptions o;
+  o.preserve_proto_field_names = true;
+  o.always_print_primitive_fields = true;
+  (void)google::protobuf::util::MessageToJsonString(m, &out, o);
+  return out;
+}
+
+const char* StateName(proto::EngineState s) {
+  switch (s) {
+    case proto::ENGINE_STATE_IDLE: return "idle";
+    case proto::ENGINE_STATE_CALIBRATING: return "calibrating";
+    case proto::ENGINE_STATE_LEARNING: return "learning";
+    case proto::ENGINE_STATE_LOCALIZING: return "localizing";
+    case proto::ENGINE_STATE_GOING_TO_TARGET: return "going-to-target";
+    case proto::ENGINE_STATE_FAULT: return "fault";
+    default: return "unspecified";
+  }
+}
+
+std::string FormatPose(const proto::PoseEstimate& p) {
+  std::ostringstream s;
+  s << std::fixed << std::setprecision(2);
+  if (!p.valid()) {
+    s << "no position estimate";
+  } else {
+    s << "x " << p.x_m() << " m, y " << p.y_m() << " m (+-" << p.position_std_m() << " m)";
+  }
+  s << ", heading " << FormatDeg(p.heading_deg());
+  if (p.heading_valid()) {
+    s << " (+-" << FormatDeg(p.heading_std_deg()) << ")";
+  } else {
+    s << " (odometry only)";
+  }
+  return s.str();
+}
+
+std::string FormatEvent(const proto::Event& e) {
+  std::ostringstream s;
+  s << std::fixed << std::setprecision(2) << "t=" << e.time_s() << " ";
+  if (e.dropped()) s << "(" << e.dropped() << " dropped) ";
+  switch (e.body_case()) {
+    case proto::Event::kBearing: {
+      s << "bearing:";
+      for (const auto& b : e.bearing().spots()) {
+        s << " " << b.spot_name();
+        if (b.matched()) {
+          s << " " << FormatDeg(b.bearing_deg()) << " snr " << b.snr() << " conf "
+            << b.confidence() << " avg " << b.average_confidence();
+        } else {
+          s << " unmatched";
+        }
+        s << ";";
+      }
+      break;
+    }
+    case proto::Event::kPose: s << "pose: " << FormatPose(e.pose().pose()); break;
+    case proto::Event::kState:
+      s << "state: " << StateName(e.state().state()) << " (was "
+        << StateName(e.state().previous()) << ")"
+        << (e.state().reason().empty() ? "" : ": " + e.state().reason());
+      break;
+    case proto::Event::kGoalProgress: {
+      const auto& p = e.goal_progress();
+      s << "goal " << p.goal_id() << ": " << p.phase() << " "
+        << static_cast<int>(100 * p.fraction() + 0.5) << "%";
+      if (p.kind() == proto::GoalInfo::GO_TO) {
+        s << " distance " << p.distance_m() << " m bearing " << FormatDeg(p.bearing_to_target_deg());
+      }
+      break;
+    }
+    case proto::Event::kGoalResult:
+      s << "goal " << e.goal_result().goal_id() << " "
+        << proto::GoalInfo::State_Name(e.goal_result().state()) << ": " << e.goal_result().reason();
+      break;
+    default: s << "(unknown event)"; break;
+  }
+  return s.str();
+}
+
+bool ReadFile(const std::string& path, std::string* out) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return false;
+  std::ostringstream s;
+  s << in.rdbuf();
+  *out = s.str();
+  return true;
+}
+
+bool WriteFileAtomically(const std::string& path, const std::string& bytes) {
+  const std::string tmp = path + ".tmp";
+  {
+    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
+    if (!out) return false;
+    out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
+    if (!out) return false;
+  }
+  std::error_code ec;
+  std::filesystem::rename(tmp, path, ec);
+  return !ec;
+}
+
+void PrintSpot(std::ostream& out, const proto::SpotInfo& s) {
+  out << std::left << std::setw(20) << s.name() << std::right << std::fixed
+      << std::setprecision(2) << " at (" << s.x_m() << ", " << s.y_m()
+      << ") m, self confidence " << std::setprecision(3) << s.self_confidence() << "\n";
+}
+
+std::vector<Command> Commands() {
+  std::vector<Command> cmds;
+  cmds.push_back({"status", "[--json]", "Show what the daemon is doing.", {{"json", 0}}, 0, 0,
+                  [](client::Client* c, const Args& a, const GlobalOptions&) {
+                    proto::GetStatusReply s;
+                    auto st = c->GetStatus(&s);
+                    if (!st.ok()) return Refused("status", st);
+                    if (a.has("json")) {
+                      std::cout << Json(s) << "\n";
+                      return kExitOk;
+                    }
+                    std::cout << std::fixed << std::setprecision(2)
+                              << "state:       " << StateName(s.state())
+                              << (s.state_reason().empty() ? "" : " (" + s.state_reason() + ")")
+                              << "\nrobot:       " << s.robot()
+                              << (s.realtime() ? ", real time" : "")
+                              << "\ncalibrated:  " << (s.calibrated() ? "yes" : "no")
+                              << " (camera gain " << s.camera().gain() << ", shutter "
+                              << s.camera().shutter() << ")"
+                              << "\nspots:       " << s.num_spots() << " (matching: "
+                              << s.matching_policy() << "; last frame matched "
+                              << s.matched_spots_size() << ")"
+                              << "\ntargets:     " << s.num_targets()
+                              << "\npose:        " << FormatPose(s.pose()) << " ["
+                              << s.position_method() << "]"
+                              << "\nframes:      " << s.frames() << ", robot time "
+                              << s.robot_time_s() << " s, " << std::setprecision(1)
+                              << s.frames_per_second() << " fps (" << s.time_factor()
+                              << "x real time)"
+                              << "\ngoal:        "
+                              << (s.active_goal_id() ? std::to_string(s.active_goal_id())
+                                                     : std::string("none"))
+                              << "\nsessions:    " << s.sessions() << "\ndaemon:      "
+                              << s.daemon_version() << "\n";
+                    return kExitOk;
+                  }});
+  cmds.push_back({"calibrate", "[--no-wait]",
+                  "Auto-shutter, collect pixels while turning the head, cluster colours (EM), "
+                  "build and store the lookup table.",
+                  {{"no-wait", 0}}, 0, 0,
+                  [](client::Client* c, const Args& a, const GlobalOptions& g) {
+                    uint64_t id = 0;
+                    auto s = c->StartCalibrate(&id);
+                    if (!s.ok()) return Refused("calibrate", s);
+                    if (a.has("no-wait")) {
+                      std::cout << id << "\n";
+                      return kExitOk;
+                    }
+                    return WaitGoalAndReport(c, id, "calibrate", g.timeout_s, std::cout);
+                  }});
+  cmds.push_back({"learn-spot", "NAME [--at X Y] [--no-wait]",
+                  "Scan on the spot until every sector is covered and store its model. --at "
+                  "gives its position in metres (map frame); without it the position comes "
+                  "from odometry.",
+                  {{"at", 2}, {"no-wait", 0}}, 1, 1,
+                  [](client::Client* c, const Args& a, const GlobalOptions& g) {
+                    a.ExpectPositional(1, 1);
+                    std::optional<std::pair<double, double>> at;
+                    if (a.has("at")) {
+                      at = {ParseDouble(a.values("at")[0], "X"), ParseDouble(a.values("at")[1], "Y")};
+                    }
+                    uint64_t id = 0;
+                    auto s = c->StartLearnSpot(a.positional()[0], at, &id);
+                    if (!s.ok()) return Refused("learn-spot", s);
+                    if (a.has("no-wait")) {
+                      std::cout << id << "\n";
+                      return kExitOk;
+                    }
+                    return WaitGoalAndReport(c, id, "learn-spot " + a.positional()[0],
+                                             g.timeout_s, std::cout);
+                  }});
+  cmds.push_back({"spots", "[--json]", "List the learned spots.", {{"json", 0}}, 0, 0,
+                  [](client::Client* c, const Args& a, const GlobalOptions&) {
+                    std::vector<proto::SpotInfo> spots;
+                    auto s = c->ListSpots(&spots);
+                    if (!s.ok()) return Refused("spots", s);
+                    for (const auto& sp : spots) {
+                      if (a.has("json")) {
+                        std::cout << Json(sp) << "\n";
+                      } else {
+                        PrintSpot(std::cout, sp);
+                      }
+                    }
+                    if (spots.empty() && !a.has("json")) std::cout << "no spots learned\n";
+                    return kExitOk;
+                  }});
+  cmds.push_back({"targets", "[--json]", "List the memorised targets.", {{"json", 0}}, 0, 0,
+                  [](client::Client* c, const Args& a, const GlobalOptions&) {
+                    std::vector<proto::TargetInfo> targets;
+                    auto s = c->ListTargets(&targets);
+                    if (!s.ok()) return Refused("targets", s);
+                    for (const auto& t : targets) {
+                      if (a.has("json")) {
+                        std::cout << Json(t) << "\n";
+                        continue;
+                      }
+                      std::cout << std::left << std::setw(20) << t.name() << std::right << " "
+                                << FormatPose(t.pose()) << "\n   confidences:";
+                      for (const auto& sc : t.confidences()) {
+                        std::cout << " " << sc.spot_name() << " " << std::setprecision(3)
+                                  << sc.confidence();
+                      }
+                      std::cout << "\n";
+                    }
+                    if (targets.empty() && !a.has("json")) std::cout << "no targets memorised\n";
+                    return kExitOk;
+                  }});
+  cmds.push_back({"forget", "NAME [--target]",
+                  "Forget a spot (or, with --target, a target).", {{"target", 0}}, 1, 1,
+                  [](client::Client* c, const Args& a, const GlobalOptions&) {
+                    a.ExpectPositional(1, 1);
+                    auto s = a.has("target") ? c->ForgetTarget(a.positional()[0])
+                                             : c->ForgetSpot(a.positional()[0]);
+                    if (!s.ok()) return Refused("forget", s);
+                    std::cout << "forgot " << (a.has("target") ? "target" : "spot") << " '"
+                              << a.positional()[0] << "'\n";
+                    return kExitOk;
+                  }});
+  cmds.push_back({"rename", "NAME NEW_NAME [--target]",
+                  "Rename a spot (or, with --target, a target).", {{"target", 0}}, 2, 2,
+                  [](client::Client* c, const Args& a, const GlobalOptions&) {
+                    a.ExpectPositional(2, 2);
+                    const auto& p = a.positional();
+                    auto s = a.has("target") ? c->RenameTarget(p[0], p[1]) : c->RenameSpot(p[0], p[1]);
+                    if (!s.ok()) return Refused("rename", s);
+                    std::cout << "renamed '" << p[0] << "' to '" << p[1] << "'\n";
+                    return kExitOk;
+                  }});
+  cmds.push_back({"memorize-target", "NAME [--overwrite]",
+                  "Memorise the spot confidences seen here (and the pose estimate) as a target.",
+                  {{"overwrite", 0}}, 1, 1,
+                  [](client::Client* c, const Args& a, const GlobalOptions&) {
+                    a.ExpectPositional(1, 1);
+                    proto::TargetInfo t;
+                    auto s = c->MemorizeTarget(a.positional()[0], a.has("overwrite"), &t);
+                    if (!s.ok()) return Refused("memorize-target", s);
+                    std::cout << "memorised target '" << t.name() << "': " << FormatPose(t.pose())
+                              << "\n";
+                    return kExitOk;
+                  }});
+  cmds.push_back({"goto", "NAME [--no-wait]",
+                  "Walk to a memorised target or a learned spot until arrival.",
+                  {{"no-wait", 0}}, 1, 1,
+                  [](client::Client* c, const Args& a, const GlobalOptions& g) {
+                    a.ExpectPositional(1, 1);
+                    uint64_t id = 0;
+                    auto s = c->StartGoto(a.positional()[0], &id);
+                    if (!s.ok()) return Refused("goto", s);
+                    if (a.has("no-wait")) {
+                      std::cout << id << "\n";
+                      return kExitOk;
+                    }
+                    return WaitGoalAndReport(c, id, "goto " + a.positional()[0], g.timeout_s,
+                                             std::cout);
+                  }});
+  cmds.push_back({"cancel", "GOAL_ID", "Cancel a running goal.", {}, 1, 1,
+                  [](client::Client* c, const Args& a, const GlobalOptions&) {
+                    a.ExpectPositional(1, 1);
+                    const uint64_t id = ParseUint(a.positional()[0], "GOAL_ID");
+                    auto s = c->CancelGoal(id);
+                    if (!s.ok()) return Refused("cancel", s);
+                    std::cout << "cancel requested for goal " << id << "\n";
+                    return kExitOk;
+                  }});
+  cmds.push_back({"result", "GOAL_ID [--json]", "Show the state or result of a recent goal.",
+                  {{"json", 0}}, 1, 1,
+                  [](client::Client* c, const Args& a, const GlobalOptions&) {
+                    a.ExpectPositional(1, 1);
+                    proto::GoalInfo info;
+                    auto s = c->GetGoalResult(ParseUint(a.positional()[0], "GOAL_ID"), &info);
+                    if (!s.ok()) return Refused("result", s);
+                    if (a.has("json")) {
+                      std::cout << Json(info) << "\n";
+                    } else {
+                      std::cout << "goal " << info.goal_id() << " ("
+                                << proto::GoalInfo::Kind_Name(info.kind())
+                                << (info.name().empty() ? "" : " '" + info.name() + "'")
+                                << "): " << proto::GoalInfo::State_Name(info.state())
+                                << (info.reason().empty() ? "" : ": " + info.reason()) << "\n";
+                    }
+                    return kExitOk;
+                  }});
+  cmds.push_back({"watch", "[--json] [--count N] [--topics LIST]",
+                  "Print live events: bearing, SNR and confidence per spot, the pose, state "
+                  "changes and goals. LIST is a comma-separated subset of "
+                  "bearing,pose,state,goals (default all). Ctrl-C stops.",
+                  {{"json", 0}, {"count", 1}, {"topics", 1}}, 0, 0,
+                  [](client::Client* c, const Args& a, const GlobalOptions&) {
+                    std::vector<proto::SubscribeRequest::Topic> topics;
+                    std::string list =
+                        a.has("topics") ? a.values("topics")[0] : "bearing,pose,state,goals";
+                    std::stringstream ss(list);
+                    for (std::string t; std::getline(ss, t, ',');) {
+                      if (t == "bearing") topics.push_back(proto::SubscribeRequest::BEARING);
+                      else if (t == "pose") topics.push_back(proto::SubscribeRequest::POSE);
+                      else if (t == "state") topics.push_back(proto::SubscribeRequest::STATE);
+                      else if (t == "goals") topics.push_back(proto::SubscribeRequest::GOALS);
+                      else throw UsageError{"unknown topic '" + t + "'"};
+                    }
+                    const uint64_t count = a.has("count") ? ParseUint(a.values("count")[0], "N") : 0;
+                    auto s = c->Subscribe(topics);
+                    if (!s.ok()) return Refused("watch", s);
+                    uint64_t n = 0;
+                    while (!g_interrupted && (count == 0 || n < count)) {
+                      proto::Event e;
+                      if (!c->NextEvent(&e, 250ms)) {
+                        if (!c->connected()) {
+                          std::cerr << "panoloc: watch: connection lost\n";
+                          return kExitConnection;
+                        }
+                        continue;
+                      }
+                      std::cout << (a.has("json") ? Json(e) : FormatEvent(e)) << std::endl;
+                      ++n;
+                    }
+                    return kExitOk;
+                  }});
+  cmds.push_back({"export", "NAME FILE", "Write a spot's model to FILE (a spot file).", {}, 2, 2,
+                  [](client::Client* c, const Args& a, const GlobalOptions&) {
+                    a.ExpectPositional(2, 2);
+                    std::string bytes;
+                    auto s = c->ExportSpot(a.positional()[0], &bytes);
+                    if (!s.ok()) return Refused("export", s);
+                    if (!WriteFileAtomically(a.positional()[1], bytes)) {
+                      std::cerr << "panoloc: export: cannot write '" << a.positional()[1] << "'\n";
+                      return kExitRefused;
+                    }
+                    std::cout << "exported spot '" << a.positional()[0] << "' to "
+                              << a.positional()[1] << " (" << bytes.size() << " bytes)\n";
+                    return kExitOk;
+                  }});
+  cmds.push_back({"import", "FILE [--name NAME]",
+                  "Store the spot in FILE (from export), under its own name or NAME.",
+                  {{"name", 1}}, 1, 1,
+                  [](client::Client* c, const Args& a, const GlobalOptions&) {
+                    a.ExpectPositional(1, 1);
+                    std::string bytes;
+                    if (!ReadFile(a.positional()[0], &bytes)) {
+                      std::cerr << "panoloc: import: cannot read '" << a.positional()[0] << "'\n";
+                      return kExitRefused;
+                    }
+                    proto::SpotInfo info;
+                    auto s = c->ImportSpot(bytes, a.has("name") ? a.values("name")[0] : "", &info);
+                    if (!s.ok()) return Refused("import", s);
+                    std::cout << "imported ";
+                    PrintSpot(std::cout, info);
+                    return kExitOk;
+                  }});
+  cmds.push_back({"sim", "teleport X Y HEADING_DEG | pose",
+                  "Fake robot only: move the robot without telling its odometry (the paper's "
+                  "kidnapping), or print its true pose (world frame).",
+                  {}, 1, 4,
+                  [](client::Client* c, const Args& a, const GlobalOptions&) {
+                    a.ExpectPositional(1, 4);
+                    const auto& p = a.positional();
+                    if (p[0] == "teleport") {
+                      a.ExpectPositional(4, 4);
+                      auto s = c->SimTeleport(ParseDouble(p[1], "X"), ParseDouble(p[2], "Y"),
+                                              ParseDouble(p[3], "HEADING_DEG"));
+                      if (!s.ok()) return Refused("sim teleport", s);
+                    } else if (p[0] != "pose") {
+                      throw UsageError{"unknown sim command '" + p[0] + "'"};
+                    } else {
+                      a.ExpectPositional(1, 1);
+                    }
+                    proto::SimPose pose;
+                    auto s = c->SimTruePose(&pose);
+                    if (!s.ok()) return Refused("sim pose", s);
+                    std::cout << std::fixed << std::setprecision(3) << "true pose: x " << pose.x_m()
+                              << " m, y " << pose.y_m() << " m, heading "
+                              << FormatDeg(pose.heading_deg()) << " (t=" << std::setprecision(2)
+                              << pose.time_s() << " s)\n";
+                    return kExitOk;
+                  }});
+  return cmds;
+}
+
+const char* kMainUsage =
+    "Usage: panoloc [--connect HOST:PORT] [--token TOKEN] [--timeout SECONDS] COMMAND [ARGS]\n"
+    "\n"
+    "The command-line client of panolocd.\n"
+    "\n"
+    "Options:\n"
+    "  --connect HOST:PORT  the daemon (default $PANOLOC_CONNECT, else 127.0.0.1:7878)\n"
+    "  --token TOKEN        the daemon's token (default $PANOLOC_TOKEN, else the token file in\n"
+    "                       $PANOLOC_DATA_DIR or ~/.local/share/panoloc when readable)\n"
+    "  --timeout SECONDS    how long to wait for a goal (default 3600)\n"
+    "  --help               this help; `panoloc COMMAND --help` for a command's\n"
+    "\n"
+    "Commands:\n";
+
+const char* kExitCodes =
+    "\nExit codes: 0 ok, 1 usage error, 2 connection or handshake failed, 3 request refused,\n"
+    "4 goal aborted or canceled.\n";
+
+void PrintMainUsage(std::ostream& out, const std::vector<Command>& cmds) {
+  out << kMainUsage;
+  for (const auto& c : cmds) {
+    out << "  " << std::left << std::setw(16) << c.name << " " << c.usage << "\n";
+  }
+  out << "  " << std::left << std::setw(16) << "demo" << " [--connect HOST:PORT] [--world NAME] ...\n";
+  out << kExitCodes;
+}
+
+}  // namespace
+
+}  // namespace panoloc::cli
+
+int main(int argc, char** argv) {
+  using namespace panoloc::cli;
+  std::signal(SIGPIPE, SIG_IGN);
+  const auto cmds = Commands();
+  std::vector<std::string> args(argv + 1, argv + argc);
+  GlobalOptions g;
+  if (const char* env = std::getenv("PANOLOC_CONNECT"); env && *env) {
+    try {
+      ParseEndpoint(env, &g.host, &g.port);
+    } catch (const UsageError& e) {
+      std::cerr << "panoloc: PANOLOC_CONNECT: " << e.message << "\n";
+      return kExitUsage;
+    }
+  }
+  bool connect_given = false;
+  size_t i = 0;
+  try {
+    for (; i < args.size(); ++i) {
+      const std::string& a = args[i];
+      if (a == "--help" || a == "-h") {
+        PrintMainUsage(std::cout, cmds);
+        return kExitOk;
+      }
+      if (a == "--connect" || a == "--token" || a == "--timeout") {
+        if (i + 1 >= args.size()) throw UsageError{"option '" + a + "' needs a value"};
+        const std::string& v = args[++i];
+        if (a == "--connect") {
+          ParseEndpoint(v, &g.host, &g.port);
+          connect_given = true;
+        } else if (a == "--token") {
+          g.token = v;
+        } else {
+          g.timeout_s = ParseDouble(v, "--timeout");
+        }
+        continue;
+      }
+      if (a.rfind("-", 0) == 0) throw UsageError{"unknown option '" + a + "'"};
+      break;
+    }
+  } catch (const UsageError& e) {
+    std::cerr << "panoloc: " << e.message << "\nTry 'panoloc --help'.\n";
+    return kExitUsage;
+  }
+  if (i >= args.size()) {
+    PrintMainUsage(std::cerr, cmds);
+    return kExitUsage;
+  }
+  const std::string name = args[i];
+  std::vector<std::string> rest(args.begin() + static_cast<std::ptrdiff_t>(i) + 1, args.end());
+  const bool wants_help = std::find(rest.begin(), rest.end(), "--help") != rest.end() ||
+                          std::find(rest.begin(), rest.end(), "-h") != rest.end();
+  InstallInterruptHandler();
+  if (name == "demo") {
+    if (wants_help) {
+      std::cout << kDemoUsage << kExitCodes;
+      return kExitOk;
+    }
+    if (connect_given) rest.insert(rest.begin(), {"--connect", g.host + ":" + std::to_string(g.port)});
+    return RunDemo(rest, g);
+  }
+  const Command* cmd = nullptr;
+  for (const auto& c : cmds) {
+    if (name == c.name) cmd = &c;
+  }
+  if (!cmd) {
+    std::cerr << "panoloc: unknown command '" << name << "'\nTry 'panoloc --help'.\n";
+    return kExitUsage;
+  }
+  if (wants_help) {
+    std::cout << "Usage: panoloc " << cmd->name << " " << cmd->usage << "\n\n" << cmd->help
+              << "\n" << kExitCodes;
+    return kExitOk;
+  }
+  try {
+    Args parsed(rest, cmd->flags);
+    // Check the command line before connecting (a usage error needs no daemon).
+    parsed.ExpectPositional(cmd->min_positional, cmd->max_positional);
+    auto c = ConnectOrReport(g, g.host, g.port, g.token);
+    if (!c) return kExitConnection;
+    return cmd->run(c.get(), parsed, g);
+  } catch (const UsageError& e) {
+    std::cerr << "panoloc " << cmd->name << ": " << e.message << "\nUsage: panoloc " << cmd->name
+              << " " << cmd->usage << "\n";
+    return kExitUsage;
+  }
+}

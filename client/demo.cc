@@ -1,0 +1,216 @@
+// `panoloc demo`: the whole story of the paper on the fake robot, end to end through the API.
+
+#include <unistd.h>
+
+#include <cmath>
+#include <cstdlib>
+#include <filesystem>
+#include <iomanip>
+#include <iostream>
+#include <numbers>
+
+#include "client/cli.h"
+#include "client/daemon_process.h"
+
+namespace panoloc::cli {
+
+const char* const kDemoUsage =
+    "Usage: panoloc demo [--connect HOST:PORT] [--world NAME] [--config FILE] [--daemon PATH]\n"
+    "                    [--data-dir DIR] [--spacing M] [--kidnap DX DY DHEADING_DEG] [--keep]\n"
+    "\n"
+    "Runs the paper's experiment on the fake robot: starts panolocd (found next to panoloc)\n"
+    "with the fake robot in a built-in world and a fresh data directory, or connects to a\n"
+    "running daemon (--connect); calibrates; learns four spots SPACING metres (default 1, 0.5\n"
+    "in the world 'tiny') from the start position along the axes; memorises a target at the\n"
+    "start position; kidnaps the robot (teleport by DX DY metres and DHEADING degrees, default\n"
+    "0.6*SPACING -0.4*SPACING 120); walks back to the target and prints how far from it the\n"
+    "robot stopped, as the fake robot's true pose tells.\n"
+    "\n"
+    "Options:\n"
+    "  --world NAME     built-in world for the daemon it starts (default living_room)\n"
+    "  --config FILE    panolocd configuration file passed to the daemon it starts\n"
+    "  --daemon PATH    the panolocd binary (default: next to panoloc)\n"
+    "  --data-dir DIR   data directory for the daemon it starts (default: a new temporary one,\n"
+    "                   removed afterwards unless --keep)\n"
+    "  --keep           keep the temporary data directory (it holds panolocd.log)\n";
+
+namespace {
+
+constexpr double kDeg = std::numbers::pi / 180.0;
+
+struct Point {
+  double x, y;
+};
+
+}  // namespace
+
+int RunDemo(const std::vector<std::string>& argv, const GlobalOptions& g) {
+  std::string host = g.host, world = "living_room", config, daemon_path, data_dir;
+  uint16_t port = g.port;
+  bool connect = false, keep = false;
+  std::optional<double> spacing;
+  std::optional<std::array<double, 3>> kidnap;
+  try {
+    Args a(argv, {{"connect", 1}, {"world", 1}, {"config", 1}, {"daemon", 1}, {"data-dir", 1},
+                  {"spacing", 1}, {"kidnap", 3}, {"keep", 0}});
+    a.ExpectPositional(0, 0);
+    if (a.has("connect")) {
+      ParseEndpoint(a.values("connect")[0], &host, &port);
+      connect = true;
+    }
+    if (a.has("world")) world = a.values("world")[0];
+    if (a.has("config")) config = a.values("config")[0];
+    if (a.has("daemon")) daemon_path = a.values("daemon")[0];
+    if (a.has("data-dir")) data_dir = a.values("data-dir")[0];
+    if (a.has("spacing")) spacing = ParseDouble(a.values("spacing")[0], "--spacing");
+    if (a.has("kidnap")) {
+      const auto& k = a.values("kidnap");
+      kidnap = {ParseDouble(k[0], "DX"), ParseDouble(k[1], "DY"), ParseDouble(k[2], "DHEADING_DEG")};
+    }
+    keep = a.has("keep");
+    if (spacing && !(*spacing > 0)) throw UsageError{"--spacing must be > 0"};
+  } catch (const UsageError& e) {
+    std::cerr << "panoloc demo: " << e.message << "\n" << kDemoUsage;
+    return kExitUsage;
+  }
+  if (!spacing) spacing = world == "tiny" ? 0.5 : 1.0;
+  if (!kidnap) kidnap = std::array<double, 3>{0.6 * *spacing, -0.4 * *spacing, 120.0};
+
+  auto& out = std::cout;
+  out << std::fixed << std::setprecision(2);
+  std::unique_ptr<client::DaemonProcess> daemon;
+  bool made_temp = false;
+  if (!connect) {
+    if (data_dir.empty()) {
+      char tmpl[] = "/tmp/panoloc-demo-XXXXXX";
+      if (!::mkdtemp(tmpl)) {
+        std::cerr << "panoloc demo: cannot create a temporary directory\n";
+        return kExitConnection;
+      }
+      data_dir = tmpl;
+      made_temp = true;
+    }
+    if (daemon_path.empty()) daemon_path = client::FindDaemonBinary();
+    std::vector<std::string> args = {"--data-dir", data_dir, "--listen", "127.0.0.1:0",
+                                     "--robot", "sim:" + world};
+    if (!config.empty()) args.insert(args.end(), {"--config", config});
+    out << "demo: starting " << daemon_path << " (world '" << world << "', data " << data_dir
+        << ")" << std::endl;
+    const std::string log = data_dir + "/panolocd.log";
+    client::Status s = client::DaemonProcess::Start(daemon_path, args, std::chrono::seconds(30),
+                                                    &daemon, /*quiet=*/true, log);
+    if (!s.ok()) {
+      std::cerr << "panoloc demo: " << s.ToString() << " (log: " << log << ")\n";
+      return kExitConnection;
+    }
+    host = daemon->host();
+    port = daemon->port();
+    out << "demo: panolocd listens on " << host << ":" << port << std::endl;
+  }
+  auto cleanup = [&](int code) {
+    if (daemon) daemon->Stop();
+    if (made_temp && !keep) {
+      std::error_code ec;
+      std::filesystem::remove_all(data_dir, ec);
+    } else if (made_temp) {
+      out << "demo: kept " << data_dir << std::endl;
+    }
+    return code;
+  };
+
+  auto c = ConnectOrReport(g, host, port, g.token);
+  if (!c) return cleanup(kExitConnection);
+  c->set_default_timeout(std::chrono::seconds(60));
+
+  proto::SimPose start;
+  if (auto s = c->SimTruePose(&start); !s.ok()) return cleanup(Refused("demo: sim pose", s));
+  const double h0 = start.heading_deg() * kDeg;
+  // Map coordinates are those of the robot's start pose (where its odometry began).
+  auto to_world = [&](Point p) {
+    return Point{start.x_m() + std::cos(h0) * p.x - std::sin(h0) * p.y,
+                 start.y_m() + std::sin(h0) * p.x + std::cos(h0) * p.y};
+  };
+  // Moves the robot to `p` (map coordinates) keeping its heading: as if carried there.
+  auto carry_to = [&](Point p) -> client::Status {
+    proto::SimPose now;
+    if (auto s = c->SimTruePose(&now); !s.ok()) return s;
+    const Point w = to_world(p);
+    return c->SimTeleport(w.x, w.y, now.heading_deg());
+  };
+  out << "demo: robot starts at (" << start.x_m() << ", " << start.y_m() << ") heading "
+      << FormatDeg(start.heading_deg()) << " in the world; map frame = its start pose"
+      << std::endl;
+
+  // 1. Calibrate.
+  {
+    uint64_t id = 0;
+    if (auto s = c->StartCalibrate(&id); !s.ok()) return cleanup(Refused("demo: calibrate", s));
+    if (int r = WaitGoalAndReport(c.get(), id, "calibrate", g.timeout_s, out); r != kExitOk) {
+      return cleanup(r);
+    }
+  }
+  // 2. Learn four spots along the axes.
+  const double d = *spacing;
+  const std::vector<std::pair<std::string, Point>> spots = {
+      {"east", {d, 0}}, {"north", {0, d}}, {"west", {-d, 0}}, {"south", {0, -d}}};
+  for (const auto& [name, p] : spots) {
+    out << "demo: carrying the robot to spot '" << name << "' at (" << p.x << ", " << p.y
+        << ")" << std::endl;
+    if (auto s = carry_to(p); !s.ok()) return cleanup(Refused("demo: sim teleport", s));
+    uint64_t id = 0;
+    if (auto s = c->StartLearnSpot(name, std::make_pair(p.x, p.y), &id); !s.ok()) {
+      return cleanup(Refused("demo: learn-spot", s));
+    }
+    if (int r = WaitGoalAndReport(c.get(), id, "learn-spot " + name, g.timeout_s, out);
+        r != kExitOk) {
+      return cleanup(r);
+    }
+  }
+  // 3. Memorise the centre.
+  out << "demo: carrying the robot to the centre (0, 0) and memorising target 'centre'"
+      << std::endl;
+  if (auto s = carry_to({0, 0}); !s.ok()) return cleanup(Refused("demo: sim teleport", s));
+  proto::SimPose centre;
+  if (auto s = c->SimTruePose(&centre); !s.ok()) return cleanup(Refused("demo: sim pose", s));
+  {
+    proto::TargetInfo t;
+    if (auto s = c->MemorizeTarget("centre", true, &t); !s.ok()) {
+      return cleanup(Refused("demo: memorize-target", s));
+    }
+    out << "demo: memorised 'centre':";
+    for (const auto& sc : t.confidences()) out << " " << sc.spot_name() << " " << sc.confidence();
+    out << std::endl;
+  }
+  // 4. Kidnap.
+  const Point kw = to_world({(*kidnap)[0], (*kidnap)[1]});
+  const double kh = centre.heading_deg() + (*kidnap)[2];
+  out << "demo: kidnapping the robot to (" << (*kidnap)[0] << ", " << (*kidnap)[1]
+      << "), turned by " << FormatDeg((*kidnap)[2]) << " ("
+      << std::hypot((*kidnap)[0], (*kidnap)[1]) << " m from the target)" << std::endl;
+  if (auto s = c->SimTeleport(kw.x, kw.y, kh); !s.ok()) return cleanup(Refused("demo: sim teleport", s));
+  // 5. Walk back.
+  int goto_result = kExitOk;
+  {
+    uint64_t id = 0;
+    if (auto s = c->StartGoto("centre", &id); !s.ok()) return cleanup(Refused("demo: goto", s));
+    goto_result = WaitGoalAndReport(c.get(), id, "goto centre", g.timeout_s, out);
+    if (goto_result == kExitConnection) return cleanup(goto_result);
+  }
+  // 6. How far from the target, really?
+  proto::SimPose end;
+  if (auto s = c->SimTruePose(&end); !s.ok()) return cleanup(Refused("demo: sim pose", s));
+  proto::GetStatusReply status;
+  (void)c->GetStatus(&status);
+  const double error = std::hypot(end.x_m() - centre.x_m(), end.y_m() - centre.y_m());
+  out << "demo: the robot stopped at (" << end.x_m() << ", " << end.y_m() << ") in the world; "
+      << "the target was at (" << centre.x_m() << ", " << centre.y_m() << ")" << std::endl;
+  if (status.pose().valid()) {
+    out << "demo: its own estimate: (" << status.pose().x_m() << ", " << status.pose().y_m()
+        << ") in the map, heading " << FormatDeg(status.pose().heading_deg()) << std::endl;
+  }
+  out << "demo: true distance from the target: " << std::setprecision(3) << error << " m"
+      << " (kidnapped " << std::hypot((*kidnap)[0], (*kidnap)[1]) << " m away)" << std::endl;
+  return cleanup(goto_result);
+}
+
+}  // namespace panoloc::cli

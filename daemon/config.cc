@@ -1,0 +1,189 @@
+#include "daemon/config.h"
+
+#include <fstream>
+#include <sstream>
+
+#include <boost/asio/ip/address.hpp>
+#include <google/protobuf/io/tokenizer.h>
+#include <google/protobuf/text_format.h>
+
+#include "proto/config.pb.h"
+
+namespace panoloc::daemon {
+
+namespace {
+
+class Collector : public google::protobuf::io::ErrorCollector {
+ public:
+  explicit Collector(std::string filename) : filename_(std::move(filename)) {}
+  void AddError(int line, int column, const std::string& message) override {
+    if (!text_.empty()) text_ += "\n";
+    text_ += filename_ + ":" + std::to_string(line + 1) + ":" + std::to_string(column + 1) +
+             ": " + message;
+  }
+  void AddWarning(int line, int column, const std::string& message) override {
+    AddError(line, column, "warning: " + message);
+  }
+  const std::string& text() const { return text_; }
+
+ private:
+  std::string filename_;
+  std::string text_;
+};
+
+#define PANOLOC_SET(msg, field, target) \
+  if ((msg).has_##field()) (target) = (msg).field()
+
+}  // namespace
+
+std::string ParseListenAddress(const std::string& text, std::string* address, uint16_t* port) {
+  std::string host, port_text;
+  if (!text.empty() && text[0] == '[') {
+    const auto close = text.find(']');
+    if (close == std::string::npos || close + 1 >= text.size() || text[close + 1] != ':') {
+      return "bad listen address '" + text + "': expected [IPV6]:PORT";
+    }
+    host = text.substr(1, close - 1);
+    port_text = text.substr(close + 2);
+  } else {
+    const auto colon = text.rfind(':');
+    if (colon == std::string::npos) return "bad listen address '" + text + "': expected ADDR:PORT";
+    host = text.substr(0, colon);
+    port_text = text.substr(colon + 1);
+  }
+  if (host.empty()) return "bad listen address '" + text + "': the address is empty";
+  if (port_text.empty() || port_text.size() > 5 ||
+      port_text.find_first_not_of("0123456789") != std::string::npos ||
+      std::stoul(port_text) > 65535) {
+    return "bad listen address '" + text + "': the port must be a number in 0..65535";
+  }
+  *address = host;
+  *port = static_cast<uint16_t>(std::stoul(port_text));
+  return {};
+}
+
+bool IsLoopbackAddress(const std::string& address) {
+  if (address == "localhost") return true;
+  boost::system::error_code ec;
+  const auto a = boost::asio::ip::make_address(address, ec);
+  return !ec && a.is_loopback();
+}
+
+std::string ApplyConfigText(const std::string& text, const std::string& filename,
+                            DaemonSettings* s) {
+  proto::DaemonConfig config;
+  google::protobuf::TextFormat::Parser parser;
+  Collector errors(filename);
+  parser.RecordErrorsTo(&errors);
+  if (!parser.ParseFromString(text, &config)) {
+    return errors.text().empty() ? filename + ": cannot parse" : errors.text();
+  }
+  const std::string where = filename + ": ";
+  if (config.has_listen()) {
+    if (auto e = ParseListenAddress(config.listen(), &s->server.address, &s->server.port);
+        !e.empty()) {
+      return where + "listen: " + e;
+    }
+  }
+  PANOLOC_SET(config, robot, s->robot);
+  PANOLOC_SET(config, realtime, s->engine.realtime);
+  PANOLOC_SET(config, require_token, s->server.require_token);
+  PANOLOC_SET(config, idle_time_factor, s->engine.idle_time_factor);
+
+  const auto& c = config.calibration();
+  auto& ec = s->engine.calibration;
+  PANOLOC_SET(c, settle_frames, ec.procedure.settle_frames);
+  PANOLOC_SET(c, sweep_frames, ec.procedure.sweep_frames);
+  PANOLOC_SET(c, head_pan_limit_deg, ec.procedure.sweep_pan_limit_deg);
+  PANOLOC_SET(c, body_turn_rate_deg_s, ec.body_turn_rate_deg_s);
+  PANOLOC_SET(c, pixel_stride, ec.procedure.pixel_stride);
+  PANOLOC_SET(c, em_max_iterations, ec.procedure.clustering.max_iterations);
+  PANOLOC_SET(c, em_max_samples, ec.procedure.clustering.max_samples);
+  PANOLOC_SET(c, em_seed, ec.procedure.clustering.seed);
+
+  const auto& l = config.learning();
+  auto& el = s->engine.learning;
+  PANOLOC_SET(l, min_views_per_sector, el.scan.min_views_per_sector);
+  PANOLOC_SET(l, min_body_turn_deg, el.scan.min_body_turn_deg);
+  PANOLOC_SET(l, head_pan_limit_deg, el.scan.head_pan_limit_deg);
+  PANOLOC_SET(l, head_tilt_deg, el.scan.head_tilt_deg);
+  PANOLOC_SET(l, body_turn_rate_deg_s, el.scan.body_turn_rate_deg_s);
+  PANOLOC_SET(l, max_duration_s, el.scan.max_duration_s);
+  PANOLOC_SET(l, self_check_frames, el.self_check_frames);
+
+  const auto& z = config.localization();
+  auto& ez = s->engine.localization;
+  PANOLOC_SET(z, head_sweep_limit_deg, ez.head_sweep_limit_deg);
+  PANOLOC_SET(z, head_tilt_deg, ez.head_tilt_deg);
+  PANOLOC_SET(z, memorize_frames, ez.memorize_frames);
+  PANOLOC_SET(z, position_method, ez.position_method);
+  PANOLOC_SET(z, smoothing, ez.localizer.multi_spot.smoothing);
+  if (z.has_normalization()) {
+    if (z.normalization() == "none") {
+      ez.localizer.multi_spot.normalization = core::ConfidenceNormalization::kNone;
+    } else if (z.normalization() == "by_self") {
+      ez.localizer.multi_spot.normalization = core::ConfidenceNormalization::kBySelf;
+    } else {
+      return where + "localization.normalization must be \"none\" or \"by_self\", got \"" +
+             z.normalization() + "\"";
+    }
+  }
+  PANOLOC_SET(z, match_all_spots, ez.localizer.match_all_spots);
+  PANOLOC_SET(z, log_floor_probability, ez.localizer.alignment.log_floor_probability);
+  PANOLOC_SET(z, noise_min_separation_sectors, ez.localizer.alignment.noise_min_separation_sectors);
+  PANOLOC_SET(z, scanline_spacing_px, ez.features.scanline_spacing_px);
+  PANOLOC_SET(z, sample_step_px, ez.features.sample_step_px);
+  PANOLOC_SET(z, max_elevation_deg, ez.features.max_elevation_deg);
+
+  const auto& g = config.go_to();
+  auto& eg = s->engine.go_to;
+  PANOLOC_SET(g, arrival_radius_m, eg.controller.arrival_radius_m);
+  PANOLOC_SET(g, arrival_updates, eg.controller.arrival_updates);
+  PANOLOC_SET(g, max_forward_speed_m_s, eg.controller.max_forward_speed_m_s);
+  PANOLOC_SET(g, max_turn_rate_rad_s, eg.controller.max_turn_rate_rad_s);
+  PANOLOC_SET(g, heading_gain, eg.controller.heading_gain);
+  PANOLOC_SET(g, distance_gain, eg.controller.distance_gain);
+  PANOLOC_SET(g, turn_in_place_deg, eg.controller.turn_in_place_deg);
+  PANOLOC_SET(g, progress_min_m, eg.controller.progress_min_m);
+  PANOLOC_SET(g, progress_window_s, eg.controller.progress_window_s);
+  PANOLOC_SET(g, timeout_s, eg.controller.timeout_s);
+  PANOLOC_SET(g, no_estimate_timeout_s, eg.no_estimate_timeout_s);
+  PANOLOC_SET(g, progress_interval_s, eg.progress_interval_s);
+  PANOLOC_SET(g, settle_s, eg.settle_s);
+  PANOLOC_SET(g, update_interval_s, eg.update_interval_s);
+
+  const auto& v = config.server();
+  auto& sv = s->server;
+  PANOLOC_SET(v, max_queued_events, sv.max_queued_events);
+  PANOLOC_SET(v, max_sessions, sv.max_sessions);
+  PANOLOC_SET(v, max_in_flight, sv.max_in_flight);
+  if (v.has_handshake_timeout_ms()) {
+    sv.handshake_timeout = std::chrono::milliseconds(v.handshake_timeout_ms());
+  }
+
+  const auto& m = config.sim();
+  PANOLOC_SET(m, seed, s->sim.seed);
+  if (m.has_start_x_m() || m.has_start_y_m() || m.has_start_heading_deg()) {
+    s->sim.has_start = true;
+    s->sim.start_x = m.start_x_m();
+    s->sim.start_y = m.start_y_m();
+    s->sim.start_heading_deg = m.start_heading_deg();
+  }
+
+  if (std::string e = s->engine.Validate(); !e.empty()) return where + e;
+  // The token is filled in later; check the rest of the server options without it.
+  ServerOptions check = s->server;
+  check.require_token = false;
+  if (std::string e = check.Validate(); !e.empty()) return where + e;
+  return {};
+}
+
+std::string LoadConfigFile(const std::string& path, DaemonSettings* settings) {
+  std::ifstream in(path);
+  if (!in) return "cannot read config file '" + path + "'";
+  std::ostringstream text;
+  text << in.rdbuf();
+  return ApplyConfigText(text.str(), path, settings);
+}
+
+}  // namespace panoloc::daemon

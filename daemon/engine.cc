@@ -1,0 +1,1269 @@
+#include "daemon/engine.h"
+
+#include <algorithm>
+#include <cmath>
+#include <iostream>
+#include <numbers>
+#include <sstream>
+
+#include "core/horizon.h"
+#include "storage/conversions.h"
+#include "storage/records.h"
+
+namespace panoloc::daemon {
+
+namespace {
+
+constexpr double kPi = std::numbers::pi;
+constexpr double kDeg = kPi / 180.0;
+constexpr int kNumCameraSettings = 9;  // 3 gains x 3 shutters
+
+double WrapRad(double a) { return std::remainder(a, 2.0 * kPi); }
+
+proto::Status::Code ToCode(storage::StatusCode code) {
+  // The storage codes are numbered as gRPC's.
+  return static_cast<proto::Status::Code>(static_cast<int>(code));
+}
+
+proto::Reply StorageError(uint64_t id, const storage::Status& status) {
+  return MakeReply(id, ToCode(status.code), status.message);
+}
+
+proto::SpotInfo ToSpotInfo(const storage::Spot& spot) {
+  proto::SpotInfo info;
+  info.set_name(spot.name);
+  info.set_x_m(spot.learned.position.x());
+  info.set_y_m(spot.learned.position.y());
+  info.set_heading_reference_deg(spot.heading_reference_rad / kDeg);
+  info.set_self_confidence(spot.learned.self_confidence);
+  info.set_created_time_us(spot.created_time_us);
+  return info;
+}
+
+proto::TargetInfo ToTargetInfo(const storage::Target& target) {
+  proto::TargetInfo info;
+  info.set_name(target.name);
+  for (const auto& c : target.confidences) {
+    auto* sc = info.add_confidences();
+    sc->set_spot_name(c.spot_name);
+    sc->set_confidence(c.confidence);
+  }
+  if (target.pose) {
+    auto* p = info.mutable_pose();
+    p->set_valid(true);
+    p->set_heading_valid(true);
+    p->set_x_m(target.pose->x_m);
+    p->set_y_m(target.pose->y_m);
+    p->set_heading_deg(core::WrapDeg(target.pose->heading_rad / kDeg));
+  }
+  info.set_created_time_us(target.created_time_us);
+  return info;
+}
+
+const char* StateName(proto::EngineState s) {
+  switch (s) {
+    case proto::ENGINE_STATE_IDLE: return "idle";
+    case proto::ENGINE_STATE_CALIBRATING: return "calibrating";
+    case proto::ENGINE_STATE_LEARNING: return "learning";
+    case proto::ENGINE_STATE_LOCALIZING: return "localizing";
+    case proto::ENGINE_STATE_GOING_TO_TARGET: return "going to target";
+    case proto::ENGINE_STATE_FAULT: return "fault";
+    default: return "unspecified";
+  }
+}
+
+const char* KindName(proto::GoalInfo::Kind kind) {
+  switch (kind) {
+    case proto::GoalInfo::CALIBRATE: return "calibrate";
+    case proto::GoalInfo::LEARN_SPOT: return "learn spot";
+    case proto::GoalInfo::GO_TO: return "go to";
+    default: return "goal";
+  }
+}
+
+std::string Fixed(double v, int digits = 2) {
+  std::ostringstream s;
+  s.setf(std::ios::fixed);
+  s.precision(digits);
+  s << v;
+  return s.str();
+}
+
+}  // namespace
+
+// ---------------------------------------------------------------------------------------------
+// Options
+
+std::string EngineOptions::Validate() const {
+  const auto& c = calibration;
+  if (std::string e = c.procedure.Validate(); !e.empty()) return e;
+  if (c.procedure.num_settings != kNumCameraSettings) {
+    return "calibration.num_settings must be 9 (3 gains x 3 shutters)";
+  }
+  if (c.procedure.clustering.num_classes != core::kNumClasses) {
+    return "calibration.clustering.num_classes must be " + std::to_string(core::kNumClasses) +
+           " (the sector features use 10 x 10 colour pairs)";
+  }
+  if (!(c.body_turn_rate_deg_s >= 0 && c.body_turn_rate_deg_s <= 180)) {
+    return "calibration.body_turn_rate_deg_s must be in [0, 180]";
+  }
+  if (std::string e = learning.scan.Validate(); !e.empty()) return "learning." + e;
+  if (learning.self_check_frames < 1) return "learning.self_check_frames must be >= 1";
+  const auto& l = localization;
+  if (std::string e = l.features.Validate(); !e.empty()) return "localization." + e;
+  if (std::string e = l.localizer.Validate(); !e.empty()) return "localization." + e;
+  if (!(l.head_sweep_limit_deg >= 0 && l.head_sweep_limit_deg <= 90)) {
+    return "localization.head_sweep_limit_deg must be in [0, 90]";
+  }
+  if (l.memorize_frames < 1) return "localization.memorize_frames must be >= 1";
+  if (l.position_method != "multi_spot") {
+    return "localization.position_method must be \"multi_spot\" (the only method so far), got \"" +
+           l.position_method + "\"";
+  }
+  if (std::string e = go_to.controller.Validate(); !e.empty()) return "go_to." + e;
+  if (!(go_to.no_estimate_timeout_s > 0)) return "go_to.no_estimate_timeout_s must be > 0";
+  if (!(go_to.progress_interval_s >= 0)) return "go_to.progress_interval_s must be >= 0";
+  if (!(go_to.settle_s >= 0)) return "go_to.settle_s must be >= 0";
+  if (!(go_to.update_interval_s >= 0)) return "go_to.update_interval_s must be >= 0";
+  if (!(idle_time_factor >= 0)) return "idle_time_factor must be >= 0";
+  if (recent_goals < 1) return "recent_goals must be >= 1";
+  return {};
+}
+
+// ---------------------------------------------------------------------------------------------
+// Jobs
+
+struct Engine::Goal {
+  uint64_t id = 0;
+  uint64_t owner = 0;
+  proto::GoalInfo::Kind kind = proto::GoalInfo::KIND_UNSPECIFIED;
+  std::string name;
+  bool started = false;
+  double start_time_s = 0.0;
+  bool cancel = false;
+  double last_progress_s = -1e300;
+  proto::GoalInfo result;  // kind-specific result fields, merged on success
+
+  // Calibrate.
+  std::unique_ptr<core::CalibrationProcedure> calibration;
+
+  // Learn spot.
+  Eigen::Vector2d position = Eigen::Vector2d::Zero();
+  double ref_offset_rad = 0.0;  // map heading of the odometry frame while learning
+  std::unique_ptr<core::ScanPlanner> planner;
+  core::SpotLearner learner;
+  double coverage = 0.0;
+  bool self_check = false;
+  std::shared_ptr<const core::MatchModel> self_model;
+  int self_frames = 0;
+  int self_valid = 0;
+  double self_sum = 0.0;
+
+  // Go to.
+  bool to_target = false;
+  TargetConfidences target;
+  Eigen::Vector2d spot_position = Eigen::Vector2d::Zero();
+  std::unique_ptr<core::GotoController> controller;
+  std::optional<double> initial_distance;
+  double last_estimate_s = 0.0;
+  double last_update_s = -1e300;
+};
+
+struct Engine::Memorize {
+  Command command;
+  std::string name;
+  bool overwrite = false;
+  int frames = 0;
+  int total = 0;
+  int used = 0;
+  TargetConfidences sum;
+};
+
+Engine::Engine(const EngineOptions& options, std::unique_ptr<Robot> robot,
+               std::unique_ptr<storage::ModelStore> store, EventSink* sink)
+    : options_(options),
+      robot_(std::move(robot)),
+      store_(std::move(store)),
+      sink_(sink),
+      position_(MakeMultiSpotPositionEstimator(options.localization.localizer.multi_spot)) {}
+
+Engine::~Engine() { Stop(); }
+
+std::string Engine::Start() {
+  if (std::string err = options_.Validate(); !err.empty()) return err;
+  intrinsics_ = robot_->intrinsics();
+  auto cal = store_->LoadColorTable();
+  if (cal.ok()) {
+    calibration_ = std::move(cal).value();
+    camera_ = {calibration_->camera.gain, calibration_->camera.shutter};
+  } else if (cal.status().code != storage::StatusCode::kNotFound) {
+    std::cerr << "panolocd: warning: the stored colour table cannot be used ("
+              << cal.status().ToString() << "); calibrate again\n";
+  }
+  try {
+    robot_->SetCamera(camera_);
+  } catch (const std::exception& e) {
+    return std::string("robot: ") + e.what();
+  }
+  if (std::string err = ReloadSpots(); !err.empty()) return err;
+  UpdateRestingState();
+  started_ = true;
+  thread_ = std::thread([this] { Run(); });
+  return {};
+}
+
+void Engine::Stop() {
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (stop_) return;
+    stop_ = true;
+  }
+  cv_.notify_all();
+  if (thread_.joinable()) thread_.join();
+  // Whatever is still queued gets its one reply.
+  std::deque<Command> left;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    left.swap(commands_);
+  }
+  for (auto& c : left) {
+    c.reply(MakeReply(c.request.id(), proto::Status::UNAVAILABLE, "the daemon is shutting down"));
+  }
+}
+
+void Engine::Handle(uint64_t session_id, const proto::Request& request, ReplyFn reply) {
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (!stop_) {
+      commands_.push_back({session_id, request, std::move(reply)});
+      cv_.notify_all();
+      return;
+    }
+  }
+  reply(MakeReply(request.id(), proto::Status::UNAVAILABLE, "the daemon is shutting down"));
+}
+
+// ---------------------------------------------------------------------------------------------
+// The loop
+
+bool Engine::WantsFrames() const {
+  if (state_ == proto::ENGINE_STATE_FAULT) return false;
+  if (goal_ || memorize_) return true;
+  return calibration_.has_value() && localizer_ != nullptr;
+}
+
+void Engine::Run() {
+  using Clock = std::chrono::steady_clock;
+  while (true) {
+    std::deque<Command> batch;
+    {
+      std::unique_lock<std::mutex> lock(mutex_);
+      auto ready = [&] { return stop_ || !commands_.empty(); };
+      if (!ready()) {
+        if (!WantsFrames()) {
+          pace_wall_anchor_.reset();
+          cv_.wait(lock, ready);
+        } else {
+          // Pacing: real time with --realtime, idle_time_factor while only localizing.
+          const double factor =
+              options_.realtime ? 1.0 : (goal_ || memorize_ ? 0.0 : options_.idle_time_factor);
+          if (factor > 0) {
+            const auto now = Clock::now();
+            const double t = have_frame_ ? last_frame_.time_s : 0.0;
+            if (!pace_wall_anchor_ || factor != pace_factor_) {
+              pace_wall_anchor_ = now;
+              pace_robot_anchor_s_ = t;
+              pace_factor_ = factor;
+            }
+            const double ahead_s = (t + robot_->frame_period_s() - pace_robot_anchor_s_) / factor;
+            auto deadline = *pace_wall_anchor_ + std::chrono::duration_cast<Clock::duration>(
+                                                     std::chrono::duration<double>(ahead_s));
+            if (now - deadline > std::chrono::milliseconds(500)) {  // fell behind: re-anchor
+              pace_wall_anchor_ = now;
+              pace_robot_anchor_s_ = t + robot_->frame_period_s();
+              deadline = now;
+            }
+            cv_.wait_until(lock, deadline, ready);
+            if (!ready() && Clock::now() < deadline) continue;
+          } else {
+            pace_wall_anchor_.reset();
+          }
+        }
+      }
+      if (stop_) break;
+      batch.swap(commands_);
+    }
+    if (!batch.empty()) {
+      for (auto& c : batch) Execute(c);
+      continue;  // a command may have changed what to do
+    }
+    if (!WantsFrames()) continue;
+    RobotFrame frame;
+    try {
+      frame = robot_->NextFrame();
+    } catch (const std::exception& e) {
+      EnterFault(std::string("robot failed: ") + e.what());
+      continue;
+    }
+    try {
+      ProcessFrame(frame);
+    } catch (const std::exception& e) {
+      // A bug or a bad model, not a robot failure: end the job, keep running.
+      std::cerr << "panolocd: error while processing a frame: " << e.what() << "\n";
+      if (goal_) FinishGoal(proto::GoalInfo::ABORTED, std::string("internal error: ") + e.what());
+      if (memorize_) {
+        memorize_->command.reply(MakeReply(memorize_->command.request.id(),
+                                           proto::Status::INTERNAL, e.what()));
+        memorize_.reset();
+      }
+    }
+  }
+  // Shutting down.
+  if (goal_) FinishGoal(proto::GoalInfo::ABORTED, "the daemon is shutting down");
+  if (memorize_) {
+    memorize_->command.reply(MakeReply(memorize_->command.request.id(),
+                                       proto::Status::UNAVAILABLE, "the daemon is shutting down"));
+    memorize_.reset();
+  }
+  try {
+    robot_->SetBody({});
+  } catch (const std::exception&) {
+  }
+}
+
+void Engine::ProcessFrame(RobotFrame& frame) {
+  ++frames_;
+  have_frame_ = true;
+  last_frame_.time_s = frame.time_s;
+  last_frame_.joints = frame.joints;
+  last_frame_.odometry = frame.odometry;
+  {
+    const auto now = std::chrono::steady_clock::now();
+    if (rate_samples_.empty() || now - rate_samples_.back().wall > std::chrono::milliseconds(250)) {
+      rate_samples_.push_back({now, frames_, frame.time_s});
+      while (rate_samples_.size() > 2 && now - rate_samples_.front().wall > std::chrono::seconds(3)) {
+        rate_samples_.pop_front();
+      }
+    }
+  }
+  matched_last_frame_.clear();
+
+  if (goal_) {
+    Goal& g = *goal_;
+    if (!g.started) {
+      g.started = true;
+      g.start_time_s = frame.time_s;
+      if (auto* info = FindGoal(g.id)) info->set_start_time_s(frame.time_s);
+    }
+    if (g.cancel) {
+      FinishGoal(proto::GoalInfo::CANCELED, "canceled by request");
+    }
+  }
+  if (goal_ && goal_->kind == proto::GoalInfo::CALIBRATE) {
+    CalibrateStep(frame);
+    return;
+  }
+  if (goal_ && goal_->kind == proto::GoalInfo::LEARN_SPOT) {
+    LearnStep(frame);
+    return;
+  }
+  if (!calibration_ || !localizer_) {
+    SweepHead(frame, 0.0);
+    return;
+  }
+  LocalizeStep(frame);
+  if (goal_ && goal_->kind == proto::GoalInfo::GO_TO) GotoStep(frame);
+  SweepHead(frame, options_.localization.head_sweep_limit_deg);
+  if (memorize_) MemorizeStep(frame);
+}
+
+void Engine::Execute(Command& c) {
+  const auto& r = c.request;
+  switch (r.body_case()) {
+    case proto::Request::kGetStatus: return DoGetStatus(c);
+    case proto::Request::kStartGoal: return DoStartGoal(c);
+    case proto::Request::kCancelGoal: return DoCancelGoal(c);
+    case proto::Request::kGetGoalResult: return DoGetGoalResult(c);
+    case proto::Request::kListSpots: return DoListSpots(c);
+    case proto::Request::kRenameSpot: return DoRenameSpot(c);
+    case proto::Request::kForgetSpot: return DoForgetSpot(c);
+    case proto::Request::kListTargets: return DoListTargets(c);
+    case proto::Request::kRenameTarget: return DoRenameTarget(c);
+    case proto::Request::kForgetTarget: return DoForgetTarget(c);
+    case proto::Request::kMemorizeTarget: return DoMemorizeTarget(c);
+    case proto::Request::kExportSpot: return DoExportSpot(c);
+    case proto::Request::kImportSpot: return DoImportSpot(c);
+    case proto::Request::kSimTeleport: return DoSimTeleport(c);
+    case proto::Request::kSimTruePose: return DoSimTruePose(c);
+    case proto::Request::kClearFault: return DoClearFault(c);
+    default:
+      c.reply(MakeReply(r.id(), proto::Status::UNIMPLEMENTED,
+                        "request type " + std::to_string(r.body_case()) +
+                            " is not handled by the engine"));
+  }
+}
+
+// ---------------------------------------------------------------------------------------------
+// State
+
+proto::EngineState Engine::RestingState() const {
+  if (!fault_reason_.empty()) return proto::ENGINE_STATE_FAULT;
+  if (goal_) {
+    switch (goal_->kind) {
+      case proto::GoalInfo::CALIBRATE: return proto::ENGINE_STATE_CALIBRATING;
+      case proto::GoalInfo::LEARN_SPOT: return proto::ENGINE_STATE_LEARNING;
+      default: return proto::ENGINE_STATE_GOING_TO_TARGET;
+    }
+  }
+  if (calibration_ && localizer_) return proto::ENGINE_STATE_LOCALIZING;
+  return proto::ENGINE_STATE_IDLE;
+}
+
+void Engine::UpdateRestingState() {
+  const auto s = RestingState();
+  std::string reason;
+  switch (s) {
+    case proto::ENGINE_STATE_FAULT: reason = fault_reason_; break;
+    case proto::ENGINE_STATE_CALIBRATING:
+    case proto::ENGINE_STATE_LEARNING:
+    case proto::ENGINE_STATE_GOING_TO_TARGET:
+      reason = std::string(KindName(goal_->kind)) +
+               (goal_->name.empty() ? "" : " '" + goal_->name + "'") + " (goal " +
+               std::to_string(goal_->id) + ")";
+      break;
+    case proto::ENGINE_STATE_LOCALIZING:
+      reason = "matching " + std::to_string(spots_.size()) + " spot(s) on every frame";
+      break;
+    default:
+      reason = !calibration_ ? "not calibrated" : "no spots learned";
+      break;
+  }
+  SetState(s, reason);
+}
+
+void Engine::SetState(proto::EngineState state, const std::string& reason) {
+  const auto previous = state_;
+  state_reason_ = reason;
+  if (state == previous) return;
+  state_ = state;
+  proto::Event ev;
+  auto* se = ev.mutable_state();
+  se->set_state(state);
+  se->set_previous(previous);
+  se->set_reason(reason);
+  Publish(std::move(ev));
+}
+
+void Engine::EnterFault(const std::string& reason) {
+  std::cerr << "panolocd: fault: " << reason << "\n";
+  fault_reason_ = reason;
+  if (goal_) FinishGoal(proto::GoalInfo::ABORTED, reason);
+  if (memorize_) {
+    memorize_->command.reply(
+        MakeReply(memorize_->command.request.id(), proto::Status::ABORTED, reason));
+    memorize_.reset();
+  }
+  UpdateRestingState();
+}
+
+// ---------------------------------------------------------------------------------------------
+// Helpers
+
+int64_t Engine::UnixMicros() {
+  // Creation times of stored records only (bookkeeping, never a decision).
+  return std::chrono::duration_cast<std::chrono::microseconds>(
+             std::chrono::system_clock::now().time_since_epoch())
+      .count();
+}
+
+void Engine::Publish(proto::Event event, uint64_t owner) {
+  if (!sink_) return;
+  if (event.time_s() == 0.0 && have_frame_) event.set_time_s(last_frame_.time_s);
+  sink_->Publish(std::move(event), owner);
+}
+
+core::FrameFeatures Engine::Features(const RobotFrame& frame, double reference_heading_rad) const {
+  const auto geometry = core::ViewGeometry::FromJoints(intrinsics_, frame.joints,
+                                                       reference_heading_rad,
+                                                       robot_->readout_time_s());
+  return core::ExtractSectorFeatures(frame.image, calibration_->table, geometry,
+                                     options_.localization.features);
+}
+
+double Engine::MapFromOdomOffset() const { return map_offset_rad_.value_or(0.0); }
+
+proto::PoseEstimate Engine::PoseNow() const {
+  proto::PoseEstimate pose;
+  const auto p = position_->Position();
+  if (p) {
+    pose.set_valid(true);
+    pose.set_x_m(p->x());
+    pose.set_y_m(p->y());
+    pose.set_position_std_m(position_->PositionStdM());
+  }
+  if (have_frame_) {
+    pose.set_heading_deg(core::WrapDeg((last_frame_.odometry.heading + MapFromOdomOffset()) / kDeg));
+  }
+  pose.set_heading_valid(map_offset_rad_.has_value());
+  if (last_localization_) {
+    // Circular spread of the per-spot headings, weighted by their sliding confidences.
+    double s = 0, c = 0, total = 0;
+    for (const auto& m : last_localization_->matches) {
+      if (!m.valid) continue;
+      const double w = std::max(0.0, m.smoothed_confidence);
+      s += w * std::sin(m.heading_deg * kDeg);
+      c += w * std::cos(m.heading_deg * kDeg);
+      total += w;
+    }
+    if (total > 0) {
+      const double r = std::clamp(std::hypot(s, c) / total, 1e-9, 1.0);
+      pose.set_heading_std_deg(std::sqrt(-2.0 * std::log(r)) / kDeg);
+    }
+  }
+  return pose;
+}
+
+std::string Engine::ReloadSpots() {
+  auto listing = store_->ListSpots();
+  if (!listing.ok()) return "cannot read the spots: " + listing.status().ToString();
+  for (const auto& bad : listing->corrupt) {
+    std::cerr << "panolocd: warning: spot '" << bad.name << "' is unreadable and skipped: "
+              << bad.status.ToString() << "\n";
+  }
+  spots_ = std::move(listing->spots);
+  RebuildLocalizer();
+  return {};
+}
+
+void Engine::RebuildLocalizer() {
+  last_localization_.reset();
+  if (spots_.empty()) {
+    localizer_.reset();
+    position_->SetSpots({});
+    return;
+  }
+  std::vector<core::LocalizerSpot> spots;
+  for (const auto& s : spots_) {
+    core::LocalizerSpot ls;
+    ls.name = s.name;
+    ls.position = s.learned.position;
+    ls.self_confidence = s.learned.self_confidence;
+    ls.model = std::make_shared<core::MatchModel>(s.model, options_.localization.localizer.alignment);
+    spots.push_back(std::move(ls));
+  }
+  position_->SetSpots(spots);
+  localizer_ = std::make_unique<core::Localizer>(options_.localization.localizer, std::move(spots));
+}
+
+proto::GoalInfo* Engine::FindGoal(uint64_t goal_id) {
+  for (auto& g : recent_goals_) {
+    if (g.goal_id() == goal_id) return &g;
+  }
+  return nullptr;
+}
+
+void Engine::SweepHead(const RobotFrame& frame, double limit_deg) {
+  const double tilt = options_.localization.head_tilt_deg * kDeg;
+  if (limit_deg <= 0) {
+    robot_->SetHead({0.0, tilt, 0.0});
+    return;
+  }
+  const double limit = limit_deg * kDeg;
+  const double tolerance = 2.0 * kDeg;
+  const double pan = frame.joints.head_pan;
+  if (head_sweep_direction_ > 0 && pan >= limit - tolerance) head_sweep_direction_ = -1;
+  if (head_sweep_direction_ < 0 && pan <= -limit + tolerance) head_sweep_direction_ = 1;
+  robot_->SetHead({head_sweep_direction_ * limit, tilt, 0.0});
+}
+
+// ---------------------------------------------------------------------------------------------
+// Goals
+
+void Engine::PublishProgress(const std::string& phase, double fraction, double coverage) {
+  Goal& g = *goal_;
+  proto::Event ev;
+  auto* p = ev.mutable_goal_progress();
+  p->set_goal_id(g.id);
+  p->set_kind(g.kind);
+  p->set_fraction(std::clamp(fraction, 0.0, 1.0));
+  p->set_phase(phase);
+  p->set_elapsed_s(have_frame_ ? last_frame_.time_s - g.start_time_s : 0.0);
+  p->set_coverage(coverage);
+  Publish(std::move(ev), g.owner);
+}
+
+void Engine::FinishGoal(proto::GoalInfo::State state, const std::string& reason) {
+  if (!goal_) return;
+  try {
+    robot_->SetBody({});
+  } catch (const std::exception&) {
+  }
+  std::unique_ptr<Goal> g = std::move(goal_);
+  proto::GoalInfo* info = FindGoal(g->id);
+  proto::GoalInfo finished;
+  if (info) {
+    if (state == proto::GoalInfo::SUCCEEDED) info->MergeFrom(g->result);
+    info->set_state(state);
+    info->set_reason(reason);
+    info->set_end_time_s(have_frame_ ? last_frame_.time_s : 0.0);
+    finished = *info;
+  }
+  proto::Event ev;
+  *ev.mutable_goal_result() = finished;
+  Publish(std::move(ev), g->owner);
+  UpdateRestingState();
+}
+
+void Engine::DoStartGoal(Command& c) {
+  const uint64_t rid = c.request.id();
+  const auto& req = c.request.start_goal();
+  if (state_ == proto::ENGINE_STATE_FAULT) {
+    return c.reply(MakeReply(rid, proto::Status::FAILED_PRECONDITION,
+                             "the engine is in fault (" + fault_reason_ +
+                                 "); send ClearFault first"));
+  }
+  if (goal_) {
+    return c.reply(MakeReply(rid, proto::Status::FAILED_PRECONDITION,
+                             std::string("busy: ") + KindName(goal_->kind) + " goal " +
+                                 std::to_string(goal_->id) + " is running; cancel it first"));
+  }
+  if (memorize_) {
+    return c.reply(MakeReply(rid, proto::Status::FAILED_PRECONDITION,
+                             "busy: memorizing target '" + memorize_->name + "'"));
+  }
+  auto g = std::make_unique<Goal>();
+  switch (req.goal_case()) {
+    case proto::StartGoalRequest::kCalibrate:
+      g->kind = proto::GoalInfo::CALIBRATE;
+      break;
+    case proto::StartGoalRequest::kLearnSpot: {
+      const auto& l = req.learn_spot();
+      g->kind = proto::GoalInfo::LEARN_SPOT;
+      g->name = l.name();
+      if (auto s = storage::ValidateName(l.name(), "spot name"); !s.ok()) {
+        return c.reply(MakeReply(rid, proto::Status::INVALID_ARGUMENT, s.message));
+      }
+      if (!calibration_) {
+        return c.reply(MakeReply(rid, proto::Status::FAILED_PRECONDITION,
+                                 "not calibrated: run calibrate before learning a spot"));
+      }
+      for (const auto& s : spots_) {
+        if (s.name == l.name()) {
+          return c.reply(MakeReply(rid, proto::Status::ALREADY_EXISTS,
+                                   "a spot named '" + l.name() +
+                                       "' exists; forget or rename it first"));
+        }
+      }
+      const Odometry odom = have_frame_ ? last_frame_.odometry : Odometry{};
+      if (l.has_position()) {
+        if (!std::isfinite(l.position().x_m()) || !std::isfinite(l.position().y_m())) {
+          return c.reply(MakeReply(rid, proto::Status::INVALID_ARGUMENT,
+                                   "learn_spot.position must be finite"));
+        }
+        g->position = {l.position().x_m(), l.position().y_m()};
+      } else if (anchor_) {
+        const Eigen::Vector2d d(odom.x - anchor_->odometry.x, odom.y - anchor_->odometry.y);
+        g->position = anchor_->map_position +
+                      Eigen::Rotation2Dd(anchor_->map_offset_rad) * d;
+      } else if (spots_.empty()) {
+        g->position = Eigen::Vector2d::Zero();
+      } else if (auto p = position_->Position()) {
+        g->position = *p;
+      } else {
+        return c.reply(MakeReply(rid, proto::Status::FAILED_PRECONDITION,
+                                 "no position for the new spot: give one (--at X Y); there is "
+                                 "no odometry anchor in this run and no position estimate"));
+      }
+      g->ref_offset_rad = spots_.empty() ? 0.0 : MapFromOdomOffset();
+      g->planner = std::make_unique<core::ScanPlanner>(options_.learning.scan);
+      break;
+    }
+    case proto::StartGoalRequest::kGoTo: {
+      const std::string& name = req.go_to().name();
+      g->kind = proto::GoalInfo::GO_TO;
+      g->name = name;
+      if (name.empty()) {
+        return c.reply(MakeReply(rid, proto::Status::INVALID_ARGUMENT, "go_to.name is empty"));
+      }
+      auto target = store_->GetTarget(name);
+      if (target.ok()) {
+        g->to_target = true;
+        for (const auto& sc : target->confidences) g->target[sc.spot_name] = sc.confidence;
+        bool shared = false;
+        for (const auto& s : spots_) shared |= g->target.count(s.name) > 0;
+        if (!shared) {
+          return c.reply(MakeReply(rid, proto::Status::FAILED_PRECONDITION,
+                                   "target '" + name +
+                                       "' was memorised with spots that no longer exist"));
+        }
+      } else if (target.status().code != storage::StatusCode::kNotFound) {
+        return c.reply(StorageError(rid, target.status()));
+      } else {
+        bool found = false;
+        for (const auto& s : spots_) {
+          if (s.name == name) {
+            found = true;
+            g->spot_position = s.learned.position;
+          }
+        }
+        if (!found) {
+          return c.reply(MakeReply(rid, proto::Status::NOT_FOUND,
+                                   "no target or spot named '" + name + "'"));
+        }
+      }
+      if (!calibration_ || !localizer_) {
+        return c.reply(MakeReply(rid, proto::Status::FAILED_PRECONDITION,
+                                 "cannot localize: calibrate and learn spots first"));
+      }
+      g->controller = std::make_unique<core::GotoController>(options_.go_to.controller);
+      g->last_estimate_s = have_frame_ ? last_frame_.time_s : 0.0;
+      break;
+    }
+    default:
+      return c.reply(MakeReply(rid, proto::Status::INVALID_ARGUMENT,
+                               "StartGoal without a goal (or of a kind this daemon does not know)"));
+  }
+  g->id = next_goal_id_++;
+  g->owner = c.session;
+  proto::GoalInfo info;
+  info.set_goal_id(g->id);
+  info.set_kind(g->kind);
+  info.set_name(g->name);
+  info.set_state(proto::GoalInfo::EXECUTING);
+  info.set_start_time_s(have_frame_ ? last_frame_.time_s : 0.0);
+  recent_goals_.push_back(info);
+  while (static_cast<int>(recent_goals_.size()) > options_.recent_goals) {
+    recent_goals_.pop_front();
+  }
+  proto::Reply reply = OkReply(rid);
+  reply.mutable_start_goal()->set_goal_id(g->id);
+  c.reply(std::move(reply));  // the reply goes out before any event of the goal
+  if (g->kind == proto::GoalInfo::CALIBRATE) {
+    g->calibration = std::make_unique<core::CalibrationProcedure>(options_.calibration.procedure);
+    const core::CalibrationCommand cmd = g->calibration->Start();
+    camera_ = {cmd.camera_setting / 3, cmd.camera_setting % 3};
+    robot_->SetCamera(camera_);
+  }
+  goal_ = std::move(g);
+  UpdateRestingState();
+}
+
+void Engine::DoCancelGoal(Command& c) {
+  const uint64_t rid = c.request.id();
+  const uint64_t id = c.request.cancel_goal().goal_id();
+  proto::GoalInfo* info = FindGoal(id);
+  if (!info) {
+    return c.reply(MakeReply(rid, proto::Status::NOT_FOUND,
+                             "no recent goal with id " + std::to_string(id)));
+  }
+  if (!goal_ || goal_->id != id) {
+    return c.reply(MakeReply(rid, proto::Status::FAILED_PRECONDITION,
+                             "goal " + std::to_string(id) + " already finished (" +
+                                 proto::GoalInfo::State_Name(info->state()) + ")"));
+  }
+  goal_->cancel = true;
+  info->set_state(proto::GoalInfo::CANCELING);
+  c.reply(OkReply(rid));
+}
+
+void Engine::DoGetGoalResult(Command& c) {
+  const uint64_t rid = c.request.id();
+  const uint64_t id = c.request.get_goal_result().goal_id();
+  proto::GoalInfo* info = FindGoal(id);
+  if (!info) {
+    return c.reply(MakeReply(rid, proto::Status::NOT_FOUND,
+                             "no recent goal with id " + std::to_string(id) + " (the last " +
+                                 std::to_string(options_.recent_goals) + " are kept)"));
+  }
+  proto::Reply reply = OkReply(rid);
+  *reply.mutable_goal() = *info;
+  c.reply(std::move(reply));
+}
+
+// ---- calibrate ----
+
+void Engine::CalibrateStep(const RobotFrame& frame) {
+  Goal& g = *goal_;
+  const auto& o = options_.calibration;
+  const core::CalibrationCommand cmd = g.calibration->OnFrame(frame.image, frame.joints.head_pan);
+  const CameraSettings camera{cmd.camera_setting / 3, cmd.camera_setting % 3};
+  if (!(camera == camera_)) {
+    robot_->SetCamera(camera);
+    camera_ = camera;
+  }
+  robot_->SetHead({cmd.head_pan_target_rad, 0.0, 0.0});
+  // The procedure reports progress (settings scored + frames collected) / (settings + frames).
+  const bool collecting = cmd.progress * (o.procedure.num_settings + o.procedure.sweep_frames) >=
+                          o.procedure.num_settings - 0.5;
+  robot_->SetBody({0.0, collecting && !cmd.done ? o.body_turn_rate_deg_s * kDeg : 0.0});
+  if (!cmd.done) {
+    if (frame.time_s - g.last_progress_s >= options_.go_to.progress_interval_s) {
+      g.last_progress_s = frame.time_s;
+      PublishProgress(collecting ? "collecting pixels" : "auto-shutter", cmd.progress);
+    }
+    return;
+  }
+  const core::CalibrationResult& result = g.calibration->result();
+  storage::Calibration cal;
+  cal.mixture = result.mixture;
+  cal.table = result.table;
+  cal.camera = {camera.gain, camera.shutter};
+  cal.created_time_us = UnixMicros();
+  if (auto s = store_->SaveColorTable(cal); !s.ok()) {
+    return FinishGoal(proto::GoalInfo::ABORTED, "cannot store the colour table: " + s.ToString());
+  }
+  auto* r = g.result.mutable_calibrate();
+  r->mutable_camera()->set_gain(camera.gain);
+  r->mutable_camera()->set_shutter(camera.shutter);
+  r->set_samples(static_cast<uint32_t>(result.samples));
+  r->set_em_iterations(cal.mixture.iterations);
+  r->set_mean_log_likelihood(cal.mixture.mean_log_likelihood);
+  const std::string summary = "camera gain " + std::to_string(camera.gain) + " shutter " +
+                              std::to_string(camera.shutter) + ", " +
+                              std::to_string(result.samples) + " pixels, " +
+                              std::to_string(cal.mixture.iterations) + " EM iterations";
+  calibration_ = std::move(cal);
+  RebuildLocalizer();  // same spots, fresh confidences under the new table
+  FinishGoal(proto::GoalInfo::SUCCEEDED, summary);
+}
+
+// ---- learn spot ----
+
+void Engine::LearnStep(const RobotFrame& frame) {
+  Goal& g = *goal_;
+  const double reference = frame.odometry.heading + g.ref_offset_rad;
+  const core::FrameFeatures features = Features(frame, reference);
+  if (!g.self_check) {
+    g.learner.Add(features, reference);
+    const core::ScanCommand cmd =
+        g.planner->Next(g.learner.model().seen(), frame.joints.head_pan,
+                        g.learner.body_turned_rad(), frame.time_s - g.start_time_s);
+    g.coverage = cmd.coverage;
+    if (!cmd.done) {
+      robot_->SetHead({cmd.head_pan_target_rad, cmd.head_tilt_rad, 0.0});
+      robot_->SetBody({0.0, cmd.body_turn_rate_rad_s});
+      if (frame.time_s - g.last_progress_s >= options_.go_to.progress_interval_s) {
+        g.last_progress_s = frame.time_s;
+        PublishProgress("scanning", 0.95 * cmd.coverage, cmd.coverage);
+      }
+      return;
+    }
+    robot_->SetBody({});
+    if (!cmd.complete) {
+      return FinishGoal(proto::GoalInfo::ABORTED,
+                        "coverage reached only " + Fixed(100.0 * cmd.coverage, 1) + "% after " +
+                            Fixed(frame.time_s - g.start_time_s, 1) +
+                            " s (learning.scan.max_duration_s); nothing stored");
+    }
+    g.self_check = true;
+    g.self_model = std::make_shared<core::MatchModel>(g.learner.model(),
+                                                      options_.localization.localizer.alignment);
+    PublishProgress("self-check", 0.95, g.coverage);
+    return;
+  }
+  // Self-check: align frames taken on the spot against the fresh model.
+  SweepHead(frame, options_.localization.head_sweep_limit_deg);
+  const auto a = core::Align(features, *g.self_model, options_.localization.localizer.alignment,
+                             /*keep_matrix=*/false);
+  if (a.valid) {
+    g.self_sum += core::ConfidenceFromSnr(a.snr);
+    ++g.self_valid;
+  }
+  if (++g.self_frames < options_.learning.self_check_frames) return;
+  double self = g.self_valid ? g.self_sum / g.self_valid : 0.0;
+  self = std::clamp(self, 1e-3, 1.0);
+  storage::Spot spot;
+  spot.name = g.name;
+  spot.learned.position = g.position;
+  spot.learned.self_confidence = self;
+  spot.heading_reference_rad = 0.0;  // models are built in the map frame
+  spot.created_time_us = UnixMicros();
+  spot.model = g.learner.model();
+  if (auto s = store_->PutSpot(spot, storage::ModelStore::WriteMode::kInsertOnly); !s.ok()) {
+    return FinishGoal(proto::GoalInfo::ABORTED, "cannot store the spot: " + s.ToString());
+  }
+  if (!anchor_) anchor_ = Anchor{g.position, frame.odometry, g.ref_offset_rad};
+  if (!map_offset_rad_) map_offset_rad_ = g.ref_offset_rad;
+  if (std::string err = ReloadSpots(); !err.empty()) {
+    return FinishGoal(proto::GoalInfo::ABORTED, err);
+  }
+  *g.result.mutable_spot() = ToSpotInfo(spot);
+  FinishGoal(proto::GoalInfo::SUCCEEDED,
+             "learned spot '" + spot.name + "' at (" + Fixed(g.position.x()) + ", " +
+                 Fixed(g.position.y()) + ") in " + Fixed(frame.time_s - g.start_time_s, 1) +
+                 " s, self confidence " + Fixed(self, 3));
+}
+
+// ---- localize, go to, memorize ----
+
+void Engine::LocalizeStep(const RobotFrame& frame) {
+  const core::FrameFeatures features = Features(frame, frame.odometry.heading);
+  core::LocalizationResult r = localizer_->Update(features, frame.odometry.heading);
+  position_->Update(r, localizer_->multi_spot().confidences(), frame.odometry);
+  if (r.heading_rad) map_offset_rad_ = WrapRad(*r.heading_rad - frame.odometry.heading);
+  proto::Event ev;
+  auto* b = ev.mutable_bearing();
+  for (auto& m : r.matches) {
+    const auto& spot = localizer_->spots()[m.spot];
+    if (m.valid) matched_last_frame_.push_back(spot.name);
+    auto* sb = b->add_spots();
+    sb->set_spot_name(spot.name);
+    sb->set_matched(m.valid);
+    sb->set_bearing_deg(m.heading_deg);
+    sb->set_snr(m.snr);
+    sb->set_confidence(m.confidence);
+    sb->set_average_confidence(m.smoothed_confidence);
+    m.offset_log_likelihood.clear();  // not needed any more
+  }
+  ev.set_time_s(frame.time_s);
+  Publish(std::move(ev));
+  last_localization_ = std::move(r);
+  proto::Event pe;
+  *pe.mutable_pose()->mutable_pose() = PoseNow();
+  pe.set_time_s(frame.time_s);
+  Publish(std::move(pe));
+}
+
+void Engine::GotoStep(const RobotFrame& frame) {
+  Goal& g = *goal_;
+  const double elapsed = frame.time_s - g.start_time_s;
+  if (elapsed < options_.go_to.settle_s) {
+    robot_->SetBody({});
+    if (frame.time_s - g.last_progress_s >= options_.go_to.progress_interval_s) {
+      g.last_progress_s = frame.time_s;
+      PublishProgress("settling", 0.0);
+    }
+    g.last_estimate_s = frame.time_s;
+    return;
+  }
+  if (frame.time_s - g.last_update_s < options_.go_to.update_interval_s) return;
+  g.last_update_s = frame.time_s;
+  std::optional<Eigen::Vector2d> displacement;
+  if (g.to_target) {
+    displacement = position_->DisplacementToTarget(g.target);
+  } else if (auto p = position_->Position()) {
+    displacement = g.spot_position - *p;
+  }
+  double mean_conf = 0.0;
+  const auto& confs = localizer_->multi_spot().confidences();
+  for (double cf : confs) mean_conf += cf;
+  if (!confs.empty()) mean_conf /= confs.size();
+  if (!displacement) {
+    robot_->SetBody({});
+    if (frame.time_s - g.last_estimate_s > options_.go_to.no_estimate_timeout_s) {
+      return FinishGoal(proto::GoalInfo::ABORTED,
+                        "no position estimate for " + Fixed(options_.go_to.no_estimate_timeout_s, 1) +
+                            " s (go_to.no_estimate_timeout_s)");
+    }
+    return;
+  }
+  g.last_estimate_s = frame.time_s;
+  const double heading = frame.odometry.heading + MapFromOdomOffset();
+  const core::GotoDecision d = g.controller->Update(*displacement, heading, frame.time_s);
+  robot_->SetBody({d.command.forward_m_s, d.command.turn_rate_rad_s});
+  if (!g.initial_distance) g.initial_distance = std::max(d.distance_m, 1e-6);
+  auto fill_result = [&] {
+    auto* r = g.result.mutable_go_to();
+    r->set_distance_m(d.distance_m);
+    *r->mutable_pose() = PoseNow();
+    r->set_elapsed_s(frame.time_s - g.start_time_s);
+  };
+  switch (d.status) {
+    case core::GotoStatus::kArrived:
+      fill_result();
+      return FinishGoal(proto::GoalInfo::SUCCEEDED,
+                        "arrived: estimated distance " + Fixed(d.distance_m) + " m after " +
+                            Fixed(frame.time_s - g.start_time_s, 1) + " s");
+    case core::GotoStatus::kNoProgress:
+      return FinishGoal(proto::GoalInfo::ABORTED,
+                        "no progress: the estimated distance (" + Fixed(d.distance_m) +
+                            " m) did not shrink by " +
+                            Fixed(options_.go_to.controller.progress_min_m) + " m within " +
+                            Fixed(options_.go_to.controller.progress_window_s, 0) + " s");
+    case core::GotoStatus::kTimeout:
+      return FinishGoal(proto::GoalInfo::ABORTED,
+                        "timeout after " + Fixed(options_.go_to.controller.timeout_s, 0) +
+                            " s, estimated distance " + Fixed(d.distance_m) + " m");
+    case core::GotoStatus::kRunning:
+      break;
+  }
+  if (frame.time_s - g.last_progress_s >= options_.go_to.progress_interval_s) {
+    g.last_progress_s = frame.time_s;
+    proto::Event ev;
+    auto* p = ev.mutable_goal_progress();
+    p->set_goal_id(g.id);
+    p->set_kind(g.kind);
+    p->set_fraction(std::clamp(1.0 - d.distance_m / *g.initial_distance, 0.0, 1.0));
+    p->set_phase("walking");
+    p->set_elapsed_s(frame.time_s - g.start_time_s);
+    p->set_bearing_to_target_deg(d.bearing_to_target_rad / kDeg);
+    p->set_distance_m(d.distance_m);
+    p->set_confidence(mean_conf);
+    Publish(std::move(ev), g.owner);
+  }
+}
+
+void Engine::MemorizeStep(const RobotFrame& frame) {
+  Memorize& m = *memorize_;
+  ++m.frames;
+  // The first third lets the sliding averages settle; the rest is averaged.
+  if (m.frames > m.total / 3) {
+    for (const auto& [name, c] : position_->CurrentConfidences()) m.sum[name] += c;
+    ++m.used;
+  }
+  if (m.frames < m.total) return;
+  const uint64_t rid = m.command.request.id();
+  storage::Target target;
+  target.name = m.name;
+  for (const auto& [name, sum] : m.sum) {
+    target.confidences.push_back({name, m.used ? sum / m.used : 0.0});
+  }
+  if (auto p = position_->Position()) {
+    target.pose = storage::PlanarPose{p->x(), p->y(),
+                                      WrapRad(frame.odometry.heading + MapFromOdomOffset())};
+  }
+  target.created_time_us = UnixMicros();
+  const auto mode = m.overwrite ? storage::ModelStore::WriteMode::kInsertOrReplace
+                                : storage::ModelStore::WriteMode::kInsertOnly;
+  ReplyFn reply = std::move(m.command.reply);
+  memorize_.reset();
+  if (auto s = store_->PutTarget(target, mode); !s.ok()) return reply(StorageError(rid, s));
+  proto::Reply r = OkReply(rid);
+  *r.mutable_target() = ToTargetInfo(target);
+  reply(std::move(r));
+}
+
+void Engine::DoMemorizeTarget(Command& c) {
+  const uint64_t rid = c.request.id();
+  const auto& req = c.request.memorize_target();
+  if (auto s = storage::ValidateName(req.name(), "target name"); !s.ok()) {
+    return c.reply(MakeReply(rid, proto::Status::INVALID_ARGUMENT, s.message));
+  }
+  if (state_ != proto::ENGINE_STATE_LOCALIZING || memorize_) {
+    return c.reply(MakeReply(rid, proto::Status::FAILED_PRECONDITION,
+                             std::string("memorize target needs the localizing state; the engine "
+                                         "is ") +
+                                 (memorize_ ? "memorizing another target" : StateName(state_)) +
+                                 (state_ == proto::ENGINE_STATE_IDLE ? " (" + state_reason_ + ")"
+                                                                     : "")));
+  }
+  if (!req.overwrite()) {
+    auto existing = store_->GetTarget(req.name());
+    if (existing.ok()) {
+      return c.reply(MakeReply(rid, proto::Status::ALREADY_EXISTS,
+                               "a target named '" + req.name() +
+                                   "' exists; forget it or memorize with overwrite"));
+    }
+  }
+  auto m = std::make_unique<Memorize>();
+  m->name = req.name();
+  m->overwrite = req.overwrite();
+  m->total = options_.localization.memorize_frames;
+  m->command = std::move(c);
+  memorize_ = std::move(m);
+}
+
+// ---------------------------------------------------------------------------------------------
+// Other requests
+
+void Engine::DoGetStatus(Command& c) {
+  proto::Reply reply = OkReply(c.request.id());
+  auto* s = reply.mutable_get_status();
+  s->set_state(state_);
+  s->set_state_reason(state_reason_);
+  s->set_calibrated(calibration_.has_value());
+  s->mutable_camera()->set_gain(camera_.gain);
+  s->mutable_camera()->set_shutter(camera_.shutter);
+  s->set_num_spots(static_cast<uint32_t>(spots_.size()));
+  auto targets = store_->ListTargets();
+  s->set_num_targets(targets.ok() ? static_cast<uint32_t>(targets->targets.size()) : 0);
+  s->set_matching_policy(options_.localization.localizer.match_all_spots ? "all" : "cycle");
+  for (const auto& n : matched_last_frame_) s->add_matched_spots(n);
+  s->set_frames(frames_);
+  s->set_robot_time_s(have_frame_ ? last_frame_.time_s : 0.0);
+  if (rate_samples_.size() >= 2 &&
+      std::chrono::steady_clock::now() - rate_samples_.back().wall < std::chrono::seconds(1)) {
+    const auto& a = rate_samples_.front();
+    const auto& b = rate_samples_.back();
+    const double wall = std::chrono::duration<double>(b.wall - a.wall).count();
+    if (wall > 0) {
+      s->set_frames_per_second((b.frames - a.frames) / wall);
+      s->set_time_factor((b.robot_time_s - a.robot_time_s) / wall);
+    }
+  }
+  s->set_active_goal_id(goal_ ? goal_->id : 0);
+  s->set_robot(robot_->Describe());
+  s->set_robot_is_simulated(robot_->simulator() != nullptr);
+  s->set_realtime(options_.realtime);
+  *s->mutable_pose() = PoseNow();
+  s->set_position_method(position_->method());
+  s->set_daemon_version(kDaemonVersion);
+  c.reply(std::move(reply));
+}
+
+void Engine::DoListSpots(Command& c) {
+  auto listing = store_->ListSpots();
+  if (!listing.ok()) return c.reply(StorageError(c.request.id(), listing.status()));
+  proto::Reply reply = OkReply(c.request.id());
+  for (const auto& s : listing->spots) *reply.mutable_spots()->add_spots() = ToSpotInfo(s);
+  if (!listing->corrupt.empty()) {
+    std::string msg = "unreadable spots skipped:";
+    for (const auto& bad : listing->corrupt) msg += " '" + bad.name + "'";
+    reply.mutable_status()->set_message(msg);
+  }
+  c.reply(std::move(reply));
+}
+
+namespace {
+// Changing the spot set while a job uses it would pull the rug from under it.
+std::string BusyForSpots(proto::EngineState state, bool memorizing) {
+  if (memorizing) return "busy memorizing a target";
+  if (state == proto::ENGINE_STATE_LEARNING || state == proto::ENGINE_STATE_GOING_TO_TARGET ||
+      state == proto::ENGINE_STATE_CALIBRATING) {
+    return std::string("busy: the engine is ") + StateName(state) + "; cancel the goal first";
+  }
+  return {};
+}
+}  // namespace
+
+void Engine::DoRenameSpot(Command& c) {
+  const uint64_t rid = c.request.id();
+  const auto& req = c.request.rename_spot();
+  if (auto busy = BusyForSpots(state_, memorize_ != nullptr); !busy.empty()) {
+    return c.reply(MakeReply(rid, proto::Status::FAILED_PRECONDITION, busy));
+  }
+  if (auto s = store_->RenameSpot(req.name(), req.new_name()); !s.ok()) {
+    return c.reply(StorageError(rid, s));
+  }
+  ReloadSpots();
+  proto::Reply reply = OkReply(rid);
+  for (const auto& s : spots_) {
+    if (s.name == req.new_name()) *reply.mutable_spot() = ToSpotInfo(s);
+  }
+  c.reply(std::move(reply));
+}
+
+void Engine::DoForgetSpot(Command& c) {
+  const uint64_t rid = c.request.id();
+  if (auto busy = BusyForSpots(state_, memorize_ != nullptr); !busy.empty()) {
+    return c.reply(MakeReply(rid, proto::Status::FAILED_PRECONDITION, busy));
+  }
+  if (auto s = store_->ForgetSpot(c.request.forget_spot().name()); !s.ok()) {
+    return c.reply(StorageError(rid, s));
+  }
+  ReloadSpots();
+  UpdateRestingState();
+  c.reply(OkReply(rid));
+}
+
+void Engine::DoListTargets(Command& c) {
+  auto listing = store_->ListTargets();
+  if (!listing.ok()) return c.reply(StorageError(c.request.id(), listing.status()));
+  proto::Reply reply = OkReply(c.request.id());
+  for (const auto& t : listing->targets) *reply.mutable_targets()->add_targets() = ToTargetInfo(t);
+  if (!listing->corrupt.empty()) {
+    std::string msg = "unreadable targets skipped:";
+    for (const auto& bad : listing->corrupt) msg += " '" + bad.name + "'";
+    reply.mutable_status()->set_message(msg);
+  }
+  c.reply(std::move(reply));
+}
+
+void Engine::DoRenameTarget(Command& c) {
+  const uint64_t rid = c.request.id();
+  const auto& req = c.request.rename_target();
+  if (state_ == proto::ENGINE_STATE_GOING_TO_TARGET) {
+    return c.reply(MakeReply(rid, proto::Status::FAILED_PRECONDITION,
+                             "busy going to a target; cancel the goal first"));
+  }
+  if (auto s = store_->RenameTarget(req.name(), req.new_name()); !s.ok()) {
+    return c.reply(StorageError(rid, s));
+  }
+  proto::Reply reply = OkReply(rid);
+  if (auto t = store_->GetTarget(req.new_name()); t.ok()) *reply.mutable_target() = ToTargetInfo(*t);
+  c.reply(std::move(reply));
+}
+
+void Engine::DoForgetTarget(Command& c) {
+  const uint64_t rid = c.request.id();
+  if (state_ == proto::ENGINE_STATE_GOING_TO_TARGET) {
+    return c.reply(MakeReply(rid, proto::Status::FAILED_PRECONDITION,
+                             "busy going to a target; cancel the goal first"));
+  }
+  if (auto s = store_->ForgetTarget(c.request.forget_target().name()); !s.ok()) {
+    return c.reply(StorageError(rid, s));
+  }
+  c.reply(OkReply(rid));
+}
+
+void Engine::DoExportSpot(Command& c) {
+  auto bytes = store_->ExportSpotBytes(c.request.export_spot().name());
+  if (!bytes.ok()) return c.reply(StorageError(c.request.id(), bytes.status()));
+  proto::Reply reply = OkReply(c.request.id());
+  reply.mutable_export_spot()->set_file(std::move(bytes).value());
+  c.reply(std::move(reply));
+}
+
+void Engine::DoImportSpot(Command& c) {
+  const uint64_t rid = c.request.id();
+  const auto& req = c.request.import_spot();
+  if (auto busy = BusyForSpots(state_, memorize_ != nullptr); !busy.empty()) {
+    return c.reply(MakeReply(rid, proto::Status::FAILED_PRECONDITION, busy));
+  }
+  std::optional<std::string> name;
+  if (!req.name().empty()) name = req.name();
+  auto stored = store_->ImportSpotBytes(req.file(), name, "uploaded spot file");
+  if (!stored.ok()) return c.reply(StorageError(rid, stored.status()));
+  ReloadSpots();
+  UpdateRestingState();
+  proto::Reply reply = OkReply(rid);
+  for (const auto& s : spots_) {
+    if (s.name == *stored) *reply.mutable_spot() = ToSpotInfo(s);
+  }
+  c.reply(std::move(reply));
+}
+
+void Engine::DoSimTeleport(Command& c) {
+  const uint64_t rid = c.request.id();
+  SimulatorControl* sim = robot_->simulator();
+  if (!sim) {
+    return c.reply(MakeReply(rid, proto::Status::FAILED_PRECONDITION,
+                             "teleport needs the fake robot; this is " + robot_->Describe()));
+  }
+  const auto& t = c.request.sim_teleport();
+  if (!std::isfinite(t.x_m()) || !std::isfinite(t.y_m()) || !std::isfinite(t.heading_deg())) {
+    return c.reply(MakeReply(rid, proto::Status::INVALID_ARGUMENT, "teleport pose must be finite"));
+  }
+  sim->Teleport({t.x_m(), t.y_m(), t.heading_deg() * kDeg});
+  DoSimTruePose(c);
+}
+
+void Engine::DoSimTruePose(Command& c) {
+  const uint64_t rid = c.request.id();
+  SimulatorControl* sim = robot_->simulator();
+  if (!sim) {
+    return c.reply(MakeReply(rid, proto::Status::FAILED_PRECONDITION,
+                             "the true pose is known only for the fake robot; this is " +
+                                 robot_->Describe()));
+  }
+  const TruePose p = sim->GetTruePose();
+  proto::Reply reply = OkReply(rid);
+  auto* sp = reply.mutable_sim_pose();
+  sp->set_x_m(p.x);
+  sp->set_y_m(p.y);
+  sp->set_heading_deg(core::WrapDeg(p.heading / kDeg));
+  sp->set_time_s(have_frame_ ? last_frame_.time_s : 0.0);
+  c.reply(std::move(reply));
+}
+
+void Engine::DoClearFault(Command& c) {
+  if (state_ != proto::ENGINE_STATE_FAULT) {
+    return c.reply(MakeReply(c.request.id(), proto::Status::FAILED_PRECONDITION,
+                             std::string("not in fault (the engine is ") + StateName(state_) + ")"));
+  }
+  fault_reason_.clear();
+  UpdateRestingState();
+  c.reply(OkReply(c.request.id()));
+}
+
+}  // namespace panoloc::daemon

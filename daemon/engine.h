@@ -1,0 +1,240 @@
+#ifndef PANOLOC_DAEMON_ENGINE_H_
+#define PANOLOC_DAEMON_ENGINE_H_
+
+#include <chrono>
+#include <condition_variable>
+#include <cstdint>
+#include <deque>
+#include <functional>
+#include <memory>
+#include <mutex>
+#include <optional>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "core/alignment.h"
+#include "core/calibration_procedure.h"
+#include "core/color_calibration.h"
+#include "core/goto_controller.h"
+#include "core/localizer.h"
+#include "core/scan_planner.h"
+#include "core/sector_features.h"
+#include "daemon/position_estimator.h"
+#include "daemon/robot.h"
+#include "daemon/service.h"
+#include "proto/api.pb.h"
+#include "storage/model_store.h"
+
+namespace panoloc::daemon {
+
+// Options of the engine, nested like its jobs. Defaults are the paper's values where it gives
+// them (docs/daemon.md lists them all); Validate() names the first bad field.
+struct EngineOptions {
+  struct Calibration {
+    // The paper's calibration phase (auto-shutter, pixels while the head sweeps, EM, table).
+    core::CalibrationOptions procedure;
+    // The body turns while pixels are collected, so that colours all around are seen
+    // (degrees per second; 0: head only, as the paper describes it).
+    double body_turn_rate_deg_s = 90.0;
+  } calibration;
+
+  struct Learning {
+    core::ScanOptions scan;
+    int self_check_frames = 45;  // frames aligned on the spot after learning (self confidence)
+  } learning;
+
+  struct Localization {
+    core::SectorFeatureOptions features;
+    // Every spot is matched on every frame, where the paper cycled one spot per frame; the
+    // sliding average's weight is therefore lower than core's default (0.05 per frame on each of
+    // 4 spots is about the time constant of 0.2 per visit while cycling through 4).
+    core::LocalizerOptions localizer = [] {
+      core::LocalizerOptions o;
+      o.multi_spot.smoothing = 0.05;
+      return o;
+    }();
+    // The head sweeps side to side while localizing and walking, so that sectors all around
+    // are seen; 0 keeps it straight ahead.
+    double head_sweep_limit_deg = 60.0;
+    double head_tilt_deg = 0.0;
+    // MemorizeTarget averages the sliding confidences over this many frames.
+    int memorize_frames = 60;
+    // Position estimation method; only "multi_spot" so far.
+    std::string position_method = "multi_spot";
+  } localization;
+
+  struct Goto {
+    // The controller's options, with a tighter arrival radius and progress step than
+    // core::GotoOptions' defaults: equation (6) compresses distances toward the spots' centroid
+    // (a true 0.36 m reads as about 0.08 m in the world "tiny"), so the estimate is used as a
+    // direction signal until the confidences balance (docs/daemon.md, "Arrival rule").
+    core::GotoOptions controller = [] {
+      core::GotoOptions o;
+      o.arrival_radius_m = 0.03;
+      o.progress_min_m = 0.01;
+      return o;
+    }();
+    // Abort when no position estimate was available for this long (robot seconds).
+    double no_estimate_timeout_s = 10.0;
+    // Robot seconds of localizing (head sweeping, body still) before the first step, so that
+    // the sliding confidences reflect where the robot is now.
+    double settle_s = 1.5;
+    // Robot seconds between two controller updates (the arrival rule counts updates); the walk
+    // command holds in between.
+    double update_interval_s = 0.2;
+    // Robot seconds between two progress events.
+    double progress_interval_s = 0.25;
+  } go_to;
+
+  // Pace every frame to the robot's real time (--realtime). Without it goals and memorizing run
+  // as fast as the machine allows, and plain localization is paced at idle_time_factor.
+  bool realtime = false;
+  // Robot seconds per wall second while localizing with nothing else to do (0: unpaced).
+  double idle_time_factor = 1.0;
+  // Recent goals kept for GetGoalResult.
+  int recent_goals = 64;
+
+  std::string Validate() const;
+};
+
+// The state machine of panolocd (docs/daemon.md): idle, calibrating, learning, localizing,
+// going to a target, fault. It owns the robot and steps it frame by frame on its own thread;
+// requests arrive through Service::Handle and are executed between frames on that thread, so
+// the engine's state needs no locks. Time comes only from the robot's frames.
+class Engine : public Service {
+ public:
+  // `sink` receives the events (may be null); all three must outlive the engine.
+  Engine(const EngineOptions& options, std::unique_ptr<Robot> robot,
+         std::unique_ptr<storage::ModelStore> store, EventSink* sink);
+  ~Engine() override;
+  Engine(const Engine&) = delete;
+  Engine& operator=(const Engine&) = delete;
+
+  // Loads the colour table, spots and targets from the store and starts the engine thread.
+  // Returns an error message, empty on success. Problems with single records (a corrupt spot)
+  // are logged to stderr and skipped, not fatal.
+  std::string Start();
+  // Aborts the running goal ("daemon shutting down"), answers queued requests UNAVAILABLE and
+  // joins the thread. Idempotent.
+  void Stop();
+
+  void Handle(uint64_t session_id, const proto::Request& request, ReplyFn reply) override;
+
+ private:
+  struct Goal;
+  struct Memorize;
+  struct Command {
+    uint64_t session = 0;
+    proto::Request request;
+    ReplyFn reply;
+  };
+
+  // ---- engine thread ----
+  void Run();
+  void Execute(Command& command);
+  bool WantsFrames() const;
+  void ProcessFrame(RobotFrame& frame);
+  void EnterFault(const std::string& reason);
+  void SetState(proto::EngineState state, const std::string& reason);
+  proto::EngineState RestingState() const;
+  void UpdateRestingState();
+
+  // Request handlers (engine thread); each answers through `reply` exactly once.
+  void DoGetStatus(Command& c);
+  void DoStartGoal(Command& c);
+  void DoCancelGoal(Command& c);
+  void DoGetGoalResult(Command& c);
+  void DoListSpots(Command& c);
+  void DoRenameSpot(Command& c);
+  void DoForgetSpot(Command& c);
+  void DoListTargets(Command& c);
+  void DoRenameTarget(Command& c);
+  void DoForgetTarget(Command& c);
+  void DoMemorizeTarget(Command& c);
+  void DoExportSpot(Command& c);
+  void DoImportSpot(Command& c);
+  void DoSimTeleport(Command& c);
+  void DoSimTruePose(Command& c);
+  void DoClearFault(Command& c);
+
+  // Jobs, one frame at a time.
+  void CalibrateStep(const RobotFrame& frame);
+  void LearnStep(const RobotFrame& frame);
+  void LocalizeStep(const RobotFrame& frame);
+  void GotoStep(const RobotFrame& frame);
+  void MemorizeStep(const RobotFrame& frame);
+  void SweepHead(const RobotFrame& frame, double limit_deg);
+
+  // Goals.
+  void FinishGoal(proto::GoalInfo::State state, const std::string& reason);
+  void PublishProgress(const std::string& phase, double fraction, double coverage = 0.0);
+  proto::GoalInfo* FindGoal(uint64_t goal_id);
+
+  // Spots and localization.
+  std::string ReloadSpots();  // from the store; rebuilds the localizer
+  void RebuildLocalizer();
+  core::FrameFeatures Features(const RobotFrame& frame, double reference_heading_rad) const;
+  double MapFromOdomOffset() const;  // radians; the heading of the odometry frame in the map
+  proto::PoseEstimate PoseNow() const;
+  void Publish(proto::Event event, uint64_t owner = 0);
+  static int64_t UnixMicros();
+
+  EngineOptions options_;
+  std::unique_ptr<Robot> robot_;
+  std::unique_ptr<storage::ModelStore> store_;
+  EventSink* sink_;
+  core::CameraIntrinsics intrinsics_;
+
+  // Requests from the server.
+  std::mutex mutex_;
+  std::condition_variable cv_;
+  std::deque<Command> commands_;
+  bool stop_ = false;
+  std::thread thread_;
+  bool started_ = false;
+
+  // Engine-thread state.
+  proto::EngineState state_ = proto::ENGINE_STATE_IDLE;
+  std::string state_reason_;
+  std::string fault_reason_;
+  std::optional<storage::Calibration> calibration_;
+  CameraSettings camera_;
+  std::vector<storage::Spot> spots_;  // sorted by name
+  std::unique_ptr<core::Localizer> localizer_;
+  std::unique_ptr<PositionEstimator> position_;
+  std::optional<double> map_offset_rad_;  // last heading estimate minus odometry heading
+  std::optional<core::LocalizationResult> last_localization_;
+  std::vector<std::string> matched_last_frame_;
+  // The spot learned in this run that anchors odometry-based spot positions.
+  struct Anchor {
+    Eigen::Vector2d map_position;
+    Odometry odometry;
+    double map_offset_rad = 0.0;
+  };
+  std::optional<Anchor> anchor_;
+  std::unique_ptr<Goal> goal_;
+  std::unique_ptr<Memorize> memorize_;
+  std::deque<proto::GoalInfo> recent_goals_;
+  uint64_t next_goal_id_ = 1;
+  RobotFrame last_frame_;
+  bool have_frame_ = false;
+  uint64_t frames_ = 0;
+  double head_sweep_direction_ = 1.0;
+
+  // Statistics (wall clock, for GetStatus only; never used for decisions).
+  struct RateSample {
+    std::chrono::steady_clock::time_point wall;
+    uint64_t frames;
+    double robot_time_s;
+  };
+  std::deque<RateSample> rate_samples_;
+  // Pacing (wall clock): when the next frame may be taken.
+  std::optional<std::chrono::steady_clock::time_point> pace_wall_anchor_;
+  double pace_robot_anchor_s_ = 0.0;
+  double pace_factor_ = 0.0;
+};
+
+}  // namespace panoloc::daemon
+
+#endif  // PANOLOC_DAEMON_ENGINE_H_

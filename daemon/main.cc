@@ -1,0 +1,194 @@
+// panolocd: the panoloc daemon (docs/daemon.md).
+
+#include <csignal>
+#include <cstdio>
+#include <iostream>
+#include <optional>
+
+#include <boost/asio/io_context.hpp>
+#include <boost/asio/signal_set.hpp>
+#include <boost/asio/steady_timer.hpp>
+#include <boost/program_options.hpp>
+
+#include "daemon/config.h"
+#include "daemon/engine.h"
+#include "daemon/server.h"
+#include "daemon/token.h"
+#include "storage/model_store.h"
+
+namespace po = boost::program_options;
+using namespace panoloc;
+
+namespace {
+
+// Exit codes (docs/daemon.md).
+constexpr int kExitOk = 0;
+constexpr int kExitUsage = 1;    // bad flags or configuration
+constexpr int kExitStartup = 2;  // data directory, store, robot or listening failed
+
+const char* kUsage =
+    "Usage: panolocd [OPTIONS]\n"
+    "       panolocd token [--data-dir DIR]\n"
+    "\n"
+    "The panoloc daemon: localizes the robot from the colour transitions of the room and serves\n"
+    "the panoloc API (docs/protocol.md) over TCP.\n"
+    "\n"
+    "Commands:\n"
+    "  token                  print the API token (created on first use), then exit\n"
+    "\n";
+
+int Usage(const std::string& error) {
+  std::cerr << "panolocd: " << error << "\nTry 'panolocd --help'.\n";
+  return kExitUsage;
+}
+
+std::string FormatEndpoint(const std::string& address, uint16_t port) {
+  if (address.find(':') != std::string::npos) return "[" + address + "]:" + std::to_string(port);
+  return address + ":" + std::to_string(port);
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  po::options_description opts("Options");
+  opts.add_options()
+      ("help,h", "show this help and exit")
+      ("version", "print the version and exit")
+      ("data-dir", po::value<std::string>(),
+       "where models, colour table, targets and the token live (default $PANOLOC_DATA_DIR, "
+       "else ~/.local/share/panoloc)")
+      ("listen", po::value<std::string>(),
+       "ADDR:PORT to listen on (default 127.0.0.1:7878; port 0 picks a free port). A "
+       "non-loopback address requires clients to send the token")
+      ("robot", po::value<std::string>(),
+       "robot backend: sim or sim:WORLD, a built-in world or a world file (default "
+       "sim:living_room)")
+      ("realtime", "pace the fake robot to real time (default: as fast as possible while a goal "
+                   "runs, real time while only localizing)")
+      ("require-token", "refuse clients without the token even on loopback")
+      ("config", po::value<std::string>(),
+       "configuration file, protobuf text format (proto/config.proto); flags override it")
+      ("seed", po::value<uint32_t>(), "seed of the fake robot's noise");
+  po::options_description hidden;
+  hidden.add_options()("command", po::value<std::vector<std::string>>(), "command");
+  po::options_description all;
+  all.add(opts).add(hidden);
+  po::positional_options_description positional;
+  positional.add("command", -1);
+
+  po::variables_map vm;
+  try {
+    po::store(po::command_line_parser(argc, argv).options(all).positional(positional).run(), vm);
+    po::notify(vm);
+  } catch (const std::exception& e) {
+    return Usage(e.what());
+  }
+  if (vm.count("help")) {
+    std::cout << kUsage << opts << "\nOutput: one line 'listening on ADDR:PORT' on stdout once "
+                                    "ready.\nExit codes: 0 ok, 1 usage or configuration error, "
+                                    "2 startup failure.\n";
+    return kExitOk;
+  }
+  if (vm.count("version")) {
+    std::cout << "panolocd " << daemon::kDaemonVersion << " (API " << daemon::kApiMajor << "."
+              << daemon::kApiMinor << ")\n";
+    return kExitOk;
+  }
+
+  daemon::DaemonSettings settings;
+  settings.data_dir = vm.count("data-dir") ? vm["data-dir"].as<std::string>()
+                                           : daemon::DefaultDataDir();
+  std::vector<std::string> commands;
+  if (vm.count("command")) commands = vm["command"].as<std::vector<std::string>>();
+  if (!commands.empty()) {
+    if (commands[0] != "token") return Usage("unknown command '" + commands[0] + "'");
+    if (commands.size() > 1) return Usage("token takes no arguments");
+    std::string error;
+    const std::string token = daemon::LoadOrCreateToken(settings.data_dir, &error);
+    if (token.empty()) {
+      std::cerr << "panolocd: " << error << "\n";
+      return kExitStartup;
+    }
+    std::cout << token << "\n";
+    return kExitOk;
+  }
+
+  if (vm.count("config")) {
+    if (auto e = daemon::LoadConfigFile(vm["config"].as<std::string>(), &settings); !e.empty()) {
+      std::cerr << "panolocd: " << e << "\n";
+      return kExitUsage;
+    }
+  }
+  if (vm.count("listen")) {
+    if (auto e = daemon::ParseListenAddress(vm["listen"].as<std::string>(),
+                                            &settings.server.address, &settings.server.port);
+        !e.empty()) {
+      return Usage(e);
+    }
+  }
+  if (vm.count("robot")) settings.robot = vm["robot"].as<std::string>();
+  if (vm.count("realtime")) settings.engine.realtime = true;
+  if (vm.count("require-token")) settings.server.require_token = true;
+  if (vm.count("seed")) settings.sim.seed = vm["seed"].as<uint32_t>();
+  if (auto e = daemon::ParseRobotSpec(settings.robot, &settings.sim); !e.empty()) return Usage(e);
+  if (!daemon::IsLoopbackAddress(settings.server.address)) settings.server.require_token = true;
+
+  // Data directory, token, store.
+  std::string error;
+  settings.server.token = daemon::LoadOrCreateToken(settings.data_dir, &error);
+  if (settings.server.token.empty()) {
+    std::cerr << "panolocd: " << error << "\n";
+    return kExitStartup;
+  }
+  const std::string db_path = settings.data_dir + "/models.db";
+  auto store = storage::ModelStore::Open(db_path);
+  if (!store.ok()) {
+    std::cerr << "panolocd: cannot open the model store " << db_path << ": "
+              << store.status().ToString() << "\n";
+    return kExitStartup;
+  }
+  auto robot = daemon::MakeSimRobot(settings.sim, &error);
+  if (!robot) {
+    std::cerr << "panolocd: " << error << "\n";
+    return kExitStartup;
+  }
+
+  boost::asio::io_context io;
+  daemon::Server server(io, settings.server, nullptr);
+  daemon::Engine engine(settings.engine, std::move(robot), std::move(store).value(), &server);
+  server.set_service(&engine);
+  if (auto e = engine.Start(); !e.empty()) {
+    std::cerr << "panolocd: " << e << "\n";
+    return kExitStartup;
+  }
+  if (auto e = server.Start(); !e.empty()) {
+    std::cerr << "panolocd: " << e << "\n";
+    engine.Stop();
+    return kExitStartup;
+  }
+
+  boost::asio::signal_set signals(io, SIGINT, SIGTERM);
+  boost::asio::steady_timer flush_timer(io);
+  signals.async_wait([&](const boost::system::error_code& ec, int signo) {
+    if (ec) return;
+    std::cerr << "panolocd: signal " << signo << ", shutting down\n";
+    // Abort the running goal and answer what is queued, then give the io thread a moment to
+    // deliver those last results before the sessions close.
+    engine.Stop();
+    flush_timer.expires_after(std::chrono::milliseconds(200));
+    flush_timer.async_wait([&](const boost::system::error_code&) {
+      server.Stop();
+      io.stop();
+    });
+  });
+  std::signal(SIGPIPE, SIG_IGN);
+
+  std::cout << "listening on " << FormatEndpoint(server.bound_address(), server.port())
+            << std::endl;
+  std::cerr << "panolocd " << daemon::kDaemonVersion << ": robot " << settings.robot
+            << ", data " << settings.data_dir
+            << (settings.server.require_token ? ", token required" : "") << "\n";
+  io.run();
+  engine.Stop();
+  return kExitOk;
+}

@@ -1,0 +1,510 @@
+#include "daemon/server.h"
+
+#include <algorithm>
+#include <deque>
+#include <iostream>
+#include <sstream>
+
+#include <boost/asio/ip/address.hpp>
+#include <boost/asio/post.hpp>
+#include <boost/asio/steady_timer.hpp>
+#include <boost/asio/write.hpp>
+
+namespace panoloc::daemon {
+
+namespace asio = boost::asio;
+using asio::ip::tcp;
+using boost::system::error_code;
+
+namespace {
+
+// Constant-time comparison, so that a wrong token does not leak how much of it was right.
+bool TokenEquals(const std::string& a, const std::string& b) {
+  if (a.size() != b.size()) return false;
+  unsigned char diff = 0;
+  for (size_t i = 0; i < a.size(); ++i) diff |= static_cast<unsigned char>(a[i] ^ b[i]);
+  return diff == 0;
+}
+
+proto::SubscribeRequest::Topic TopicOf(const proto::Event& event) {
+  switch (event.body_case()) {
+    case proto::Event::kBearing: return proto::SubscribeRequest::BEARING;
+    case proto::Event::kPose: return proto::SubscribeRequest::POSE;
+    case proto::Event::kState: return proto::SubscribeRequest::STATE;
+    case proto::Event::kGoalProgress:
+    case proto::Event::kGoalResult: return proto::SubscribeRequest::GOALS;
+    case proto::Event::BODY_NOT_SET: break;
+  }
+  return proto::SubscribeRequest::TOPIC_UNSPECIFIED;
+}
+
+// State changes and goal results are never dropped: there are few of them and a client needs
+// every one (exactly one result per goal).
+bool IsDroppable(const proto::Event& event) {
+  return event.body_case() != proto::Event::kState &&
+         event.body_case() != proto::Event::kGoalResult;
+}
+
+// Names the field numbers of a request body this daemon does not know.
+std::string UnknownBodyDescription(const proto::Request& request) {
+  const auto& unknown = request.GetReflection()->GetUnknownFields(request);
+  std::ostringstream out;
+  for (int i = 0; i < unknown.field_count(); ++i) {
+    if (i) out << ", ";
+    out << unknown.field(i).number();
+  }
+  return unknown.field_count() ? "field " + out.str() : "no body";
+}
+
+}  // namespace
+
+std::string ServerOptions::Validate() const {
+  if (address.empty()) return "server.address must not be empty";
+  if (max_frame_bytes < 64) return "server.max_frame_bytes must be >= 64";
+  if (max_queued_events < 1) return "server.max_queued_events must be >= 1";
+  if (max_queued_replies < 1) return "server.max_queued_replies must be >= 1";
+  if (max_in_flight < 1) return "server.max_in_flight must be >= 1";
+  if (max_sessions < 1) return "server.max_sessions must be >= 1";
+  if (handshake_timeout.count() <= 0) return "server.handshake_timeout must be > 0";
+  if (require_token && token.empty()) return "server.require_token is set but the token is empty";
+  return {};
+}
+
+// One client connection. Lives on the server's io thread only.
+class Session : public std::enable_shared_from_this<Session> {
+ public:
+  Session(Server* server, tcp::socket socket, uint64_t id)
+      : server_(server),
+        socket_(std::move(socket)),
+        timer_(server->io_),
+        decoder_(server->options_.max_frame_bytes),
+        id_(id) {}
+
+  uint64_t id() const { return id_; }
+  bool handshaken() const { return handshaken_; }
+  bool Wants(proto::SubscribeRequest::Topic topic) const {
+    return std::find(topics_.begin(), topics_.end(), topic) != topics_.end();
+  }
+
+  void Start() {
+    auto self = shared_from_this();
+    timer_.expires_after(server_->options_.handshake_timeout);
+    timer_.async_wait([self](const error_code& ec) {
+      if (ec || self->handshaken_ || self->closed_) return;
+      self->SendReply(MakeReply(0, proto::Status::UNAUTHENTICATED,
+                                "no Hello within the handshake timeout"),
+                      /*close_after=*/true);
+    });
+    DoRead();
+  }
+
+  // Closes at once, dropping whatever is queued.
+  void Close() {
+    if (closed_) return;
+    closed_ = true;
+    if (handshaken_) server_->handshaken_sessions_--;
+    error_code ec;
+    timer_.cancel();
+    socket_.shutdown(tcp::socket::shutdown_both, ec);
+    socket_.close(ec);
+    server_->RemoveSession(id_);
+  }
+
+  // Queues a reply. With close_after the session stops reading and closes once it is written.
+  void SendReply(const proto::Reply& reply, bool close_after = false) {
+    if (closed_ || closing_) return;
+    proto::Envelope env;
+    *env.mutable_reply() = reply;
+    Outgoing out;
+    out.bytes = EncodeFrame(env);
+    queue_.push_back(std::move(out));
+    if (close_after) closing_ = true;
+    if (++queued_replies_ > server_->options_.max_queued_replies) {
+      std::cerr << "panolocd: session " << id_ << " does not read its replies; closing it\n";
+      Close();
+      return;
+    }
+    DoWrite();
+  }
+
+  void SendEvent(const proto::Event& event, bool droppable) {
+    if (closed_ || closing_ || !handshaken_) return;
+    Outgoing out;
+    out.is_event = true;
+    out.droppable = droppable;
+    out.event = event;
+    out.event.set_sequence(++event_sequence_);
+    if (droppable && queued_droppable_ >= server_->options_.max_queued_events) {
+      // Drop the oldest droppable event that is not being written.
+      for (size_t i = writing_ ? batch_ : 0; i < queue_.size(); ++i) {
+        if (queue_[i].is_event && queue_[i].droppable) {
+          queue_.erase(queue_.begin() + static_cast<std::ptrdiff_t>(i));
+          --queued_droppable_;
+          break;
+        }
+      }
+    }
+    if (droppable) ++queued_droppable_;
+    queue_.push_back(std::move(out));
+    DoWrite();
+  }
+
+ private:
+  // After the last reply of a refused connection: send FIN, then read and discard what the
+  // client still sends (so that the kernel does not answer with a reset that could destroy the
+  // reply before the client reads it), and close on EOF or after a short while.
+  void Linger() {
+    if (lingering_ || closed_) return;
+    lingering_ = true;
+    error_code ec;
+    socket_.shutdown(tcp::socket::shutdown_send, ec);
+    auto self = shared_from_this();
+    timer_.expires_after(std::chrono::seconds(2));
+    timer_.async_wait([self](const error_code& ec) {
+      if (!ec) self->Close();
+    });
+    DiscardRead();
+  }
+
+  void DiscardRead() {
+    auto self = shared_from_this();
+    socket_.async_read_some(asio::buffer(read_buffer_), [self](const error_code& ec, size_t) {
+      if (self->closed_) return;
+      if (ec) {
+        self->Close();
+        return;
+      }
+      self->DiscardRead();
+    });
+  }
+
+  struct Outgoing {
+    std::string bytes;  // a framed reply
+    bool is_event = false;
+    bool droppable = false;
+    proto::Event event;  // serialized when written, with the drop count filled in
+  };
+
+  void DoRead() {
+    if (closed_ || closing_) return;
+    auto self = shared_from_this();
+    socket_.async_read_some(asio::buffer(read_buffer_),
+                            [self](const error_code& ec, size_t n) { self->OnRead(ec, n); });
+  }
+
+  void OnRead(const error_code& ec, size_t n) {
+    if (closed_) return;
+    if (ec) {  // EOF or reset: the client went away
+      Close();
+      return;
+    }
+    const uint8_t* data = read_buffer_.data();
+    size_t left = n;
+    while (left > 0 && !closing_ && !closed_) {
+      size_t used = 0;
+      const auto result = decoder_.Feed(data, left, &used);
+      data += used;
+      left -= used;
+      if (result == FrameDecoder::Result::kFrame) {
+        HandleFrame(decoder_.payload());
+      } else if (result == FrameDecoder::Result::kTooLarge) {
+        std::ostringstream msg;
+        msg << "frame of " << decoder_.announced() << " bytes exceeds the limit of "
+            << server_->options_.max_frame_bytes << " bytes";
+        SendReply(MakeReply(0, proto::Status::RESOURCE_EXHAUSTED, msg.str()), true);
+        return;
+      } else if (result == FrameDecoder::Result::kBadPrefix) {
+        SendReply(MakeReply(0, proto::Status::INVALID_ARGUMENT,
+                            "bad length prefix (not a varint of at most 10 bytes)"),
+                  true);
+        return;
+      }
+    }
+    DoRead();
+  }
+
+  void HandleFrame(const std::string& payload) {
+    proto::Envelope env;
+    if (!env.ParseFromString(payload)) {
+      SendReply(MakeReply(0, proto::Status::INVALID_ARGUMENT,
+                          "could not parse a " + std::to_string(payload.size()) +
+                              "-byte frame as an Envelope"),
+                /*close_after=*/!handshaken_);
+      return;
+    }
+    if (env.kind_case() != proto::Envelope::kRequest) {
+      SendReply(MakeReply(0, proto::Status::INVALID_ARGUMENT,
+                          "expected a Request envelope from the client"),
+                !handshaken_);
+      return;
+    }
+    HandleRequest(env.request());
+  }
+
+  void HandleRequest(const proto::Request& request) {
+    const uint64_t rid = request.id();
+    if (!handshaken_) {
+      if (request.body_case() != proto::Request::kHello) {
+        SendReply(MakeReply(rid, proto::Status::UNAUTHENTICATED,
+                            "handshake required: the first request must be Hello"),
+                  true);
+        return;
+      }
+      HandleHello(request);
+      return;
+    }
+    switch (request.body_case()) {
+      case proto::Request::kHello:
+        SendReply(MakeReply(rid, proto::Status::FAILED_PRECONDITION, "already handshaken"));
+        return;
+      case proto::Request::kSubscribe: {
+        std::vector<proto::SubscribeRequest::Topic> topics;
+        for (int t : request.subscribe().topics()) {
+          if (t <= proto::SubscribeRequest::TOPIC_UNSPECIFIED ||
+              !proto::SubscribeRequest::Topic_IsValid(t)) {
+            SendReply(MakeReply(rid, proto::Status::INVALID_ARGUMENT,
+                                "unknown subscription topic " + std::to_string(t)));
+            return;
+          }
+          topics.push_back(static_cast<proto::SubscribeRequest::Topic>(t));
+        }
+        topics_ = std::move(topics);
+        SendReply(OkReply(rid));
+        return;
+      }
+      case proto::Request::BODY_NOT_SET:
+        SendReply(MakeReply(rid, proto::Status::UNIMPLEMENTED,
+                            "unknown request type (" + UnknownBodyDescription(request) +
+                                "); this daemon speaks API " + std::to_string(kApiMajor) + "." +
+                                std::to_string(kApiMinor)));
+        return;
+      default:
+        break;
+    }
+    if (in_flight_ >= server_->options_.max_in_flight) {
+      SendReply(MakeReply(rid, proto::Status::RESOURCE_EXHAUSTED,
+                          "too many requests in flight (limit " +
+                              std::to_string(server_->options_.max_in_flight) + ")"));
+      return;
+    }
+    ++in_flight_;
+    std::weak_ptr<Session> weak = weak_from_this();
+    asio::io_context* io = &server_->io_;
+    server_->service_->Handle(id_, request, [weak, io](proto::Reply reply) {
+      asio::post(*io, [weak, reply = std::move(reply)]() mutable {
+        if (auto self = weak.lock()) self->OnServiceReply(std::move(reply));
+      });
+    });
+  }
+
+  void HandleHello(const proto::Request& request) {
+    const auto& hello = request.hello();
+    const uint64_t rid = request.id();
+    if (hello.api_major() != kApiMajor) {
+      std::ostringstream msg;
+      msg << "API version " << hello.api_major() << "." << hello.api_minor()
+          << " is not supported; this daemon speaks " << kApiMajor << "." << kApiMinor
+          << " (the major versions must match)";
+      SendReply(MakeReply(rid, proto::Status::FAILED_PRECONDITION, msg.str()), true);
+      return;
+    }
+    const std::string& expected = server_->options_.token;
+    if (!hello.token().empty() || server_->options_.require_token) {
+      if (hello.token().empty()) {
+        SendReply(MakeReply(rid, proto::Status::UNAUTHENTICATED,
+                            "this daemon requires a token (see `panolocd token`)"),
+                  true);
+        return;
+      }
+      if (expected.empty() || !TokenEquals(hello.token(), expected)) {
+        SendReply(MakeReply(rid, proto::Status::UNAUTHENTICATED, "wrong token"), true);
+        return;
+      }
+    }
+    if (server_->handshaken_sessions_.load() >= server_->options_.max_sessions) {
+      SendReply(MakeReply(rid, proto::Status::RESOURCE_EXHAUSTED,
+                          "too many sessions (limit " +
+                              std::to_string(server_->options_.max_sessions) + ")"),
+                true);
+      return;
+    }
+    handshaken_ = true;
+    server_->handshaken_sessions_++;
+    timer_.cancel();
+    proto::Reply reply = OkReply(rid);
+    auto* hr = reply.mutable_hello();
+    hr->set_api_major(kApiMajor);
+    hr->set_api_minor(kApiMinor);
+    hr->set_daemon_version(kDaemonVersion);
+    hr->set_session_id(id_);
+    hr->set_max_frame_bytes(static_cast<uint32_t>(server_->options_.max_frame_bytes));
+    SendReply(reply);
+  }
+
+  void OnServiceReply(proto::Reply reply) {
+    --in_flight_;
+    if (reply.body_case() == proto::Reply::kGetStatus) {
+      reply.mutable_get_status()->set_sessions(
+          static_cast<uint32_t>(server_->handshaken_sessions_.load()));
+    }
+    SendReply(reply);
+  }
+
+  void DoWrite() {
+    if (writing_ || closed_) return;
+    if (queue_.empty()) {
+      if (closing_) Linger();
+      return;
+    }
+    // Batch queued messages into one write of up to 64 KiB (at least one message).
+    write_buffer_.clear();
+    batch_ = 0;
+    for (auto& out : queue_) {
+      if (batch_ > 0 && write_buffer_.size() >= 64 * 1024) break;
+      if (out.is_event) {
+        out.event.set_dropped(out.event.sequence() - last_sent_sequence_ - 1);
+        last_sent_sequence_ = out.event.sequence();
+        proto::Envelope env;
+        *env.mutable_event() = out.event;
+        write_buffer_ += EncodeFrame(env);
+      } else {
+        write_buffer_ += out.bytes;
+      }
+      ++batch_;
+    }
+    writing_ = true;
+    auto self = shared_from_this();
+    asio::async_write(socket_, asio::buffer(write_buffer_),
+                      [self](const error_code& ec, size_t) { self->OnWrite(ec); });
+  }
+
+  void OnWrite(const error_code& ec) {
+    writing_ = false;
+    if (closed_) return;
+    if (ec) {
+      Close();
+      return;
+    }
+    for (size_t i = 0; i < batch_ && !queue_.empty(); ++i) {
+      const Outgoing& out = queue_.front();
+      if (out.is_event && out.droppable) --queued_droppable_;
+      if (!out.is_event) --queued_replies_;
+      queue_.pop_front();
+    }
+    batch_ = 0;
+    DoWrite();
+  }
+
+  Server* server_;
+  tcp::socket socket_;
+  asio::steady_timer timer_;
+  FrameDecoder decoder_;
+  uint64_t id_;
+  std::array<uint8_t, 64 * 1024> read_buffer_;
+  bool handshaken_ = false;
+  bool closing_ = false;
+  bool closed_ = false;
+  bool lingering_ = false;
+  std::vector<proto::SubscribeRequest::Topic> topics_;
+  std::deque<Outgoing> queue_;
+  // While writing_, the first batch_ entries of queue_ are being written; the drop logic leaves
+  // them in place.
+  std::string write_buffer_;
+  size_t batch_ = 0;
+  bool writing_ = false;
+  size_t queued_droppable_ = 0;
+  size_t queued_replies_ = 0;
+  size_t in_flight_ = 0;
+  uint64_t event_sequence_ = 0;
+  uint64_t last_sent_sequence_ = 0;
+};
+
+Server::Server(asio::io_context& io, ServerOptions options, Service* service)
+    : io_(io), options_(std::move(options)), service_(service), acceptor_(io) {}
+
+Server::~Server() = default;
+
+std::string Server::Start() {
+  if (std::string err = options_.Validate(); !err.empty()) return err;
+  error_code ec;
+  tcp::resolver resolver(io_);
+  auto endpoints = resolver.resolve(options_.address, std::to_string(options_.port),
+                                    tcp::resolver::numeric_service, ec);
+  if (ec || endpoints.empty()) {
+    return "cannot resolve listen address '" + options_.address + "': " + ec.message();
+  }
+  const tcp::endpoint endpoint = endpoints.begin()->endpoint();
+  const std::string where = options_.address + ":" + std::to_string(options_.port);
+  acceptor_.open(endpoint.protocol(), ec);
+  if (!ec) acceptor_.set_option(tcp::acceptor::reuse_address(true), ec);
+  if (!ec) acceptor_.bind(endpoint, ec);
+  if (!ec) acceptor_.listen(asio::socket_base::max_listen_connections, ec);
+  if (ec) {
+    error_code ignored;
+    acceptor_.close(ignored);
+    return "cannot listen on " + where + ": " + ec.message();
+  }
+  const tcp::endpoint local = acceptor_.local_endpoint(ec);
+  port_ = local.port();
+  bound_address_ = local.address().to_string();
+  DoAccept();
+  return {};
+}
+
+void Server::DoAccept() {
+  acceptor_.async_accept([this](const error_code& ec, tcp::socket socket) {
+    if (stopped_) return;
+    if (!ec) {
+      error_code ignored;
+      socket.set_option(tcp::no_delay(true), ignored);
+      const uint64_t id = next_session_id_++;
+      auto session = std::make_shared<Session>(this, std::move(socket), id);
+      sessions_[id] = session;
+      session->Start();
+    } else if (ec == asio::error::operation_aborted) {
+      return;
+    }
+    DoAccept();
+  });
+}
+
+void Server::Stop() {
+  if (stopped_) return;
+  stopped_ = true;
+  error_code ec;
+  acceptor_.close(ec);
+  auto sessions = sessions_;  // Close() removes from the map
+  for (auto& [id, session] : sessions) session->Close();
+  sessions_.clear();
+}
+
+void Server::RemoveSession(uint64_t id) { sessions_.erase(id); }
+
+void Server::Publish(proto::Event event, uint64_t owner_session) {
+  // Bound the backlog between the engine thread and the io thread: when the io thread falls
+  // behind, droppable events are dropped here rather than piling up.
+  constexpr int64_t kMaxPending = 4096;
+  const bool droppable = IsDroppable(event);
+  if (droppable && pending_events_.load() >= kMaxPending) {
+    events_dropped_++;
+    return;
+  }
+  pending_events_++;
+  asio::post(io_, [this, event = std::move(event), owner_session]() {
+    pending_events_--;
+    Fanout(event, owner_session);
+  });
+}
+
+void Server::Fanout(const proto::Event& event, uint64_t owner_session) {
+  if (stopped_) return;
+  const auto topic = TopicOf(event);
+  const bool droppable = IsDroppable(event);
+  for (auto& [id, session] : sessions_) {
+    if (!session->handshaken()) continue;
+    const bool own_goal = topic == proto::SubscribeRequest::GOALS && id == owner_session;
+    if (own_goal || session->Wants(topic)) session->SendEvent(event, droppable);
+  }
+}
+
+}  // namespace panoloc::daemon

@@ -1,0 +1,10 @@
+# Tests across modules: the daemon's server with the real client over loopback, and the real
+# panolocd binary with the fake robot driven by the real client and CLI.
+panoloc_test(server_client_test LIBS panoloc_daemon_net panoloc_client TIMEOUT 60)
+
+if(TARGET panolocd AND TARGET panoloc)
+  panoloc_test(daemon_test LIBS panoloc_client TIMEOUT 300 LABELS integration)
+  target_compile_definitions(daemon_test PRIVATE
+    PANOLOCD_PATH="$<TARGET_FILE:panolocd>" PANOLOC_PATH="$<TARGET_FILE:panoloc>")
+  add_dependencies(daemon_test panolocd panoloc)
+endif()

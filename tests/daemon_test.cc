@@ -1,0 +1,532 @@
+// The real panolocd binary with the fake robot in the world "tiny", driven over loopback by the
+// real client library and the real `panoloc` CLI: the demo sequence, restart, every refusal
+// path, a client that disconnects mid-goal, two clients at once. Waits are on replies and
+// events with timeouts, never sleeps.
+
+#include <sys/wait.h>
+
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <memory>
+#include <string>
+
+#include <gtest/gtest.h>
+
+#include "client/client.h"
+#include "client/daemon_process.h"
+#include "client/wire.h"
+#include "tests/raw_connection.h"
+
+namespace panoloc {
+namespace {
+
+using namespace std::chrono_literals;
+using client::DaemonProcess;
+using client::SocketClient;
+namespace fs = std::filesystem;
+
+// Fewer views and faster turns than the paper's defaults, so that a whole learn takes about a
+// second of wall time in the small world.
+constexpr const char* kFastConfig = R"(
+calibration { sweep_frames: 60 body_turn_rate_deg_s: 90 em_max_iterations: 40 }
+learning { min_views_per_sector: 3 body_turn_rate_deg_s: 60 self_check_frames: 15 }
+localization { memorize_frames: 30 }
+go_to { timeout_s: 60 progress_window_s: 20 }
+)";
+
+std::string MakeTempDir(const std::string& tag) {
+  std::string tmpl = (fs::temp_directory_path() / ("panoloc-test-" + tag + "-XXXXXX")).string();
+  EXPECT_NE(::mkdtemp(tmpl.data()), nullptr);
+  return tmpl;
+}
+
+std::string WriteConfig(const std::string& dir, const std::string& extra = "") {
+  const std::string path = dir + "/fast.conf";
+  std::ofstream(path) << kFastConfig << extra;
+  return path;
+}
+
+struct RunResult {
+  int exit_code = -1;
+  std::string output;
+};
+
+// Runs a command line through the shell, capturing stdout and stderr.
+RunResult RunCommand(const std::string& command) {
+  RunResult r;
+  FILE* p = ::popen((command + " 2>&1").c_str(), "r");
+  if (!p) return r;
+  char buf[4096];
+  size_t n;
+  while ((n = fread(buf, 1, sizeof(buf), p)) > 0) r.output.append(buf, n);
+  const int status = ::pclose(p);
+  r.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  return r;
+}
+
+class DaemonTest : public ::testing::Test {
+ protected:
+  // A data directory with a colour table and two spots ("a", "b"), made once for the suite.
+  static void SetUpTestSuite() {
+    template_dir_ = new std::string(MakeTempDir("template"));
+    std::unique_ptr<DaemonProcess> d;
+    ASSERT_TRUE(StartDaemon(*template_dir_, {}, &d).ok());
+    std::unique_ptr<SocketClient> c;
+    ASSERT_TRUE(ConnectTo(*d, "", &c).ok());
+    uint64_t id = 0;
+    proto::GoalInfo info;
+    ASSERT_TRUE(c->StartCalibrate(&id).ok());
+    ASSERT_TRUE(c->WaitGoal(id, 120s, nullptr, &info).ok());
+    ASSERT_EQ(info.state(), proto::GoalInfo::SUCCEEDED) << info.reason();
+    for (auto [name, x] : {std::pair{"a", -0.3}, std::pair{"b", 0.3}}) {
+      ASSERT_TRUE(c->SimTeleport(1.0 + x, 1.0, 0.0).ok());
+      ASSERT_TRUE(c->StartLearnSpot(name, std::make_pair(x, 0.0), &id).ok());
+      ASSERT_TRUE(c->WaitGoal(id, 120s, nullptr, &info).ok());
+      ASSERT_EQ(info.state(), proto::GoalInfo::SUCCEEDED) << info.reason();
+    }
+    c.reset();
+    EXPECT_EQ(d->Stop(), 0);  // exit status 0 after SIGTERM
+  }
+  static void TearDownTestSuite() {
+    std::error_code ec;
+    fs::remove_all(*template_dir_, ec);
+    delete template_dir_;
+  }
+
+  void TearDown() override {
+    clients_.clear();
+    daemons_.clear();
+    std::error_code ec;
+    for (const auto& d : dirs_) fs::remove_all(d, ec);
+  }
+
+  static client::Status StartDaemon(const std::string& dir, std::vector<std::string> extra,
+                                    std::unique_ptr<DaemonProcess>* out) {
+    std::vector<std::string> args = {"--data-dir", dir, "--listen", "127.0.0.1:0",
+                                     "--robot", "sim:tiny", "--config", WriteConfig(dir)};
+    args.insert(args.end(), extra.begin(), extra.end());
+    return DaemonProcess::Start(PANOLOCD_PATH, args, 30s, out, /*quiet=*/true,
+                                dir + "/panolocd.log");
+  }
+
+  static client::Status ConnectTo(const DaemonProcess& d, const std::string& token,
+                                  std::unique_ptr<SocketClient>* out) {
+    client::ConnectOptions o;
+    o.host = d.host();
+    o.port = d.port();
+    o.token = token;
+    o.client_name = "daemon_test";
+    return SocketClient::Connect(o, out);
+  }
+
+  // A fresh data directory: empty, or a copy of the calibrated template with spots a and b.
+  std::string NewDir(bool from_template) {
+    const std::string dir = MakeTempDir("case");
+    dirs_.push_back(dir);
+    if (from_template) {
+      fs::copy(*template_dir_, dir, fs::copy_options::recursive | fs::copy_options::overwrite_existing);
+    }
+    return dir;
+  }
+
+  DaemonProcess* Start(const std::string& dir, std::vector<std::string> extra = {}) {
+    std::unique_ptr<DaemonProcess> d;
+    auto s = StartDaemon(dir, std::move(extra), &d);
+    EXPECT_TRUE(s.ok()) << s.ToString();
+    if (!s.ok()) return nullptr;
+    daemons_.push_back(std::move(d));
+    return daemons_.back().get();
+  }
+
+  SocketClient* Connect(const DaemonProcess* d, const std::string& token = "") {
+    std::unique_ptr<SocketClient> c;
+    auto s = ConnectTo(*d, token, &c);
+    EXPECT_TRUE(s.ok()) << s.ToString();
+    if (!s.ok()) return nullptr;
+    clients_.push_back(std::move(c));
+    return clients_.back().get();
+  }
+
+  std::string Cli(const DaemonProcess* d) {
+    return std::string(PANOLOC_PATH) + " --connect " + d->host() + ":" + std::to_string(d->port());
+  }
+
+  static std::string* template_dir_;
+  std::vector<std::string> dirs_;
+  std::vector<std::unique_ptr<DaemonProcess>> daemons_;  // destroyed after the clients
+  std::vector<std::unique_ptr<SocketClient>> clients_;
+};
+
+std::string* DaemonTest::template_dir_ = nullptr;
+
+bool IsState(const proto::Event& e, proto::EngineState s) {
+  return e.has_state() && e.state().state() == s;
+}
+
+// ---- the whole story ----
+
+TEST_F(DaemonTest, DemoRunsEndToEndWithTheRealBinaries) {
+  const std::string dir = NewDir(false);
+  const RunResult r = RunCommand(std::string(PANOLOC_PATH) + " --timeout 120 demo --world tiny --daemon " +
+                                 PANOLOCD_PATH + " --config " + WriteConfig(dir));
+  EXPECT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("calibrate: succeeded"), std::string::npos) << r.output;
+  for (const char* spot : {"east", "north", "west", "south"}) {
+    EXPECT_NE(r.output.find(std::string("learn-spot ") + spot + ": succeeded"), std::string::npos)
+        << r.output;
+  }
+  EXPECT_NE(r.output.find("memorised 'centre'"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("kidnapping"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("goto centre: succeeded"), std::string::npos) << r.output;
+  // The robot walked back: it ends much nearer the target than where it was kidnapped to.
+  const std::string key = "true distance from the target: ";
+  const auto at = r.output.find(key);
+  ASSERT_NE(at, std::string::npos) << r.output;
+  const double distance = std::stod(r.output.substr(at + key.size()));
+  const std::string kidnap_key = "(kidnapped ";
+  const auto k = r.output.find(kidnap_key, at);
+  ASSERT_NE(k, std::string::npos) << r.output;
+  const double kidnapped = std::stod(r.output.substr(k + kidnap_key.size()));
+  EXPECT_LT(distance, 0.5 * kidnapped) << r.output;
+}
+
+TEST_F(DaemonTest, RestartKeepsSpotsColourTableAndTargets) {
+  const std::string dir = NewDir(true);
+  {
+    DaemonProcess* d = Start(dir);
+    ASSERT_TRUE(d);
+    SocketClient* c = Connect(d);
+    ASSERT_TRUE(c);
+    ASSERT_TRUE(c->Subscribe({proto::SubscribeRequest::BEARING}).ok());
+    // Localizing right away: bearings for both spots.
+    proto::Event e;
+    ASSERT_TRUE(c->WaitForEvent([](const proto::Event& ev) { return ev.has_bearing(); }, 30s, &e));
+    ASSERT_EQ(e.bearing().spots_size(), 2);
+    proto::TargetInfo t;
+    ASSERT_TRUE(c->MemorizeTarget("home", false, &t).ok());
+    EXPECT_EQ(t.confidences_size(), 2);
+    clients_.clear();
+    EXPECT_EQ(daemons_.back()->Stop(), 0);
+  }
+  DaemonProcess* d = Start(dir);
+  ASSERT_TRUE(d);
+  SocketClient* c = Connect(d);
+  ASSERT_TRUE(c);
+  proto::GetStatusReply s;
+  ASSERT_TRUE(c->GetStatus(&s).ok());
+  EXPECT_TRUE(s.calibrated());
+  EXPECT_EQ(s.num_spots(), 2u);
+  EXPECT_EQ(s.num_targets(), 1u);
+  EXPECT_EQ(s.state(), proto::ENGINE_STATE_LOCALIZING);
+  EXPECT_EQ(s.matching_policy(), "all");
+  std::vector<proto::SpotInfo> spots;
+  ASSERT_TRUE(c->ListSpots(&spots).ok());
+  ASSERT_EQ(spots.size(), 2u);
+  EXPECT_EQ(spots[0].name(), "a");
+  EXPECT_NEAR(spots[0].x_m(), -0.3, 1e-9);
+  std::vector<proto::TargetInfo> targets;
+  ASSERT_TRUE(c->ListTargets(&targets).ok());
+  ASSERT_EQ(targets.size(), 1u);
+  EXPECT_EQ(targets[0].name(), "home");
+  // And it localizes against them.
+  ASSERT_TRUE(c->Subscribe({proto::SubscribeRequest::POSE}).ok());
+  proto::Event e;
+  ASSERT_TRUE(c->WaitForEvent(
+      [](const proto::Event& ev) { return ev.has_pose() && ev.pose().pose().valid(); }, 30s, &e));
+  ASSERT_TRUE(c->GetStatus(&s).ok());
+  EXPECT_GT(s.frames(), 0u);
+}
+
+// ---- refusals ----
+
+TEST_F(DaemonTest, LearnBeforeCalibrateIsRefused) {
+  DaemonProcess* d = Start(NewDir(false));
+  ASSERT_TRUE(d);
+  SocketClient* c = Connect(d);
+  ASSERT_TRUE(c);
+  uint64_t id = 0;
+  auto s = c->StartLearnSpot("kitchen", std::nullopt, &id);
+  EXPECT_EQ(s.code, proto::Status::FAILED_PRECONDITION) << s.ToString();
+  EXPECT_NE(s.message.find("calibrate"), std::string::npos) << s.message;
+  proto::GetStatusReply st;
+  ASSERT_TRUE(c->GetStatus(&st).ok());
+  EXPECT_EQ(st.state(), proto::ENGINE_STATE_IDLE);
+  proto::TargetInfo t;
+  EXPECT_EQ(c->MemorizeTarget("t", false, &t).code, proto::Status::FAILED_PRECONDITION);
+}
+
+TEST_F(DaemonTest, RequestRefusalsHaveClearCodes) {
+  DaemonProcess* d = Start(NewDir(true));
+  ASSERT_TRUE(d);
+  SocketClient* c = Connect(d);
+  ASSERT_TRUE(c);
+  uint64_t id = 0;
+  EXPECT_EQ(c->StartGoto("nowhere", &id).code, proto::Status::NOT_FOUND);
+  EXPECT_EQ(c->StartGoto("", &id).code, proto::Status::INVALID_ARGUMENT);
+  EXPECT_EQ(c->StartLearnSpot("a", std::nullopt, &id).code, proto::Status::ALREADY_EXISTS);
+  EXPECT_EQ(c->StartLearnSpot("", std::nullopt, &id).code, proto::Status::INVALID_ARGUMENT);
+  EXPECT_EQ(c->StartLearnSpot("bad\nname", std::nullopt, &id).code, proto::Status::INVALID_ARGUMENT);
+  EXPECT_EQ(c->CancelGoal(12345).code, proto::Status::NOT_FOUND);
+  EXPECT_EQ(c->GetGoalResult(12345, nullptr).code, proto::Status::NOT_FOUND);
+  EXPECT_EQ(c->ForgetSpot("nope").code, proto::Status::NOT_FOUND);
+  EXPECT_EQ(c->RenameSpot("a", "b").code, proto::Status::ALREADY_EXISTS);
+  EXPECT_EQ(c->ForgetTarget("nope").code, proto::Status::NOT_FOUND);
+  EXPECT_EQ(c->ClearFault().code, proto::Status::FAILED_PRECONDITION);
+  proto::SpotInfo info;
+  auto s = c->ImportSpot("this is not a spot file", "", &info);
+  EXPECT_TRUE(s.code == proto::Status::INVALID_ARGUMENT || s.code == proto::Status::DATA_LOSS)
+      << s.ToString();
+  // A goal while another runs.
+  ASSERT_TRUE(c->StartCalibrate(&id).ok());
+  uint64_t other = 0;
+  s = c->StartLearnSpot("c", std::nullopt, &other);
+  EXPECT_EQ(s.code, proto::Status::FAILED_PRECONDITION) << s.ToString();
+  EXPECT_NE(s.message.find("busy"), std::string::npos);
+  EXPECT_EQ(c->ForgetSpot("a").code, proto::Status::FAILED_PRECONDITION);
+  ASSERT_TRUE(c->CancelGoal(id).ok());
+  proto::GoalInfo result;
+  ASSERT_TRUE(c->WaitGoal(id, 30s, nullptr, &result).ok());
+  EXPECT_EQ(result.state(), proto::GoalInfo::CANCELED);
+  // Exactly one result: asking again gives the same, canceling again is refused.
+  proto::GoalInfo again;
+  ASSERT_TRUE(c->GetGoalResult(id, &again).ok());
+  EXPECT_EQ(again.state(), proto::GoalInfo::CANCELED);
+  EXPECT_EQ(c->CancelGoal(id).code, proto::Status::FAILED_PRECONDITION);
+  // The stored colour table survived the canceled calibration.
+  proto::GetStatusReply st;
+  ASSERT_TRUE(c->GetStatus(&st).ok());
+  EXPECT_TRUE(st.calibrated());
+  EXPECT_EQ(st.state(), proto::ENGINE_STATE_LOCALIZING);
+}
+
+TEST_F(DaemonTest, ProtocolRefusalsKeepTheDaemonUp) {
+  DaemonProcess* d = Start(NewDir(false), {"--require-token"});
+  ASSERT_TRUE(d);
+  std::ifstream in(dirs_.back() + "/token");
+  std::string token;
+  std::getline(in, token);
+  ASSERT_GE(token.size(), 32u);
+  EXPECT_EQ(fs::status(dirs_.back() + "/token").permissions() & fs::perms::all,
+            fs::perms::owner_read | fs::perms::owner_write);
+  // The `token` command shows the same token.
+  RunResult tr = RunCommand(std::string(PANOLOCD_PATH) + " token --data-dir " + dirs_.back());
+  EXPECT_EQ(tr.exit_code, 0);
+  EXPECT_EQ(tr.output, token + "\n");
+
+  std::unique_ptr<SocketClient> c;
+  EXPECT_EQ(ConnectTo(*d, "", &c).code, proto::Status::UNAUTHENTICATED);
+  EXPECT_EQ(ConnectTo(*d, "bad-token", &c).code, proto::Status::UNAUTHENTICATED);
+  {
+    testing::RawConnection raw(d->host(), d->port());
+    auto reply = raw.Hello(2, 0, token);
+    ASSERT_TRUE(reply);
+    EXPECT_EQ(reply->status().code(), proto::Status::FAILED_PRECONDITION);
+    EXPECT_TRUE(raw.WaitClosed());
+  }
+  {
+    testing::RawConnection raw(d->host(), d->port());
+    auto reply = raw.Hello(1, 0, token);
+    ASSERT_TRUE(reply);
+    ASSERT_EQ(reply->status().code(), proto::Status::OK);
+    // Garbage in a frame: INVALID_ARGUMENT, the session goes on.
+    ASSERT_TRUE(raw.SendBytes(std::string("\x04\xde\xad\xbe\xef", 5)));
+    reply = raw.ReadReply();
+    ASSERT_TRUE(reply);
+    EXPECT_EQ(reply->status().code(), proto::Status::INVALID_ARGUMENT);
+    // An unknown request type: UNIMPLEMENTED.
+    ASSERT_TRUE(raw.SendBytes(std::string("\x07\x0a\x05\x08\x03\xba\x3e\x00", 8)));
+    reply = raw.ReadReply();
+    ASSERT_TRUE(reply);
+    EXPECT_EQ(reply->id(), 3u);
+    EXPECT_EQ(reply->status().code(), proto::Status::UNIMPLEMENTED);
+    // An oversized frame: RESOURCE_EXHAUSTED, closed.
+    std::string prefix;
+    client::wire::AppendVarint(client::wire::kMaxFrameBytes + 1, &prefix);
+    ASSERT_TRUE(raw.SendBytes(prefix + std::string(1000, 'x')));
+    reply = raw.ReadReply();
+    ASSERT_TRUE(reply);
+    EXPECT_EQ(reply->status().code(), proto::Status::RESOURCE_EXHAUSTED);
+    EXPECT_TRUE(raw.WaitClosed());
+  }
+  // Still serving.
+  SocketClient* ok = Connect(d, token);
+  ASSERT_TRUE(ok);
+  EXPECT_TRUE(ok->GetStatus(nullptr).ok());
+}
+
+// ---- goals and sessions ----
+
+TEST_F(DaemonTest, ClientThatDisconnectsMidGoalCanFetchTheResultLater) {
+  DaemonProcess* d = Start(NewDir(true));
+  ASSERT_TRUE(d);
+  uint64_t id = 0;
+  {
+    std::unique_ptr<SocketClient> a;
+    ASSERT_TRUE(ConnectTo(*d, "", &a).ok());
+    ASSERT_TRUE(a->StartLearnSpot("c", std::make_pair(0.0, 0.3), &id).ok());
+    // Wait for the first progress event, then vanish.
+    ASSERT_TRUE(a->WaitForEvent([](const proto::Event& e) { return e.has_goal_progress(); }, 30s));
+  }
+  SocketClient* b = Connect(d);
+  ASSERT_TRUE(b);
+  ASSERT_TRUE(b->Subscribe({proto::SubscribeRequest::GOALS}).ok());
+  proto::GoalInfo info;
+  ASSERT_TRUE(b->GetGoalResult(id, &info).ok());
+  if (info.state() == proto::GoalInfo::EXECUTING) {
+    proto::Event e;
+    ASSERT_TRUE(b->WaitForEvent(
+        [&](const proto::Event& ev) {
+          return ev.has_goal_result() && ev.goal_result().goal_id() == id;
+        },
+        60s, &e));
+    info = e.goal_result();
+  }
+  EXPECT_EQ(info.state(), proto::GoalInfo::SUCCEEDED) << info.reason();
+  EXPECT_EQ(info.spot().name(), "c");
+  std::vector<proto::SpotInfo> spots;
+  ASSERT_TRUE(b->ListSpots(&spots).ok());
+  EXPECT_EQ(spots.size(), 3u);
+}
+
+TEST_F(DaemonTest, TwoClientsAtOnce) {
+  DaemonProcess* d = Start(NewDir(true));
+  ASSERT_TRUE(d);
+  SocketClient* watcher = Connect(d);
+  SocketClient* driver = Connect(d);
+  ASSERT_TRUE(watcher && driver);
+  ASSERT_TRUE(watcher->Subscribe({proto::SubscribeRequest::STATE, proto::SubscribeRequest::GOALS,
+                                  proto::SubscribeRequest::BEARING})
+                  .ok());
+  proto::GetStatusReply st;
+  ASSERT_TRUE(watcher->GetStatus(&st).ok());
+  EXPECT_EQ(st.sessions(), 2u);
+  uint64_t id = 0;
+  ASSERT_TRUE(driver->StartLearnSpot("c", std::make_pair(0.0, -0.3), &id).ok());
+  // The watcher cannot start another goal meanwhile, but sees this one's progress and states.
+  uint64_t other = 0;
+  EXPECT_EQ(watcher->StartCalibrate(&other).code, proto::Status::FAILED_PRECONDITION);
+  ASSERT_TRUE(watcher->WaitForEvent(
+      [](const proto::Event& e) { return IsState(e, proto::ENGINE_STATE_LEARNING); }, 30s));
+  ASSERT_TRUE(watcher->WaitForEvent(
+      [&](const proto::Event& e) {
+        return e.has_goal_progress() && e.goal_progress().goal_id() == id;
+      },
+      30s));
+  proto::GoalInfo info;
+  ASSERT_TRUE(driver->WaitGoal(id, 60s, nullptr, &info).ok());
+  EXPECT_EQ(info.state(), proto::GoalInfo::SUCCEEDED) << info.reason();
+  ASSERT_TRUE(watcher->WaitForEvent(
+      [](const proto::Event& e) { return IsState(e, proto::ENGINE_STATE_LOCALIZING); }, 30s));
+  proto::Event e;
+  ASSERT_TRUE(watcher->WaitForEvent([](const proto::Event& ev) { return ev.has_bearing(); }, 30s, &e));
+  EXPECT_EQ(e.bearing().spots_size(), 3);  // every spot matched every frame
+}
+
+TEST_F(DaemonTest, GotoSpotMemorizedTargetExportImportRename) {
+  DaemonProcess* d = Start(NewDir(true));
+  ASSERT_TRUE(d);
+  SocketClient* c = Connect(d);
+  ASSERT_TRUE(c);
+  // Go to a spot, with progress.
+  ASSERT_TRUE(c->SimTeleport(1.0, 1.0, 90.0).ok());
+  uint64_t id = 0;
+  ASSERT_TRUE(c->StartGoto("b", &id).ok());
+  int progress = 0;
+  proto::GoalInfo info;
+  ASSERT_TRUE(c->WaitGoal(id, 120s, [&](const proto::GoalProgress&) { ++progress; }, &info).ok());
+  EXPECT_TRUE(info.state() == proto::GoalInfo::SUCCEEDED ||
+              info.state() == proto::GoalInfo::ABORTED)
+      << info.reason();
+  EXPECT_FALSE(info.reason().empty());
+  EXPECT_GT(progress, 0);
+  // Export, forget, import under another name.
+  std::string file;
+  ASSERT_TRUE(c->ExportSpot("a", &file).ok());
+  EXPECT_EQ(file.substr(0, 8), "PANOSPOT");
+  ASSERT_TRUE(c->ForgetSpot("a").ok());
+  proto::SpotInfo spot;
+  ASSERT_TRUE(c->ImportSpot(file, "a2", &spot).ok());
+  EXPECT_EQ(spot.name(), "a2");
+  EXPECT_NEAR(spot.x_m(), -0.3, 1e-9);
+  EXPECT_EQ(c->ImportSpot(file, "a2", &spot).code, proto::Status::ALREADY_EXISTS);
+  ASSERT_TRUE(c->RenameSpot("a2", "left").ok());
+  std::vector<proto::SpotInfo> spots;
+  ASSERT_TRUE(c->ListSpots(&spots).ok());
+  ASSERT_EQ(spots.size(), 2u);
+  EXPECT_EQ(spots[1].name(), "left");
+  // Memorize, rename, and the target is a goto destination.
+  proto::TargetInfo t;
+  ASSERT_TRUE(c->MemorizeTarget("sofa", false, &t).ok());
+  EXPECT_EQ(c->MemorizeTarget("sofa", false, &t).code, proto::Status::ALREADY_EXISTS);
+  ASSERT_TRUE(c->MemorizeTarget("sofa", true, &t).ok());
+  ASSERT_TRUE(c->RenameTarget("sofa", "couch").ok());
+  ASSERT_TRUE(c->StartGoto("couch", &id).ok());
+  ASSERT_TRUE(c->CancelGoal(id).ok());
+  ASSERT_TRUE(c->WaitGoal(id, 30s, nullptr, &info).ok());
+  EXPECT_TRUE(info.state() == proto::GoalInfo::CANCELED ||
+              info.state() == proto::GoalInfo::SUCCEEDED);
+  // True pose after a teleport.
+  ASSERT_TRUE(c->SimTeleport(0.7, 1.2, -45.0).ok());
+  proto::SimPose pose;
+  ASSERT_TRUE(c->SimTruePose(&pose).ok());
+  EXPECT_NEAR(pose.x_m(), 0.7, 1e-9);
+  EXPECT_NEAR(pose.heading_deg(), -45.0, 1e-9);
+}
+
+// ---- the CLI ----
+
+TEST_F(DaemonTest, CliExitCodes) {
+  const std::string cli = PANOLOC_PATH;
+  EXPECT_EQ(RunCommand(cli + " --help").exit_code, 0);
+  EXPECT_EQ(RunCommand(cli + " learn-spot --help").exit_code, 0);
+  EXPECT_EQ(RunCommand(cli + " bogus").exit_code, 1);
+  EXPECT_EQ(RunCommand(cli + " learn-spot").exit_code, 1);
+  EXPECT_EQ(RunCommand(cli + " --connect 127.0.0.1:1 status").exit_code, 2);
+  DaemonProcess* d = Start(NewDir(true));
+  ASSERT_TRUE(d);
+  RunResult r = RunCommand(Cli(d) + " status");
+  EXPECT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("localizing"), std::string::npos) << r.output;
+  r = RunCommand(Cli(d) + " spots");
+  EXPECT_EQ(r.exit_code, 0);
+  EXPECT_NE(r.output.find("a "), std::string::npos) << r.output;
+  EXPECT_EQ(RunCommand(Cli(d) + " goto nowhere").exit_code, 3);
+  r = RunCommand(Cli(d) + " watch --json --count 3 --topics bearing,pose");
+  EXPECT_EQ(r.exit_code, 0);
+  EXPECT_NE(r.output.find("\"sequence\""), std::string::npos) << r.output;
+  r = RunCommand(Cli(d) + " sim teleport 1.2 0.9 30");
+  EXPECT_EQ(r.exit_code, 0);
+  EXPECT_NE(r.output.find("x 1.200"), std::string::npos) << r.output;
+  const std::string file = dirs_.back() + "/a.spot";
+  EXPECT_EQ(RunCommand(Cli(d) + " export a " + file).exit_code, 0);
+  EXPECT_EQ(RunCommand(Cli(d) + " import " + file).exit_code, 3);  // the name exists
+  EXPECT_EQ(RunCommand(Cli(d) + " import " + file + " --name a3").exit_code, 0);
+}
+
+TEST_F(DaemonTest, DaemonRejectsBadFlagsAndConfig) {
+  const std::string daemon = PANOLOCD_PATH;
+  EXPECT_EQ(RunCommand(daemon + " --help").exit_code, 0);
+  EXPECT_EQ(RunCommand(daemon + " --bogus").exit_code, 1);
+  EXPECT_EQ(RunCommand(daemon + " --listen nonsense").exit_code, 1);
+  EXPECT_EQ(RunCommand(daemon + " --robot marsrover").exit_code, 1);
+  const std::string dir = NewDir(false);
+  {
+    std::ofstream(dir + "/bad.conf") << "learning { min_views_per_sektor: 3 }\n";
+  }
+  RunResult r = RunCommand(daemon + " --data-dir " + dir + " --config " + dir + "/bad.conf");
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_NE(r.output.find("min_views_per_sektor"), std::string::npos) << r.output;
+  {
+    std::ofstream(dir + "/bad2.conf") << "go_to { arrival_radius_m: -1 }\n";
+  }
+  r = RunCommand(daemon + " --data-dir " + dir + " --config " + dir + "/bad2.conf");
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_NE(r.output.find("arrival_radius_m"), std::string::npos) << r.output;
+  r = RunCommand(daemon + " --data-dir " + dir + " --robot sim:atlantis --listen 127.0.0.1:0");
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.output.find("atlantis"), std::string::npos) << r.output;
+}
+
+}  // namespace
+}  // namespace panoloc
