@@ -6,4 +6,5 @@ bash scripts/bootstrap.sh
 BUILD_DIR=${BUILD_DIR:-build}
 cmake -S . -B "$BUILD_DIR" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo
 cmake --build "$BUILD_DIR" -j "$(nproc)"
-exec "$BUILD_DIR/tools/panorama_demo" "$@"
+# The whole system on one machine: panolocd with the fake robot, driven by the real client.
+exec "$BUILD_DIR/bin/panoloc" demo "$@"
