@@ -125,13 +125,8 @@ bool HeadingFilter::Update(std::span<const double> offset_log_likelihood, double
   return UpdateWithModes(modes_, odom_heading_rad, outlier_weight);
 }
 
-bool HeadingFilter::UpdateWithModes(std::span<const BearingMode> modes, double odom_heading_rad,
-                                    std::optional<double> outlier_weight) {
-  if (modes.empty()) return false;
-  const double w = outlier_weight.value_or(options_.outlier_weight);
-  if (!(w >= 0.0 && w < 1.0)) {
-    throw std::invalid_argument("HeadingFilter::UpdateWithModes: outlier_weight must be in [0, 1)");
-  }
+double HeadingFilter::ModesLikelihood(std::span<const BearingMode> modes,
+                                      double odom_heading_rad) {
   const int n = options_.num_bins;
   const double half_bin = 0.5 * bin_width_;
   std::fill(scratch_.begin(), scratch_.end(), 0.0);
@@ -147,12 +142,41 @@ bool HeadingFilter::UpdateWithModes(std::span<const BearingMode> modes, double o
   }
   double total = 0.0;
   for (double l : scratch_) total += l;
+  return total;
+}
+
+bool HeadingFilter::UpdateWithModes(std::span<const BearingMode> modes, double odom_heading_rad,
+                                    std::optional<double> outlier_weight) {
+  if (modes.empty()) return false;
+  const double w = outlier_weight.value_or(options_.outlier_weight);
+  if (!(w >= 0.0 && w < 1.0)) {
+    throw std::invalid_argument("HeadingFilter::UpdateWithModes: outlier_weight must be in [0, 1)");
+  }
+  const int n = options_.num_bins;
+  const double total = ModesLikelihood(modes, odom_heading_rad);
   if (!(total > 0.0)) return false;
   const double scale = (1.0 - w) / total;
   const double floor = w / n;
   for (int b = 0; b < n; ++b) belief_[b] *= scale * scratch_[b] + floor;
   Normalize();
   return true;
+}
+
+double HeadingFilter::PredictiveRatio(std::span<const double> offset_log_likelihood,
+                                      double odom_heading_rad, double temperature,
+                                      std::optional<double> snr) {
+  if (!(temperature > 0.0 && std::isfinite(temperature))) {
+    throw std::invalid_argument("HeadingFilter::PredictiveRatio: temperature must be > 0");
+  }
+  BearingRefinementOptions bearing = options_.bearing;
+  bearing.temperature = temperature;
+  BearingModes(offset_log_likelihood, snr, bearing, &modes_);
+  if (modes_.empty()) return 1.0;
+  const double total = ModesLikelihood(modes_, odom_heading_rad);
+  if (!(total > 0.0)) return 1.0;
+  double p = 0.0;
+  for (int b = 0; b < options_.num_bins; ++b) p += belief_[b] * scratch_[b];
+  return options_.num_bins * p / total;
 }
 
 HeadingEstimate HeadingFilter::Estimate() const {

@@ -75,6 +75,15 @@ class HeadingFilter {
   bool UpdateWithModes(std::span<const BearingMode> modes, double odom_heading_rad,
                        std::optional<double> outlier_weight = std::nullopt);
 
+  // How much better than a uniform belief the current belief predicts this frame:
+  // num_bins * sum_b belief_b l_b, with l the frame's likelihood as Update computes it (before the
+  // outlier mixture), normalised to sum to 1. 1 for a uniform belief; well above 1 when the
+  // frame agrees with the belief; well below 1 when the belief sits where the frame says the
+  // robot is not, e.g. after a kidnapping the odometry did not see. Does not change the belief.
+  // Returns 1 for an invalid or flat curve.
+  double PredictiveRatio(std::span<const double> offset_log_likelihood, double odom_heading_rad,
+                         double temperature, std::optional<double> snr = std::nullopt);
+
   HeadingEstimate Estimate() const;
 
   // The belief, one probability per bin, summing to 1.
@@ -84,6 +93,8 @@ class HeadingFilter {
 
  private:
   void Normalize();
+  // The modes' likelihood per bin into scratch_, unnormalised; returns its sum.
+  double ModesLikelihood(std::span<const BearingMode> modes, double odom_heading_rad);
 
   HeadingFilterOptions options_;
   double bin_width_;

@@ -94,6 +94,23 @@ TEST(HeadingFilterTest, ASingleBadFrameDoesNotThrowAConvergedEstimate) {
   }
 }
 
+TEST(HeadingFilterTest, PredictiveRatioFlagsAFrameTheBeliefCannotExplain) {
+  internal::SeededRandom rng(5);
+  HeadingFilter f;
+  // Uniform belief: exactly as good as uniform.
+  EXPECT_NEAR(f.PredictiveRatio(Curve({30.0}, &rng), 0.0, kTemperature), 1.0, 1e-9);
+  for (int k = 0; k < 6; ++k) f.Update(Curve({30.0 + 0.5 * rng.Normal()}, &rng), 0.0, kTemperature);
+  const std::vector<double> before = f.belief();
+  // An agreeing frame is predicted far better than uniform, a frame 20 degrees off far worse.
+  EXPECT_GT(f.PredictiveRatio(Curve({30.0}, &rng), 0.0, kTemperature), 20.0);
+  EXPECT_LT(f.PredictiveRatio(Curve({50.0}, &rng), 0.0, kTemperature), 0.01);
+  // The odometry heading counts: the same curve at odometry -20 degrees agrees again.
+  EXPECT_GT(f.PredictiveRatio(Curve({50.0}, &rng), -20.0 * kDeg, kTemperature), 20.0);
+  EXPECT_EQ(f.belief(), before);  // the belief is not touched
+  EXPECT_NEAR(f.PredictiveRatio(std::vector<double>(kNumSectors, 0.0), 0.0, kTemperature), 1.0,
+              1e-12);  // flat: no verdict
+}
+
 TEST(HeadingFilterTest, WithoutTheUniformMixtureABadFrameWouldWin) {
   // The same as above with outlier_weight 0: shows what the mixture is for.
   internal::SeededRandom rng(4);
