@@ -12,6 +12,8 @@
 #include <Eigen/Dense>
 
 #include "core/alignment.h"
+#include "core/bearing_refinement.h"
+#include "core/heading_filter.h"
 #include "sim/image_io.h"
 #include "sim/kinematics.h"
 #include "sim/renderer.h"
@@ -51,6 +53,8 @@ struct Estimate {
   double heading_deg = 0.0;  // in the spot's frame
   double snr = 0.0;
   double confidence = 0.0;
+  double sigma_deg = -1.0;        // the method's own uncertainty (best); < 0: none
+  double frame_sigma_deg = -1.0;  // best: the last frame's refined-bearing sigma
 };
 
 class OrientationMethod {
@@ -81,9 +85,64 @@ class PaperOrientation : public OrientationMethod {
   core::Localizer localizer_;
 };
 
+// Beyond the paper: every frame's whole alignment cost curve is a likelihood over the heading
+// (BearingModes, with RefineBearing's sub-sector peaks and per-frame widths) fused by a
+// histogram filter predicted with the odometry's heading changes. The belief survives a bad
+// frame and the two peaks of a symmetric room. A kidnapping the odometry did not see shows as a
+// frame that the belief explains worse than a uniform belief would: then the filter starts over.
+class BestOrientation : public OrientationMethod {
+ public:
+  explicit BestOrientation(const core::PanoramaModel& model)
+      : model_(model, core::AlignmentOptions{}), filter_(FilterOptions()) {}
+
+  static core::HeadingFilterOptions FilterOptions() {
+    core::HeadingFilterOptions o;
+    return o;
+  }
+
+  Estimate Update(const core::FrameFeatures& features, double odom_heading_rad) override {
+    if (last_odom_) filter_.Predict(core::WrapRad(odom_heading_rad - *last_odom_));
+    last_odom_ = odom_heading_rad;
+    const core::AlignmentResult a =
+        core::Align(features, model_, core::AlignmentOptions{}, /*keep_matrix=*/false);
+    if (!a.valid) return last_;
+    const core::RefinedBearing rb = core::RefineBearing(a, filter_.options().bearing);
+    if (updates_ > 0 && filter_.PredictiveRatio(a.offset_log_likelihood, odom_heading_rad,
+                                                filter_.options().bearing.temperature,
+                                                a.snr) < kKidnapRatio) {
+      filter_.Reset();
+      ++resets_;
+    }
+    if (filter_.Update(a.offset_log_likelihood, odom_heading_rad,
+                       filter_.options().bearing.temperature, std::nullopt, a.snr)) {
+      ++updates_;
+    }
+    const core::HeadingEstimate h = filter_.Estimate();
+    last_.valid = true;
+    last_.heading_deg = core::WrapDeg(h.heading_rad / kDeg);
+    last_.snr = a.snr;
+    last_.confidence = core::ConfidenceFromSnr(a.snr);
+    last_.sigma_deg = h.mode_sigma_rad / kDeg;
+    last_.frame_sigma_deg = rb.sigma_deg;
+    return last_;
+  }
+
+ private:
+  static constexpr double kKidnapRatio = 0.1;
+  core::MatchModel model_;
+  core::HeadingFilter filter_;
+  std::optional<double> last_odom_;
+  Estimate last_;
+  int updates_ = 0;
+  int resets_ = 0;
+};
+
+// The paper's method uses the spot as the paper learned it; "best" the drift-corrected model of
+// the same scan.
 std::unique_ptr<OrientationMethod> MakeOrientation(const std::string& method,
-                                                   const core::PanoramaModel& model) {
-  if (method == "paper") return std::make_unique<PaperOrientation>(model);
+                                                   const LearnedSpot& spot) {
+  if (method == "paper") return std::make_unique<PaperOrientation>(spot.model);
+  if (method == "best") return std::make_unique<BestOrientation>(spot.corrected_model);
   throw std::invalid_argument("unknown method '" + method + "'");
 }
 
@@ -153,25 +212,43 @@ Setup CalibrateAndLearn(std::shared_ptr<const sim::World> world, const Experimen
   if (progress) {
     std::ostringstream m;
     m << "learned spot at (" << pose.x << ", " << pose.y << "): " << s.spot.frames
-      << " frames, " << s.spot.seconds << " s simulated" << (s.spot.complete ? "" : " (incomplete)");
+      << " frames, " << s.spot.seconds << " s simulated" << (s.spot.complete ? "" : " (incomplete)")
+      << "; odometry heading error estimated " << s.spot.odometry_error_rad / kDeg << " +- "
+      << s.spot.odometry_error_sigma_rad / kDeg << " deg from " << s.spot.corrections
+      << " frames (truth, for scoring only: "
+      << core::WrapDeg((s.spot_frame_heading - s.runner->OdometryFrameHeading()) / kDeg) << ")";
     progress(m.str());
   }
   return s;
 }
 
-// Puts the robot at `pose` (a kidnapping: odometry is not told), lets the head settle, and
-// gives the settled frames to every method. Returns one estimate per method.
+// Puts the robot at `pose` (a kidnapping: odometry is not told), lets the head settle, looks
+// around (the head pans to +limit, to -limit and back to the front; skipped when `look_around`
+// is 0) and holds the head to the front for `frames` frames. Every frame after the settling goes
+// to every method; each method's estimate after the last frame is returned. The paper's method
+// aligns each frame on its own, so its estimate is that of the last, front-facing frame, as in
+// the paper's experiments.
 std::vector<Estimate> Observe(Runner& runner, sim::Pose2 pose,
                               std::vector<std::unique_ptr<OrientationMethod>>& methods,
-                              int frames) {
+                              int frames, double look_around_deg) {
   runner.robot().Teleport(pose);
   runner.Hold(0.0, 0.0, 3);
   std::vector<Estimate> out(methods.size());
-  for (int i = 0; i < frames; ++i) {
+  auto feed = [&] {
     const sim::SimFrame& f = runner.Step();
     const core::FrameFeatures feats = runner.Features(f);
     for (size_t m = 0; m < methods.size(); ++m) out[m] = methods[m]->Update(feats, f.odometry.heading);
+  };
+  if (look_around_deg > 0) {
+    for (const double target : {look_around_deg, -look_around_deg, 0.0}) {
+      runner.robot().SetHeadTarget(target * kDeg, 0.0, 0.0);
+      for (int i = 0; i < 60; ++i) {
+        feed();
+        if (std::abs(runner.last().joints.head_pan - target * kDeg) < 0.5 * kDeg) break;
+      }
+    }
   }
+  for (int i = 0; i < frames; ++i) feed();
   return out;
 }
 
@@ -186,9 +263,9 @@ json Header(const std::string& experiment, const sim::World& world, const Experi
 }
 
 std::vector<std::unique_ptr<OrientationMethod>> MakeAll(const ExperimentConfig& c,
-                                                        const core::PanoramaModel& model) {
+                                                        const LearnedSpot& spot) {
   std::vector<std::unique_ptr<OrientationMethod>> methods;
-  for (const auto& m : c.methods) methods.push_back(MakeOrientation(m, model));
+  for (const auto& m : c.methods) methods.push_back(MakeOrientation(m, spot));
   return methods;
 }
 
@@ -202,13 +279,15 @@ json HeadingSample(const std::string& method, const Estimate& e, double truth_de
   s["error_deg"] = e.valid ? core::WrapDeg(e.heading_deg - truth_deg) : 0.0;
   s["snr"] = e.snr;
   s["confidence"] = e.confidence;
+  if (e.sigma_deg >= 0) s["sigma_deg"] = e.sigma_deg;
+  if (e.frame_sigma_deg >= 0) s["frame_sigma_deg"] = e.frame_sigma_deg;
   return s;
 }
 
 }  // namespace
 
 const std::vector<std::string>& KnownMethods() {
-  static const std::vector<std::string> known = {"paper"};
+  static const std::vector<std::string> known = {"paper", "best"};
   return known;
 }
 
@@ -228,14 +307,14 @@ json RunRotation(const ExperimentConfig& config, const ProgressFn& progress) {
   auto world = LoadWorld(config.world, "living_room");
   const sim::Pose2 spot = SpotPose(*world);
   Setup s = CalibrateAndLearn(world, config, spot, progress);
-  auto methods = MakeAll(config, s.spot.model);
+  auto methods = MakeAll(config, s.spot);
   json out = Header("rotation", *world, config);
   out["samples"] = json::array();
   const double base = s.runner->robot().true_pose().heading;
   const double step = config.quick ? 15.0 : 5.0;
   for (double a = 0; a <= 90.0 + 1e-9; a += step) {
     const sim::Pose2 pose{spot.x, spot.y, WrapRad(base + a * kDeg)};
-    const auto est = Observe(*s.runner, pose, methods, 5);
+    const auto est = Observe(*s.runner, pose, methods, 5, config.look_around_deg);
     const double truth = core::WrapDeg((pose.heading - s.spot_frame_heading) / kDeg);
     for (size_t m = 0; m < methods.size(); ++m) {
       json j = HeadingSample(config.methods[m], est[m], truth);
@@ -272,7 +351,7 @@ json RunTranslation(const ExperimentConfig& config, const ProgressFn& progress) 
   const double length = (b - a).norm();
   const Eigen::Vector2d dir = (b - a) / length;
   Setup s = CalibrateAndLearn(world, config, spot, progress);
-  auto methods = MakeAll(config, s.spot.model);
+  auto methods = MakeAll(config, s.spot);
   json out = Header("translation", *world, config);
   out["config"] = {{"line_start", {a.x(), a.y()}}, {"line_end", {b.x(), b.y()}},
                    {"length_m", length}, {"heading_deg", heading / kDeg}, {"step_m", config.step_m}};
@@ -288,7 +367,7 @@ json RunTranslation(const ExperimentConfig& config, const ProgressFn& progress) 
       ++skipped;
       continue;
     }
-    const auto est = Observe(*s.runner, pose, methods, 5);
+    const auto est = Observe(*s.runner, pose, methods, 5, config.look_around_deg);
     const double truth = core::WrapDeg((pose.heading - s.spot_frame_heading) / kDeg);
     for (size_t m = 0; m < methods.size(); ++m) {
       json j = HeadingSample(config.methods[m], est[m], truth);
@@ -313,7 +392,7 @@ json RunGrid(const ExperimentConfig& config, const ProgressFn& progress) {
   auto world = LoadWorld(config.world, "robocup_field");
   const sim::Pose2 spot = SpotPose(*world);
   Setup s = CalibrateAndLearn(world, config, spot, progress);
-  auto methods = MakeAll(config, s.spot.model);
+  auto methods = MakeAll(config, s.spot);
   json out = Header("grid", *world, config);
   const int nx = config.quick ? 5 : 11, ny = config.quick ? 3 : 9;
   out["config"] = {{"nx", nx}, {"ny", ny}, {"step_m", config.grid_step_m}};
@@ -329,7 +408,7 @@ json RunGrid(const ExperimentConfig& config, const ProgressFn& progress) {
         ++skipped;
         continue;
       }
-      const auto est = Observe(*s.runner, {x, y, heading}, methods, 5);
+      const auto est = Observe(*s.runner, {x, y, heading}, methods, 5, config.look_around_deg);
       const double truth = core::WrapDeg((heading - s.spot_frame_heading) / kDeg);
       for (size_t m = 0; m < methods.size(); ++m) {
         json j = HeadingSample(config.methods[m], est[m], truth);
@@ -557,7 +636,7 @@ json RunPanoset(const ExperimentConfig& config, const ProgressFn& progress) {
   if (world->captures.empty()) throw std::runtime_error(manifest + ": no captures");
   const auto& learn_at = world->captures[0];
   Setup s = CalibrateAndLearn(world, config, {learn_at.x_m, learn_at.y_m, 0.0}, progress);
-  auto methods = MakeAll(config, s.spot.model);
+  auto methods = MakeAll(config, s.spot);
   json out = Header("panoset", *world, config);
   out["config"] = {{"manifest", manifest}, {"source", source}, {"learned_at", 0}};
   out["samples"] = json::array();
@@ -566,7 +645,7 @@ json RunPanoset(const ExperimentConfig& config, const ProgressFn& progress) {
     const auto& cap = world->captures[ci];
     for (double yaw = 0; yaw < 360.0 - 1e-9; yaw += yaw_step) {
       const sim::Pose2 pose{cap.x_m, cap.y_m, WrapRad(yaw * kDeg)};
-      const auto est = Observe(*s.runner, pose, methods, 5);
+      const auto est = Observe(*s.runner, pose, methods, 5, config.look_around_deg);
       const double truth = core::WrapDeg((pose.heading - s.spot_frame_heading) / kDeg);
       for (size_t m = 0; m < methods.size(); ++m) {
         json j = HeadingSample(config.methods[m], est[m], truth);

@@ -19,6 +19,9 @@ struct ExperimentConfig {
   uint32_t seed = 1;
   std::vector<std::string> methods = {"paper"};
   bool quick = false;                     // fewer samples, for tests and smoke runs
+  // Heading experiments: at each position the head pans to +-look_around_deg before the
+  // front-facing frames (every method sees every frame); 0: front-facing frames only.
+  double look_around_deg = 90.0;
   // translation
   double length_m = 0.0;                  // 0: the experiment's default for the world
   double offset_m = 0.0;                  // distance of the line from the spot

@@ -4,6 +4,8 @@
 #include <numbers>
 #include <stdexcept>
 
+#include "core/alignment.h"
+#include "core/bearing_refinement.h"
 #include "core/horizon.h"
 
 namespace panoloc::eval {
@@ -42,10 +44,14 @@ core::CalibrationResult Runner::Calibrate() {
 }
 
 core::FrameFeatures Runner::Features(const sim::SimFrame& frame) const {
+  return Features(frame, frame.odometry.heading);
+}
+
+core::FrameFeatures Runner::Features(const sim::SimFrame& frame, double reference_heading_rad) const {
   if (table_.empty()) throw std::logic_error("Features() before Calibrate()");
   const core::ViewGeometry g =
       core::ViewGeometry::FromJoints(options_.robot.intrinsics, frame.joints,
-                                     frame.odometry.heading, options_.robot.readout_time_s);
+                                     reference_heading_rad, options_.robot.readout_time_s);
   return core::ExtractSectorFeatures(frame.image, table_, g, options_.features);
 }
 
@@ -54,18 +60,51 @@ LearnedSpot Runner::LearnSpot() {
   out.true_pose = robot_->true_pose();
   core::ScanPlanner planner(options_.scan);
   core::SpotLearner learner;
+  core::PanoramaModel corrected;
+  std::optional<double> last_heading;
+  const double d2 = drift_options_.odom_turn_noise_rad * drift_options_.odom_turn_noise_rad;
   const double t0 = last_.time_s;
   core::ScanCommand cmd = planner.Next(learner.model().seen(), last_.joints.head_pan, 0.0, 0.0);
   while (!cmd.done) {
     robot_->SetHeadTarget(cmd.head_pan_target_rad, cmd.head_tilt_rad, 0.0);
     robot_->SetWalk(0.0, cmd.body_turn_rate_rad_s);
     const sim::SimFrame& f = Step();
-    learner.Add(Features(f), f.odometry.heading);
+    const core::FrameFeatures plain = Features(f);
+    learner.Add(plain, f.odometry.heading);
+    if (drift_options_.enabled) {
+      if (last_heading) drift_p_ += d2 * std::abs(std::remainder(f.odometry.heading - *last_heading, 2 * std::numbers::pi));
+      last_heading = f.odometry.heading;
+      core::FrameFeatures feats = Features(f, f.odometry.heading - drift_e_);
+      // Compare only the sectors the corrected model has seen often enough.
+      core::FrameFeatures overlap;
+      for (const auto& o : feats.sectors) {
+        if (corrected.times_seen(o.sector) >= drift_options_.min_seen) overlap.sectors.push_back(o);
+      }
+      if (static_cast<int>(overlap.sectors.size()) >= drift_options_.min_overlap_sectors) {
+        const core::MatchModel mm(corrected, core::AlignmentOptions{});
+        const core::AlignmentResult a = core::Align(overlap, mm, core::AlignmentOptions{}, false);
+        const core::RefinedBearing rb = core::RefineBearing(a, core::BearingRefinementOptions{});
+        if (rb.valid && std::abs(rb.rotation_deg) <= drift_options_.gate_deg) {
+          // rotation r: from the corrected heading to the model's frame; e' = e - r.
+          const double r = rb.rotation_deg * kDeg;
+          const double sr = drift_options_.sigma_scale * rb.sigma_deg * kDeg;
+          const double k = drift_p_ / (drift_p_ + sr * sr);
+          drift_e_ -= k * r;
+          drift_p_ *= (1.0 - k);
+          ++out.corrections;
+          if (std::abs(k * r) > 0.2 * kDeg) feats = Features(f, f.odometry.heading - drift_e_);
+        }
+      }
+      corrected.Add(feats);
+    }
     cmd = planner.Next(learner.model().seen(), f.joints.head_pan, learner.body_turned_rad(),
                        f.time_s - t0);
   }
   robot_->SetWalk(0, 0);
   out.model = learner.model();
+  out.corrected_model = corrected;
+  out.odometry_error_rad = drift_e_;
+  out.odometry_error_sigma_rad = std::sqrt(drift_p_);
   out.frames = learner.frames();
   out.seconds = last_.time_s - t0;
   out.complete = cmd.complete;

@@ -28,8 +28,29 @@ struct RunnerOptions {
   core::GotoOptions go_to;
 };
 
+// Options of the drift-corrected learning scan (method "best"). A scalar Kalman filter on the
+// odometry's heading error e (odometry = truth + e): predicted with variance
+// odom_turn_noise_rad^2 per radian turned, updated by aligning each frame (features taken at
+// the corrected heading) against the corrected model learned so far, with the refined
+// bearing's sigma (RefineBearing), only from frames whose sectors mostly land on sectors already
+// seen min_seen times; a frame is added at the corrected heading after its update.
+struct DriftCorrectionOptions {
+  bool enabled = true;
+  double odom_turn_noise_rad = 0.04;     // per sqrt(radian) turned (the sim: 0.03)
+  int min_seen = 3;                      // model sectors must be seen this often to compare
+  int min_overlap_sectors = 6;           // and the frame must have this many of them
+  double gate_deg = 4.5;                 // larger residuals are ignored
+  double sigma_scale = 8.0;              // frames are correlated: their sigmas are widened
+};
+
 struct LearnedSpot {
   core::PanoramaModel model;  // sectors in the odometry frame
+  // The same scan's frames at drift-corrected headings (DriftCorrectionOptions): sectors in the
+  // odometry frame at the start of the correction (the spot frame), odometry drift removed.
+  core::PanoramaModel corrected_model;
+  double odometry_error_rad = 0.0;  // estimated odometry heading error at the end (odom - true)
+  double odometry_error_sigma_rad = 0.0;
+  int corrections = 0;              // frames whose alignment updated the estimate
   int frames = 0;
   double seconds = 0.0;       // simulated
   bool complete = false;
@@ -52,9 +73,16 @@ class Runner {
 
   // Sector features of a frame in the odometry frame. Precondition: calibrated.
   core::FrameFeatures Features(const sim::SimFrame& frame) const;
+  // The same with another reference heading than the frame's odometry heading.
+  core::FrameFeatures Features(const sim::SimFrame& frame, double reference_heading_rad) const;
 
   // Learns a spot where the robot stands: head sweeps while the body turns (ScanPlanner).
+  // With drift correction enabled it also learns corrected_model; the correction's state carries
+  // over from one LearnSpot to the next (the odometry error does not reset), so several spots'
+  // corrected models share one frame: the odometry frame at the first scan.
   LearnedSpot LearnSpot();
+  void set_drift_correction(const DriftCorrectionOptions& o) { drift_options_ = o; }
+  double odometry_error_rad() const { return drift_e_; }
 
   // Stops walking, points the head and steps `frames` frames; returns the last frame.
   const sim::SimFrame& Hold(double pan_rad, double tilt_rad, int frames);
@@ -75,6 +103,9 @@ class Runner {
   std::unique_ptr<sim::FakeRobot> robot_;
   sim::SimFrame last_;
   core::ColorTable table_;
+  DriftCorrectionOptions drift_options_;
+  double drift_e_ = 0.0;  // estimated odometry heading error
+  double drift_p_ = 0.0;  // its variance
 };
 
 // The camera setting index (gain * 3 + shutter) as the fake robot's setting.
