@@ -134,19 +134,35 @@ std::string ApplyConfigText(const std::string& text, const std::string& filename
   PANOLOC_SET(z, scanline_spacing_px, ez.features.scanline_spacing_px);
   PANOLOC_SET(z, sample_step_px, ez.features.sample_step_px);
   PANOLOC_SET(z, max_elevation_deg, ez.features.max_elevation_deg);
+  const auto& mc = z.mcl();
+  PANOLOC_SET(mc, num_particles, ez.mcl.mcl.num_particles);
+  PANOLOC_SET(mc, seed, ez.mcl.mcl.seed);
+  PANOLOC_SET(mc, bounds_margin_m, ez.mcl.bounds_margin_m);
+  PANOLOC_SET(mc, alpha_slow, ez.mcl.mcl.alpha_slow);
+  PANOLOC_SET(mc, alpha_fast, ez.mcl.mcl.alpha_fast);
+  PANOLOC_SET(mc, bearing_temperature, ez.mcl.mcl.bearing.temperature);
+  PANOLOC_SET(mc, heading_outlier_weight, ez.mcl.mcl.heading_outlier_weight);
+  PANOLOC_SET(mc, update_every_frames, ez.mcl.update_every_frames);
 
   const auto& g = config.go_to();
   auto& eg = s->engine.go_to;
   PANOLOC_SET(g, arrival_radius_m, eg.controller.arrival_radius_m);
-  PANOLOC_SET(g, arrival_updates, eg.controller.arrival_updates);
-  PANOLOC_SET(g, max_forward_speed_m_s, eg.controller.max_forward_speed_m_s);
-  PANOLOC_SET(g, max_turn_rate_rad_s, eg.controller.max_turn_rate_rad_s);
-  PANOLOC_SET(g, heading_gain, eg.controller.heading_gain);
-  PANOLOC_SET(g, distance_gain, eg.controller.distance_gain);
-  PANOLOC_SET(g, turn_in_place_deg, eg.controller.turn_in_place_deg);
   PANOLOC_SET(g, progress_min_m, eg.controller.progress_min_m);
-  PANOLOC_SET(g, progress_window_s, eg.controller.progress_window_s);
-  PANOLOC_SET(g, timeout_s, eg.controller.timeout_s);
+  PANOLOC_SET(g, mcl_arrival_radius_m, eg.mcl_controller.arrival_radius_m);
+  PANOLOC_SET(g, mcl_progress_min_m, eg.mcl_controller.progress_min_m);
+  // The rest of the controller is the same for both methods.
+  for (core::GotoOptions* o : {&eg.controller, &eg.mcl_controller}) {
+    PANOLOC_SET(g, arrival_updates, o->arrival_updates);
+    PANOLOC_SET(g, max_forward_speed_m_s, o->max_forward_speed_m_s);
+    PANOLOC_SET(g, max_turn_rate_rad_s, o->max_turn_rate_rad_s);
+    PANOLOC_SET(g, heading_gain, o->heading_gain);
+    PANOLOC_SET(g, distance_gain, o->distance_gain);
+    PANOLOC_SET(g, turn_in_place_deg, o->turn_in_place_deg);
+    PANOLOC_SET(g, progress_window_s, o->progress_window_s);
+    PANOLOC_SET(g, timeout_s, o->timeout_s);
+  }
+  PANOLOC_SET(g, mcl_settle_std_m, eg.mcl_settle_std_m);
+  PANOLOC_SET(g, settle_max_s, eg.settle_max_s);
   PANOLOC_SET(g, no_estimate_timeout_s, eg.no_estimate_timeout_s);
   PANOLOC_SET(g, progress_interval_s, eg.progress_interval_s);
   PANOLOC_SET(g, settle_s, eg.settle_s);

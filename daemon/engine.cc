@@ -116,11 +116,16 @@ std::string EngineOptions::Validate() const {
     return "localization.head_sweep_limit_deg must be in [0, 90]";
   }
   if (l.memorize_frames < 1) return "localization.memorize_frames must be >= 1";
-  if (l.position_method != "multi_spot") {
-    return "localization.position_method must be \"multi_spot\" (the only method so far), got \"" +
+  if (l.position_method != "mcl" && l.position_method != "multi_spot") {
+    return "localization.position_method must be \"mcl\" (Monte Carlo localization, the "
+           "default) or \"multi_spot\" (the paper's equation 6), got \"" +
            l.position_method + "\"";
   }
+  if (std::string e = l.mcl.Validate(); !e.empty()) return e;
   if (std::string e = go_to.controller.Validate(); !e.empty()) return "go_to." + e;
+  if (std::string e = go_to.mcl_controller.Validate(); !e.empty()) return "go_to.mcl " + e;
+  if (!(go_to.mcl_settle_std_m > 0)) return "go_to.mcl_settle_std_m must be > 0";
+  if (!(go_to.settle_max_s >= go_to.settle_s)) return "go_to.settle_max_s must be >= go_to.settle_s";
   if (!(go_to.no_estimate_timeout_s > 0)) return "go_to.no_estimate_timeout_s must be > 0";
   if (!(go_to.progress_interval_s >= 0)) return "go_to.progress_interval_s must be >= 0";
   if (!(go_to.settle_s >= 0)) return "go_to.settle_s must be >= 0";
@@ -158,15 +163,17 @@ struct Engine::Goal {
   int self_frames = 0;
   int self_valid = 0;
   double self_sum = 0.0;
+  std::vector<core::AppearanceSample> self_samples;  // the new spot seen from itself
 
   // Go to.
   bool to_target = false;
-  TargetConfidences target;
+  MemorisedTarget target;
   Eigen::Vector2d spot_position = Eigen::Vector2d::Zero();
   std::unique_ptr<core::GotoController> controller;
   std::optional<double> initial_distance;
   double last_estimate_s = 0.0;
   double last_update_s = -1e300;
+  bool controller_started = false;  // the settle period is over
 };
 
 struct Engine::Memorize {
@@ -185,7 +192,10 @@ Engine::Engine(const EngineOptions& options, std::unique_ptr<Robot> robot,
       robot_(std::move(robot)),
       store_(std::move(store)),
       sink_(sink),
-      position_(MakeMultiSpotPositionEstimator(options.localization.localizer.multi_spot)) {}
+      position_(options.localization.position_method == "multi_spot"
+                    ? MakeMultiSpotPositionEstimator(options.localization.localizer.multi_spot)
+                    : MakeMclPositionEstimator(options.localization.mcl,
+                                               options.localization.localizer.multi_spot)) {}
 
 Engine::~Engine() { Stop(); }
 
@@ -492,6 +502,11 @@ core::FrameFeatures Engine::Features(const RobotFrame& frame, double reference_h
 
 double Engine::MapFromOdomOffset() const { return map_offset_rad_.value_or(0.0); }
 
+double Engine::HeadingNow(const Odometry& odometry) const {
+  if (auto h = position_->HeadingRad()) return *h;
+  return WrapRad(odometry.heading + MapFromOdomOffset());
+}
+
 proto::PoseEstimate Engine::PoseNow() const {
   proto::PoseEstimate pose;
   const auto p = position_->Position();
@@ -500,6 +515,18 @@ proto::PoseEstimate Engine::PoseNow() const {
     pose.set_x_m(p->x());
     pose.set_y_m(p->y());
     pose.set_position_std_m(position_->PositionStdM());
+    const Eigen::Matrix2d cov = position_->PositionCovariance();
+    pose.set_x_std_m(std::sqrt(std::max(0.0, cov(0, 0))));
+    pose.set_y_std_m(std::sqrt(std::max(0.0, cov(1, 1))));
+    pose.set_xy_covariance_m2(cov(0, 1));
+  }
+  pose.set_method(position_->method());
+  if (auto h = position_->HeadingRad()) {
+    // The estimator tracks the heading itself (mcl).
+    pose.set_heading_deg(core::WrapDeg(*h / kDeg));
+    pose.set_heading_valid(true);
+    pose.set_heading_std_deg(position_->HeadingStdRad() / kDeg);
+    return pose;
   }
   if (have_frame_) {
     pose.set_heading_deg(core::WrapDeg((last_frame_.odometry.heading + MapFromOdomOffset()) / kDeg));
@@ -688,10 +715,18 @@ void Engine::DoStartGoal(Command& c) {
       auto target = store_->GetTarget(name);
       if (target.ok()) {
         g->to_target = true;
-        for (const auto& sc : target->confidences) g->target[sc.spot_name] = sc.confidence;
+        for (const auto& sc : target->confidences) {
+          g->target.confidences[sc.spot_name] = sc.confidence;
+        }
+        // The paper's rule walks by the confidences; mcl walks to the stored position estimate
+        // (and falls back to the confidences for a target stored without one).
+        const bool by_confidences = options_.localization.position_method == "multi_spot";
+        if (!by_confidences && target->pose) {
+          g->target.position = Eigen::Vector2d(target->pose->x_m, target->pose->y_m);
+        }
         bool shared = false;
-        for (const auto& s : spots_) shared |= g->target.count(s.name) > 0;
-        if (!shared) {
+        for (const auto& s : spots_) shared |= g->target.confidences.count(s.name) > 0;
+        if (!shared && !g->target.position) {
           return c.reply(MakeReply(rid, proto::Status::FAILED_PRECONDITION,
                                    "target '" + name +
                                        "' was memorised with spots that no longer exist"));
@@ -715,7 +750,9 @@ void Engine::DoStartGoal(Command& c) {
         return c.reply(MakeReply(rid, proto::Status::FAILED_PRECONDITION,
                                  "cannot localize: calibrate and learn spots first"));
       }
-      g->controller = std::make_unique<core::GotoController>(options_.go_to.controller);
+      g->controller = std::make_unique<core::GotoController>(
+          options_.localization.position_method == "multi_spot" ? options_.go_to.controller
+                                                                : options_.go_to.mcl_controller);
       g->last_estimate_s = have_frame_ ? last_frame_.time_s : 0.0;
       break;
     }
@@ -868,6 +905,20 @@ void Engine::LearnStep(const RobotFrame& frame) {
   if (a.valid) {
     g.self_sum += core::ConfidenceFromSnr(a.snr);
     ++g.self_valid;
+    // The robot stands on a known place: an appearance sample of the new spot at distance 0
+    // (features and models are in the map frame, so the true rotation is 0) ...
+    g.self_samples.push_back({0.0, core::ConfidenceFromSnr(a.snr), std::abs(a.rotation_deg)});
+  }
+  // ... and of every spot learned before, at its distance from here.
+  if (localizer_) {
+    for (const auto& spot : localizer_->spots()) {
+      const auto b = core::Align(features, *spot.model, options_.localization.localizer.alignment,
+                                 /*keep_matrix=*/false);
+      if (!b.valid) continue;
+      position_->AddAppearanceSample(
+          spot.name, {(spot.position - g.position).norm(), core::ConfidenceFromSnr(b.snr),
+                      std::abs(b.rotation_deg)});
+    }
   }
   if (++g.self_frames < options_.learning.self_check_frames) return;
   double self = g.self_valid ? g.self_sum / g.self_valid : 0.0;
@@ -882,6 +933,7 @@ void Engine::LearnStep(const RobotFrame& frame) {
   if (auto s = store_->PutSpot(spot, storage::ModelStore::WriteMode::kInsertOnly); !s.ok()) {
     return FinishGoal(proto::GoalInfo::ABORTED, "cannot store the spot: " + s.ToString());
   }
+  for (const auto& sample : g.self_samples) position_->AddAppearanceSample(spot.name, sample);
   if (!anchor_) anchor_ = Anchor{g.position, frame.odometry, g.ref_offset_rad};
   if (!map_offset_rad_) map_offset_rad_ = g.ref_offset_rad;
   if (std::string err = ReloadSpots(); !err.empty()) {
@@ -927,7 +979,11 @@ void Engine::LocalizeStep(const RobotFrame& frame) {
 void Engine::GotoStep(const RobotFrame& frame) {
   Goal& g = *goal_;
   const double elapsed = frame.time_s - g.start_time_s;
-  if (elapsed < options_.go_to.settle_s) {
+  // mcl: also settle until the filter is sure where the robot is (after a kidnapping it must
+  // find it again first), within settle_max_s.
+  const bool unsure = !g.controller_started && position_->HeadingRad().has_value() &&
+                      !(position_->PositionStdM() < options_.go_to.mcl_settle_std_m);
+  if (elapsed < options_.go_to.settle_s || (unsure && elapsed < options_.go_to.settle_max_s)) {
     robot_->SetBody({});
     if (frame.time_s - g.last_progress_s >= options_.go_to.progress_interval_s) {
       g.last_progress_s = frame.time_s;
@@ -958,7 +1014,8 @@ void Engine::GotoStep(const RobotFrame& frame) {
     return;
   }
   g.last_estimate_s = frame.time_s;
-  const double heading = frame.odometry.heading + MapFromOdomOffset();
+  g.controller_started = true;
+  const double heading = HeadingNow(frame.odometry);
   const core::GotoDecision d = g.controller->Update(*displacement, heading, frame.time_s);
   robot_->SetBody({d.command.forward_m_s, d.command.turn_rate_rad_s});
   if (!g.initial_distance) g.initial_distance = std::max(d.distance_m, 1e-6);
@@ -968,6 +1025,9 @@ void Engine::GotoStep(const RobotFrame& frame) {
     *r->mutable_pose() = PoseNow();
     r->set_elapsed_s(frame.time_s - g.start_time_s);
   };
+  const core::GotoOptions& co = options_.localization.position_method == "multi_spot"
+                                    ? options_.go_to.controller
+                                    : options_.go_to.mcl_controller;
   switch (d.status) {
     case core::GotoStatus::kArrived:
       fill_result();
@@ -978,11 +1038,11 @@ void Engine::GotoStep(const RobotFrame& frame) {
       return FinishGoal(proto::GoalInfo::ABORTED,
                         "no progress: the estimated distance (" + Fixed(d.distance_m) +
                             " m) did not shrink by " +
-                            Fixed(options_.go_to.controller.progress_min_m) + " m within " +
-                            Fixed(options_.go_to.controller.progress_window_s, 0) + " s");
+                            Fixed(co.progress_min_m) + " m within " +
+                            Fixed(co.progress_window_s, 0) + " s");
     case core::GotoStatus::kTimeout:
       return FinishGoal(proto::GoalInfo::ABORTED,
-                        "timeout after " + Fixed(options_.go_to.controller.timeout_s, 0) +
+                        "timeout after " + Fixed(co.timeout_s, 0) +
                             " s, estimated distance " + Fixed(d.distance_m) + " m");
     case core::GotoStatus::kRunning:
       break;
@@ -1019,8 +1079,7 @@ void Engine::MemorizeStep(const RobotFrame& frame) {
     target.confidences.push_back({name, m.used ? sum / m.used : 0.0});
   }
   if (auto p = position_->Position()) {
-    target.pose = storage::PlanarPose{p->x(), p->y(),
-                                      WrapRad(frame.odometry.heading + MapFromOdomOffset())};
+    target.pose = storage::PlanarPose{p->x(), p->y(), HeadingNow(frame.odometry)};
   }
   target.created_time_us = UnixMicros();
   const auto mode = m.overwrite ? storage::ModelStore::WriteMode::kInsertOrReplace

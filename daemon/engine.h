@@ -60,8 +60,11 @@ struct EngineOptions {
     double head_tilt_deg = 0.0;
     // MemorizeTarget averages the sliding confidences over this many frames.
     int memorize_frames = 60;
-    // Position estimation method; only "multi_spot" so far.
-    std::string position_method = "multi_spot";
+    // Position estimation method: "mcl" (Monte Carlo localization with odometry, appearance
+    // models and recovery; the default) or "multi_spot" (the paper's equation 6).
+    std::string position_method = "mcl";
+    // Options of "mcl".
+    MclEstimatorOptions mcl;
   } localization;
 
   struct Goto {
@@ -75,6 +78,19 @@ struct EngineOptions {
       o.progress_min_m = 0.01;
       return o;
     }();
+    // The controller with "mcl": its estimate is in true metres (equation 6's compression does
+    // not apply), so the arrival radius is core's scale, not the paper rule's.
+    core::GotoOptions mcl_controller = [] {
+      core::GotoOptions o;
+      o.arrival_radius_m = 0.06;
+      o.progress_min_m = 0.02;
+      return o;
+    }();
+    // With "mcl" the settle period also lasts until the estimate's position_std_m is below this
+    // (metres), at most settle_max_s robot seconds: after a kidnapping the filter first has to
+    // find the robot again.
+    double mcl_settle_std_m = 0.15;
+    double settle_max_s = 10.0;
     // Abort when no position estimate was available for this long (robot seconds).
     double no_estimate_timeout_s = 10.0;
     // Robot seconds of localizing (head sweeping, body still) before the first step, so that
@@ -176,6 +192,7 @@ class Engine : public Service {
   void RebuildLocalizer();
   core::FrameFeatures Features(const RobotFrame& frame, double reference_heading_rad) const;
   double MapFromOdomOffset() const;  // radians; the heading of the odometry frame in the map
+  double HeadingNow(const Odometry& odometry) const;  // map heading: the estimator's, else ours
   proto::PoseEstimate PoseNow() const;
   void Publish(proto::Event event, uint64_t owner = 0);
   static int64_t UnixMicros();

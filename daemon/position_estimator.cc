@@ -1,8 +1,17 @@
 #include "daemon/position_estimator.h"
 
+#include <algorithm>
 #include <cmath>
+#include <numbers>
+#include <sstream>
 
 namespace panoloc::daemon {
+
+Eigen::Matrix2d PositionEstimator::PositionCovariance() const {
+  const double s = PositionStdM();
+  return Eigen::Matrix2d::Identity() * (s * s / 2.0);
+}
+
 namespace {
 
 class MultiSpotPositionEstimator : public PositionEstimator {
@@ -46,7 +55,8 @@ class MultiSpotPositionEstimator : public PositionEstimator {
   }
 
   std::optional<Eigen::Vector2d> DisplacementToTarget(
-      const TargetConfidences& target) const override {
+      const MemorisedTarget& memorised) const override {
+    const TargetConfidences& target = memorised.confidences;
     if (!estimator_) return std::nullopt;
     // Equation (6) over the spots that both the target and the current set know.
     std::vector<double> here(names_.size(), 0.0), there(names_.size(), 0.0);
@@ -85,7 +95,195 @@ class MultiSpotPositionEstimator : public PositionEstimator {
   std::vector<double> confidences_;
 };
 
+class MclPositionEstimator : public PositionEstimator {
+ public:
+  MclPositionEstimator(const MclEstimatorOptions& options, const core::MultiSpotOptions& multi)
+      : options_(options), multi_(MakeMultiSpotPositionEstimator(multi)), mcl_(options.mcl) {}
+
+  const char* method() const override { return "mcl"; }
+
+  void SetSpots(const std::vector<core::LocalizerSpot>& spots) override {
+    multi_->SetSpots(spots);
+    spots_.clear();
+    for (const auto& s : spots) spots_.push_back({s.name, s.position, s.self_confidence});
+    appearance_dirty_ = true;
+    if (spots_.empty()) {
+      have_estimate_ = false;
+      return;
+    }
+    core::MapBounds bounds;
+    bounds.min = bounds.max = spots_.front().position;
+    for (const auto& s : spots_) {
+      bounds.min = bounds.min.cwiseMin(s.position);
+      bounds.max = bounds.max.cwiseMax(s.position);
+    }
+    const Eigen::Vector2d margin = Eigen::Vector2d::Constant(options_.bounds_margin_m);
+    bounds.min -= margin;
+    bounds.max += margin;
+    if (have_estimate_) {
+      // The spots changed, not the robot: carry the estimate over, a little widened.
+      const core::MclEstimate e = mcl_.Estimate();
+      const double sxy = std::max(options_.reinit_position_std_m,
+                                  std::sqrt(std::max(e.covariance(0, 0), e.covariance(1, 1))));
+      const double sh = std::max(options_.reinit_heading_std_deg * std::numbers::pi / 180.0,
+                                 std::sqrt(std::max(0.0, e.covariance(2, 2))));
+      mcl_.InitializeAround(e.pose, Eigen::Vector3d(sxy, sxy, sh), bounds);
+      estimate_ = mcl_.Estimate();
+    } else {
+      mcl_.Initialize(bounds);
+    }
+  }
+
+  void Update(const core::LocalizationResult& result, const std::vector<double>& smoothed,
+              const Odometry& odometry) override {
+    multi_->Update(result, smoothed, odometry);
+    if (spots_.empty() || !mcl_.initialized()) return;
+    const Eigen::Vector3d odom(odometry.x, odometry.y, odometry.heading);
+    if (last_odom_) mcl_.Predict(core::OdometryDelta(*last_odom_, odom));
+    last_odom_ = odom;
+    if (++frames_since_update_ < options_.update_every_frames && have_estimate_) {
+      estimate_ = mcl_.Estimate();  // predicted only
+      return;
+    }
+    frames_since_update_ = 0;
+    if (appearance_dirty_) RebuildAppearance();
+    measurements_.clear();
+    for (const auto& m : result.matches) {
+      if (!m.valid || m.spot < 0 || m.spot >= static_cast<int>(spots_.size())) continue;
+      if (static_cast<int>(m.offset_log_likelihood.size()) != core::kNumSectors) continue;
+      core::MclMeasurement z;
+      z.spot_position = spots_[m.spot].position;
+      z.spot_frame_rad = 0.0;  // the daemon builds every model in the map frame
+      z.offset_log_likelihood = m.offset_log_likelihood;
+      if (std::isfinite(m.snr)) z.snr = m.snr;
+      z.odom_heading_rad = odometry.heading;
+      z.confidence = m.confidence;
+      z.appearance = &appearance_[m.spot];
+      measurements_.push_back(z);
+    }
+    if (!measurements_.empty() && mcl_.Update(measurements_)) have_estimate_ = true;
+    if (have_estimate_) estimate_ = mcl_.Estimate();
+  }
+
+  std::optional<Eigen::Vector2d> Position() const override {
+    if (!have_estimate_ || spots_.empty()) return std::nullopt;
+    return estimate_.pose.head<2>();
+  }
+
+  double PositionStdM() const override {
+    if (!Position()) return 0.0;
+    return std::sqrt(std::max(0.0, estimate_.covariance(0, 0) + estimate_.covariance(1, 1)));
+  }
+
+  Eigen::Matrix2d PositionCovariance() const override {
+    if (!Position()) return Eigen::Matrix2d::Zero();
+    return estimate_.covariance.topLeftCorner<2, 2>();
+  }
+
+  std::optional<double> HeadingRad() const override {
+    if (!Position()) return std::nullopt;
+    return estimate_.pose.z();
+  }
+
+  double HeadingStdRad() const override {
+    if (!Position()) return 0.0;
+    return std::sqrt(std::max(0.0, estimate_.covariance(2, 2)));
+  }
+
+  std::optional<Eigen::Vector2d> DisplacementToTarget(
+      const MemorisedTarget& target) const override {
+    if (target.position) {
+      const auto p = Position();
+      if (!p) return std::nullopt;
+      return *target.position - *p;
+    }
+    // A target stored without a position: the paper's rule on its confidences.
+    return multi_->DisplacementToTarget(target);
+  }
+
+  TargetConfidences CurrentConfidences() const override { return multi_->CurrentConfidences(); }
+
+  void AddAppearanceSample(const std::string& spot, const core::AppearanceSample& s) override {
+    if (!(std::isfinite(s.distance_m) && s.distance_m >= 0 && std::isfinite(s.confidence) &&
+          s.confidence >= 0 && std::isfinite(s.bearing_error_deg))) {
+      return;
+    }
+    auto& v = samples_[spot];
+    if (v.size() >= kMaxSamplesPerSpot) v.erase(v.begin());
+    v.push_back({s.distance_m, s.confidence, std::abs(s.bearing_error_deg)});
+    appearance_dirty_ = true;
+  }
+
+ private:
+  static constexpr size_t kMaxSamplesPerSpot = 4000;
+  struct Spot {
+    std::string name;
+    Eigen::Vector2d position;
+    double self_confidence;
+  };
+
+  void RebuildAppearance() {
+    appearance_.clear();
+    for (const auto& s : spots_) {
+      auto it = samples_.find(s.name);
+      core::AppearanceModel model = ScaledDefaultAppearance(s.self_confidence, options_.appearance);
+      if (it != samples_.end()) {
+        core::AppearanceModel fitted = core::AppearanceModel::Fit(it->second, options_.appearance);
+        if (!fitted.is_default()) model = fitted;
+      }
+      appearance_.push_back(std::move(model));
+    }
+    appearance_dirty_ = false;
+  }
+
+  MclEstimatorOptions options_;
+  std::unique_ptr<PositionEstimator> multi_;
+  core::MonteCarloLocalizer mcl_;
+  std::vector<Spot> spots_;
+  std::vector<core::AppearanceModel> appearance_;  // one per spot; measurements point here
+  bool appearance_dirty_ = true;
+  std::map<std::string, std::vector<core::AppearanceSample>> samples_;
+  std::vector<core::MclMeasurement> measurements_;
+  std::optional<Eigen::Vector3d> last_odom_;
+  bool have_estimate_ = false;
+  int frames_since_update_ = 0;
+  core::MclEstimate estimate_;
+};
+
 }  // namespace
+
+std::string MclEstimatorOptions::Validate() const {
+  if (std::string e = mcl.Validate(); !e.empty()) return "localization." + e;
+  if (!(std::isfinite(bounds_margin_m) && bounds_margin_m > 0)) {
+    return "localization.mcl.bounds_margin_m must be > 0";
+  }
+  if (update_every_frames < 1) return "localization.mcl.update_every_frames must be >= 1";
+  if (!(std::isfinite(reinit_position_std_m) && reinit_position_std_m > 0)) {
+    return "localization.mcl.reinit_position_std_m must be > 0";
+  }
+  if (!(std::isfinite(reinit_heading_std_deg) && reinit_heading_std_deg > 0)) {
+    return "localization.mcl.reinit_heading_std_deg must be > 0";
+  }
+  if (std::string e = appearance.Validate(); !e.empty()) return "localization.mcl.appearance: " + e;
+  return {};
+}
+
+core::AppearanceModel ScaledDefaultAppearance(double self_confidence,
+                                              const core::AppearanceModelOptions& options) {
+  core::AppearanceParams p = options.default_params;
+  const double c0 = p.confidence[0];
+  if (c0 > 0 && std::isfinite(self_confidence) && self_confidence > 0) {
+    const double f = std::clamp(self_confidence, 1e-3, 1.0) / c0;
+    p.confidence *= f;
+    p.confidence_spread *= f;
+  }
+  return core::AppearanceModel(p, options);
+}
+
+std::unique_ptr<PositionEstimator> MakeMclPositionEstimator(const MclEstimatorOptions& options,
+                                                            const core::MultiSpotOptions& multi) {
+  return std::make_unique<MclPositionEstimator>(options, multi);
+}
 
 std::unique_ptr<PositionEstimator> MakeMultiSpotPositionEstimator(
     const core::MultiSpotOptions& options) {

@@ -1,8 +1,9 @@
 #ifndef PANOLOC_DAEMON_POSITION_ESTIMATOR_H_
 #define PANOLOC_DAEMON_POSITION_ESTIMATOR_H_
 
-// The position estimate behind a small interface, so that a better method (e.g. Monte Carlo
-// localization fusing odometry) can sit beside the paper's one and be chosen by an option.
+// The position estimate behind a small interface, so that Monte Carlo localization fusing
+// odometry ("mcl", the default) and the paper's equation (6) ("multi_spot") sit side by side and
+// are chosen by `localization.position_method` (docs/daemon.md, "Localize").
 
 #include <map>
 #include <memory>
@@ -12,7 +13,9 @@
 
 #include <Eigen/Core>
 
+#include "core/appearance_model.h"
 #include "core/localizer.h"
+#include "core/mcl.h"
 #include "core/multi_spot.h"
 #include "daemon/robot.h"
 
@@ -21,35 +24,98 @@ namespace panoloc::daemon {
 // Confidences memorised at a target, by spot name.
 using TargetConfidences = std::map<std::string, double>;
 
+// A memorised target as a goal sees it: the confidences (the paper's imprinted target) and the
+// position estimate stored with them, if any.
+struct MemorisedTarget {
+  TargetConfidences confidences;
+  std::optional<Eigen::Vector2d> position;  // metres, map frame
+};
+
 class PositionEstimator {
  public:
   virtual ~PositionEstimator() = default;
   // The method's name, as GetStatusReply.position_method reports it.
   virtual const char* method() const = 0;
-  // The learned spots changed (also called once at start). Forgets the previous estimate.
+  // The learned spots changed (also called once at start). Forgets the previous estimate's
+  // confidences; a method that tracks the pose keeps it (the spots moved, not the robot).
   virtual void SetSpots(const std::vector<core::LocalizerSpot>& spots) = 0;
-  // One localized frame: the localizer's verdict, its sliding-average confidences (one per spot,
-  // in SetSpots order) and the odometry at capture.
+  // One localized frame: the localizer's verdict (with every matched spot's alignment cost
+  // curve), its sliding-average confidences (one per spot, in SetSpots order) and the odometry
+  // at capture.
   virtual void Update(const core::LocalizationResult& result,
                       const std::vector<double>& smoothed_confidences,
                       const Odometry& odometry) = 0;
   // Metres, map frame; empty when there is no estimate yet.
   virtual std::optional<Eigen::Vector2d> Position() const = 0;
-  // Uncertainty of Position(), metres.
+  // Uncertainty of Position(), metres (sqrt of the covariance's trace).
   virtual double PositionStdM() const = 0;
-  // Displacement (metres, map frame) from the robot to a memorised target; empty when the
-  // target shares no spot with the current set or there is no estimate.
+  // Covariance of Position(), m^2. Default: isotropic, PositionStdM()^2 / 2 per axis.
+  virtual Eigen::Matrix2d PositionCovariance() const;
+  // The method's own heading estimate (radians, map frame) and its standard deviation; empty
+  // when the method does not estimate the heading (the engine then uses the localizer's).
+  virtual std::optional<double> HeadingRad() const { return std::nullopt; }
+  virtual double HeadingStdRad() const { return 0.0; }
+  // Displacement (metres, map frame) from the robot to a memorised target; empty when it cannot
+  // be computed (no estimate; for the paper's rule: no spot shared with the current set).
   virtual std::optional<Eigen::Vector2d> DisplacementToTarget(
-      const TargetConfidences& target) const = 0;
-  // The current confidences by spot name (what MemorizeTarget stores).
+      const MemorisedTarget& target) const = 0;
+  // The current sliding confidences by spot name (what MemorizeTarget stores).
   virtual TargetConfidences CurrentConfidences() const = 0;
+  // An observation of a spot from a known place (the robot on a spot it is learning):
+  // methods with an appearance model fit it (core::AppearanceModel) from these. Kept in memory
+  // for this run; ignored by methods that do not use it.
+  virtual void AddAppearanceSample(const std::string& spot, const core::AppearanceSample& s) {}
 };
 
 // The paper's method (section 2.3, equation 6): the confidence-weighted mean of the spots'
 // positions; a target's displacement is equation (6) on its confidences minus equation (6) on
-// the current ones, over the spots both know.
+// the current ones, over the spots both know (the stored position is not used).
 std::unique_ptr<PositionEstimator> MakeMultiSpotPositionEstimator(
     const core::MultiSpotOptions& options);
+
+// Options of the Monte Carlo estimator.
+struct MclEstimatorOptions {
+  core::MclOptions mcl;  // particles, motion noise, recovery, seed
+  // The map bounds (where particles live, and recovery particles are drawn) are the spots'
+  // bounding box grown by this much on every side, metres.
+  double bounds_margin_m = 0.5;
+  // The particles are weighted on every n-th localized frame (predicted on every one): the
+  // frames of a sweeping head are far from independent, and weighting all of them would make
+  // the filter overconfident.
+  int update_every_frames = 3;
+  // When the spots change while an estimate exists, the particles restart as a Gaussian around
+  // it with at least these standard deviations (metres, degrees).
+  double reinit_position_std_m = 0.1;
+  double reinit_heading_std_deg = 10.0;
+  // Appearance fitting (core::AppearanceModel::Fit on the samples of AddAppearanceSample).
+  // The model of a spot without enough samples is default_params scaled to the spot's self
+  // confidence: wider in bearing than core's guess (1 + 6 d^2 degrees), because parallax in a
+  // small room makes a spot's bearing tens of degrees wrong within a metre.
+  core::AppearanceModelOptions appearance = [] {
+    core::AppearanceModelOptions o;
+    o.default_params.confidence = Eigen::Vector3d(0.5, 0.0, -0.1);
+    o.default_params.confidence_spread = Eigen::Vector3d(0.15, 0.0, 0.0);
+    o.default_params.bearing_sigma_deg = Eigen::Vector3d(2.0, 0.0, 30.0);
+    return o;
+  }();
+  std::string Validate() const;  // names the first bad field ("localization.mcl.…")
+};
+
+// Monte Carlo localization (core::MonteCarloLocalizer) over (x, y, heading) in the map frame:
+// predicted with the frames' odometry, weighted on every frame by every matched spot's bearing
+// curve and frame confidence through the spot's core::AppearanceModel, with augmented recovery
+// so that a kidnapped robot is found again. A spot's appearance model is fitted from the samples
+// of this run when there are enough (AppearanceModel::Fit); otherwise it is core's default
+// model scaled so that the confidence on the spot is the spot's measured self confidence.
+// The sliding confidences of the paper are kept too (memorised with every target; the rule of
+// equation 6 is the fallback for targets stored without a position).
+std::unique_ptr<PositionEstimator> MakeMclPositionEstimator(const MclEstimatorOptions& options,
+                                                            const core::MultiSpotOptions& multi);
+
+// The appearance model the MCL estimator uses for a spot without enough samples: core's
+// default shape, scaled so that the expected confidence on the spot is `self_confidence`.
+core::AppearanceModel ScaledDefaultAppearance(double self_confidence,
+                                              const core::AppearanceModelOptions& options);
 
 }  // namespace panoloc::daemon
 
