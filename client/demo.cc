@@ -141,7 +141,16 @@ int RunDemo(const std::vector<std::string>& argv, const GlobalOptions& g) {
       << FormatDeg(start.heading_deg()) << " in the world; map frame = its start pose"
       << std::endl;
 
+  proto::GetStatusReply before;
+  if (auto s = c->GetStatus(&before); !s.ok()) return cleanup(Refused("demo: status", s));
+  const std::string method = before.position_method().empty() ? "?" : before.position_method();
+  out << "demo: position method '" << method << "'" << std::endl;
+  auto phase = [&](int n, const std::string& what) {
+    out << "demo: phase " << n << "/6: " << what << std::endl;
+  };
+
   // 1. Calibrate.
+  phase(1, "calibrate");
   {
     uint64_t id = 0;
     if (auto s = c->StartCalibrate(&id); !s.ok()) return cleanup(Refused("demo: calibrate", s));
@@ -153,6 +162,7 @@ int RunDemo(const std::vector<std::string>& argv, const GlobalOptions& g) {
   const double d = *spacing;
   const std::vector<std::pair<std::string, Point>> spots = {
       {"east", {d, 0}}, {"north", {0, d}}, {"west", {-d, 0}}, {"south", {0, -d}}};
+  phase(2, "learn four spots");
   for (const auto& [name, p] : spots) {
     out << "demo: carrying the robot to spot '" << name << "' at (" << p.x << ", " << p.y
         << ")" << std::endl;
@@ -167,6 +177,7 @@ int RunDemo(const std::vector<std::string>& argv, const GlobalOptions& g) {
     }
   }
   // 3. Memorise the centre.
+  phase(3, "memorise the target");
   out << "demo: carrying the robot to the centre (0, 0) and memorising target 'centre'"
       << std::endl;
   if (auto s = carry_to({0, 0}); !s.ok()) return cleanup(Refused("demo: sim teleport", s));
@@ -182,6 +193,7 @@ int RunDemo(const std::vector<std::string>& argv, const GlobalOptions& g) {
     out << std::endl;
   }
   // 4. Kidnap.
+  phase(4, "kidnap");
   const Point kw = to_world({(*kidnap)[0], (*kidnap)[1]});
   const double kh = centre.heading_deg() + (*kidnap)[2];
   out << "demo: kidnapping the robot to (" << (*kidnap)[0] << ", " << (*kidnap)[1]
@@ -189,6 +201,7 @@ int RunDemo(const std::vector<std::string>& argv, const GlobalOptions& g) {
       << std::hypot((*kidnap)[0], (*kidnap)[1]) << " m from the target)" << std::endl;
   if (auto s = c->SimTeleport(kw.x, kw.y, kh); !s.ok()) return cleanup(Refused("demo: sim teleport", s));
   // 5. Walk back.
+  phase(5, "walk back to the target");
   int goto_result = kExitOk;
   {
     uint64_t id = 0;
@@ -197,6 +210,7 @@ int RunDemo(const std::vector<std::string>& argv, const GlobalOptions& g) {
     if (goto_result == kExitConnection) return cleanup(goto_result);
   }
   // 6. How far from the target, really?
+  phase(6, "measure");
   proto::SimPose end;
   if (auto s = c->SimTruePose(&end); !s.ok()) return cleanup(Refused("demo: sim pose", s));
   proto::GetStatusReply status;
@@ -208,9 +222,21 @@ int RunDemo(const std::vector<std::string>& argv, const GlobalOptions& g) {
     out << "demo: its own estimate: (" << status.pose().x_m() << ", " << status.pose().y_m()
         << ") in the map, heading " << FormatDeg(status.pose().heading_deg()) << std::endl;
   }
+  const double kidnapped = std::hypot((*kidnap)[0], (*kidnap)[1]);
   out << "demo: true distance from the target: " << std::setprecision(3) << error << " m"
-      << " (kidnapped " << std::hypot((*kidnap)[0], (*kidnap)[1]) << " m away)" << std::endl;
-  return cleanup(goto_result);
+      << " (kidnapped " << kidnapped << " m away)" << std::endl;
+  // The verdict: the walk back succeeded and ended at most half as far from the target as the
+  // kidnapping had put the robot.
+  const bool walked_back = error < 0.5 * kidnapped;
+  const bool ok = goto_result == kExitOk && walked_back;
+  out << "demo: verdict: " << (ok ? "SUCCESS" : "FAILURE") << ": method " << method
+      << ", true final distance " << error << " m from the target, kidnapped " << kidnapped
+      << " m away; "
+      << (goto_result != kExitOk ? "the walk back did not succeed"
+          : walked_back          ? "the robot walked back"
+                                 : "the robot stopped more than half the kidnap distance away")
+      << std::endl;
+  return cleanup(ok ? kExitOk : kExitGoalFailed);
 }
 
 }  // namespace panoloc::cli
