@@ -2,6 +2,14 @@
 
 #include <gtest/gtest.h>
 
+#include <fstream>
+#include <sstream>
+
+#include <google/protobuf/descriptor.h>
+#include <google/protobuf/text_format.h>
+
+#include "proto/config.pb.h"
+
 namespace panoloc::daemon {
 namespace {
 
@@ -87,6 +95,105 @@ TEST(ConfigTest, RobotSpecs) {
   EXPECT_EQ(o.world, "tiny");
   EXPECT_NE(ParseRobotSpec("sim:", &o), "");
   EXPECT_NE(ParseRobotSpec("aibo:10.0.0.2", &o), "");
+}
+
+TEST(ConfigTest, PositionMethodIsMclByDefaultAndMultiSpotIsSelectable) {
+  DaemonSettings s;
+  EXPECT_EQ(s.engine.localization.position_method, "mcl");
+  ASSERT_EQ(ApplyConfigText(R"(localization { position_method: "multi_spot"
+                                              mcl { num_particles: 50 seed: 7 } }
+                               go_to { mcl_arrival_radius_m: 0.1 max_forward_speed_m_s: 0.1 })",
+                            "m.conf", &s),
+            "");
+  EXPECT_EQ(s.engine.localization.position_method, "multi_spot");
+  EXPECT_EQ(s.engine.localization.mcl.mcl.num_particles, 50);
+  EXPECT_EQ(s.engine.localization.mcl.mcl.seed, 7u);
+  EXPECT_DOUBLE_EQ(s.engine.go_to.mcl_controller.arrival_radius_m, 0.1);
+  // Shared controller fields apply to both methods' controllers.
+  EXPECT_DOUBLE_EQ(s.engine.go_to.mcl_controller.max_forward_speed_m_s, 0.1);
+  EXPECT_DOUBLE_EQ(s.engine.go_to.controller.max_forward_speed_m_s, 0.1);
+}
+
+TEST(ConfigTest, WrongPositionMethodNamesTheFieldAndTheAllowedValues) {
+  DaemonSettings s;
+  const std::string err =
+      ApplyConfigText("localization { position_method: \"kalman\" }\n", "p.conf", &s);
+  EXPECT_NE(err.find("p.conf"), std::string::npos) << err;
+  EXPECT_NE(err.find("localization.position_method"), std::string::npos) << err;
+  EXPECT_NE(err.find("\"mcl\""), std::string::npos) << err;
+  EXPECT_NE(err.find("\"multi_spot\""), std::string::npos) << err;
+  EXPECT_NE(err.find("kalman"), std::string::npos) << err;
+  DaemonSettings t;
+  EXPECT_NE(ApplyConfigText("localization { mcl { num_particles: 3 } }", "q.conf", &t)
+                .find("num_particles"),
+            std::string::npos);
+}
+
+// Every field of `message` that `set` does not have, as "path.field".
+void MissingFields(const google::protobuf::Message& set, const std::string& prefix,
+                   std::vector<std::string>* missing) {
+  const auto* d = set.GetDescriptor();
+  const auto* r = set.GetReflection();
+  for (int i = 0; i < d->field_count(); ++i) {
+    const auto* f = d->field(i);
+    const std::string name = prefix + f->name();
+    if (f->cpp_type() == google::protobuf::FieldDescriptor::CPPTYPE_MESSAGE) {
+      MissingFields(r->GetMessage(set, f), name + ".", missing);
+    } else if (!r->HasField(set, f)) {
+      missing->push_back(name);
+    }
+  }
+}
+
+TEST(ConfigTest, TheExampleConfigParsesSetsEveryFieldAndKeepsTheDefaults) {
+  std::ifstream in(PANOLOC_SOURCE_DIR "/deploy/panolocd.conf");
+  ASSERT_TRUE(in) << "cannot read deploy/panolocd.conf";
+  std::stringstream text;
+  text << in.rdbuf();
+  // It is a valid configuration ...
+  DaemonSettings s;
+  ASSERT_EQ(ApplyConfigText(text.str(), "deploy/panolocd.conf", &s), "");
+  // ... that names every field of the schema (except the sim start pose, which is commented
+  // out because setting it changes the start) ...
+  proto::DaemonConfig config;
+  ASSERT_TRUE(google::protobuf::TextFormat::ParseFromString(text.str(), &config));
+  std::vector<std::string> missing;
+  MissingFields(config, "", &missing);
+  std::vector<std::string> expected = {"sim.start_x_m", "sim.start_y_m", "sim.start_heading_deg"};
+  EXPECT_EQ(missing, expected);
+  // ... with the defaults' values.
+  const DaemonSettings d;
+  EXPECT_EQ(s.server.address, "127.0.0.1");
+  EXPECT_EQ(s.server.port, 7878);
+  EXPECT_FALSE(s.server.require_token);
+  EXPECT_EQ(s.robot, d.robot);
+  EXPECT_EQ(s.engine.localization.position_method, d.engine.localization.position_method);
+  const auto& a = s.engine;
+  const auto& b = d.engine;
+  EXPECT_EQ(a.calibration.procedure.sweep_frames, b.calibration.procedure.sweep_frames);
+  EXPECT_EQ(a.calibration.procedure.pixel_stride, b.calibration.procedure.pixel_stride);
+  EXPECT_EQ(a.learning.scan.min_views_per_sector, b.learning.scan.min_views_per_sector);
+  EXPECT_DOUBLE_EQ(a.learning.scan.max_duration_s, b.learning.scan.max_duration_s);
+  EXPECT_EQ(a.learning.self_check_frames, b.learning.self_check_frames);
+  EXPECT_DOUBLE_EQ(a.localization.localizer.multi_spot.smoothing,
+                   b.localization.localizer.multi_spot.smoothing);
+  EXPECT_EQ(a.localization.mcl.mcl.num_particles, b.localization.mcl.mcl.num_particles);
+  EXPECT_DOUBLE_EQ(a.localization.mcl.bounds_margin_m, b.localization.mcl.bounds_margin_m);
+  EXPECT_EQ(a.localization.mcl.update_every_frames, b.localization.mcl.update_every_frames);
+  EXPECT_DOUBLE_EQ(a.localization.mcl.mcl.alpha_fast, b.localization.mcl.mcl.alpha_fast);
+  EXPECT_DOUBLE_EQ(a.localization.mcl.mcl.bearing.temperature,
+                   b.localization.mcl.mcl.bearing.temperature);
+  EXPECT_DOUBLE_EQ(a.go_to.controller.arrival_radius_m, b.go_to.controller.arrival_radius_m);
+  EXPECT_DOUBLE_EQ(a.go_to.controller.progress_min_m, b.go_to.controller.progress_min_m);
+  EXPECT_DOUBLE_EQ(a.go_to.mcl_controller.arrival_radius_m,
+                   b.go_to.mcl_controller.arrival_radius_m);
+  EXPECT_DOUBLE_EQ(a.go_to.mcl_controller.progress_min_m, b.go_to.mcl_controller.progress_min_m);
+  EXPECT_DOUBLE_EQ(a.go_to.mcl_settle_std_m, b.go_to.mcl_settle_std_m);
+  EXPECT_DOUBLE_EQ(a.go_to.settle_max_s, b.go_to.settle_max_s);
+  EXPECT_DOUBLE_EQ(a.go_to.settle_s, b.go_to.settle_s);
+  EXPECT_DOUBLE_EQ(a.idle_time_factor, b.idle_time_factor);
+  EXPECT_EQ(s.server.max_sessions, d.server.max_sessions);
+  EXPECT_EQ(s.server.handshake_timeout, d.server.handshake_timeout);
 }
 
 }  // namespace
