@@ -28,3 +28,9 @@ target_link_libraries(panolocd PRIVATE panoloc_daemon Boost::program_options)
 set_target_properties(panolocd PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bin)
 
 panoloc_test(config_test LIBS panoloc_daemon)
+if(TARGET config_test)
+  target_compile_definitions(config_test PRIVATE PANOLOC_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+endif()
+
+# Install rules for the programs, the systemd unit and the example configuration.
+include(${PROJECT_SOURCE_DIR}/deploy/install.cmake)
