@@ -32,7 +32,12 @@ options:
                       translation childs_room, grid and return robocup_field, panoset
                       living_room rendered into a synthetic set)
   --seed N            seed of the fake robot and of the experiment (default 1)
-  --method LIST       comma-separated methods to compare in one run (default paper)
+  --method LIST       comma-separated methods to compare in one run (default paper):
+                      paper  the paper's method as published
+                      best   refined bearings + heading filter on a drift-corrected spot
+                             model; return: Monte Carlo localization (docs/eval.md)
+  --look-around DEG   heading experiments: the head pans to +-DEG at each position before the
+                      front-facing frames (default 90; 0: front-facing frames only)
   --out DIR           output folder (default .)
   --quick             fewer samples (smoke runs and tests)
   --no-plot           do not draw the PNG
@@ -104,7 +109,46 @@ void PrintSummary(const json& r) {
       }
     }
   }
+  if (exp == "return") {
+    for (auto& [m, s] : r["summary"].items()) {
+      if (!s.contains("kidnap")) continue;
+      const auto& k = s["kidnap"];
+      std::printf("%-8s kidnap recovery (MCL within %s m): %d/%d recovered, %d within 10 s; "
+                  "median %s s, p95 %s s, max %s s\n",
+                  m.c_str(), Fmt(r["config"]["recovered_within_m"], 2).c_str(),
+                  k["recovered"].get<int>(), k["kidnappings"].get<int>(),
+                  k["recovered_within_10s"].get<int>(), Fmt(k["recovery_s"]["median"], 1).c_str(),
+                  Fmt(k["recovery_s"]["p95"], 1).c_str(), Fmt(k["recovery_s"]["max"], 1).c_str());
+    }
+  }
   if (r.contains("paper")) std::printf("paper: %s\n", r["paper"].dump().c_str());
+  if (r.contains("goals")) {
+    // Issue 5's goals against every method's figure.
+    for (auto& [g, limit] : r["goals"].items()) {
+      std::printf("goal %s <= %s:", g.c_str(), Fmt(limit, 2).c_str());
+      for (auto& [m, s] : r["summary"].items()) {
+        double v = 0.0;
+        bool have = true;
+        if (g == "max_recovery_s") {
+          if (!s.contains("kidnap")) {
+            have = false;
+          } else {
+            const auto& k = s["kidnap"];
+            // A kidnapping never recovered counts as missing the goal.
+            v = k["recovered"] == k["kidnappings"] ? k["recovery_s"]["max"].get<double>() : 1e9;
+          }
+        } else if (s.contains(g)) {
+          v = s[g];
+        } else {
+          have = false;
+        }
+        if (!have) continue;
+        std::printf("  %s %s (%s)", m.c_str(), v >= 1e9 ? "not all recovered" : Fmt(v, 2).c_str(),
+                    v <= limit.get<double>() ? "met" : "missed");
+      }
+      std::printf("\n");
+    }
+  }
 }
 
 std::string PlotScript(const char* argv0) {
@@ -148,6 +192,8 @@ int main(int argc, char** argv) {
       config.methods = Split(value());
     } else if (a == "--out") {
       config.out_dir = value();
+    } else if (a == "--look-around") {
+      config.look_around_deg = ParseDouble(a, value());
     } else if (a == "--quick") {
       config.quick = true;
     } else if (a == "--no-plot") {

@@ -14,6 +14,8 @@
 #include "core/alignment.h"
 #include "core/bearing_refinement.h"
 #include "core/heading_filter.h"
+#include "core/appearance_model.h"
+#include "core/mcl.h"
 #include "sim/image_io.h"
 #include "sim/kinematics.h"
 #include "sim/renderer.h"
@@ -25,6 +27,12 @@ using nlohmann::json;
 constexpr double kDeg = std::numbers::pi / 180.0;
 
 double WrapRad(double a) { return std::remainder(a, 2 * std::numbers::pi); }
+
+// return, method "best": the MCL position counts as recovered within this distance of the truth.
+constexpr double kRecoveredWithinM = 0.30;
+// ... and the robot walks only while the particles' position variance (m^2, x plus y) is below
+// this; otherwise it stands and looks around.
+constexpr double kWalkMaxPositionVar = 0.3 * 0.3;
 
 std::shared_ptr<const sim::World> LoadWorld(const std::string& name_or_path,
                                             const std::string& fallback) {
@@ -325,6 +333,7 @@ json RunRotation(const ExperimentConfig& config, const ProgressFn& progress) {
   }
   for (const auto& m : config.methods) out["summary"][m] = SummariseErrors(out["samples"], m);
   out["paper"] = {{"max_abs_error_deg", 4.5}};
+  if (world->name == "living_room") out["goals"] = {{"max_abs_error_deg", 1.5}};  // issue 5
   return out;
 }
 
@@ -384,6 +393,7 @@ json RunTranslation(const ExperimentConfig& config, const ProgressFn& progress) 
   out["paper"] = world->name == "office"
                      ? json{{"note", "error stays low 4 m away: repeating desks"}}
                      : json{{"max_error_deg", 12.1}, {"min_error_deg", -8.6}};
+  if (world->name == "childs_room") out["goals"] = {{"max_abs_error_deg", 6.0}};  // issue 5
   return out;
 }
 
@@ -450,6 +460,135 @@ json RunGrid(const ExperimentConfig& config, const ProgressFn& progress) {
   return out;
 }
 
+namespace {
+
+// One spot's appearance samples from a calibration walk (method "best").
+struct SpotCalibration {
+  std::vector<core::AppearanceSample> samples;
+};
+
+// The match quality "best" models against distance: the mean per-sector correlation along the
+// best path, in (0.001, 1]. On robocup_field it separates 0..0.5 m from the spot (about 0.96)
+// from farther (about 0.90) better than the confidence 1 - 1/SNR, which hardly changes with
+// distance there.
+double MatchQuality(const core::AlignmentResult& a) {
+  return a.observed_sectors.empty() ? 0.0 : a.path_correlation / a.observed_sectors.size();
+}
+
+// Aligns a frame against every spot; fills one MclMeasurement per valid alignment. `curves`
+// keeps the curves alive while the measurements point at them.
+void MeasureSpots(const core::FrameFeatures& feats, double odom_heading,
+                  const std::vector<std::shared_ptr<core::MatchModel>>& models,
+                  const std::vector<Eigen::Vector2d>& positions,
+                  const std::vector<core::AppearanceModel>* appearance,
+                  std::vector<core::AlignmentResult>* alignments,
+                  std::vector<core::MclMeasurement>* out) {
+  alignments->resize(models.size());
+  out->clear();
+  for (size_t j = 0; j < models.size(); ++j) {
+    (*alignments)[j] = core::Align(feats, *models[j], core::AlignmentOptions{}, false);
+  }
+  for (size_t j = 0; j < models.size(); ++j) {
+    const core::AlignmentResult& a = (*alignments)[j];
+    if (!a.valid) continue;
+    core::MclMeasurement z;
+    z.spot_position = positions[j];
+    z.spot_frame_rad = 0.0;  // all corrected models share the first scan's odometry frame
+    z.offset_log_likelihood = a.offset_log_likelihood;
+    z.snr = a.snr;
+    z.odom_heading_rad = odom_heading;
+    z.confidence = MatchQuality(a);
+    z.appearance = appearance ? &(*appearance)[j] : nullptr;
+    out->push_back(z);
+  }
+}
+
+Eigen::Vector3d OdomPose(const sim::SimFrame& f) {
+  return {f.odometry.x, f.odometry.y, f.odometry.heading};
+}
+
+struct ReturnSetup {
+  std::vector<std::shared_ptr<core::MatchModel>> models;
+  std::vector<core::AppearanceModel> appearance;
+  json appearance_json = json::array();
+  double calibration_walk_s = 0.0;
+};
+
+// The calibration walk of method "best": from the last learned spot, whose position the robot
+// knows (it just learned it there) and whose heading the drift-corrected scan estimated, it
+// walks by dead reckoning over the given waypoints with its head sweeping. Every second frame
+// is aligned against every spot; the distance to each spot (from the dead-reckoned position),
+// the frame's confidence and its refined bearing's error against the dead-reckoned heading are
+// that spot's appearance samples. No ground truth is used.
+void CalibrationWalk(Runner& runner, const std::vector<Eigen::Vector2d>& spots,
+                     const std::vector<Eigen::Vector2d>& waypoints, ReturnSetup* setup,
+                     const ProgressFn& progress) {
+  std::vector<SpotCalibration> cal(spots.size());
+  const Eigen::Vector3d odom0 = OdomPose(runner.last());
+  // Map pose at the start: the last spot, heading = odometry minus its estimated error.
+  const Eigen::Vector3d map0(spots.back().x(), spots.back().y(),
+                             core::WrapRad(odom0.z() - runner.odometry_error_rad()));
+  auto map_pose = [&](const sim::SimFrame& f) {
+    const Eigen::Vector3d d = core::OdometryDelta(odom0, OdomPose(f));
+    const double c = std::cos(map0.z()), s = std::sin(map0.z());
+    return Eigen::Vector3d(map0.x() + c * d.x() - s * d.y(), map0.y() + s * d.x() + c * d.y(),
+                           core::WrapRad(map0.z() + d.z()));
+  };
+  const double t0 = runner.last().time_s;
+  std::vector<core::AlignmentResult> alignments;
+  std::vector<core::MclMeasurement> z;
+  int frame = 0;
+  for (const Eigen::Vector2d& w : waypoints) {
+    runner.WalkTo(
+        [&](const sim::SimFrame& f) -> std::optional<std::pair<Eigen::Vector2d, double>> {
+          const Eigen::Vector3d p = map_pose(f);
+          if (++frame % 2 == 0) {
+            MeasureSpots(runner.Features(f), f.odometry.heading, setup->models, spots, nullptr,
+                         &alignments, &z);
+            for (size_t j = 0; j < spots.size(); ++j) {
+              const core::AlignmentResult& a = alignments[j];
+              if (!a.valid) continue;
+              const core::RefinedBearing rb = core::RefineBearing(a, core::BearingRefinementOptions{});
+              const double heading = f.odometry.heading + rb.rotation_deg * kDeg;
+              cal[j].samples.push_back({(p.head<2>() - spots[j]).norm(),
+                                        MatchQuality(a),
+                                        std::abs(core::WrapDeg((heading - p.z()) / kDeg))});
+            }
+          }
+          return std::make_pair(Eigen::Vector2d(w - p.head<2>()), p.z());
+        },
+        30.0);
+  }
+  setup->calibration_walk_s = runner.last().time_s - t0;
+  for (size_t j = 0; j < spots.size(); ++j) {
+    setup->appearance.push_back(core::AppearanceModel::Fit(cal[j].samples));
+    const auto& p = setup->appearance.back().params();
+    setup->appearance_json.push_back(
+        {{"spot", j},
+         {"samples", p.num_samples},
+         {"confidence", {p.confidence[0], p.confidence[1], p.confidence[2]}},
+         {"confidence_spread", {p.confidence_spread[0], p.confidence_spread[1], p.confidence_spread[2]}},
+         {"bearing_sigma_deg", {p.bearing_sigma_deg[0], p.bearing_sigma_deg[1], p.bearing_sigma_deg[2]}},
+         {"distance_range_m", {p.min_distance_m, p.max_distance_m}}});
+    if (progress) {
+      std::ostringstream m;
+      m << "best: spot " << j << " appearance from " << p.num_samples << " frames: confidence "
+        << setup->appearance.back().ExpectedConfidence(0.0) << " at 0 m, "
+        << setup->appearance.back().ExpectedConfidence(1.0) << " at 1 m, "
+        << setup->appearance.back().ExpectedConfidence(2.0) << " at 2 m; bearing sigma "
+        << setup->appearance.back().BearingSigmaDeg(1.0) << " deg at 1 m";
+      progress(m.str());
+    }
+  }
+}
+
+json Quantiles(std::vector<double> v) {
+  return {{"median", Median(v)}, {"p95", Percentile(v, 95)},
+          {"max", v.empty() ? 0.0 : *std::max_element(v.begin(), v.end())}};
+}
+
+}  // namespace
+
 json RunReturn(const ExperimentConfig& config, const ProgressFn& progress) {
   CheckMethods(config.methods);
   auto world = LoadWorld(config.world, "robocup_field");
@@ -460,31 +599,68 @@ json RunReturn(const ExperimentConfig& config, const ProgressFn& progress) {
   json out = Header("return", *world, config);
   const int trials = config.quick ? 3 : config.trials;
   out["config"] = {{"trials", trials}, {"spot_distance_m", r},
-                   {"kidnap_radius_m", config.kidnap_radius_m}, {"target", {c.x, c.y}}};
+                   {"kidnap_radius_m", config.kidnap_radius_m}, {"target", {c.x, c.y}},
+                   {"recovered_within_m", kRecoveredWithinM}};
   out["samples"] = json::array();
   for (const std::string& method : config.methods) {
+    const bool best = method == "best";
     RunnerOptions ro = config.runner;
     ro.robot.seed = config.seed;
     Runner runner(world, ro, {spots[0].x(), spots[0].y(), 0.0});
     runner.Calibrate();
     std::vector<core::LocalizerSpot> learned;
+    ReturnSetup setup;
     for (size_t i = 0; i < spots.size(); ++i) {
       runner.robot().Teleport({spots[i].x(), spots[i].y(), runner.robot().true_pose().heading});
       const LearnedSpot ls = runner.LearnSpot();
       learned.push_back({"spot" + std::to_string(i), spots[i], 1.0,
                          std::make_shared<core::MatchModel>(ls.model, core::AlignmentOptions{})});
+      setup.models.push_back(
+          std::make_shared<core::MatchModel>(ls.corrected_model, core::AlignmentOptions{}));
       if (progress) progress(method + ": learned spot " + std::to_string(i + 1) + "/4");
     }
     core::Localizer localizer(core::LocalizerOptions{}, learned);
-    // Memorise the target: stand at the centre and look around.
+    core::MclOptions mo;
+    mo.seed = config.seed * 2654435761u + 17;
+    core::MonteCarloLocalizer mcl(mo);
+    core::MapBounds bounds{world->min_corner(), world->max_corner()};
+    if (best) {
+      // From the last spot across the centre to the opposite one, to a side one, across again.
+      CalibrationWalk(runner, spots, {spots[1], spots[0], spots[2]}, &setup, progress);
+      out["appearance"] = setup.appearance_json;
+      out["calibration_walk_s"] = setup.calibration_walk_s;
+    }
+    std::vector<core::AlignmentResult> alignments;
+    std::vector<core::MclMeasurement> z;
+    std::optional<Eigen::Vector3d> last_odom;
+    // One frame of method "best": predict with the odometry since the last frame, weight with
+    // every spot.
+    auto mcl_step = [&](const sim::SimFrame& f) {
+      const Eigen::Vector3d odom = OdomPose(f);
+      if (last_odom) mcl.Predict(core::OdometryDelta(*last_odom, odom));
+      last_odom = odom;
+      MeasureSpots(runner.Features(f), f.odometry.heading, setup.models, spots, &setup.appearance,
+                   &alignments, &z);
+      mcl.Update(z);
+    };
+    // Memorise the target: stand at the centre and look around. The paper imprints the spots'
+    // confidences; "best" imprints the MCL position found there (no map coordinate is given).
     runner.robot().Teleport({c.x, c.y, runner.robot().true_pose().heading});
+    if (best) mcl.Initialize(bounds);
     const double limit = config.runner.scan.head_pan_limit_deg * kDeg;
     for (int i = 0; i < 120; ++i) {
       runner.robot().SetHeadTarget((i / 30) % 2 ? -limit : limit, 0, 0);
       const sim::SimFrame& f = runner.Step();
-      localizer.Update(runner.Features(f), f.odometry.heading);
+      if (best) {
+        mcl_step(f);
+      } else {
+        localizer.Update(runner.Features(f), f.odometry.heading);
+      }
     }
     const std::vector<double> target = localizer.multi_spot().confidences();
+    const Eigen::Vector2d target_xy = best ? Eigen::Vector2d(mcl.Estimate().pose.head<2>())
+                                           : Eigen::Vector2d(c.x, c.y);
+    if (best) out["best_target_estimate"] = {target_xy.x(), target_xy.y()};
     std::mt19937 rng(config.seed * 104729u + 3);
     auto uniform = [&] { return rng() / 4294967296.0; };
     for (int t = 0; t < trials; ++t) {
@@ -497,12 +673,27 @@ json RunReturn(const ExperimentConfig& config, const ProgressFn& progress) {
       } while (world->Collides({start.x, start.y}, 0.2, 0.3));
       runner.robot().Teleport(start);
       const double t0 = runner.last().time_s;
+      std::optional<double> recovered_s;
+      std::vector<double> pose_err;
       const core::GotoStatus status = runner.WalkTo(
           [&](const sim::SimFrame& f) -> std::optional<std::pair<Eigen::Vector2d, double>> {
-            const core::LocalizationResult lr = localizer.Update(runner.Features(f), f.odometry.heading);
-            const auto disp = localizer.multi_spot().DisplacementToTarget(target);
-            if (!disp || !lr.heading_rad) return std::nullopt;
-            return std::make_pair(*disp, *lr.heading_rad);
+            if (!best) {
+              const core::LocalizationResult lr =
+                  localizer.Update(runner.Features(f), f.odometry.heading);
+              const auto disp = localizer.multi_spot().DisplacementToTarget(target);
+              if (!disp || !lr.heading_rad) return std::nullopt;
+              return std::make_pair(*disp, *lr.heading_rad);
+            }
+            mcl_step(f);
+            const core::MclEstimate e = mcl.Estimate();
+            // Scoring only: how far the estimate is from the truth.
+            const sim::Pose2 truth = runner.robot().true_pose();
+            const double err = std::hypot(e.pose.x() - truth.x, e.pose.y() - truth.y);
+            pose_err.push_back(err);
+            if (!recovered_s && err <= kRecoveredWithinM) recovered_s = f.time_s - t0;
+            // Stand and look while the particles disagree (e.g. just after a kidnapping).
+            if (e.covariance(0, 0) + e.covariance(1, 1) > kWalkMaxPositionVar) return std::nullopt;
+            return std::make_pair(Eigen::Vector2d(target_xy - e.pose.head<2>()), e.pose.z());
           },
           config.quick ? 40.0 : 90.0);
       const sim::Pose2 end = runner.robot().true_pose();
@@ -515,24 +706,39 @@ json RunReturn(const ExperimentConfig& config, const ProgressFn& progress) {
       s["start_distance_m"] = std::hypot(start.x - c.x, start.y - c.y);
       s["status"] = core::GotoStatusName(status);
       s["seconds"] = runner.last().time_s - t0;
+      if (best) {
+        // Kidnap recovery: simulated seconds from the teleport until the MCL position is within
+        // kRecoveredWithinM of the truth (null: never during the trial).
+        s["recovered_s"] = recovered_s ? json(*recovered_s) : json(nullptr);
+        s["final_pose_error_m"] = pose_err.empty() ? 0.0 : pose_err.back();
+      }
       out["samples"].push_back(s);
       if (progress) {
         std::ostringstream m;
         m << method << ": trial " << t + 1 << "/" << trials << " " << core::GotoStatusName(status)
           << ", stopped " << s["final_distance_m"].get<double>() << " m from the target";
+        if (best) m << ", recovered " << s["recovered_s"].dump() << " s";
         progress(m.str());
       }
     }
   }
   for (const auto& m : config.methods) {
-    std::vector<double> dist, xs, ys;
-    int arrived = 0;
+    std::vector<double> dist, xs, ys, rec;
+    int arrived = 0, recovered = 0, within_10s = 0, kidnaps = 0;
     for (const json& s : out["samples"]) {
       if (s["method"] != m) continue;
       dist.push_back(s["final_distance_m"]);
       xs.push_back(s["final"][0]);
       ys.push_back(s["final"][1]);
       arrived += s["status"] == "arrived";
+      if (s.contains("recovered_s")) {
+        ++kidnaps;
+        if (!s["recovered_s"].is_null()) {
+          ++recovered;
+          rec.push_back(s["recovered_s"]);
+          within_10s += s["recovered_s"].get<double>() <= 10.0;
+        }
+      }
     }
     double mx = 0, my = 0;
     for (size_t i = 0; i < xs.size(); ++i) mx += xs[i] / xs.size(), my += ys[i] / ys.size();
@@ -546,8 +752,18 @@ json RunReturn(const ExperimentConfig& config, const ProgressFn& progress) {
                          {"mean_final", {mx, my}},
                          {"bias_m", std::hypot(mx - c.x, my - c.y)},
                          {"spread_rms_m", std::sqrt(var)}};
+    if (kidnaps > 0) {
+      // Kidnap recovery; recovery_s over the trials that recovered.
+      out["summary"][m]["kidnap"] = {{"kidnappings", kidnaps},
+                                     {"recovered", recovered},
+                                     {"recovered_within_10s", within_10s},
+                                     {"recovery_s", Quantiles(rec)}};
+    }
   }
   out["paper"] = {{"note", "not as accurate as traditional approaches; drift to the upper right"}};
+  // Issue 5; recovery: every kidnapping back within 0.3 m in 10 s.
+  out["goals"] = {{"median_final_distance_m", 0.10}, {"p95_final_distance_m", 0.25},
+                  {"max_recovery_s", 10.0}};
   return out;
 }
 

@@ -60,54 +60,91 @@ LearnedSpot Runner::LearnSpot() {
   out.true_pose = robot_->true_pose();
   core::ScanPlanner planner(options_.scan);
   core::SpotLearner learner;
-  core::PanoramaModel corrected;
-  std::optional<double> last_heading;
-  const double d2 = drift_options_.odom_turn_noise_rad * drift_options_.odom_turn_noise_rad;
+  struct Kept {
+    std::vector<uint8_t> classes;
+    core::JointState joints;
+    double odom_heading;
+    double turned;
+  };
+  std::vector<Kept> kept;
   const double t0 = last_.time_s;
   core::ScanCommand cmd = planner.Next(learner.model().seen(), last_.joints.head_pan, 0.0, 0.0);
   while (!cmd.done) {
     robot_->SetHeadTarget(cmd.head_pan_target_rad, cmd.head_tilt_rad, 0.0);
     robot_->SetWalk(0.0, cmd.body_turn_rate_rad_s);
     const sim::SimFrame& f = Step();
-    const core::FrameFeatures plain = Features(f);
-    learner.Add(plain, f.odometry.heading);
+    learner.Add(Features(f), f.odometry.heading);
     if (drift_options_.enabled) {
-      if (last_heading) drift_p_ += d2 * std::abs(std::remainder(f.odometry.heading - *last_heading, 2 * std::numbers::pi));
-      last_heading = f.odometry.heading;
-      core::FrameFeatures feats = Features(f, f.odometry.heading - drift_e_);
-      // Compare only the sectors the corrected model has seen often enough.
-      core::FrameFeatures overlap;
-      for (const auto& o : feats.sectors) {
-        if (corrected.times_seen(o.sector) >= drift_options_.min_seen) overlap.sectors.push_back(o);
-      }
-      if (static_cast<int>(overlap.sectors.size()) >= drift_options_.min_overlap_sectors) {
-        const core::MatchModel mm(corrected, core::AlignmentOptions{});
-        const core::AlignmentResult a = core::Align(overlap, mm, core::AlignmentOptions{}, false);
-        const core::RefinedBearing rb = core::RefineBearing(a, core::BearingRefinementOptions{});
-        if (rb.valid && std::abs(rb.rotation_deg) <= drift_options_.gate_deg) {
-          // rotation r: from the corrected heading to the model's frame; e' = e - r.
-          const double r = rb.rotation_deg * kDeg;
-          const double sr = drift_options_.sigma_scale * rb.sigma_deg * kDeg;
-          const double k = drift_p_ / (drift_p_ + sr * sr);
-          drift_e_ -= k * r;
-          drift_p_ *= (1.0 - k);
-          ++out.corrections;
-          if (std::abs(k * r) > 0.2 * kDeg) feats = Features(f, f.odometry.heading - drift_e_);
-        }
-      }
-      corrected.Add(feats);
+      kept.push_back({table_.Segment(f.image), f.joints, f.odometry.heading, learner.body_turned_rad()});
     }
     cmd = planner.Next(learner.model().seen(), f.joints.head_pan, learner.body_turned_rad(),
                        f.time_s - t0);
   }
   robot_->SetWalk(0, 0);
   out.model = learner.model();
-  out.corrected_model = corrected;
-  out.odometry_error_rad = drift_e_;
-  out.odometry_error_sigma_rad = std::sqrt(drift_p_);
   out.frames = learner.frames();
   out.seconds = last_.time_s - t0;
   out.complete = cmd.complete;
+  if (!drift_options_.enabled || kept.empty()) {
+    out.corrected_model = out.model;
+    return out;
+  }
+  const DriftCorrectionOptions& o = drift_options_;
+  const double total = kept.back().turned;
+  auto features_at = [&](const Kept& k, double heading) {
+    const core::ViewGeometry g = core::ViewGeometry::FromJoints(
+        options_.robot.intrinsics, k.joints, heading, options_.robot.readout_time_s);
+    return core::ExtractSectorFeatures(k.classes, g, options_.features);
+  };
+  // The frames so far carry the error estimated at the previous scans.
+  const double e0 = drift_e_;
+  // 1. Anchor model from the first frames.
+  core::PanoramaModel anchor;
+  for (const Kept& k : kept) {
+    if (k.turned <= o.anchor_turn_deg * kDeg) anchor.Add(features_at(k, k.odom_heading - e0));
+  }
+  const core::MatchModel anchor_match(anchor, core::AlignmentOptions{});
+  // 2. Loop closure: e(t) - e0 = -r at the late frames; fit m in e = e0 + m u. A sub-sector
+  // peak fit pulls toward the nearest sector centre, so the late frames are aligned again at the
+  // corrected heading and the residual is fitted again, a few times.
+  double m = 0.0, suu = 0.0;
+  for (int iteration = 0; iteration < 4; ++iteration) {
+    double suw = 0.0;
+    suu = 0.0;
+    int used = 0;
+    for (const Kept& k : kept) {
+      if (total < 2 * std::numbers::pi * 0.9 || k.turned < total - o.closure_turn_deg * kDeg) continue;
+      const double u = k.turned / total;
+      core::FrameFeatures feats = features_at(k, k.odom_heading - e0 - m * u), overlap;
+      for (const auto& obs : feats.sectors) {
+        if (anchor.times_seen(obs.sector) >= o.min_seen) overlap.sectors.push_back(obs);
+      }
+      if (static_cast<int>(overlap.sectors.size()) < o.min_overlap_sectors) continue;
+      const core::AlignmentResult a =
+          core::Align(overlap, anchor_match, core::AlignmentOptions{}, false);
+      const core::RefinedBearing rb = core::RefineBearing(a, core::BearingRefinementOptions{});
+      if (!rb.valid || std::abs(rb.rotation_deg) > o.gate_deg) continue;
+      const double sigma = rb.sigma_deg * kDeg;
+      const double w = 1.0 / (sigma * sigma);
+      suw += w * u * (-rb.rotation_deg * kDeg);
+      suu += w * u * u;
+      ++used;
+    }
+    out.corrections = used;
+    if (!(suu > 0)) break;
+    const double dm = suw / suu;
+    m += dm;
+    if (std::abs(dm) < 0.05 * kDeg) break;
+  }
+  // 3. The corrected model.
+  for (const Kept& k : kept) {
+    out.corrected_model.Add(features_at(k, k.odom_heading - (e0 + m * k.turned / total)));
+  }
+  drift_e_ = e0 + m;
+  // A Brownian bridge is pinned at both ends; what is left is the error of m itself.
+  drift_sigma_ = suu > 0 ? std::hypot(drift_sigma_, 1.0 / std::sqrt(suu)) : drift_sigma_;
+  out.odometry_error_rad = drift_e_;
+  out.odometry_error_sigma_rad = drift_sigma_;
   return out;
 }
 

@@ -28,19 +28,22 @@ struct RunnerOptions {
   core::GotoOptions go_to;
 };
 
-// Options of the drift-corrected learning scan (method "best"). A scalar Kalman filter on the
-// odometry's heading error e (odometry = truth + e): predicted with variance
-// odom_turn_noise_rad^2 per radian turned, updated by aligning each frame (features taken at
-// the corrected heading) against the corrected model learned so far, with the refined
-// bearing's sigma (RefineBearing), only from frames whose sectors mostly land on sectors already
-// seen min_seen times; a frame is added at the corrected heading after its update.
+// Options of the drift-corrected learning scan (method "best"). The odometry's heading error
+// while the body turns is a random walk in the angle turned; the scan turns a full circle, so
+// its last frames see what its first frames saw (a loop closure). Frames of the first
+// anchor_turn_deg of the turn form an anchor model; every frame after the body turned
+// (total - closure_turn_deg) is aligned (RefineBearing) against the anchor's well-seen sectors,
+// giving the odometry error at that frame. The error is then modelled as e(t) = m * u(t), u the
+// fraction of the total turn (the mean of a random walk pinned at zero at the start: a Brownian
+// bridge), m fitted by weighted least squares, and every frame is extracted again at the
+// corrected heading (odometry - e) for the corrected model.
 struct DriftCorrectionOptions {
   bool enabled = true;
-  double odom_turn_noise_rad = 0.04;     // per sqrt(radian) turned (the sim: 0.03)
-  int min_seen = 3;                      // model sectors must be seen this often to compare
-  int min_overlap_sectors = 6;           // and the frame must have this many of them
-  double gate_deg = 4.5;                 // larger residuals are ignored
-  double sigma_scale = 8.0;              // frames are correlated: their sigmas are widened
+  double anchor_turn_deg = 60.0;
+  double closure_turn_deg = 120.0;
+  int min_seen = 3;              // anchor sectors must be seen this often to compare
+  int min_overlap_sectors = 6;   // and a frame must have this many of them
+  double gate_deg = 9.0;         // larger loop-closure residuals are ignored
 };
 
 struct LearnedSpot {
@@ -50,7 +53,7 @@ struct LearnedSpot {
   core::PanoramaModel corrected_model;
   double odometry_error_rad = 0.0;  // estimated odometry heading error at the end (odom - true)
   double odometry_error_sigma_rad = 0.0;
-  int corrections = 0;              // frames whose alignment updated the estimate
+  int corrections = 0;              // loop-closure frames used
   int frames = 0;
   double seconds = 0.0;       // simulated
   bool complete = false;
@@ -104,8 +107,8 @@ class Runner {
   sim::SimFrame last_;
   core::ColorTable table_;
   DriftCorrectionOptions drift_options_;
-  double drift_e_ = 0.0;  // estimated odometry heading error
-  double drift_p_ = 0.0;  // its variance
+  double drift_e_ = 0.0;      // estimated odometry heading error
+  double drift_sigma_ = 0.0;  // its standard deviation
 };
 
 // The camera setting index (gain * 3 + shutter) as the fake robot's setting.
