@@ -3,7 +3,6 @@ find_package(Boost 1.74 REQUIRED)
 add_library(panoloc_client STATIC
   client.cc
   socket_client.cc
-  wire.cc
 )
 target_include_directories(panoloc_client PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(panoloc_client PUBLIC panoloc_proto Boost::headers Threads::Threads)

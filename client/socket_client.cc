@@ -8,7 +8,7 @@
 #include <boost/asio/write.hpp>
 
 #include "client/client.h"
-#include "client/wire.h"
+#include "proto/framing.h"
 
 namespace panoloc::client {
 

@@ -3,7 +3,6 @@ find_package(Boost 1.74 REQUIRED COMPONENTS program_options)
 
 # The network front, independent of the engine (tests drive it with a fake Service).
 add_library(panoloc_daemon_net STATIC
-  framing.cc
   server.cc
   service.cc
   token.cc
@@ -11,7 +10,6 @@ add_library(panoloc_daemon_net STATIC
 target_include_directories(panoloc_daemon_net PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(panoloc_daemon_net PUBLIC panoloc_proto Boost::headers Threads::Threads)
 
-panoloc_test(framing_test LIBS panoloc_daemon_net)
 
 # The engine, its robot backends and configuration.
 add_library(panoloc_daemon STATIC

@@ -116,7 +116,7 @@ class Session : public std::enable_shared_from_this<Session> {
     proto::Envelope env;
     *env.mutable_reply() = reply;
     Outgoing out;
-    out.bytes = EncodeFrame(env);
+    out.bytes = wire::EncodeFrame(env);
     queue_.push_back(std::move(out));
     if (close_after) closing_ = true;
     if (++queued_replies_ > server_->options_.max_queued_replies) {
@@ -205,15 +205,15 @@ class Session : public std::enable_shared_from_this<Session> {
       const auto result = decoder_.Feed(data, left, &used);
       data += used;
       left -= used;
-      if (result == FrameDecoder::Result::kFrame) {
+      if (result == wire::FrameDecoder::Result::kFrame) {
         HandleFrame(decoder_.payload());
-      } else if (result == FrameDecoder::Result::kTooLarge) {
+      } else if (result == wire::FrameDecoder::Result::kTooLarge) {
         std::ostringstream msg;
         msg << "frame of " << decoder_.announced() << " bytes exceeds the limit of "
             << server_->options_.max_frame_bytes << " bytes";
         SendReply(MakeReply(0, proto::Status::RESOURCE_EXHAUSTED, msg.str()), true);
         return;
-      } else if (result == FrameDecoder::Result::kBadPrefix) {
+      } else if (result == wire::FrameDecoder::Result::kBadPrefix) {
         SendReply(MakeReply(0, proto::Status::INVALID_ARGUMENT,
                             "bad length prefix (not a varint of at most 10 bytes)"),
                   true);
@@ -366,7 +366,7 @@ class Session : public std::enable_shared_from_this<Session> {
         last_sent_sequence_ = out.event.sequence();
         proto::Envelope env;
         *env.mutable_event() = out.event;
-        write_buffer_ += EncodeFrame(env);
+        write_buffer_ += wire::EncodeFrame(env);
       } else {
         write_buffer_ += out.bytes;
       }
@@ -398,7 +398,7 @@ class Session : public std::enable_shared_from_this<Session> {
   Server* server_;
   tcp::socket socket_;
   asio::steady_timer timer_;
-  FrameDecoder decoder_;
+  wire::FrameDecoder decoder_;
   uint64_t id_;
   std::array<uint8_t, 64 * 1024> read_buffer_;
   bool handshaken_ = false;

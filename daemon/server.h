@@ -12,7 +12,7 @@
 #include <boost/asio/io_context.hpp>
 #include <boost/asio/ip/tcp.hpp>
 
-#include "daemon/framing.h"
+#include "proto/framing.h"
 #include "daemon/service.h"
 #include "proto/api.pb.h"
 
@@ -24,7 +24,7 @@ struct ServerOptions {
   uint16_t port = 7878;                // 0: an ephemeral port (see Server::port())
   std::string token;                   // the daemon's token; checked whenever a client sends one
   bool require_token = false;          // refuse a Hello without the right token
-  size_t max_frame_bytes = kMaxFrameBytes;
+  size_t max_frame_bytes = wire::kMaxFrameBytes;
   size_t max_queued_events = 256;      // per session; beyond, the oldest droppable event goes
   size_t max_queued_replies = 1024;    // per session; beyond, the session is closed
   size_t max_in_flight = 64;           // requests per session awaiting a reply

@@ -15,8 +15,12 @@ foreach(proto ${PANOLOC_PROTOS})
     VERBATIM)
   list(APPEND PANOLOC_PROTO_SRCS ${out})
 endforeach()
-add_library(panoloc_proto STATIC ${PANOLOC_PROTO_SRCS})
-target_include_directories(panoloc_proto PUBLIC ${PROJECT_BINARY_DIR} ${Protobuf_INCLUDE_DIRS})
+# framing.cc: the length-prefixed envelope codec both the daemon and the client speak.
+add_library(panoloc_proto STATIC ${PANOLOC_PROTO_SRCS} framing.cc)
+target_include_directories(panoloc_proto PUBLIC ${PROJECT_BINARY_DIR} ${PROJECT_SOURCE_DIR}
+                           ${Protobuf_INCLUDE_DIRS})
 target_link_libraries(panoloc_proto PUBLIC protobuf::libprotobuf)
 set_target_properties(panoloc_proto PROPERTIES POSITION_INDEPENDENT_CODE ON)
 target_compile_options(panoloc_proto PRIVATE -Wno-unused-parameter)
+
+panoloc_test(framing_test LIBS panoloc_proto)

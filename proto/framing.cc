@@ -1,6 +1,6 @@
-#include "daemon/framing.h"
+#include "proto/framing.h"
 
-namespace panoloc::daemon {
+namespace panoloc::wire {
 
 void AppendVarint(uint64_t value, std::string* out) {
   while (value >= 0x80) {
@@ -73,4 +73,4 @@ FrameDecoder::Result FrameDecoder::Feed(const uint8_t* data, size_t size, size_t
   return failed_;
 }
 
-}  // namespace panoloc::daemon
+}  // namespace panoloc::wire

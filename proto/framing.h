@@ -1,10 +1,9 @@
-#ifndef PANOLOC_DAEMON_FRAMING_H_
-#define PANOLOC_DAEMON_FRAMING_H_
+#ifndef PANOLOC_PROTO_FRAMING_H_
+#define PANOLOC_PROTO_FRAMING_H_
 
 // The wire framing of the panolocd API (docs/protocol.md, "Framing"): each message is a
-// base-128 varint length followed by that many bytes of a serialized proto::Envelope. The
-// client library has its own copy of this codec (client/wire.h) because client/ may not depend
-// on daemon/; the loopback integration tests check that the two agree.
+// base-128 varint length followed by that many bytes of a serialized proto::Envelope. One codec
+// for both ends: the daemon's server and the client library (both depend on proto/).
 
 #include <cstddef>
 #include <cstdint>
@@ -12,7 +11,7 @@
 
 #include <google/protobuf/message_lite.h>
 
-namespace panoloc::daemon {
+namespace panoloc::wire {
 
 // The largest payload accepted, bytes. Frames announcing more are refused before anything is
 // allocated for them.
@@ -54,6 +53,6 @@ class FrameDecoder {
   Result failed_ = Result::kNeedMore;
 };
 
-}  // namespace panoloc::daemon
+}  // namespace panoloc::wire
 
-#endif  // PANOLOC_DAEMON_FRAMING_H_
+#endif  // PANOLOC_PROTO_FRAMING_H_

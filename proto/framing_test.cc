@@ -1,10 +1,10 @@
-#include "daemon/framing.h"
+#include "proto/framing.h"
 
 #include <gtest/gtest.h>
 
 #include "proto/api.pb.h"
 
-namespace panoloc::daemon {
+namespace panoloc::wire {
 namespace {
 
 std::vector<std::string> FeedAll(FrameDecoder* decoder, const std::string& bytes,
@@ -97,4 +97,4 @@ TEST(FramingTest, RefusesOverlongVarint) {
 }
 
 }  // namespace
-}  // namespace panoloc::daemon
+}  // namespace panoloc::wire

@@ -16,7 +16,7 @@
 
 #include "client/client.h"
 #include "client/daemon_process.h"
-#include "client/wire.h"
+#include "proto/framing.h"
 #include "tests/raw_connection.h"
 
 namespace panoloc {
@@ -402,7 +402,7 @@ TEST_F(DaemonTest, ProtocolRefusalsKeepTheDaemonUp) {
     EXPECT_EQ(reply->status().code(), proto::Status::UNIMPLEMENTED);
     // An oversized frame: RESOURCE_EXHAUSTED, closed.
     std::string prefix;
-    client::wire::AppendVarint(client::wire::kMaxFrameBytes + 1, &prefix);
+    wire::AppendVarint(wire::kMaxFrameBytes + 1, &prefix);
     ASSERT_TRUE(raw.SendBytes(prefix + std::string(1000, 'x')));
     reply = raw.ReadReply();
     ASSERT_TRUE(reply);

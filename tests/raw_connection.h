@@ -2,7 +2,7 @@
 #define PANOLOC_TESTS_RAW_CONNECTION_H_
 
 // A raw TCP connection for protocol tests: sends arbitrary bytes and reads framed envelopes with
-// a timeout, using the client library's codec (client/wire.h).
+// a timeout, using the client library's codec (proto/framing.h).
 
 #include <sys/socket.h>
 #include <sys/time.h>
@@ -17,7 +17,7 @@
 #include <boost/asio/read.hpp>
 #include <boost/asio/write.hpp>
 
-#include "client/wire.h"
+#include "proto/framing.h"
 #include "proto/api.pb.h"
 
 namespace panoloc::testing {
@@ -48,7 +48,7 @@ class RawConnection {
   bool SendRequest(const proto::Request& request) {
     proto::Envelope env;
     *env.mutable_request() = request;
-    return SendBytes(client::wire::EncodeFrame(env));
+    return SendBytes(wire::EncodeFrame(env));
   }
 
   // The next envelope, or empty on timeout, EOF or a bad frame.
@@ -59,12 +59,12 @@ class RawConnection {
         auto r = decoder_.Feed(reinterpret_cast<const uint8_t*>(buffer_.data() + pos_),
                                buffer_.size() - pos_, &used);
         pos_ += used;
-        if (r == client::wire::FrameDecoder::Result::kFrame) {
+        if (r == wire::FrameDecoder::Result::kFrame) {
           proto::Envelope env;
           if (!env.ParseFromString(decoder_.payload())) return std::nullopt;
           return env;
         }
-        if (r != client::wire::FrameDecoder::Result::kNeedMore) return std::nullopt;
+        if (r != wire::FrameDecoder::Result::kNeedMore) return std::nullopt;
       }
       char chunk[65536];
       const ssize_t n = ::recv(socket_.native_handle(), chunk, sizeof(chunk), 0);
@@ -108,7 +108,7 @@ class RawConnection {
   boost::asio::io_context io_;
   boost::asio::ip::tcp::socket socket_;
   bool connected_ = false;
-  client::wire::FrameDecoder decoder_;
+  wire::FrameDecoder decoder_;
   std::string buffer_;
   size_t pos_ = 0;
 };

@@ -10,7 +10,7 @@
 #include <gtest/gtest.h>
 
 #include "client/client.h"
-#include "client/wire.h"
+#include "proto/framing.h"
 #include "daemon/server.h"
 #include "tests/raw_connection.h"
 
@@ -97,7 +97,7 @@ TEST_F(ServerClientTest, HandshakeAndRequest) {
   auto c = Connect();
   ASSERT_TRUE(c);
   EXPECT_EQ(c->hello().api_major(), daemon::kApiMajor);
-  EXPECT_EQ(c->hello().max_frame_bytes(), daemon::kMaxFrameBytes);
+  EXPECT_EQ(c->hello().max_frame_bytes(), wire::kMaxFrameBytes);
   proto::GetStatusReply status;
   ASSERT_TRUE(c->GetStatus(&status).ok());
   EXPECT_EQ(status.state(), proto::ENGINE_STATE_IDLE);
@@ -175,7 +175,7 @@ TEST_F(ServerClientTest, OversizedFrameIsRefusedBeforeAllocation) {
   testing::RawConnection raw("127.0.0.1", port_);
   ASSERT_TRUE(raw.Hello(daemon::kApiMajor, 0, ""));
   std::string prefix;
-  client::wire::AppendVarint(uint64_t{1} << 40, &prefix);  // a terabyte: never allocated
+  wire::AppendVarint(uint64_t{1} << 40, &prefix);  // a terabyte: never allocated
   ASSERT_TRUE(raw.SendBytes(prefix + "some bytes"));
   auto reply = raw.ReadReply();
   ASSERT_TRUE(reply);
@@ -194,7 +194,7 @@ TEST_F(ServerClientTest, GarbageBytesGetInvalidArgumentAndServerStaysUp) {
     // A well-framed payload that is not an Envelope: the session stays open.
     std::string frame;
     const std::string junk = "\xff\xff\xff\xff\x0f garbage";
-    client::wire::AppendVarint(junk.size(), &frame);
+    wire::AppendVarint(junk.size(), &frame);
     ASSERT_TRUE(raw.SendBytes(frame + junk));
     auto reply = raw.ReadReply();
     ASSERT_TRUE(reply);
@@ -241,10 +241,10 @@ TEST_F(ServerClientTest, UnknownRequestTypeIsUnimplementedAndNamesTheField) {
   proto::Envelope env;
   std::string env_bytes;
   env_bytes.push_back(0x0a);  // Envelope.request, length-delimited
-  client::wire::AppendVarint(body.size(), &env_bytes);
+  wire::AppendVarint(body.size(), &env_bytes);
   env_bytes += body;
   std::string frame;
-  client::wire::AppendVarint(env_bytes.size(), &frame);
+  wire::AppendVarint(env_bytes.size(), &frame);
   ASSERT_TRUE(raw.SendBytes(frame + env_bytes));
   auto reply = raw.ReadReply();
   ASSERT_TRUE(reply);
