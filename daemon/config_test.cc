@@ -97,15 +97,15 @@ TEST(ConfigTest, RobotSpecs) {
   EXPECT_NE(ParseRobotSpec("aibo:10.0.0.2", &o), "");
 }
 
-TEST(ConfigTest, PositionMethodIsMclByDefaultAndMultiSpotIsSelectable) {
+TEST(ConfigTest, PositionMethodIsMultiSpotByDefaultAndMclIsSelectable) {
   DaemonSettings s;
-  EXPECT_EQ(s.engine.localization.position_method, "mcl");
-  ASSERT_EQ(ApplyConfigText(R"(localization { position_method: "multi_spot"
+  EXPECT_EQ(s.engine.localization.position_method, "multi_spot");
+  ASSERT_EQ(ApplyConfigText(R"(localization { position_method: "mcl"
                                               mcl { num_particles: 50 seed: 7 } }
                                go_to { mcl_arrival_radius_m: 0.1 max_forward_speed_m_s: 0.1 })",
                             "m.conf", &s),
             "");
-  EXPECT_EQ(s.engine.localization.position_method, "multi_spot");
+  EXPECT_EQ(s.engine.localization.position_method, "mcl");
   EXPECT_EQ(s.engine.localization.mcl.mcl.num_particles, 50);
   EXPECT_EQ(s.engine.localization.mcl.mcl.seed, 7u);
   EXPECT_DOUBLE_EQ(s.engine.go_to.mcl_controller.arrival_radius_m, 0.1);

@@ -62,7 +62,7 @@ struct EngineOptions {
     int memorize_frames = 60;
     // Position estimation method: "mcl" (Monte Carlo localization with odometry, appearance
     // models and recovery; the default) or "multi_spot" (the paper's equation 6).
-    std::string position_method = "mcl";
+    std::string position_method = "multi_spot";
     // Options of "mcl".
     MclEstimatorOptions mcl;
   } localization;

@@ -48,6 +48,16 @@ std::string WriteConfig(const std::string& dir, const std::string& extra = "") {
   return path;
 }
 
+// The fast configuration with localization.position_method set to `method`.
+std::string WriteConfigWithMethod(const std::string& dir, const std::string& method) {
+  std::string config = kFastConfig;
+  const std::string key = "localization { ";
+  config.insert(config.find(key) + key.size(), "position_method: \"" + method + "\" ");
+  const std::string path = dir + "/" + method + ".conf";
+  std::ofstream(path) << config;
+  return path;
+}
+
 struct RunResult {
   int exit_code = -1;
   std::string output;
@@ -206,13 +216,13 @@ DemoRun RunDemo(const std::string& config) {
   return d;
 }
 
-// The default method, Monte Carlo localization: the filter finds the kidnapped robot again and
-// walks it to the memorised pose. Measured in "tiny" (kidnapped 0.36 m): final true distance
+// Monte Carlo localization (selected by the configuration; experimental): the filter finds the
+// kidnapped robot again and walks it to the memorised pose. Measured in "tiny" (kidnapped 0.36 m): final true distance
 // 0.28..0.39 m over five runs; the bound leaves margin and still fails when the filter gets
 // lost (it then ends a metre or more away, or aborts).
-TEST_F(DaemonTest, DemoWithTheDefaultMcl) {
+TEST_F(DaemonTest, DemoWithMcl) {
   const std::string dir = NewDir(false);
-  const DemoRun d = RunDemo(WriteConfig(dir));
+  const DemoRun d = RunDemo(WriteConfigWithMethod(dir, "mcl"));
   const std::string& out = d.run.output;
   EXPECT_NE(out.find("position method 'mcl'"), std::string::npos) << out;
   EXPECT_NE(out.find("goto centre: succeeded"), std::string::npos) << out;
@@ -221,16 +231,11 @@ TEST_F(DaemonTest, DemoWithTheDefaultMcl) {
   EXPECT_LT(d.distance, 0.6) << out;
 }
 
-// The paper's method, selected by the configuration: the imprinted-target rule walks back to
-// within a few centimetres (measured 0.014 m in "tiny", kidnapped 0.36 m).
-TEST_F(DaemonTest, DemoWithThePapersMultiSpotMethod) {
+// The default, the paper's method: the imprinted-target rule walks back to within a few
+// centimetres (measured 0.014 m in "tiny", kidnapped 0.36 m).
+TEST_F(DaemonTest, DemoWithTheDefaultPapersMultiSpotMethod) {
   const std::string dir = NewDir(false);
-  std::string config = kFastConfig;
-  const std::string key = "localization { ";
-  config.insert(config.find(key) + key.size(), "position_method: \"multi_spot\" ");
-  const std::string path = dir + "/multi_spot.conf";
-  std::ofstream(path) << config;
-  const DemoRun d = RunDemo(path);
+  const DemoRun d = RunDemo(WriteConfig(dir));
   const std::string& out = d.run.output;
   EXPECT_NE(out.find("position method 'multi_spot'"), std::string::npos) << out;
   EXPECT_NE(out.find("goto centre: succeeded"), std::string::npos) << out;
@@ -269,7 +274,7 @@ TEST_F(DaemonTest, RestartKeepsSpotsColourTableAndTargets) {
   EXPECT_EQ(s.num_targets(), 1u);
   EXPECT_EQ(s.state(), proto::ENGINE_STATE_LOCALIZING);
   EXPECT_EQ(s.matching_policy(), "all");
-  EXPECT_EQ(s.position_method(), "mcl");  // the default
+  EXPECT_EQ(s.position_method(), "multi_spot");  // the default
   std::vector<proto::SpotInfo> spots;
   ASSERT_TRUE(c->ListSpots(&spots).ok());
   ASSERT_EQ(spots.size(), 2u);
@@ -286,7 +291,7 @@ TEST_F(DaemonTest, RestartKeepsSpotsColourTableAndTargets) {
       [](const proto::Event& ev) { return ev.has_pose() && ev.pose().pose().valid(); }, 30s, &e));
   // The pose stream carries the filter's covariance and says which method made it.
   const proto::PoseEstimate& pose = e.pose().pose();
-  EXPECT_EQ(pose.method(), "mcl");
+  EXPECT_EQ(pose.method(), "multi_spot");
   EXPECT_TRUE(pose.heading_valid());
   EXPECT_GT(pose.x_std_m(), 0.0);
   EXPECT_GT(pose.y_std_m(), 0.0);
@@ -295,7 +300,7 @@ TEST_F(DaemonTest, RestartKeepsSpotsColourTableAndTargets) {
   EXPECT_LE(std::abs(pose.xy_covariance_m2()), pose.x_std_m() * pose.y_std_m() + 1e-12);
   ASSERT_TRUE(c->GetStatus(&s).ok());
   EXPECT_GT(s.frames(), 0u);
-  EXPECT_EQ(s.pose().method(), "mcl");
+  EXPECT_EQ(s.pose().method(), "multi_spot");
 }
 
 // ---- refusals ----
