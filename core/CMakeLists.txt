@@ -5,6 +5,7 @@ add_library(panoloc_core STATIC
   calibration_procedure.cc
   camera.cc
   color_calibration.cc
+  drift_correction.cc
   goto_controller.cc
   heading_filter.cc
   horizon.cc
@@ -26,6 +27,7 @@ panoloc_test(bearing_refinement_test LIBS panoloc_core panoloc_core_testing)
 panoloc_test(calibration_procedure_test LIBS panoloc_core panoloc_core_testing)
 panoloc_test(camera_test LIBS panoloc_core panoloc_core_testing)
 panoloc_test(color_calibration_test LIBS panoloc_core panoloc_core_testing)
+panoloc_test(drift_correction_test LIBS panoloc_core panoloc_core_testing)
 panoloc_test(localizer_test LIBS panoloc_core panoloc_core_testing)
 panoloc_test(goto_controller_test LIBS panoloc_core panoloc_core_testing)
 panoloc_test(heading_filter_test LIBS panoloc_core panoloc_core_testing)

@@ -1,0 +1,93 @@
+#ifndef PANOLOC_CORE_DRIFT_CORRECTION_H_
+#define PANOLOC_CORE_DRIFT_CORRECTION_H_
+
+// Drift-corrected spot model (method "best"): a loop closure of the learning scan.
+//
+// The odometry's heading error while the body turns is a random walk in the angle turned; the
+// learning scan turns a full circle, so its last frames see what its first frames saw. Frames of
+// the first anchor_turn_deg of the turn form an anchor model; every frame after the body turned
+// (total - closure_turn_deg) is aligned (Align + RefineBearing) against the anchor's well-seen
+// sectors, which measures the odometry error at that frame. The error is modelled as
+//   e(u) = e0 + m * u,   u = turned / total in [0, 1]
+// (e0 the error carried over from earlier scans; e - e0 is the mean of a random walk pinned at
+// zero at the start of the scan: a Brownian bridge), m is fitted by weighted least squares
+// (weights 1 / sigma^2 of the refined bearings), and every frame is extracted again at the
+// corrected heading (odometry - e) for the corrected model. A sub-sector peak fit pulls toward
+// the nearest sector centre, so the late frames are aligned again at the corrected heading and
+// the residual fitted again, up to max_iterations times.
+//
+// The scan's frames are kept as class images (the colour table applied), so re-extracting them
+// needs no colour calibration. Pure: no state between calls; the caller carries the error and
+// its sigma from one scan to the next (the odometry error does not reset between spots), so
+// several spots' corrected models share one frame: the odometry frame at the first scan.
+
+#include <cstdint>
+#include <span>
+#include <string>
+#include <vector>
+
+#include "core/alignment.h"
+#include "core/bearing_refinement.h"
+#include "core/camera.h"
+#include "core/horizon.h"
+#include "core/panorama_model.h"
+#include "core/sector_features.h"
+
+namespace panoloc::core {
+
+struct DriftCorrectionOptions {
+  double anchor_turn_deg = 60.0;    // frames up to this turn form the anchor model; > 0
+  double closure_turn_deg = 120.0;  // frames in the last this much of the turn close the loop; > 0
+  double min_total_turn_deg = 324.0;  // a shorter scan is not closed (no fit; m = 0); > 0
+  int min_seen = 3;                   // anchor sectors must be seen this often to compare; >= 1
+  int min_overlap_sectors = 6;        // and a frame must have this many of them; >= 1
+  double gate_deg = 9.0;              // larger loop-closure residuals are ignored; > 0
+  int max_iterations = 4;             // re-alignments of the late frames; >= 1
+  double convergence_deg = 0.05;      // stop when m changes by less; >= 0
+  AlignmentOptions alignment;
+  BearingRefinementOptions bearing;
+  std::string Validate() const;
+};
+
+// One frame of the learning scan as the correction needs it.
+struct ScanFrame {
+  std::vector<uint8_t> classes;  // class image (row-major, the camera's size)
+  JointState joints;
+  double odom_heading_rad = 0.0;  // body odometry heading at capture
+  double turned_rad = 0.0;  // body turned since the scan's start (SpotLearner::body_turned_rad)
+};
+
+// How the scan's frames become sector features.
+struct ScanGeometry {
+  CameraIntrinsics intrinsics;
+  double readout_time_s = 0.0;
+  SectorFeatureOptions features;
+};
+
+struct DriftCorrectionResult {
+  // The scan's frames at the corrected headings: sectors in the odometry frame at the start of
+  // the correction (the spot frame), odometry drift removed.
+  PanoramaModel model;
+  double prior_error_rad = 0.0;  // e0
+  double slope_rad = 0.0;        // m; 0 when nothing was fitted
+  double total_turn_rad = 0.0;   // the last frame's turned_rad
+  double error_rad = 0.0;        // e0 + m: the odometry heading error at the end (odom - true)
+  double error_sigma_rad = 0.0;  // hypot(prior sigma, sigma of m)
+  int corrections = 0;           // loop-closure frames used in the last iteration
+  bool fitted = false;           // some frame closed the loop
+
+  // e at a frame that turned `turned_rad`: the correction to subtract from its odometry heading.
+  double ErrorAt(double turned_rad) const;
+};
+
+// Corrects one learning scan. `prior_error_rad` / `prior_sigma_rad`: the odometry heading error
+// and its sigma estimated at the previous scans (0 at the first). With no frames the model is
+// empty and the error stays the prior. Precondition: options.Validate() is empty.
+DriftCorrectionResult CorrectScanDrift(std::span<const ScanFrame> frames,
+                                       const ScanGeometry& geometry, double prior_error_rad,
+                                       double prior_sigma_rad,
+                                       const DriftCorrectionOptions& options);
+
+}  // namespace panoloc::core
+
+#endif  // PANOLOC_CORE_DRIFT_CORRECTION_H_

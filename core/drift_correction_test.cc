@@ -1,0 +1,201 @@
+#include "core/drift_correction.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <numbers>
+#include <vector>
+
+#include "core/localizer.h"
+#include "core/testing/synthetic_panorama.h"
+
+namespace panoloc::core {
+namespace {
+
+constexpr double kDeg = std::numbers::pi / 180.0;
+
+ScanGeometry SmallGeometry() {
+  ScanGeometry g;
+  g.intrinsics.width = 208;
+  g.intrinsics.height = 160;
+  g.features.scanline_spacing_px = 2.0;
+  g.features.min_samples_per_sector = 30;
+  return g;
+}
+
+// A learning scan of a synthetic panorama: the body turns from true heading 0 by `step_deg` a
+// frame up to `total_deg` while the head sweeps +-60 degrees of pan. The odometry heading is the
+// true heading plus `prior_deg + drift_deg * turned / total` (an injected linear drift on top of
+// an error carried over from earlier scans), so the scan frame's x axis is the scene's.
+std::vector<ScanFrame> Scan(const testing::SyntheticPanorama& scene, double drift_deg,
+                            double prior_deg = 0.0, double total_deg = 370.0,
+                            double step_deg = 2.0) {
+  const ScanGeometry geo = SmallGeometry();
+  std::vector<ScanFrame> frames;
+  double pan = 0.0, pan_step = 15.0;
+  for (double turned = 0.0; turned <= total_deg + 1e-9; turned += step_deg) {
+    ScanFrame f;
+    f.joints.head_pan = pan * kDeg;
+    f.turned_rad = turned * kDeg;
+    const double error = (prior_deg + drift_deg * turned / total_deg) * kDeg;
+    f.odom_heading_rad = turned * kDeg + error;
+    // The view in the odometry frame, whose x axis is at -error in the scene.
+    const ViewGeometry view =
+        ViewGeometry::FromJoints(geo.intrinsics, f.joints, f.odom_heading_rad);
+    f.classes = scene.RenderClasses(view, -error);
+    frames.push_back(std::move(f));
+    if (std::abs(pan + pan_step) > 60.0) pan_step = -pan_step;
+    pan += pan_step;
+  }
+  return frames;
+}
+
+// The model the same scan would give at the true headings.
+PanoramaModel TrueModel(const std::vector<ScanFrame>& frames, double prior_deg, double drift_deg) {
+  const ScanGeometry geo = SmallGeometry();
+  const double total = frames.back().turned_rad;
+  PanoramaModel model;
+  for (const ScanFrame& f : frames) {
+    const double error = prior_deg * kDeg + drift_deg * kDeg * f.turned_rad / total;
+    const ViewGeometry view =
+        ViewGeometry::FromJoints(geo.intrinsics, f.joints, f.odom_heading_rad - error);
+    model.Add(ExtractSectorFeatures(f.classes, view, geo.features));
+  }
+  return model;
+}
+
+// Refined bearing (degrees, odometry -> spot frame) of a view at true heading `true_deg`, taken
+// with an exact odometry, against `model`.
+double BearingAgainst(const PanoramaModel& model, const testing::SyntheticPanorama& scene,
+                      double true_deg, double pan_deg) {
+  const ScanGeometry geo = SmallGeometry();
+  JointState j;
+  j.head_pan = pan_deg * kDeg;
+  const ViewGeometry view = ViewGeometry::FromJoints(geo.intrinsics, j, true_deg * kDeg);
+  const FrameFeatures feats =
+      ExtractSectorFeatures(scene.RenderClasses(view, 0.0), view, geo.features);
+  const MatchModel match(model, AlignmentOptions{});
+  const RefinedBearing rb =
+      RefineBearing(Align(feats, match, AlignmentOptions{}, false), BearingRefinementOptions{});
+  EXPECT_TRUE(rb.valid);
+  return rb.rotation_deg;
+}
+
+// Measured: 5 -> 4.86, -4 -> -3.69 degrees (the sub-sector peak fit's pull toward sector
+// centres), sigma 0.08 degrees from 32 loop-closure frames.
+TEST(DriftCorrectionTest, RecoversAnInjectedLinearDriftToATenthOfASector) {
+  const testing::SyntheticPanorama scene(11);
+  for (double drift : {5.0, -4.0}) {
+    const std::vector<ScanFrame> frames = Scan(scene, drift);
+    const DriftCorrectionResult r = CorrectScanDrift(frames, SmallGeometry(), 0.0, 0.0, {});
+    ASSERT_TRUE(r.fitted) << drift;
+    EXPECT_GT(r.corrections, 20) << drift;
+    EXPECT_NEAR(r.total_turn_rad, 370.0 * kDeg, 1e-9);
+    EXPECT_NEAR(r.error_rad / kDeg, drift, 0.1 * kSectorWidthDeg) << drift;
+    EXPECT_NEAR(r.slope_rad, r.error_rad, 1e-12);
+    EXPECT_NEAR(r.ErrorAt(r.total_turn_rad / 2) / kDeg, drift / 2, 0.05 * kSectorWidthDeg);
+    EXPECT_GT(r.error_sigma_rad, 0.0);
+    EXPECT_LT(r.error_sigma_rad, 1.0 * kDeg);
+  }
+}
+
+// Measured: 0.18 degrees.
+TEST(DriftCorrectionTest, ZeroDriftStaysNearZero) {
+  const testing::SyntheticPanorama scene(12);
+  const std::vector<ScanFrame> frames = Scan(scene, 0.0);
+  const DriftCorrectionResult r = CorrectScanDrift(frames, SmallGeometry(), 0.0, 0.0, {});
+  ASSERT_TRUE(r.fitted);
+  EXPECT_NEAR(r.error_rad / kDeg, 0.0, 0.1 * kSectorWidthDeg);
+}
+
+TEST(DriftCorrectionTest, CorrectedModelGivesTheTrueHeadingWhereThePlainOneIsOff) {
+  const testing::SyntheticPanorama scene(13);
+  const double drift = 6.0;
+  const std::vector<ScanFrame> frames = Scan(scene, drift);
+  const DriftCorrectionResult r = CorrectScanDrift(frames, SmallGeometry(), 0.0, 0.0, {});
+  SpotLearner plain;
+  const ScanGeometry geo = SmallGeometry();
+  for (const ScanFrame& f : frames) {
+    const ViewGeometry view =
+        ViewGeometry::FromJoints(geo.intrinsics, f.joints, f.odom_heading_rad);
+    plain.Add(ExtractSectorFeatures(f.classes, view, geo.features), f.odom_heading_rad);
+  }
+  // Views late in the turn (where the plain model learned the scene about `drift` degrees off).
+  // Measured RMS: corrected 0.23, plain 3.84 degrees.
+  double corrected_sq = 0.0, plain_sq = 0.0;
+  int n = 0;
+  for (double h = 250.0; h < 360.0; h += 10.0) {
+    const double c = BearingAgainst(r.model, scene, h, 0.0);
+    const double p = BearingAgainst(plain.model(), scene, h, 0.0);
+    corrected_sq += c * c;
+    plain_sq += p * p;
+    ++n;
+  }
+  const double corrected_rms = std::sqrt(corrected_sq / n), plain_rms = std::sqrt(plain_sq / n);
+  EXPECT_LT(corrected_rms, 0.25 * kSectorWidthDeg);
+  EXPECT_GT(plain_rms, corrected_rms + 1.0);
+}
+
+TEST(DriftCorrectionTest, PriorErrorCarriesOverAndSigmasAdd) {
+  const testing::SyntheticPanorama scene(14);
+  const std::vector<ScanFrame> frames = Scan(scene, 3.0, /*prior_deg=*/7.0);
+  const double prior_sigma = 1.0 * kDeg;
+  const DriftCorrectionResult r =
+      CorrectScanDrift(frames, SmallGeometry(), 7.0 * kDeg, prior_sigma, {});
+  ASSERT_TRUE(r.fitted);
+  EXPECT_DOUBLE_EQ(r.prior_error_rad, 7.0 * kDeg);
+  EXPECT_NEAR(r.ErrorAt(0.0), 7.0 * kDeg, 1e-12);
+  EXPECT_NEAR(r.error_rad / kDeg, 10.0, 0.1 * kSectorWidthDeg);
+  EXPECT_GT(r.error_sigma_rad, prior_sigma);
+}
+
+TEST(DriftCorrectionTest, ShortScanIsNotClosedAndOnlyRemovesThePrior) {
+  const testing::SyntheticPanorama scene(15);
+  const std::vector<ScanFrame> frames = Scan(scene, 0.0, /*prior_deg=*/2.0, /*total_deg=*/300.0);
+  const DriftCorrectionResult r =
+      CorrectScanDrift(frames, SmallGeometry(), 2.0 * kDeg, 0.5 * kDeg, {});
+  EXPECT_FALSE(r.fitted);
+  EXPECT_EQ(r.corrections, 0);
+  EXPECT_EQ(r.slope_rad, 0.0);
+  EXPECT_EQ(r.error_rad, 2.0 * kDeg);
+  EXPECT_EQ(r.error_sigma_rad, 0.5 * kDeg);
+  EXPECT_TRUE(r.model == TrueModel(frames, 2.0, 0.0));
+}
+
+TEST(DriftCorrectionTest, NoFramesKeepThePrior) {
+  const DriftCorrectionResult r = CorrectScanDrift({}, SmallGeometry(), 0.1, 0.02, {});
+  EXPECT_FALSE(r.fitted);
+  EXPECT_EQ(r.error_rad, 0.1);
+  EXPECT_EQ(r.error_sigma_rad, 0.02);
+  EXPECT_TRUE(r.model == PanoramaModel());
+}
+
+TEST(DriftCorrectionTest, ValidateNamesTheBadField) {
+  EXPECT_EQ(DriftCorrectionOptions{}.Validate(), "");
+  auto bad = [](auto mutate) {
+    DriftCorrectionOptions o;
+    mutate(o);
+    return o.Validate();
+  };
+  EXPECT_NE(bad([](auto& o) { o.anchor_turn_deg = 0; }).find("anchor_turn_deg"), std::string::npos);
+  EXPECT_NE(bad([](auto& o) { o.closure_turn_deg = -1; }).find("closure_turn_deg"),
+            std::string::npos);
+  EXPECT_NE(bad([](auto& o) { o.min_total_turn_deg = NAN; }).find("min_total_turn_deg"),
+            std::string::npos);
+  EXPECT_NE(bad([](auto& o) { o.min_seen = 0; }).find("min_seen"), std::string::npos);
+  EXPECT_NE(bad([](auto& o) { o.min_overlap_sectors = 0; }).find("min_overlap_sectors"),
+            std::string::npos);
+  EXPECT_NE(bad([](auto& o) { o.gate_deg = 0; }).find("gate_deg"), std::string::npos);
+  EXPECT_NE(bad([](auto& o) { o.max_iterations = 0; }).find("max_iterations"), std::string::npos);
+  EXPECT_NE(bad([](auto& o) { o.convergence_deg = -1; }).find("convergence_deg"),
+            std::string::npos);
+  EXPECT_NE(bad([](auto& o) {
+              o.alignment.log_floor_probability = 2;
+            }).find("drift.alignment.log_floor_probability"),
+            std::string::npos);
+  EXPECT_NE(bad([](auto& o) { o.bearing.temperature = 0; }).find("drift.bearing.temperature"),
+            std::string::npos);
+}
+
+}  // namespace
+}  // namespace panoloc::core
