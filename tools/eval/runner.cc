@@ -4,8 +4,6 @@
 #include <numbers>
 #include <stdexcept>
 
-#include "core/alignment.h"
-#include "core/bearing_refinement.h"
 #include "core/horizon.h"
 
 namespace panoloc::eval {
@@ -60,13 +58,7 @@ LearnedSpot Runner::LearnSpot() {
   out.true_pose = robot_->true_pose();
   core::ScanPlanner planner(options_.scan);
   core::SpotLearner learner;
-  struct Kept {
-    std::vector<uint8_t> classes;
-    core::JointState joints;
-    double odom_heading;
-    double turned;
-  };
-  std::vector<Kept> kept;
+  std::vector<core::ScanFrame> kept;
   const double t0 = last_.time_s;
   core::ScanCommand cmd = planner.Next(learner.model().seen(), last_.joints.head_pan, 0.0, 0.0);
   while (!cmd.done) {
@@ -74,7 +66,7 @@ LearnedSpot Runner::LearnSpot() {
     robot_->SetWalk(0.0, cmd.body_turn_rate_rad_s);
     const sim::SimFrame& f = Step();
     learner.Add(Features(f), f.odometry.heading);
-    if (drift_options_.enabled) {
+    if (drift_options_) {
       kept.push_back({table_.Segment(f.image), f.joints, f.odometry.heading, learner.body_turned_rad()});
     }
     cmd = planner.Next(learner.model().seen(), f.joints.head_pan, learner.body_turned_rad(),
@@ -85,64 +77,19 @@ LearnedSpot Runner::LearnSpot() {
   out.frames = learner.frames();
   out.seconds = last_.time_s - t0;
   out.complete = cmd.complete;
-  if (!drift_options_.enabled || kept.empty()) {
+  if (!drift_options_ || kept.empty()) {
     out.corrected_model = out.model;
     return out;
   }
-  const DriftCorrectionOptions& o = drift_options_;
-  const double total = kept.back().turned;
-  auto features_at = [&](const Kept& k, double heading) {
-    const core::ViewGeometry g = core::ViewGeometry::FromJoints(
-        options_.robot.intrinsics, k.joints, heading, options_.robot.readout_time_s);
-    return core::ExtractSectorFeatures(k.classes, g, options_.features);
-  };
+  const core::ScanGeometry geometry{options_.robot.intrinsics, options_.robot.readout_time_s,
+                                    options_.features};
   // The frames so far carry the error estimated at the previous scans.
-  const double e0 = drift_e_;
-  // 1. Anchor model from the first frames.
-  core::PanoramaModel anchor;
-  for (const Kept& k : kept) {
-    if (k.turned <= o.anchor_turn_deg * kDeg) anchor.Add(features_at(k, k.odom_heading - e0));
-  }
-  const core::MatchModel anchor_match(anchor, core::AlignmentOptions{});
-  // 2. Loop closure: e(t) - e0 = -r at the late frames; fit m in e = e0 + m u. A sub-sector
-  // peak fit pulls toward the nearest sector centre, so the late frames are aligned again at the
-  // corrected heading and the residual is fitted again, a few times.
-  double m = 0.0, suu = 0.0;
-  for (int iteration = 0; iteration < 4; ++iteration) {
-    double suw = 0.0;
-    suu = 0.0;
-    int used = 0;
-    for (const Kept& k : kept) {
-      if (total < 2 * std::numbers::pi * 0.9 || k.turned < total - o.closure_turn_deg * kDeg) continue;
-      const double u = k.turned / total;
-      core::FrameFeatures feats = features_at(k, k.odom_heading - e0 - m * u), overlap;
-      for (const auto& obs : feats.sectors) {
-        if (anchor.times_seen(obs.sector) >= o.min_seen) overlap.sectors.push_back(obs);
-      }
-      if (static_cast<int>(overlap.sectors.size()) < o.min_overlap_sectors) continue;
-      const core::AlignmentResult a =
-          core::Align(overlap, anchor_match, core::AlignmentOptions{}, false);
-      const core::RefinedBearing rb = core::RefineBearing(a, core::BearingRefinementOptions{});
-      if (!rb.valid || std::abs(rb.rotation_deg) > o.gate_deg) continue;
-      const double sigma = rb.sigma_deg * kDeg;
-      const double w = 1.0 / (sigma * sigma);
-      suw += w * u * (-rb.rotation_deg * kDeg);
-      suu += w * u * u;
-      ++used;
-    }
-    out.corrections = used;
-    if (!(suu > 0)) break;
-    const double dm = suw / suu;
-    m += dm;
-    if (std::abs(dm) < 0.05 * kDeg) break;
-  }
-  // 3. The corrected model.
-  for (const Kept& k : kept) {
-    out.corrected_model.Add(features_at(k, k.odom_heading - (e0 + m * k.turned / total)));
-  }
-  drift_e_ = e0 + m;
-  // A Brownian bridge is pinned at both ends; what is left is the error of m itself.
-  drift_sigma_ = suu > 0 ? std::hypot(drift_sigma_, 1.0 / std::sqrt(suu)) : drift_sigma_;
+  core::DriftCorrectionResult dc =
+      core::CorrectScanDrift(kept, geometry, drift_e_, drift_sigma_, *drift_options_);
+  out.corrected_model = std::move(dc.model);
+  out.corrections = dc.corrections;
+  drift_e_ = dc.error_rad;
+  drift_sigma_ = dc.error_sigma_rad;
   out.odometry_error_rad = drift_e_;
   out.odometry_error_sigma_rad = drift_sigma_;
   return out;

@@ -10,6 +10,7 @@
 #include <optional>
 
 #include "core/calibration_procedure.h"
+#include "core/drift_correction.h"
 #include "core/goto_controller.h"
 #include "core/localizer.h"
 #include "core/panorama_model.h"
@@ -28,27 +29,9 @@ struct RunnerOptions {
   core::GotoOptions go_to;
 };
 
-// Options of the drift-corrected learning scan (method "best"). The odometry's heading error
-// while the body turns is a random walk in the angle turned; the scan turns a full circle, so
-// its last frames see what its first frames saw (a loop closure). Frames of the first
-// anchor_turn_deg of the turn form an anchor model; every frame after the body turned
-// (total - closure_turn_deg) is aligned (RefineBearing) against the anchor's well-seen sectors,
-// giving the odometry error at that frame. The error is then modelled as e(t) = m * u(t), u the
-// fraction of the total turn (the mean of a random walk pinned at zero at the start: a Brownian
-// bridge), m fitted by weighted least squares, and every frame is extracted again at the
-// corrected heading (odometry - e) for the corrected model.
-struct DriftCorrectionOptions {
-  bool enabled = true;
-  double anchor_turn_deg = 60.0;
-  double closure_turn_deg = 120.0;
-  int min_seen = 3;              // anchor sectors must be seen this often to compare
-  int min_overlap_sectors = 6;   // and a frame must have this many of them
-  double gate_deg = 9.0;         // larger loop-closure residuals are ignored
-};
-
 struct LearnedSpot {
   core::PanoramaModel model;  // sectors in the odometry frame
-  // The same scan's frames at drift-corrected headings (DriftCorrectionOptions): sectors in the
+  // The same scan's frames at drift-corrected headings (core::CorrectScanDrift): sectors in the
   // odometry frame at the start of the correction (the spot frame), odometry drift removed.
   core::PanoramaModel corrected_model;
   double odometry_error_rad = 0.0;  // estimated odometry heading error at the end (odom - true)
@@ -80,11 +63,15 @@ class Runner {
   core::FrameFeatures Features(const sim::SimFrame& frame, double reference_heading_rad) const;
 
   // Learns a spot where the robot stands: head sweeps while the body turns (ScanPlanner).
-  // With drift correction enabled it also learns corrected_model; the correction's state carries
-  // over from one LearnSpot to the next (the odometry error does not reset), so several spots'
-  // corrected models share one frame: the odometry frame at the first scan.
+  // With drift correction enabled (the default) it also learns corrected_model with
+  // core::CorrectScanDrift; the estimated odometry error carries over from one LearnSpot to the
+  // next (it does not reset), so several spots' corrected models share one frame: the odometry
+  // frame at the first scan.
   LearnedSpot LearnSpot();
-  void set_drift_correction(const DriftCorrectionOptions& o) { drift_options_ = o; }
+  // std::nullopt disables the correction (corrected_model = model).
+  void set_drift_correction(const std::optional<core::DriftCorrectionOptions>& o) {
+    drift_options_ = o;
+  }
   double odometry_error_rad() const { return drift_e_; }
 
   // Stops walking, points the head and steps `frames` frames; returns the last frame.
@@ -106,7 +93,7 @@ class Runner {
   std::unique_ptr<sim::FakeRobot> robot_;
   sim::SimFrame last_;
   core::ColorTable table_;
-  DriftCorrectionOptions drift_options_;
+  std::optional<core::DriftCorrectionOptions> drift_options_ = core::DriftCorrectionOptions{};
   double drift_e_ = 0.0;      // estimated odometry heading error
   double drift_sigma_ = 0.0;  // its standard deviation
 };
