@@ -20,6 +20,9 @@ function(panoloc_install_rules)
   file(WRITE ${PROJECT_BINARY_DIR}/deploy/panolocd.service "${unit}")
   install(FILES ${PROJECT_BINARY_DIR}/deploy/panolocd.service
           DESTINATION ${PANOLOC_SYSTEMD_UNIT_DIR})
+  if(TARGET panoloc-eval)  # its figure script, found by panoloc-eval in ../share/panoloc
+    install(FILES ${PROJECT_SOURCE_DIR}/tools/plot_eval.py DESTINATION ${CMAKE_INSTALL_DATADIR}/panoloc)
+  endif()
   install(FILES ${PROJECT_SOURCE_DIR}/deploy/panolocd.conf
           DESTINATION ${CMAKE_INSTALL_SYSCONFDIR}/panoloc)
   install(FILES ${PROJECT_SOURCE_DIR}/docs/deploy.md ${PROJECT_SOURCE_DIR}/docs/daemon.md

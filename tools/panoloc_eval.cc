@@ -154,9 +154,11 @@ void PrintSummary(const json& r) {
 std::string PlotScript(const char* argv0) {
   std::error_code ec;
   const auto exe = std::filesystem::read_symlink("/proc/self/exe", ec);
+  // Next to the binary (the build tree), or PREFIX/share/panoloc (installed).
   for (const auto& dir : {exe.parent_path(), std::filesystem::path(argv0).parent_path()}) {
-    const auto p = dir / "plot_eval.py";
-    if (std::filesystem::exists(p)) return p.string();
+    for (const auto& p : {dir / "plot_eval.py", dir.parent_path() / "share/panoloc/plot_eval.py"}) {
+      if (std::filesystem::exists(p)) return p.string();
+    }
   }
   return "";
 }
@@ -248,7 +250,7 @@ int main(int argc, char** argv) {
     const std::string png = (std::filesystem::path(config.out_dir) / (experiment + ".png")).string();
     const char* python = access("/usr/bin/python3", X_OK) == 0 ? "/usr/bin/python3" : "python3";
     if (script.empty()) {
-      std::fprintf(stderr, "panoloc-eval: plot_eval.py not found next to the binary; no figure\n");
+      std::fprintf(stderr, "panoloc-eval: plot_eval.py not found next to the binary or in ../share/panoloc; no figure\n");
     } else {
       const std::string cmd = std::string(python) + " '" + script + "' '" + json_path + "' '" + png + "'";
       if (std::system(cmd.c_str()) != 0) {
