@@ -134,6 +134,7 @@ std::string ApplyConfigText(const std::string& text, const std::string& filename
   PANOLOC_SET(z, scanline_spacing_px, ez.features.scanline_spacing_px);
   PANOLOC_SET(z, sample_step_px, ez.features.sample_step_px);
   PANOLOC_SET(z, max_elevation_deg, ez.features.max_elevation_deg);
+  PANOLOC_SET(z, heading_filter, ez.heading_filter);
   const auto& mc = z.mcl();
   PANOLOC_SET(mc, num_particles, ez.mcl.mcl.num_particles);
   PANOLOC_SET(mc, seed, ez.mcl.mcl.seed);

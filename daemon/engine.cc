@@ -122,6 +122,12 @@ std::string EngineOptions::Validate() const {
            l.position_method + "\"";
   }
   if (std::string e = l.mcl.Validate(); !e.empty()) return e;
+  if (std::string e = l.heading_filter_options.Validate(); !e.empty()) {
+    return "localization.heading_filter " + e;
+  }
+  if (!(l.heading_kidnap_ratio >= 0 && l.heading_kidnap_ratio < 1)) {
+    return "localization.heading_kidnap_ratio must be in [0, 1)";
+  }
   if (std::string e = go_to.controller.Validate(); !e.empty()) return "go_to." + e;
   if (std::string e = go_to.mcl_controller.Validate(); !e.empty()) return "go_to.mcl " + e;
   if (!(go_to.mcl_settle_std_m > 0)) return "go_to.mcl_settle_std_m must be > 0";
@@ -201,6 +207,9 @@ Engine::~Engine() { Stop(); }
 
 std::string Engine::Start() {
   if (std::string err = options_.Validate(); !err.empty()) return err;
+  if (options_.localization.heading_filter) {
+    heading_filter_.emplace(options_.localization.heading_filter_options);
+  }
   intrinsics_ = robot_->intrinsics();
   auto cal = store_->LoadColorTable();
   if (cal.ok()) {
@@ -521,6 +530,15 @@ proto::PoseEstimate Engine::PoseNow() const {
     pose.set_xy_covariance_m2(cov(0, 1));
   }
   pose.set_method(position_->method());
+  if (heading_filter_) {
+    pose.set_heading_filter_restarts(heading_filter_restarts_);
+    if (heading_filter_updates_ > 0) {
+      const core::HeadingEstimate h = heading_filter_->Estimate();
+      pose.set_filtered_heading_valid(true);
+      pose.set_filtered_heading_deg(core::WrapDeg(h.heading_rad / kDeg));
+      pose.set_filtered_heading_std_deg(h.mode_sigma_rad / kDeg);
+    }
+  }
   if (auto h = position_->HeadingRad()) {
     // The estimator tracks the heading itself (mcl).
     pose.set_heading_deg(core::WrapDeg(*h / kDeg));
@@ -965,8 +983,19 @@ void Engine::LocalizeStep(const RobotFrame& frame) {
     sb->set_snr(m.snr);
     sb->set_confidence(m.confidence);
     sb->set_average_confidence(m.smoothed_confidence);
-    m.offset_log_likelihood.clear();  // not needed any more
+    if (m.valid) {
+      const core::RefinedBearing rb = core::RefineBearing(
+          m.offset_log_likelihood, m.snr, options_.localization.heading_filter_options.bearing);
+      if (rb.valid) {
+        // The same conversion as bearing_deg: rotation (odometry -> spot = map frame) plus the
+        // odometry heading.
+        sb->set_refined_bearing_deg(core::WrapDeg(rb.rotation_deg + frame.odometry.heading / kDeg));
+        sb->set_bearing_sigma_deg(rb.sigma_deg);
+      }
+    }
   }
+  HeadingFilterStep(r, frame);
+  for (auto& m : r.matches) m.offset_log_likelihood.clear();  // not needed any more
   ev.set_time_s(frame.time_s);
   Publish(std::move(ev));
   last_localization_ = std::move(r);
@@ -974,6 +1003,49 @@ void Engine::LocalizeStep(const RobotFrame& frame) {
   *pe.mutable_pose()->mutable_pose() = PoseNow();
   pe.set_time_s(frame.time_s);
   Publish(std::move(pe));
+}
+
+void Engine::HeadingFilterStep(const core::LocalizationResult& r, const RobotFrame& frame) {
+  if (!heading_filter_) return;
+  core::HeadingFilter& f = *heading_filter_;
+  const double odom = frame.odometry.heading;
+  // Learning and goals in between are part of the odometry's change since the last frame.
+  if (heading_filter_last_odom_) f.Predict(WrapRad(odom - *heading_filter_last_odom_));
+  heading_filter_last_odom_ = odom;
+  // The frame's likelihood over the map heading: the mixture of the matched spots' bearing
+  // modes (spot frame = map frame), each spot weighted by its frame confidence. A mixture, not
+  // a product: away from a spot parallax puts the spots' peaks degrees apart, and a product of
+  // narrow peaks would leave nothing between them.
+  const auto& bearing = f.options().bearing;
+  double total = 0.0;
+  for (const auto& m : r.matches) {
+    if (m.valid && m.confidence > 0) total += m.confidence;
+  }
+  if (!(total > 0)) return;
+  frame_modes_.clear();
+  double ratio = 0.0;
+  for (const auto& m : r.matches) {
+    if (!m.valid || !(m.confidence > 0)) continue;
+    const double w = m.confidence / total;
+    // The predictive ratio is linear in the normalised likelihood, so the mixture's is the
+    // weighted mean of the spots'.
+    if (heading_filter_updates_ > 0) {
+      ratio += w * f.PredictiveRatio(m.offset_log_likelihood, odom, bearing.temperature, m.snr);
+    }
+    core::BearingModes(m.offset_log_likelihood, m.snr, bearing, &spot_modes_);
+    for (auto mode : spot_modes_) {
+      mode.weight *= w;
+      frame_modes_.push_back(mode);
+    }
+  }
+  if (frame_modes_.empty()) return;
+  if (heading_filter_updates_ > 0 && ratio < options_.localization.heading_kidnap_ratio) {
+    // A kidnapping the odometry did not see (core/heading_filter.h, docs/eval.md): start over.
+    f.Reset();
+    heading_filter_updates_ = 0;
+    ++heading_filter_restarts_;
+  }
+  if (f.UpdateWithModes(frame_modes_, odom)) ++heading_filter_updates_;
 }
 
 void Engine::GotoStep(const RobotFrame& frame) {

@@ -17,6 +17,7 @@
 #include "core/calibration_procedure.h"
 #include "core/color_calibration.h"
 #include "core/goto_controller.h"
+#include "core/heading_filter.h"
 #include "core/localizer.h"
 #include "core/scan_planner.h"
 #include "core/sector_features.h"
@@ -65,6 +66,18 @@ struct EngineOptions {
     std::string position_method = "multi_spot";
     // Options of "mcl".
     MclEstimatorOptions mcl;
+    // The heading filter (docs/daemon.md, "Heading filter"): one core::HeadingFilter over the
+    // map heading, predicted with each localized frame's odometry heading change and updated
+    // with the mixture of every matched spot's bearing modes (weighted by the spots' frame
+    // confidences). Reported in PoseEstimate.filtered_heading_*; the position methods keep
+    // their own heading. Sub-sector bearings (BearingEvent.refined_bearing_deg) are computed
+    // with heading_filter_options.bearing whether the filter runs or not.
+    bool heading_filter = true;
+    core::HeadingFilterOptions heading_filter_options;
+    // A kidnapping the odometry did not see: the frame's predictive ratio (the confidence-
+    // weighted mean of the spots' HeadingFilter::PredictiveRatio) below this restarts the
+    // filter from uniform (the value of core's heading experiments, docs/eval.md).
+    double heading_kidnap_ratio = 0.1;
   } localization;
 
   struct Goto {
@@ -178,6 +191,8 @@ class Engine : public Service {
   void CalibrateStep(const RobotFrame& frame);
   void LearnStep(const RobotFrame& frame);
   void LocalizeStep(const RobotFrame& frame);
+  // Predicts and updates the heading filter with one localized frame.
+  void HeadingFilterStep(const core::LocalizationResult& r, const RobotFrame& frame);
   void GotoStep(const RobotFrame& frame);
   void MemorizeStep(const RobotFrame& frame);
   void SweepHead(const RobotFrame& frame, double limit_deg);
@@ -223,6 +238,12 @@ class Engine : public Service {
   std::optional<double> map_offset_rad_;  // last heading estimate minus odometry heading
   std::optional<core::LocalizationResult> last_localization_;
   std::vector<std::string> matched_last_frame_;
+  // The heading filter (map frame) and its bookkeeping.
+  std::optional<core::HeadingFilter> heading_filter_;
+  std::optional<double> heading_filter_last_odom_;
+  uint64_t heading_filter_updates_ = 0;   // since the last (re)start
+  uint32_t heading_filter_restarts_ = 0;  // kidnappings detected in this run
+  std::vector<core::BearingMode> frame_modes_, spot_modes_;  // scratch
   // The spot learned in this run that anchors odometry-based spot positions.
   struct Anchor {
     Eigen::Vector2d map_position;
