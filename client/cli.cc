@@ -242,6 +242,10 @@ std::string FormatPose(const proto::PoseEstimate& p) {
   } else {
     s << " (odometry only)";
   }
+  if (p.filtered_heading_valid()) {
+    s << ", filtered heading " << FormatDeg(p.filtered_heading_deg()) << " (+-"
+      << FormatDeg(p.filtered_heading_std_deg()) << ")";
+  }
   return s.str();
 }
 
@@ -255,7 +259,12 @@ std::string FormatEvent(const proto::Event& e) {
       for (const auto& b : e.bearing().spots()) {
         s << " " << b.spot_name();
         if (b.matched()) {
-          s << " " << FormatDeg(b.bearing_deg()) << " snr " << b.snr() << " conf "
+          s << " " << FormatDeg(b.bearing_deg());
+          if (b.bearing_sigma_deg() > 0) {
+            s << " (refined " << FormatDeg(b.refined_bearing_deg()) << " +-"
+              << FormatDeg(b.bearing_sigma_deg()) << ")";
+          }
+          s << " snr " << b.snr() << " conf "
             << b.confidence() << " avg " << b.average_confidence();
         } else {
           s << " unmatched";
@@ -499,7 +508,8 @@ std::vector<Command> Commands() {
                     return kExitOk;
                   }});
   cmds.push_back({"watch", "[--json] [--count N] [--topics LIST]",
-                  "Print live events: bearing, SNR and confidence per spot, the pose, state "
+                  "Print live events: bearing (refined +- sigma), SNR and confidence per spot, the pose "
+                  "with the filtered heading, state "
                   "changes and goals. LIST is a comma-separated subset of "
                   "bearing,pose,state,goals (default all). Ctrl-C stops.",
                   {{"json", 0}, {"count", 1}, {"topics", 1}}, 0, 0,
