@@ -562,7 +562,7 @@ proto::PoseEstimate Engine::PoseNow() const {
     }
     if (total > 0) {
       const double r = std::clamp(std::hypot(s, c) / total, 1e-9, 1.0);
-      pose.set_heading_std_deg(std::sqrt(-2.0 * std::log(r)) / kDeg);
+      pose.set_heading_std_deg(std::sqrt(std::max(0.0, -2.0 * std::log(r))) / kDeg);
     }
   }
   return pose;
