@@ -13,52 +13,14 @@ namespace {
 
 constexpr double kDeg = std::numbers::pi / 180.0;
 
-// Half the ERS-7 resolution with the same opening angle keeps the tests fast.
-CameraIntrinsics SmallCamera() {
-  CameraIntrinsics cam;
-  cam.width = 208;
-  cam.height = 160;
-  return cam;
-}
-
-SectorFeatureOptions SmallOptions() {
-  SectorFeatureOptions o;
-  o.scanline_spacing_px = 2.0;
-  o.min_samples_per_sector = 30;
-  return o;
-}
-
-// Learns a model of `scene` on its spot by turning the body in 3-degree steps with the head at
-// three pan angles, the reference frame being the scene's.
-PanoramaModel Learn(const testing::SyntheticPanorama& scene) {
-  const CameraIntrinsics cam = SmallCamera();
-  PanoramaModel model;
-  for (double heading = 0; heading < 360; heading += 3.0) {
-    for (double pan : {-50.0, 0.0, 50.0}) {
-      JointState j;
-      j.head_pan = pan * kDeg;
-      const ViewGeometry g = ViewGeometry::FromJoints(cam, j, heading * kDeg);
-      model.Add(ExtractSectorFeatures(scene.RenderClasses(g, 0.0), g, SmallOptions()));
-    }
-  }
-  return model;
-}
-
-// Features of a view taken by a robot whose true heading in the scene is `heading_deg`, with the
-// sectors expressed in the robot's own body frame (reference heading 0).
-FrameFeatures View(const testing::SyntheticPanorama& scene, double heading_deg, double pan_deg) {
-  const CameraIntrinsics cam = SmallCamera();
-  JointState j;
-  j.head_pan = pan_deg * kDeg;
-  const ViewGeometry g = ViewGeometry::FromJoints(cam, j, 0.0);
-  return ExtractSectorFeatures(scene.RenderClasses(g, heading_deg * kDeg), g, SmallOptions());
-}
+using testing::LearnSmall;
+using testing::ViewSmall;
 
 class AlignmentTest : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
     scene_ = new testing::SyntheticPanorama(42);
-    model_ = new PanoramaModel(Learn(*scene_));
+    model_ = new PanoramaModel(LearnSmall(*scene_));
   }
   static void TearDownTestSuite() {
     delete scene_;
@@ -80,7 +42,7 @@ TEST_F(AlignmentTest, ViewRotatedByKSectorsAlignsAtExactlyK) {
   for (int k : {0, 1, 3, 17, 40, 63, 79}) {
     for (double pan : {-40.0, 0.0, 25.0}) {
       SCOPED_TRACE(::testing::Message() << "k=" << k << " pan=" << pan);
-      const AlignmentResult r = Align(View(*scene_, k * kSectorWidthDeg, pan), match, opts);
+      const AlignmentResult r = Align(ViewSmall(*scene_, k * kSectorWidthDeg, pan), match, opts);
       ASSERT_TRUE(r.valid);
       EXPECT_EQ(r.offset_sectors, k);
       EXPECT_NEAR(r.rotation_deg, WrapDeg(k * 4.5), 1e-9);
@@ -100,8 +62,8 @@ TEST_F(AlignmentTest, UnrelatedSceneGivesALowerSnr) {
   const testing::SyntheticPanorama other(7);
   double same = 0, unrelated = 0;
   for (int k = 0; k < 8; ++k) {
-    same += Align(View(*scene_, k * 45.0, 0.0), match, opts).snr;
-    unrelated += Align(View(other, k * 45.0, 0.0), match, opts).snr;
+    same += Align(ViewSmall(*scene_, k * 45.0, 0.0), match, opts).snr;
+    unrelated += Align(ViewSmall(other, k * 45.0, 0.0), match, opts).snr;
   }
   EXPECT_GT(same, unrelated * 1.1);
   EXPECT_LT(unrelated / 8, 1.3);

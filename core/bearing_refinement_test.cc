@@ -159,52 +159,20 @@ TEST(BearingRefinementTest, OptionsNameTheBadField) {
 
 // The synthetic panorama: views rotated by a non-integer number of sectors.
 
-CameraIntrinsics SmallCamera() {
-  CameraIntrinsics cam;
-  cam.width = 208;
-  cam.height = 160;
-  return cam;
-}
-
-SectorFeatureOptions SmallOptions() {
-  SectorFeatureOptions o;
-  o.scanline_spacing_px = 2.0;
-  o.min_samples_per_sector = 30;
-  return o;
-}
-
-PanoramaModel Learn(const testing::SyntheticPanorama& scene) {
-  const CameraIntrinsics cam = SmallCamera();
-  PanoramaModel model;
-  for (double heading = 0; heading < 360; heading += 3.0) {
-    for (double pan : {-50.0, 0.0, 50.0}) {
-      JointState j;
-      j.head_pan = pan * kDeg;
-      const ViewGeometry g = ViewGeometry::FromJoints(cam, j, heading * kDeg);
-      model.Add(ExtractSectorFeatures(scene.RenderClasses(g, 0.0), g, SmallOptions()));
-    }
-  }
-  return model;
-}
-
-FrameFeatures View(const testing::SyntheticPanorama& scene, double heading_deg, double pan_deg) {
-  JointState j;
-  j.head_pan = pan_deg * kDeg;
-  const ViewGeometry g = ViewGeometry::FromJoints(SmallCamera(), j, 0.0);
-  return ExtractSectorFeatures(scene.RenderClasses(g, heading_deg * kDeg), g, SmallOptions());
-}
+using testing::LearnSmall;
+using testing::ViewSmall;
 
 TEST(BearingRefinementSceneTest, NonIntegerRotationsAreEstimatedBetterThanByWholeSectors) {
   const testing::SyntheticPanorama scene(42);
   const AlignmentOptions align;
-  const MatchModel match(Learn(scene), align);
+  const MatchModel match(LearnSmall(scene), align);
   for (PeakFit fit : {PeakFit::kParabola, PeakFit::kEquiangular}) {
     const BearingRefinementOptions o = WithFit(fit);
     double sq_int = 0, sq_refined = 0, max_refined = 0, sq_over_var = 0;
     int n = 0;
     for (double truth : {10.5, 47.0, 101.8, 200.9, 303.1, 333.3}) {
       for (double pan : {-30.0, 0.0, 30.0}) {
-        const AlignmentResult a = Align(View(scene, truth, pan), match, align, false);
+        const AlignmentResult a = Align(ViewSmall(scene, truth, pan), match, align, false);
         const RefinedBearing r = RefineBearing(a, o);
         ASSERT_TRUE(r.valid);
         const double e_int = WrapDeg(a.rotation_deg - truth);

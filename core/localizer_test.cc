@@ -12,19 +12,8 @@ namespace {
 
 constexpr double kDeg = std::numbers::pi / 180.0;
 
-CameraIntrinsics SmallCamera() {
-  CameraIntrinsics cam;
-  cam.width = 208;
-  cam.height = 160;
-  return cam;
-}
-
-SectorFeatureOptions SmallOptions() {
-  SectorFeatureOptions o;
-  o.scanline_spacing_px = 2.0;
-  o.min_samples_per_sector = 30;
-  return o;
-}
+using testing::SmallCamera;
+using testing::SmallOptions;
 
 // Features of a frame taken with the body at odometry heading `odom_deg` while its true heading
 // in the scene is `true_deg`.

@@ -92,4 +92,39 @@ YCbCrImage SyntheticPanorama::RenderImage(const ViewGeometry& geometry, double s
   return img;
 }
 
+CameraIntrinsics SmallCamera() {
+  CameraIntrinsics cam;
+  cam.width = 208;
+  cam.height = 160;
+  return cam;
+}
+
+SectorFeatureOptions SmallOptions() {
+  SectorFeatureOptions o;
+  o.scanline_spacing_px = 2.0;
+  o.min_samples_per_sector = 30;
+  return o;
+}
+
+PanoramaModel LearnSmall(const SyntheticPanorama& scene) {
+  const CameraIntrinsics cam = SmallCamera();
+  PanoramaModel model;
+  for (double heading = 0; heading < 360; heading += 3.0) {
+    for (double pan : {-50.0, 0.0, 50.0}) {
+      JointState j;
+      j.head_pan = pan * kDeg;
+      const ViewGeometry g = ViewGeometry::FromJoints(cam, j, heading * kDeg);
+      model.Add(ExtractSectorFeatures(scene.RenderClasses(g, 0.0), g, SmallOptions()));
+    }
+  }
+  return model;
+}
+
+FrameFeatures ViewSmall(const SyntheticPanorama& scene, double heading_deg, double pan_deg) {
+  JointState j;
+  j.head_pan = pan_deg * kDeg;
+  const ViewGeometry g = ViewGeometry::FromJoints(SmallCamera(), j, 0.0);
+  return ExtractSectorFeatures(scene.RenderClasses(g, heading_deg * kDeg), g, SmallOptions());
+}
+
 }  // namespace panoloc::core::testing

@@ -4,8 +4,11 @@
 #include <cstdint>
 #include <vector>
 
+#include "core/camera.h"
 #include "core/horizon.h"
 #include "core/image.h"
+#include "core/panorama_model.h"
+#include "core/sector_features.h"
 
 namespace panoloc::core::testing {
 
@@ -37,6 +40,18 @@ class SyntheticPanorama {
   double column_width_rad_;
   std::vector<std::vector<Band>> columns_;  // bands sorted by top elevation, bottom to top
 };
+
+// Helpers the tests share. Half the ERS-7 resolution with the same opening angle keeps the
+// tests fast.
+CameraIntrinsics SmallCamera();
+// Sector options for SmallCamera: scan-lines every 2 pixels, 30 samples make a sector visible.
+SectorFeatureOptions SmallOptions();
+// Learns a model of `scene` on its spot by turning the body in 3-degree steps with the head at
+// pan -50, 0 and 50 degrees; the reference frame is the scene's.
+PanoramaModel LearnSmall(const SyntheticPanorama& scene);
+// Features of a view taken by a robot whose true heading in the scene is `heading_deg`, head
+// panned by `pan_deg`, with the sectors in the robot's own body frame (reference heading 0).
+FrameFeatures ViewSmall(const SyntheticPanorama& scene, double heading_deg, double pan_deg);
 
 }  // namespace panoloc::core::testing
 
