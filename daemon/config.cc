@@ -110,6 +110,7 @@ std::string ApplyConfigText(const std::string& text, const std::string& filename
   PANOLOC_SET(l, body_turn_rate_deg_s, el.scan.body_turn_rate_deg_s);
   PANOLOC_SET(l, max_duration_s, el.scan.max_duration_s);
   PANOLOC_SET(l, self_check_frames, el.self_check_frames);
+  PANOLOC_SET(l, drift_correction, el.drift_correction);
 
   const auto& z = config.localization();
   auto& ez = s->engine.localization;

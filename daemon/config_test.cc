@@ -175,6 +175,7 @@ TEST(ConfigTest, TheExampleConfigParsesSetsEveryFieldAndKeepsTheDefaults) {
   EXPECT_EQ(a.learning.scan.min_views_per_sector, b.learning.scan.min_views_per_sector);
   EXPECT_DOUBLE_EQ(a.learning.scan.max_duration_s, b.learning.scan.max_duration_s);
   EXPECT_EQ(a.learning.self_check_frames, b.learning.self_check_frames);
+  EXPECT_EQ(a.learning.drift_correction, b.learning.drift_correction);
   EXPECT_DOUBLE_EQ(a.localization.localizer.multi_spot.smoothing,
                    b.localization.localizer.multi_spot.smoothing);
   EXPECT_EQ(a.localization.mcl.mcl.num_particles, b.localization.mcl.mcl.num_particles);

@@ -109,6 +109,8 @@ std::string EngineOptions::Validate() const {
   }
   if (std::string e = learning.scan.Validate(); !e.empty()) return "learning." + e;
   if (learning.self_check_frames < 1) return "learning.self_check_frames must be >= 1";
+  if (std::string e = learning.drift.Validate(); !e.empty()) return "learning." + e;
+  if (learning.drift_buffer_bytes < 1) return "learning.drift_buffer_bytes must be >= 1";
   const auto& l = localization;
   if (std::string e = l.features.Validate(); !e.empty()) return "localization." + e;
   if (std::string e = l.localizer.Validate(); !e.empty()) return "localization." + e;
@@ -163,6 +165,13 @@ struct Engine::Goal {
   double ref_offset_rad = 0.0;  // map heading of the odometry frame while learning
   std::unique_ptr<core::ScanPlanner> planner;
   core::SpotLearner learner;
+  // The scan's frames for the drift correction (every keep_every-th frame).
+  std::vector<core::ScanFrame> scan_frames;
+  size_t scan_frame_bytes = 0;
+  int keep_every = 1;
+  int scan_frame_count = 0;
+  std::optional<core::PanoramaModel> corrected_model;
+  std::string drift_summary;
   double coverage = 0.0;
   bool self_check = false;
   std::shared_ptr<const core::MatchModel> self_model;
@@ -890,6 +899,27 @@ void Engine::LearnStep(const RobotFrame& frame) {
   const core::FrameFeatures features = Features(frame, reference);
   if (!g.self_check) {
     g.learner.Add(features, reference);
+    const int index = g.scan_frame_count++;
+    if (options_.learning.drift_correction && index % g.keep_every == 0) {
+      const size_t bytes = static_cast<size_t>(frame.image.width) * frame.image.height;
+      if (g.scan_frame_bytes + bytes > options_.learning.drift_buffer_bytes &&
+          !g.scan_frames.empty()) {
+        // Over the memory bound: keep every second frame kept so far, and from now on every
+        // (2 keep_every)-th frame of the scan.
+        size_t kept = 0;
+        for (size_t i = 0; i < g.scan_frames.size(); i += 2, ++kept) {
+          if (i != kept) g.scan_frames[kept] = std::move(g.scan_frames[i]);
+        }
+        g.scan_frames.resize(kept);
+        g.scan_frame_bytes = kept * bytes;
+        g.keep_every *= 2;
+      }
+      if (index % g.keep_every == 0) {
+        g.scan_frames.push_back({calibration_->table.Segment(frame.image), frame.joints,
+                                 reference, g.learner.body_turned_rad()});
+        g.scan_frame_bytes += bytes;
+      }
+    }
     const core::ScanCommand cmd =
         g.planner->Next(g.learner.model().seen(), frame.joints.head_pan,
                         g.learner.body_turned_rad(), frame.time_s - g.start_time_s);
@@ -911,8 +941,33 @@ void Engine::LearnStep(const RobotFrame& frame) {
                             " s (learning.scan.max_duration_s); nothing stored");
     }
     g.self_check = true;
-    g.self_model = std::make_shared<core::MatchModel>(g.learner.model(),
-                                                      options_.localization.localizer.alignment);
+    if (options_.learning.drift_correction && !g.scan_frames.empty()) {
+      // The frames' headings are the map headings by dead reckoning (odometry + ref_offset_rad),
+      // whose error at the scan's start is 0 by definition of ref_offset_rad; the scan's drift
+      // is then the error at its end, removed from ref_offset_rad for the self-check, the anchor
+      // and the map offset (panoloc-eval starts its calibration walk at odometry minus error).
+      const core::ScanGeometry geometry{intrinsics_, robot_->readout_time_s(),
+                                        options_.localization.features};
+      core::DriftCorrectionResult dc = core::CorrectScanDrift(
+          g.scan_frames, geometry, 0.0, drift_sigma_rad_, options_.learning.drift);
+      g.scan_frames = {};
+      if (dc.fitted) {
+        g.corrected_model = std::move(dc.model);
+        g.ref_offset_rad = WrapRad(g.ref_offset_rad - dc.error_rad);
+        drift_error_rad_ = WrapRad(drift_error_rad_ + dc.error_rad);
+        drift_sigma_rad_ = dc.error_sigma_rad;
+        g.drift_summary = ", odometry drift corrected by " + Fixed(dc.error_rad / kDeg, 1) +
+                          " deg (" + std::to_string(dc.corrections) +
+                          " loop-closure frames; estimated odometry heading error " +
+                          Fixed(drift_error_rad_ / kDeg, 1) + " +- " +
+                          Fixed(drift_sigma_rad_ / kDeg, 1) + " deg)";
+      } else {
+        g.drift_summary = ", odometry drift not corrected (the scan did not close its loop)";
+      }
+    }
+    g.self_model = std::make_shared<core::MatchModel>(
+        g.corrected_model ? *g.corrected_model : g.learner.model(),
+        options_.localization.localizer.alignment);
     PublishProgress("self-check", 0.95, g.coverage);
     return;
   }
@@ -947,7 +1002,7 @@ void Engine::LearnStep(const RobotFrame& frame) {
   spot.learned.self_confidence = self;
   spot.heading_reference_rad = 0.0;  // models are built in the map frame
   spot.created_time_us = UnixMicros();
-  spot.model = g.learner.model();
+  spot.model = g.corrected_model ? *g.corrected_model : g.learner.model();
   if (auto s = store_->PutSpot(spot, storage::ModelStore::WriteMode::kInsertOnly); !s.ok()) {
     return FinishGoal(proto::GoalInfo::ABORTED, "cannot store the spot: " + s.ToString());
   }
@@ -961,7 +1016,7 @@ void Engine::LearnStep(const RobotFrame& frame) {
   FinishGoal(proto::GoalInfo::SUCCEEDED,
              "learned spot '" + spot.name + "' at (" + Fixed(g.position.x()) + ", " +
                  Fixed(g.position.y()) + ") in " + Fixed(frame.time_s - g.start_time_s, 1) +
-                 " s, self confidence " + Fixed(self, 3));
+                 " s, self confidence " + Fixed(self, 3) + g.drift_summary);
 }
 
 // ---- localize, go to, memorize ----

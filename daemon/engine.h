@@ -16,6 +16,7 @@
 #include "core/alignment.h"
 #include "core/calibration_procedure.h"
 #include "core/color_calibration.h"
+#include "core/drift_correction.h"
 #include "core/goto_controller.h"
 #include "core/heading_filter.h"
 #include "core/localizer.h"
@@ -43,6 +44,14 @@ struct EngineOptions {
   struct Learning {
     core::ScanOptions scan;
     int self_check_frames = 45;  // frames aligned on the spot after learning (self confidence)
+    // Loop closure of the learning scan (core/drift_correction.h, docs/daemon.md "Drift-
+    // corrected learning"): the scan's frames are kept as class images, and after the scan the
+    // odometry heading drift of the turn is fitted and removed from the stored model.
+    bool drift_correction = true;
+    core::DriftCorrectionOptions drift;
+    // Memory bound of the kept frames: when the next frame would exceed it, every second kept
+    // frame is dropped and from then on only every (twice as many)-th frame is kept.
+    size_t drift_buffer_bytes = 40u << 20;
   } learning;
 
   struct Localization {
@@ -251,6 +260,11 @@ class Engine : public Service {
     double map_offset_rad = 0.0;
   };
   std::optional<Anchor> anchor_;
+  // The odometry heading error estimated by the learning scans' loop closures (as panoloc-eval's
+  // Runner carries it): the sum of the scans' fitted drifts and its sigma. The drift itself is
+  // removed from the map heading through the learn's ref_offset_rad (anchor_, map_offset_rad_).
+  double drift_error_rad_ = 0.0;
+  double drift_sigma_rad_ = 0.0;
   std::unique_ptr<Goal> goal_;
   std::unique_ptr<Memorize> memorize_;
   std::deque<proto::GoalInfo> recent_goals_;

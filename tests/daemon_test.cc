@@ -321,7 +321,10 @@ TEST_F(DaemonTest, RestartKeepsSpotsColourTableAndTargets) {
   EXPECT_TRUE(pose.heading_valid());
   EXPECT_GT(pose.x_std_m(), 0.0);
   EXPECT_GT(pose.y_std_m(), 0.0);
-  EXPECT_GT(pose.heading_std_deg(), 0.0);
+  // The spread of the spots' headings: 0 when all matched spots agree on the sector (the
+  // drift-corrected models of a and b do on the first frames).
+  EXPECT_GE(pose.heading_std_deg(), 0.0);
+  EXPECT_TRUE(std::isfinite(pose.heading_std_deg()));
   EXPECT_NEAR(pose.position_std_m(), std::hypot(pose.x_std_m(), pose.y_std_m()), 1e-9);
   EXPECT_LE(std::abs(pose.xy_covariance_m2()), pose.x_std_m() * pose.y_std_m() + 1e-12);
   ASSERT_TRUE(c->GetStatus(&s).ok());
