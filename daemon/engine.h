@@ -47,7 +47,8 @@ struct EngineOptions {
     // Loop closure of the learning scan (core/drift_correction.h, docs/daemon.md "Drift-
     // corrected learning"): the scan's frames are kept as class images, and after the scan the
     // odometry heading drift of the turn is fitted and removed from the stored model.
-    bool drift_correction = true;
+    // Off by default: in the daemon the fit is often wrong (docs/daemon.md).
+    bool drift_correction = false;
     core::DriftCorrectionOptions drift;
     // Memory bound of the kept frames: when the next frame would exceed it, every second kept
     // frame is dropped and from then on only every (twice as many)-th frame is kept.
