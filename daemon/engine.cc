@@ -6,6 +6,7 @@
 #include <numbers>
 #include <sstream>
 
+#include "core/bearing_refinement.h"
 #include "core/horizon.h"
 #include "storage/conversions.h"
 #include "storage/records.h"
@@ -18,7 +19,7 @@ constexpr double kPi = std::numbers::pi;
 constexpr double kDeg = kPi / 180.0;
 constexpr int kNumCameraSettings = 9;  // 3 gains x 3 shutters
 
-double WrapRad(double a) { return std::remainder(a, 2.0 * kPi); }
+using core::WrapRad;  // (-pi, pi]
 
 proto::Status::Code ToCode(storage::StatusCode code) {
   // The storage codes are numbered as gRPC's.

@@ -26,7 +26,7 @@ namespace {
 using nlohmann::json;
 constexpr double kDeg = std::numbers::pi / 180.0;
 
-double WrapRad(double a) { return std::remainder(a, 2 * std::numbers::pi); }
+using core::WrapRad;  // (-pi, pi]
 
 // return, method "best": the MCL position counts as recovered within this distance of the truth.
 constexpr double kRecoveredWithinM = 0.30;
