@@ -16,6 +16,7 @@ add_library(panoloc_core STATIC
   panorama_model.cc
   scan_planner.cc
   sector_features.cc
+  spot_depth.cc
 )
 target_include_directories(panoloc_core PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(panoloc_core PUBLIC Eigen3::Eigen)
@@ -36,9 +37,10 @@ panoloc_test(multi_spot_test LIBS panoloc_core panoloc_core_testing)
 panoloc_test(panorama_model_test LIBS panoloc_core panoloc_core_testing)
 panoloc_test(scan_planner_test LIBS panoloc_core panoloc_core_testing)
 panoloc_test(sector_features_test LIBS panoloc_core panoloc_core_testing)
+panoloc_test(spot_depth_test LIBS panoloc_core panoloc_core_testing)
 
 # Test fixtures shared by core's tests, benchmarks and demos.
-add_library(panoloc_core_testing STATIC testing/synthetic_panorama.cc)
+add_library(panoloc_core_testing STATIC testing/synthetic_panorama.cc testing/textured_room.cc)
 target_link_libraries(panoloc_core_testing PUBLIC panoloc_core)
 
 if(PANOLOC_BUILD_BENCHMARKS)

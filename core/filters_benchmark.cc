@@ -12,6 +12,7 @@
 #include "core/internal/seeded_random.h"
 #include "core/mcl.h"
 #include "core/sector_features.h"
+#include "core/spot_depth.h"
 
 namespace panoloc::core {
 namespace {
@@ -76,6 +77,40 @@ BENCHMARK(BM_MclUpdate)
     ->Args({500, 4})
     ->Args({500, 20})
     ->Args({2000, 20})
+    ->Unit(benchmark::kMicrosecond);
+
+// The same with the parallax measurement: 13 observed sectors (a 57-degree view) per spot,
+// random correlations, every sector at 2.5 m.
+void BM_MclUpdateParallax(benchmark::State& state) {
+  MclFixture f(static_cast<int>(state.range(1)));
+  internal::SeededRandom rng(2);
+  SectorDepths depths;
+  depths.depth_m.fill(2.5);
+  depths.seen.fill(true);
+  Eigen::MatrixXf corr(13, kNumSectors);
+  for (Eigen::Index i = 0; i < corr.rows(); ++i) {
+    for (int k = 0; k < kNumSectors; ++k) corr(i, k) = static_cast<float>(0.2 + 0.1 * rng.Uniform());
+  }
+  std::vector<int> sectors(13);
+  for (int i = 0; i < 13; ++i) sectors[i] = 10 + i;
+  for (MclMeasurement& m : f.measurements) {
+    m.sector_correlation = &corr;
+    m.observed_sectors = sectors;
+    m.depths = &depths;
+  }
+  MclOptions o;
+  o.num_particles = static_cast<int>(state.range(0));
+  MonteCarloLocalizer mcl(o);
+  mcl.Initialize(Room());
+  for (auto _ : state) {
+    mcl.Predict(Eigen::Vector3d(0.0, 0.0, 0.0));
+    benchmark::DoNotOptimize(mcl.Update(f.measurements));
+  }
+  state.SetItemsProcessed(state.iterations() * state.range(0) * state.range(1));
+}
+BENCHMARK(BM_MclUpdateParallax)
+    ->Args({500, 4})
+    ->Args({500, 20})
     ->Unit(benchmark::kMicrosecond);
 
 void BM_MclPredict(benchmark::State& state) {

@@ -58,6 +58,10 @@ std::string MclOptions::Validate() const {
                recovery_heading_from_measurement <= 1.0)) {
     err << "mcl.recovery_heading_from_measurement must be in [0, 1], got "
         << recovery_heading_from_measurement;
+  } else if (!(parallax_temperature > 0.0 && std::isfinite(parallax_temperature))) {
+    err << "mcl.parallax_temperature must be > 0, got " << parallax_temperature;
+  } else if (!(parallax_clip > 0.0 && std::isfinite(parallax_clip))) {
+    err << "mcl.parallax_clip must be > 0, got " << parallax_clip;
   } else if (std::string e = bearing.Validate(); !e.empty()) {
     err << "mcl." << e;
   }
@@ -186,10 +190,43 @@ inline double MonteCarloLocalizer::HeadingDensity(const Prepared& m, double var_
   return kInvSqrtTwoPi * p;
 }
 
+inline double MonteCarloLocalizer::ParallaxLogLikelihood(const Prepared& m, double x, double y,
+                                                         double theta) const {
+  constexpr double kSectorRad = kTwoPi / kNumSectors;
+  const double ct = std::cos(theta), st = std::sin(theta);
+  const double dx = x - m.sx, dy = y - m.sy;
+  const double dd = dx * dx + dy * dy;
+  double sum = 0.0;
+  for (int k = m.row_begin; k < m.row_end; ++k) {
+    // Ray direction alpha = theta + c_k.
+    const double ux = ct * cos_az_[k] - st * sin_az_[k];
+    const double uy = st * cos_az_[k] + ct * sin_az_[k];
+    const double b = ux * dx + uy * dy;
+    double psi = std::atan2(uy, ux);
+    for (int it = 0; it < 2; ++it) {
+      const double r = DepthAt(*m.depths, psi - m.frame_rad);
+      const double disc = b * b - dd + r * r;
+      const double t = disc > 0.0 ? std::max(-b + std::sqrt(disc), 0.05) : r;
+      psi = std::atan2(dy + t * uy, dx + t * ux);
+    }
+    double u = FastWrap(psi - m.frame_rad) / kSectorRad - 0.5;
+    if (u < 0.0) u += kNumSectors;
+    const int i = std::min(static_cast<int>(u), kNumSectors - 1);
+    const double f = u - i;
+    const float* row = &rows_[static_cast<size_t>(k) * (kNumSectors + 1)];
+    sum += row[i] + f * (row[i + 1] - row[i]);
+  }
+  return sum;
+}
+
 inline double MonteCarloLocalizer::LogLikelihood(const Prepared& m, double x, double y,
                                                  double theta) const {
   double log_conf, var_a;
   Lookup(m, x, y, &log_conf, &var_a);
+  if (m.depths != nullptr) {
+    return (options_.parallax_keep_confidence ? log_conf : 0.0) +
+           ParallaxLogLikelihood(m, x, y, theta);
+  }
   const double eps = options_.heading_outlier_weight;
   const double p_heading = (1.0 - eps) * HeadingDensity(m, var_a, theta) + eps / kTwoPi;
   return log_conf + std::log(p_heading);
@@ -209,6 +246,9 @@ bool MonteCarloLocalizer::Update(std::span<const MclMeasurement> measurements) {
   prepared_.clear();
   modes_.clear();
   tables_.clear();
+  rows_.clear();
+  cos_az_.clear();
+  sin_az_.clear();
   best_measurement_ = -1;
   for (const MclMeasurement& z : measurements) {
     BearingModes(z.offset_log_likelihood, z.snr, options_.bearing, &bearing_modes_);
@@ -238,6 +278,45 @@ bool MonteCarloLocalizer::Update(std::span<const MclMeasurement> measurements) {
       llc[k] = model.LogLikelihood(z.confidence, d);
       const double s = model.BearingSigmaDeg(d) * kDegToRad;
       llc[kTableSize + k] = s * s;
+    }
+    const bool parallax = z.sector_correlation != nullptr && z.depths != nullptr &&
+                          z.sector_correlation->cols() == kNumSectors &&
+                          z.sector_correlation->rows() ==
+                              static_cast<Eigen::Index>(z.observed_sectors.size());
+    if (parallax) {
+      p.depths = z.depths;
+      p.frame_rad = z.spot_frame_rad;
+      p.row_begin = static_cast<int>(cos_az_.size());
+      const float scale = static_cast<float>(1.0 / options_.parallax_temperature);
+      const float clip = static_cast<float>(-options_.parallax_clip);
+      for (Eigen::Index i = 0; i < z.sector_correlation->rows(); ++i) {
+        const size_t base = rows_.size();
+        rows_.resize(base + kNumSectors + 1);
+        float best = -std::numeric_limits<float>::infinity();
+        for (int b = 0; b < kNumSectors; ++b) {
+          const float v = kNumPairs * std::log(std::max((*z.sector_correlation)(i, b), 1e-30f));
+          rows_[base + b] = v;
+          if (z.depths->seen[b]) best = std::max(best, v);
+        }
+        if (!std::isfinite(best)) best = 0.0f;
+        double mean = 0.0;
+        int seen = 0;
+        for (int b = 0; b < kNumSectors; ++b) {
+          rows_[base + b] = std::max(rows_[base + b] - best, clip) * scale;
+          if (z.depths->seen[b]) mean += rows_[base + b], ++seen;
+        }
+        if (seen > 0 && seen < kNumSectors) {
+          for (int b = 0; b < kNumSectors; ++b) {
+            if (!z.depths->seen[b]) rows_[base + b] = static_cast<float>(mean / seen);
+          }
+        }
+        rows_[base + kNumSectors] = rows_[base];
+        // The sector's centre relative to the body.
+        const double c = (z.observed_sectors[i] + 0.5) * (kTwoPi / kNumSectors) - z.odom_heading_rad;
+        cos_az_.push_back(std::cos(c));
+        sin_az_.push_back(std::sin(c));
+      }
+      p.row_end = static_cast<int>(cos_az_.size());
     }
     if (best_measurement_ < 0 || z.confidence > prepared_[best_measurement_].confidence) {
       best_measurement_ = static_cast<int>(prepared_.size());

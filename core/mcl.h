@@ -11,6 +11,7 @@
 #include "core/appearance_model.h"
 #include "core/bearing_refinement.h"
 #include "core/internal/seeded_random.h"
+#include "core/spot_depth.h"
 
 namespace panoloc::core {
 
@@ -76,6 +77,20 @@ struct MclOptions {
   double roughening_heading_deg = 0.25;            // >= 0
   double heading_outlier_weight = 0.05;            // e above, [0, 1)
   double recovery_heading_from_measurement = 0.8;  // [0, 1]
+  // Parallax measurement (a measurement with sector_correlation and depths set): per observed
+  // sector k, at relative azimuth c_k from the body, the particle (x, y, theta) looks along
+  // alpha = theta + c_k; the scene point L on that ray lies at the spot's sector depth D(psi) in
+  // its own direction psi from the spot (two fixed-point steps from psi = alpha), and the frame's
+  // sector should match the spot's sector at psi. The term is
+  //   sum_k max(l_k(psi_k) - max_b l_k(b), -parallax_clip) / parallax_temperature,
+  // l_k(b) = log Corr of sector k with learned sector b (equation 3 as a sum, interpolated
+  // between sectors); a learned sector the spot never saw (SectorDepths::seen) is neutral: it
+  // scores the mean of the row's seen sectors. It replaces the heading term; at the spot itself the predicted psi_k are
+  // the alignment's diagonal, away from it they bend with the parallax of near scene points,
+  // which is what tells positions apart.
+  double parallax_temperature = 40.0;  // nats per unit log-likelihood, > 0
+  double parallax_clip = 80.0;         // nats, > 0
+  bool parallax_keep_confidence = false;  // also multiply by the appearance confidence term
   BearingRefinementOptions bearing;  // the curve's modes (temperature, widths, SNR inflation)
   uint32_t seed = 1;
   std::string Validate() const;
@@ -100,6 +115,13 @@ struct MclMeasurement {
   double odom_heading_rad = 0.0;  // the body's odometry heading at capture
   double confidence = 0.0;        // the frame's confidence for this spot (as the model's samples)
   const AppearanceModel* appearance = nullptr;  // null: the default AppearanceModel
+  // Parallax measurement (see MclOptions): the frame's correlation matrix against this spot
+  // (AlignmentResult::matrix, corr values, rows = observed_sectors, kNumSectors columns), its
+  // rows' sectors in the odometry frame, and the spot's sector depths (EstimateSectorDepths).
+  // All three or none.
+  const Eigen::MatrixXf* sector_correlation = nullptr;
+  std::span<const int> observed_sectors;
+  const SectorDepths* depths = nullptr;
 };
 
 struct MclEstimate {
@@ -141,6 +163,11 @@ class MonteCarloLocalizer {
   bool Update(std::span<const MclMeasurement> measurements);
 
   MclEstimate Estimate() const;
+  // The log-likelihood of the last Update's measurements at `pose` (x, y, heading), up to a
+  // constant; 0 before any measurement was used. For tests and diagnostics.
+  double MeasurementLogLikelihood(const Eigen::Vector3d& pose) const {
+    return TotalLogLikelihood(pose.x(), pose.y(), pose.z());
+  }
   double EffectiveSampleSize() const;
   // A copy of the particle set (for display and tests).
   std::vector<MclParticle> Particles() const;
@@ -164,6 +191,10 @@ class MonteCarloLocalizer {
     int table;               // offset of this measurement's tables in tables_
     int mode_begin, mode_end;
     double confidence;
+    // Parallax rows [row_begin, row_end) in rows_ / rel_az_, or empty.
+    int row_begin = 0, row_end = 0;
+    double frame_rad = 0.0;
+    const SectorDepths* depths = nullptr;
   };
   static constexpr int kTableSize = 64;
 
@@ -172,6 +203,7 @@ class MonteCarloLocalizer {
   // The modes' mixture density at map heading theta, widened by var_a.
   double HeadingDensity(const Prepared& m, double var_a, double theta) const;
   double LogLikelihood(const Prepared& m, double x, double y, double theta) const;
+  double ParallaxLogLikelihood(const Prepared& m, double x, double y, double theta) const;
   double TotalLogLikelihood(double x, double y, double theta) const;
   // Draws a recovery particle; returns the uniform heading density over the proposal's.
   double DrawRandomParticle(double* x, double* y, double* theta);
@@ -193,6 +225,8 @@ class MonteCarloLocalizer {
   std::vector<Mode> modes_;
   std::vector<BearingMode> bearing_modes_;
   std::vector<double> tables_;  // per prepared measurement: kTableSize log p_conf, then sigma_a^2
+  std::vector<float> rows_;     // parallax rows, kNumSectors + 1 values each (wrapped)
+  std::vector<double> cos_az_, sin_az_;  // per parallax row: the relative azimuth c_k
   int best_measurement_ = -1;
   double w_slow_ = 0.0, w_fast_ = 0.0;
   int num_averaged_ = 0;

@@ -2,13 +2,22 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <array>
 #include <cmath>
 #include <iostream>
+#include <limits>
+#include <memory>
 #include <numbers>
+#include <span>
 #include <vector>
 
+#include "core/alignment.h"
 #include "core/internal/seeded_random.h"
+#include "core/panorama_model.h"
 #include "core/sector_features.h"
+#include "core/spot_depth.h"
+#include "core/testing/textured_room.h"
 
 namespace panoloc::core {
 namespace {
@@ -101,6 +110,130 @@ double PositionError(const MclEstimate& e, const Eigen::Vector3d& truth) {
 }
 double HeadingErrorDeg(const MclEstimate& e, const Eigen::Vector3d& truth) {
   return std::abs(WrapRad(e.pose.z() - truth.z())) / kDeg;
+}
+
+// Parallax measurements from a textured room (testing::TexturedRoom): four learned spots about
+// 1.2 m apart, their sector depths from EstimateSectorDepths, and frames of a robot with a
+// 60-degree field of view (13 or 14 sectors) aligned against every spot.
+struct ParallaxWorldOptions {
+  uint32_t room_seed = 5;
+  int changed_pairs = 10;            // the room's texture changes gradually along the walls
+  bool rotated_spot_frames = false;  // each spot learned in a frame of its own
+};
+
+class ParallaxWorld {
+ public:
+  explicit ParallaxWorld(const ParallaxWorldOptions& o = {})
+      : room_(testing::TexturedRoom::Irregular(o.room_seed, o.changed_pairs)),
+        spots_({{-0.6, -0.5}, {0.7, -0.4}, {0.5, 0.7}, {-0.5, 0.6}}) {
+    frames_ = o.rotated_spot_frames ? std::vector<double>{0.7, -2.1, 3.0, 1.234}
+                                    : std::vector<double>(spots_.size(), 0.0);
+    for (size_t j = 0; j < spots_.size(); ++j) {
+      models_.push_back(room_.LearnSpot(spots_[j], frames_[j]));
+    }
+    std::vector<SpotView> views;
+    for (size_t j = 0; j < spots_.size(); ++j) {
+      views.push_back({spots_[j], frames_[j], &models_[j]});
+      match_.emplace_back(models_[j], AlignmentOptions{});
+    }
+    depths_ = EstimateSectorDepths(views);
+  }
+
+  // One frame of a robot at `truth` (x, y, map heading) whose odometry heading is
+  // `odom_heading`, aligned against every spot: its parallax measurements and the plain curve
+  // measurements of the same alignments.
+  class Frame {
+   public:
+    Frame(const ParallaxWorld& world, const Eigen::Vector3d& truth, double odom_heading) {
+      const FrameFeatures f = world.room_.View(truth, odom_heading, 60.0 * kDeg);
+      alignments_.reserve(world.spots_.size());
+      for (size_t j = 0; j < world.spots_.size(); ++j) {
+        alignments_.push_back(Align(f, world.match_[j], AlignmentOptions{}, /*keep_matrix=*/true));
+        const AlignmentResult& a = alignments_.back();
+        if (!a.valid) continue;
+        MclMeasurement m;
+        m.spot_position = world.spots_[j];
+        m.spot_frame_rad = world.frames_[j];
+        m.offset_log_likelihood = a.offset_log_likelihood;
+        m.snr = a.snr;
+        m.odom_heading_rad = odom_heading;
+        m.confidence = ConfidenceFromSnr(a.snr);
+        plain_.push_back(m);
+        m.sector_correlation = &a.matrix;
+        m.observed_sectors = a.observed_sectors;
+        m.depths = &world.depths_[j];
+        parallax_.push_back(m);
+      }
+    }
+    Frame(const Frame&) = delete;
+    Frame& operator=(const Frame&) = delete;
+
+    // Both point into this frame.
+    const std::vector<MclMeasurement>& parallax() const { return parallax_; }
+    const std::vector<MclMeasurement>& plain() const { return plain_; }
+    int observed_sectors() const {
+      return alignments_.empty() ? 0 : static_cast<int>(alignments_[0].observed_sectors.size());
+    }
+
+   private:
+    std::vector<AlignmentResult> alignments_;
+    std::vector<MclMeasurement> parallax_, plain_;
+  };
+
+ private:
+  testing::TexturedRoom room_;
+  std::vector<Eigen::Vector2d> spots_;
+  std::vector<double> frames_;
+  std::vector<PanoramaModel> models_;
+  std::vector<MatchModel> match_;
+  std::vector<SectorDepths> depths_;
+};
+
+// Bounds inside ParallaxWorld's room.
+MapBounds ParallaxRoom() {
+  MapBounds b;
+  b.min = Eigen::Vector2d(-2.0, -1.8);
+  b.max = Eigen::Vector2d(2.5, 2.2);
+  return b;
+}
+
+// Random poses among the spots (up to about 0.8 m from the nearest), with random odometry
+// headings (the last value).
+std::vector<Eigen::Vector4d> RandomPoses(uint32_t seed, int n) {
+  internal::SeededRandom rng(seed);
+  std::vector<Eigen::Vector4d> poses;
+  for (int i = 0; i < n; ++i) {
+    poses.emplace_back(rng.Uniform(-0.8, 0.9), rng.Uniform(-0.7, 0.9), rng.Uniform(-3.1, 3.1),
+                       rng.Uniform(-3.0, 3.0));
+  }
+  return poses;
+}
+
+// The best log-likelihood of the last Update over headings within +-15 degrees of `heading`.
+double BestOverHeading(const MonteCarloLocalizer& mcl, const Eigen::Vector2d& xy, double heading) {
+  double best = -std::numeric_limits<double>::infinity();
+  for (double d = -15.0; d <= 15.0; d += 0.25) {
+    best = std::max(best, mcl.MeasurementLogLikelihood({xy.x(), xy.y(), heading + d * kDeg}));
+  }
+  return best;
+}
+
+// After one Update with `z`: the true pose's log-likelihood minus that of the pose 0.5 m away in
+// each of eight directions (0, 45, ... degrees from the robot's heading: 0 ahead, 90 to its
+// left), each with its heading re-optimised.
+std::array<double, 8> MarginsOverDisplacedPoses(std::span<const MclMeasurement> z,
+                                                const Eigen::Vector3d& truth) {
+  MonteCarloLocalizer mcl;
+  mcl.Initialize(ParallaxRoom());
+  EXPECT_TRUE(mcl.Update(z));
+  const double at_truth = mcl.MeasurementLogLikelihood(truth);
+  std::array<double, 8> margins;
+  for (int i = 0; i < 8; ++i) {
+    const double a = truth.z() + i * 45.0 * kDeg;
+    const Eigen::Vector2d xy = truth.head<2>() + 0.5 * Eigen::Vector2d(std::cos(a), std::sin(a));
+    margins[i] = at_truth - BestOverHeading(mcl, xy, truth.z());
+  }
+  return margins;
 }
 
 TEST(MclTest, ConvergesNearTheTruePoseFromAUniformStart) {
@@ -272,6 +405,163 @@ TEST(MclTest, TwentySpotsAFrame) {
   EXPECT_LT(HeadingErrorDeg(mcl.Estimate(), truth), 3.0);
 }
 
+TEST(MclTest, ParallaxPrefersTheTruePoseOverPosesHalfAMetreAway) {
+  // A 60-degree view pins the distance to what it sees: moving 0.5 m ahead or back changes the
+  // angles between its sectors, which no heading undoes. Sideways, the heading undoes most of
+  // the change (a second-order effect of a fraction of a sector), so only most of those lose.
+  // The plain curve knows little of position (only through the confidence's fall-off with the
+  // distance from the spot).
+  for (const ParallaxWorldOptions& o :
+       {ParallaxWorldOptions{}, ParallaxWorldOptions{7, kNumPairs, true}}) {
+    ParallaxWorld world(o);
+    int parallax_wins = 0, curve_wins = 0, total = 0;
+    for (const Eigen::Vector4d& pose : RandomPoses(o.room_seed, 8)) {
+      const Eigen::Vector3d truth = pose.head<3>();
+      const ParallaxWorld::Frame frame(world, truth, pose[3]);
+      ASSERT_EQ(frame.parallax().size(), 4u);
+      EXPECT_GE(frame.observed_sectors(), 13);
+      EXPECT_LE(frame.observed_sectors(), 14);
+      const std::array<double, 8> with_parallax =
+          MarginsOverDisplacedPoses(frame.parallax(), truth);
+      const std::array<double, 8> curve_only = MarginsOverDisplacedPoses(frame.plain(), truth);
+      EXPECT_GT(with_parallax[0], 0.0) << "ahead of " << truth.transpose();
+      EXPECT_GT(with_parallax[4], 0.0) << "behind " << truth.transpose();
+      for (int i = 0; i < 8; ++i) {
+        parallax_wins += with_parallax[i] > 0.0;
+        curve_wins += curve_only[i] > 0.0;
+        ++total;
+      }
+    }
+    std::cout << "room " << o.room_seed << ": the true pose beats a pose 0.5 m away in "
+              << parallax_wins << "/" << total << " cases with parallax, " << curve_wins << "/"
+              << total << " with the curve only\n";
+    // Over rooms 1 to 8, with and without rotated spot frames: parallax 55 to 62 of 64, the
+    // curve 6 to 33.
+    EXPECT_GE(parallax_wins, 0.8 * total);
+    EXPECT_LE(curve_wins, 0.6 * total);
+  }
+}
+
+TEST(MclTest, ParallaxLocalizesARobotTurningOnTheSpot) {
+  // From a uniform start, the robot turns on the spot in 12-degree steps (exact odometry), one
+  // frame each: a full turn of 60-degree views. With parallax it finds its position; with the
+  // plain curves it cannot.
+  ParallaxWorld world;
+  const std::vector<Eigen::Vector4d> starts = {{0.2, 0.0, 100.0 * kDeg, 0.7},
+                                               {-0.3, 0.0, -30.0 * kDeg, -1.0},
+                                               {0.0, 0.1, 200.0 * kDeg, 2.0}};
+  auto run = [&](const Eigen::Vector4d& start, uint32_t seed, bool parallax) {
+    MclOptions o;
+    o.seed = seed;
+    MonteCarloLocalizer mcl(o);
+    mcl.Initialize(ParallaxRoom());
+    Eigen::Vector3d truth = start.head<3>();
+    double odom = start[3];
+    for (int k = 0; k < 30; ++k) {
+      if (k > 0) {
+        mcl.Predict(Eigen::Vector3d(0.0, 0.0, 12.0 * kDeg));
+        truth.z() = WrapRad(truth.z() + 12.0 * kDeg);
+        odom += 12.0 * kDeg;
+      }
+      const ParallaxWorld::Frame frame(world, truth, odom);
+      EXPECT_TRUE(mcl.Update(parallax ? frame.parallax() : frame.plain()));
+    }
+    return PositionError(mcl.Estimate(), truth);
+  };
+  std::vector<double> with_parallax, curve_only;
+  for (const Eigen::Vector4d& start : starts) {
+    for (uint32_t seed : {1u, 2u, 3u}) {
+      with_parallax.push_back(run(start, seed, true));
+      curve_only.push_back(run(start, seed, false));
+    }
+  }
+  std::sort(with_parallax.begin(), with_parallax.end());
+  std::sort(curve_only.begin(), curve_only.end());
+  const size_t n = with_parallax.size();
+  std::cout << "position error after a turn: parallax median " << with_parallax[n / 2] << " max "
+            << with_parallax.back() << "; curve only median " << curve_only[n / 2] << " min "
+            << curve_only.front() << "\n";
+  // Rooms 1 to 3 and 5: parallax median at most 0.1 m, all runs but one within 0.25 m; curve
+  // only median 0.52 to 0.94 m.
+  EXPECT_LT(with_parallax[n / 2], 0.15);
+  EXPECT_LT(with_parallax[n - 2], 0.3);  // all runs but at most one within 0.3 m
+  EXPECT_GT(curve_only[n / 2], 0.4);
+  EXPECT_GT(curve_only[n / 2], 2.0 * with_parallax[n / 2]);
+}
+
+TEST(MclTest, ParallaxNeedsAllThreeFields) {
+  ParallaxWorld world;
+  const Eigen::Vector3d truth(0.2, 0.0, 100.0 * kDeg);
+  const ParallaxWorld::Frame frame(world, truth, 0.7);
+  const std::vector<MclMeasurement>& parallax = frame.parallax();
+  const std::vector<MclMeasurement>& plain = frame.plain();
+  // Three ways to get one of them wrong: each turns the measurement into a plain one.
+  std::vector<MclMeasurement> no_matrix = parallax, no_depths = parallax, short_rows = parallax;
+  for (MclMeasurement& m : no_matrix) m.sector_correlation = nullptr;
+  for (MclMeasurement& m : no_depths) m.depths = nullptr;
+  for (MclMeasurement& m : short_rows) m.observed_sectors = m.observed_sectors.first(3);
+  auto updated = [](const std::vector<MclMeasurement>& z) {
+    auto mcl = std::make_unique<MonteCarloLocalizer>();
+    mcl->Initialize(ParallaxRoom());
+    EXPECT_TRUE(mcl->Update(z));
+    return mcl;
+  };
+  const auto p = updated(parallax), c = updated(plain);
+  const auto a = updated(no_matrix), b = updated(no_depths), r = updated(short_rows);
+  bool differs = false;
+  for (const Eigen::Vector4d& pose : RandomPoses(3, 10)) {
+    const Eigen::Vector3d x = pose.head<3>();
+    const double curve = c->MeasurementLogLikelihood(x);
+    EXPECT_EQ(a->MeasurementLogLikelihood(x), curve);
+    EXPECT_EQ(b->MeasurementLogLikelihood(x), curve);
+    EXPECT_EQ(r->MeasurementLogLikelihood(x), curve);
+    differs = differs || p->MeasurementLogLikelihood(x) != curve;
+  }
+  EXPECT_TRUE(differs);
+}
+
+TEST(MclTest, ParallaxTermScalesWithTheTemperatureAndIsBoundedByTheClip) {
+  ParallaxWorld world;
+  const Eigen::Vector3d truth(-0.3, 0.0, -30.0 * kDeg);
+  const ParallaxWorld::Frame frame(world, truth, -1.0);
+  const std::vector<MclMeasurement>& z = frame.parallax();
+  ASSERT_EQ(z.size(), 4u);
+  const int rows = 4 * frame.observed_sectors();
+  auto updated = [&z](const MclOptions& o) {
+    auto mcl = std::make_unique<MonteCarloLocalizer>(o);
+    mcl->Initialize(ParallaxRoom());
+    EXPECT_TRUE(mcl->Update(z));
+    return mcl;
+  };
+  MclOptions hot, tight, keep;
+  hot.parallax_temperature = 160.0;
+  tight.parallax_clip = 0.5;
+  keep.parallax_keep_confidence = true;
+  const auto base = updated({}), h = updated(hot), t = updated(tight), k = updated(keep);
+  const double base_t = MclOptions{}.parallax_temperature;
+  // The confidence term depends on the position only.
+  const double conf_at = k->MeasurementLogLikelihood({0.3, 0.2, 0.0}) -
+                         base->MeasurementLogLikelihood({0.3, 0.2, 0.0});
+  bool conf_varies = false;
+  for (const Eigen::Vector4d& pose : RandomPoses(4, 10)) {
+    const Eigen::Vector3d x = pose.head<3>();
+    const double l = base->MeasurementLogLikelihood(x);
+    EXPECT_LE(l, 0.0);
+    EXPECT_GE(l, -rows * MclOptions{}.parallax_clip / base_t * (1.0 + 1e-6));
+    EXPECT_NEAR(h->MeasurementLogLikelihood(x) * 160.0, l * base_t, 1e-4 * std::abs(l * base_t));
+    const double lt = t->MeasurementLogLikelihood(x);
+    EXPECT_LE(lt, 0.0);
+    EXPECT_GE(lt, -rows * 0.5 / base_t * (1.0 + 1e-6));  // float rows
+    EXPECT_GE(lt, l);
+    const double conf = k->MeasurementLogLikelihood(x) - l;
+    const Eigen::Vector3d turned(x.x(), x.y(), x.z() + 1.0);
+    EXPECT_NEAR(k->MeasurementLogLikelihood(turned) - base->MeasurementLogLikelihood(turned), conf,
+                1e-9);
+    conf_varies = conf_varies || std::abs(conf - conf_at) > 1e-6;
+  }
+  EXPECT_TRUE(conf_varies);
+}
+
 TEST(MclTest, OptionsNameTheBadField) {
   MclOptions o;
   EXPECT_EQ(o.Validate(), "");
@@ -283,6 +573,18 @@ TEST(MclTest, OptionsNameTheBadField) {
   o = {};
   o.alpha3 = -1;
   EXPECT_NE(o.Validate().find("mcl.alpha3"), std::string::npos);
+  o = {};
+  for (double bad : {0.0, -1.0, std::numeric_limits<double>::quiet_NaN(),
+                     std::numeric_limits<double>::infinity()}) {
+    o = {};
+    o.parallax_temperature = bad;
+    EXPECT_NE(o.Validate().find("mcl.parallax_temperature"), std::string::npos) << bad;
+    EXPECT_THROW(MonteCarloLocalizer{o}, std::invalid_argument);
+    o = {};
+    o.parallax_clip = bad;
+    EXPECT_NE(o.Validate().find("mcl.parallax_clip"), std::string::npos) << bad;
+    EXPECT_THROW(MonteCarloLocalizer{o}, std::invalid_argument);
+  }
   o = {};
   o.bearing.min_sigma_deg = 0;
   EXPECT_NE(o.Validate().find("mcl.bearing.min_sigma_deg"), std::string::npos);

@@ -1,0 +1,71 @@
+#ifndef PANOLOC_CORE_SPOT_DEPTH_H_
+#define PANOLOC_CORE_SPOT_DEPTH_H_
+
+#include <Eigen/Core>
+#include <array>
+#include <span>
+#include <string>
+#include <vector>
+
+#include "core/panorama_model.h"
+#include "core/sector_features.h"
+
+namespace panoloc::core {
+
+// Options of the plane sweep that gives every sector of every learned spot a depth.
+//
+// For sector a of spot A (centre azimuth phi_a in the map frame) and a candidate depth r, the
+// scene point is L = A + r u(phi_a). Every other spot B saw L at azimuth psi_B = az(L - B); the
+// score of r is the sum over B of S_AB(a, psi_B), where S_AB(a, b) is the expected log
+// correlation of A's sector a under B's sector b,
+//   S_AB(a, b) = sum_pairs sum_bins P_A(a, pair, bin) log max(P_B(b, pair, bin), floor),
+// taken relative to the best b of that row (so each B contributes <= 0) and interpolated
+// linearly between B's sectors; a sector B never saw scores the row's mean (neutral). The depth
+// is the best of num_depths candidates spaced evenly in 1 / r between 1 / min_depth_m and
+// 1 / max_depth_m (even steps in disparity). A sector whose
+// best score beats the score at max_depth_m by less than min_margin nats (a plain wall, or seen
+// by no other spot) keeps no depth of its own: it gets the median depth of the sectors that do,
+// or default_depth_m when none do.
+struct SpotDepthOptions {
+  double min_depth_m = 0.3;       // > 0
+  double max_depth_m = 12.0;      // > min_depth_m
+  int num_depths = 48;            // >= 2
+  double min_margin = 2.0;        // nats, >= 0
+  double default_depth_m = 2.5;   // in [min_depth_m, max_depth_m]
+  double log_floor_probability = 1e-3;  // as AlignmentOptions
+  // The measured depths are then replaced by the median of the measured ones among the
+  // median_window sectors centred on each (odd; 1: no smoothing).
+  int median_window = 3;
+  std::string Validate() const;
+};
+
+// One learned spot as the sweep needs it.
+struct SpotView {
+  Eigen::Vector2d position = Eigen::Vector2d::Zero();  // map frame, metres
+  double frame_rad = 0.0;  // the spot frame's orientation in the map frame
+  const PanoramaModel* model = nullptr;
+};
+
+// Per sector of one spot (index = the model's sector, in the spot's frame).
+struct SectorDepths {
+  std::array<double, kNumSectors> depth_m{};
+  // Best score minus the score at max_depth_m, nats; 0 where the depth was filled in.
+  std::array<double, kNumSectors> margin{};
+  std::array<bool, kNumSectors> measured{};
+  std::array<bool, kNumSectors> seen{};  // the spot's model has observations of the sector
+  int num_measured = 0;
+};
+
+// Depths of every spot's sectors from the other spots' models. Needs at least two spots with
+// distinct positions for any sector to be measured. Throws std::invalid_argument for invalid
+// options or a null model.
+std::vector<SectorDepths> EstimateSectorDepths(std::span<const SpotView> spots,
+                                               const SpotDepthOptions& options = {});
+
+// The depth of `depths` at a spot-frame azimuth (radians, any range), interpolated linearly
+// between sector centres.
+double DepthAt(const SectorDepths& depths, double azimuth_rad);
+
+}  // namespace panoloc::core
+
+#endif  // PANOLOC_CORE_SPOT_DEPTH_H_
