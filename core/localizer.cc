@@ -49,8 +49,8 @@ LocalizationResult Localizer::Update(const FrameFeatures& features, double odom_
   for (size_t i : which) {
     SpotMatch m;
     m.spot = static_cast<int>(i);
-    const AlignmentResult a =
-        Align(features, *spots_[i].model, options_.alignment, /*keep_matrix=*/false);
+    AlignmentResult a =
+        Align(features, *spots_[i].model, options_.alignment, options_.keep_sector_correlation);
     if (a.valid) {
       m.valid = true;
       m.offset_deg = a.rotation_deg;
@@ -58,6 +58,10 @@ LocalizationResult Localizer::Update(const FrameFeatures& features, double odom_
       m.snr = a.snr;
       m.confidence = ConfidenceFromSnr(a.snr);
       m.offset_log_likelihood = a.offset_log_likelihood;
+      if (options_.keep_sector_correlation) {
+        m.sector_correlation = std::move(a.matrix);
+        m.observed_sectors = std::move(a.observed_sectors);
+      }
       multi_spot_.Update(static_cast<int>(i), m.confidence);
       offsets_rad_[i] = a.rotation_deg * kDeg;
     }

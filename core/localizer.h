@@ -21,6 +21,9 @@ struct LocalizerOptions {
   MultiSpotOptions multi_spot;
   // The paper matched one spot per frame, cycling through them; we can afford all of them.
   bool match_all_spots = true;
+  // Keep each match's correlation matrix (SpotMatch::sector_correlation), for MCL's parallax
+  // measurement.
+  bool keep_sector_correlation = false;
   std::string Validate() const;
 };
 
@@ -30,6 +33,9 @@ struct LocalizerSpot {
   Eigen::Vector2d position = Eigen::Vector2d::Zero();  // metres, map frame
   double self_confidence = 1.0;
   std::shared_ptr<const MatchModel> model;
+  // The learned counts the model was built from, for the sector depths of MCL's parallax
+  // measurement (EstimateSectorDepths); may be null.
+  std::shared_ptr<const PanoramaModel> panorama;
 };
 
 // One spot's verdict on one frame.
@@ -42,6 +48,10 @@ struct SpotMatch {
   double confidence = 0.0;    // this frame's confidence from the SNR
   double smoothed_confidence = 0.0;  // the spot's sliding average after this frame
   std::vector<double> offset_log_likelihood;  // the alignment cost curve (80 values)
+  // With LocalizerOptions::keep_sector_correlation: AlignmentResult::matrix and
+  // observed_sectors; empty otherwise.
+  Eigen::MatrixXf sector_correlation;
+  std::vector<int> observed_sectors;
 };
 
 struct LocalizationResult {

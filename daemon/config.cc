@@ -145,6 +145,8 @@ std::string ApplyConfigText(const std::string& text, const std::string& filename
   PANOLOC_SET(mc, bearing_temperature, ez.mcl.mcl.bearing.temperature);
   PANOLOC_SET(mc, heading_outlier_weight, ez.mcl.mcl.heading_outlier_weight);
   PANOLOC_SET(mc, update_every_frames, ez.mcl.update_every_frames);
+  PANOLOC_SET(mc, parallax, ez.mcl.parallax);
+  PANOLOC_SET(mc, parallax_temperature, ez.mcl.mcl.parallax_temperature);
 
   const auto& g = config.go_to();
   auto& eg = s->engine.go_to;

@@ -182,6 +182,9 @@ TEST(ConfigTest, TheExampleConfigParsesSetsEveryFieldAndKeepsTheDefaults) {
   EXPECT_DOUBLE_EQ(a.localization.mcl.bounds_margin_m, b.localization.mcl.bounds_margin_m);
   EXPECT_EQ(a.localization.mcl.update_every_frames, b.localization.mcl.update_every_frames);
   EXPECT_DOUBLE_EQ(a.localization.mcl.mcl.alpha_fast, b.localization.mcl.mcl.alpha_fast);
+  EXPECT_EQ(a.localization.mcl.parallax, b.localization.mcl.parallax);
+  EXPECT_DOUBLE_EQ(a.localization.mcl.mcl.parallax_temperature,
+                   b.localization.mcl.mcl.parallax_temperature);
   EXPECT_DOUBLE_EQ(a.localization.mcl.mcl.bearing.temperature,
                    b.localization.mcl.mcl.bearing.temperature);
   EXPECT_DOUBLE_EQ(a.go_to.controller.arrival_radius_m, b.go_to.controller.arrival_radius_m);

@@ -604,10 +604,14 @@ void Engine::RebuildLocalizer() {
     ls.position = s.learned.position;
     ls.self_confidence = s.learned.self_confidence;
     ls.model = std::make_shared<core::MatchModel>(s.model, options_.localization.localizer.alignment);
+    ls.panorama = std::make_shared<core::PanoramaModel>(s.model);
     spots.push_back(std::move(ls));
   }
   position_->SetSpots(spots);
-  localizer_ = std::make_unique<core::Localizer>(options_.localization.localizer, std::move(spots));
+  core::LocalizerOptions lo = options_.localization.localizer;
+  lo.keep_sector_correlation =
+      options_.localization.position_method == "mcl" && options_.localization.mcl.parallax;
+  localizer_ = std::make_unique<core::Localizer>(lo, std::move(spots));
 }
 
 proto::GoalInfo* Engine::FindGoal(uint64_t goal_id) {

@@ -107,6 +107,20 @@ class MclPositionEstimator : public PositionEstimator {
     spots_.clear();
     for (const auto& s : spots) spots_.push_back({s.name, s.position, s.self_confidence});
     appearance_dirty_ = true;
+    depths_.clear();
+    if (options_.parallax && spots.size() >= 2) {
+      std::vector<core::SpotView> views;
+      for (const auto& s : spots) {
+        if (!s.panorama) break;
+        views.push_back({s.position, 0.0, s.panorama.get()});  // models are in the map frame
+      }
+      if (views.size() == spots.size()) {
+        depths_ = core::EstimateSectorDepths(views, options_.depth);
+        int measured = 0;
+        for (const auto& d : depths_) measured += d.num_measured;
+        if (measured == 0) depths_.clear();  // e.g. all spots learned at one place
+      }
+    }
     if (spots_.empty()) {
       have_estimate_ = false;
       return;
@@ -159,6 +173,11 @@ class MclPositionEstimator : public PositionEstimator {
       z.odom_heading_rad = odometry.heading;
       z.confidence = m.confidence;
       z.appearance = &appearance_[m.spot];
+      if (!depths_.empty() && m.sector_correlation.cols() == core::kNumSectors) {
+        z.sector_correlation = &m.sector_correlation;
+        z.observed_sectors = m.observed_sectors;
+        z.depths = &depths_[m.spot];
+      }
       measurements_.push_back(z);
     }
     if (!measurements_.empty() && mcl_.Update(measurements_)) have_estimate_ = true;
@@ -241,6 +260,7 @@ class MclPositionEstimator : public PositionEstimator {
   core::MonteCarloLocalizer mcl_;
   std::vector<Spot> spots_;
   std::vector<core::AppearanceModel> appearance_;  // one per spot; measurements point here
+  std::vector<core::SectorDepths> depths_;  // one per spot, or empty: no parallax measurement
   bool appearance_dirty_ = true;
   std::map<std::string, std::vector<core::AppearanceSample>> samples_;
   std::vector<core::MclMeasurement> measurements_;
@@ -265,6 +285,7 @@ std::string MclEstimatorOptions::Validate() const {
     return "localization.mcl.reinit_heading_std_deg must be > 0";
   }
   if (std::string e = appearance.Validate(); !e.empty()) return "localization.mcl.appearance: " + e;
+  if (std::string e = depth.Validate(); !e.empty()) return "localization.mcl." + e;
   return {};
 }
 

@@ -16,6 +16,7 @@
 #include "core/appearance_model.h"
 #include "core/localizer.h"
 #include "core/mcl.h"
+#include "core/spot_depth.h"
 #include "core/multi_spot.h"
 #include "daemon/robot.h"
 
@@ -75,7 +76,13 @@ std::unique_ptr<PositionEstimator> MakeMultiSpotPositionEstimator(
 
 // Options of the Monte Carlo estimator.
 struct MclEstimatorOptions {
-  core::MclOptions mcl;  // particles, motion noise, recovery, seed
+  core::MclOptions mcl;  // particles, motion noise, recovery, seed, parallax temperature
+  // Parallax measurement (core::MclOptions, "Parallax"): with two or more spots whose learned
+  // models are known, every spot's sectors get a depth from the others (EstimateSectorDepths,
+  // recomputed when the spots change) and the particles are weighted by the frame's per-sector
+  // correlations along the parallax each particle predicts, instead of the bearing curve.
+  bool parallax = true;
+  core::SpotDepthOptions depth;
   // The map bounds (where particles live, and recovery particles are drawn) are the spots'
   // bounding box grown by this much on every side, metres.
   double bounds_margin_m = 0.5;
