@@ -16,6 +16,7 @@
 #include "core/heading_filter.h"
 #include "core/appearance_model.h"
 #include "core/mcl.h"
+#include "core/spot_depth.h"
 #include "sim/image_io.h"
 #include "sim/kinematics.h"
 #include "sim/renderer.h"
@@ -28,11 +29,16 @@ constexpr double kDeg = std::numbers::pi / 180.0;
 
 using core::WrapRad;  // (-pi, pi]
 
-// return, method "best": the MCL position counts as recovered within this distance of the truth.
+// return, method "best": the MCL position counts as recovered once it is within this distance of
+// the truth and stays there for kRecoveredHoldFrames frames (1 s), or until the trial ends.
 constexpr double kRecoveredWithinM = 0.30;
+constexpr int kRecoveredHoldFrames = 30;
 // ... and the robot walks only while the particles' position variance (m^2, x plus y) is below
 // this; otherwise it stands and looks around.
 constexpr double kWalkMaxPositionVar = 0.3 * 0.3;
+// return: after a kidnapping both methods stand and look around (the head sweeps) for this many
+// frames before they walk.
+constexpr int kStartLookFrames = 60;
 
 std::shared_ptr<const sim::World> LoadWorld(const std::string& name_or_path,
                                             const std::string& fallback) {
@@ -480,25 +486,32 @@ double MatchQuality(const core::AlignmentResult& a) {
 void MeasureSpots(const core::FrameFeatures& feats, double odom_heading,
                   const std::vector<std::shared_ptr<core::MatchModel>>& models,
                   const std::vector<Eigen::Vector2d>& positions,
+                  const std::vector<double>& frames,
                   const std::vector<core::AppearanceModel>* appearance,
+                  const std::vector<core::SectorDepths>* depths,
                   std::vector<core::AlignmentResult>* alignments,
                   std::vector<core::MclMeasurement>* out) {
   alignments->resize(models.size());
   out->clear();
   for (size_t j = 0; j < models.size(); ++j) {
-    (*alignments)[j] = core::Align(feats, *models[j], core::AlignmentOptions{}, false);
+    (*alignments)[j] = core::Align(feats, *models[j], core::AlignmentOptions{}, depths != nullptr);
   }
   for (size_t j = 0; j < models.size(); ++j) {
     const core::AlignmentResult& a = (*alignments)[j];
     if (!a.valid) continue;
     core::MclMeasurement z;
     z.spot_position = positions[j];
-    z.spot_frame_rad = 0.0;  // all corrected models share the first scan's odometry frame
+    z.spot_frame_rad = frames[j];
     z.offset_log_likelihood = a.offset_log_likelihood;
     z.snr = a.snr;
     z.odom_heading_rad = odom_heading;
     z.confidence = MatchQuality(a);
     z.appearance = appearance ? &(*appearance)[j] : nullptr;
+    if (depths) {
+      z.sector_correlation = &a.matrix;
+      z.observed_sectors = a.observed_sectors;
+      z.depths = &(*depths)[j];
+    }
     out->push_back(z);
   }
 }
@@ -509,6 +522,10 @@ Eigen::Vector3d OdomPose(const sim::SimFrame& f) {
 
 struct ReturnSetup {
   std::vector<std::shared_ptr<core::MatchModel>> models;
+  std::vector<core::PanoramaModel> corrected;  // the spots' drift-corrected models
+  // Orientation of each model's frame in the map frame: 0 for the spots (all corrected models
+  // share the first scan's odometry frame); the target snapshot's from the MCL heading.
+  std::vector<double> frames;
   std::vector<core::AppearanceModel> appearance;
   json appearance_json = json::array();
   double calibration_walk_s = 0.0;
@@ -543,8 +560,8 @@ void CalibrationWalk(Runner& runner, const std::vector<Eigen::Vector2d>& spots,
         [&](const sim::SimFrame& f) -> std::optional<std::pair<Eigen::Vector2d, double>> {
           const Eigen::Vector3d p = map_pose(f);
           if (++frame % 2 == 0) {
-            MeasureSpots(runner.Features(f), f.odometry.heading, setup->models, spots, nullptr,
-                         &alignments, &z);
+            MeasureSpots(runner.Features(f), f.odometry.heading, setup->models, spots,
+                         setup->frames, nullptr, nullptr, &alignments, &z);
             for (size_t j = 0; j < spots.size(); ++j) {
               const core::AlignmentResult& a = alignments[j];
               if (!a.valid) continue;
@@ -582,6 +599,50 @@ void CalibrationWalk(Runner& runner, const std::vector<Eigen::Vector2d>& spots,
   }
 }
 
+// Scoring only: the distance from p along world azimuth `az` to the first wall or furniture side
+// whose top is above `min_top_m` (what a sector above the horizon sees), metres; 0 when none.
+double TrueDepth(const sim::World& w, const Eigen::Vector2d& p, double az, double min_top_m) {
+  const Eigen::Vector2d u(std::cos(az), std::sin(az));
+  double best = 0.0;
+  for (const sim::Face& f : w.faces) {
+    if (f.z_max <= min_top_m) continue;
+    const Eigen::Vector2d e = f.b - f.a;
+    const double den = u.x() * e.y() - u.y() * e.x();
+    if (std::abs(den) < 1e-12) continue;
+    const Eigen::Vector2d q = f.a - p;
+    const double t = (q.x() * e.y() - q.y() * e.x()) / den;
+    const double s = (q.x() * u.y() - q.y() * u.x()) / den;
+    if (t > 1e-6 && s >= 0.0 && s <= 1.0 && (best == 0.0 || t < best)) best = t;
+  }
+  return best;
+}
+
+// The plane sweep's sector depths (core::EstimateSectorDepths) against the truth: the median
+// and 90th percentile of |log(estimated / true)| over the measured sectors.
+json ScoreDepths(const sim::World& w, const std::vector<Eigen::Vector2d>& spots,
+                 const std::vector<core::SectorDepths>& depths, double frame_heading,
+                 const ProgressFn& progress) {
+  json out = json::array();
+  for (size_t j = 0; j < spots.size(); ++j) {
+    std::vector<double> err;
+    for (int k = 0; k < core::kNumSectors; ++k) {
+      if (!depths[j].measured[k]) continue;
+      const double az = frame_heading + (k + 0.5) * 2.0 * std::numbers::pi / core::kNumSectors;
+      const double truth = TrueDepth(w, spots[j], az, 0.35);
+      if (truth > 0.0) err.push_back(std::abs(std::log(depths[j].depth_m[k] / truth)));
+    }
+    out.push_back({{"spot", j}, {"measured_sectors", depths[j].num_measured},
+                   {"median_abs_log_ratio", Median(err)}, {"p90_abs_log_ratio", Percentile(err, 90)}});
+    if (progress) {
+      std::ostringstream m;
+      m << "depth: spot " << j << " " << depths[j].num_measured << "/80 sectors measured, "
+        << "median |log(estimate/truth)| " << Median(err) << ", p90 " << Percentile(err, 90);
+      progress(m.str());
+    }
+  }
+  return out;
+}
+
 json Quantiles(std::vector<double> v) {
   return {{"median", Median(v)}, {"p95", Percentile(v, 95)},
           {"max", v.empty() ? 0.0 : *std::max_element(v.begin(), v.end())}};
@@ -600,7 +661,8 @@ json RunReturn(const ExperimentConfig& config, const ProgressFn& progress) {
   const int trials = config.quick ? 3 : config.trials;
   out["config"] = {{"trials", trials}, {"spot_distance_m", r},
                    {"kidnap_radius_m", config.kidnap_radius_m}, {"target", {c.x, c.y}},
-                   {"recovered_within_m", kRecoveredWithinM}};
+                   {"recovered_within_m", kRecoveredWithinM},
+                   {"recovered_hold_frames", kRecoveredHoldFrames}};
   out["samples"] = json::array();
   for (const std::string& method : config.methods) {
     const bool best = method == "best";
@@ -617,7 +679,18 @@ json RunReturn(const ExperimentConfig& config, const ProgressFn& progress) {
                          std::make_shared<core::MatchModel>(ls.model, core::AlignmentOptions{})});
       setup.models.push_back(
           std::make_shared<core::MatchModel>(ls.corrected_model, core::AlignmentOptions{}));
+      setup.corrected.push_back(ls.corrected_model);
+      setup.frames.push_back(0.0);
       if (progress) progress(method + ": learned spot " + std::to_string(i + 1) + "/4");
+    }
+    std::vector<core::SectorDepths> depths;
+    if (best) {
+      std::vector<core::SpotView> views;
+      for (size_t i = 0; i < spots.size(); ++i) {
+        views.push_back({spots[i], 0.0, &setup.corrected[i]});
+      }
+      depths = core::EstimateSectorDepths(views);
+      out["depth"] = ScoreDepths(*world, spots, depths, 0.0, progress);
     }
     core::Localizer localizer(core::LocalizerOptions{}, learned);
     core::MclOptions mo;
@@ -633,14 +706,15 @@ json RunReturn(const ExperimentConfig& config, const ProgressFn& progress) {
     std::vector<core::AlignmentResult> alignments;
     std::vector<core::MclMeasurement> z;
     std::optional<Eigen::Vector3d> last_odom;
+    const std::vector<Eigen::Vector2d>& positions = spots;
     // One frame of method "best": predict with the odometry since the last frame, weight with
     // every spot.
     auto mcl_step = [&](const sim::SimFrame& f) {
       const Eigen::Vector3d odom = OdomPose(f);
       if (last_odom) mcl.Predict(core::OdometryDelta(*last_odom, odom));
       last_odom = odom;
-      MeasureSpots(runner.Features(f), f.odometry.heading, setup.models, spots, &setup.appearance,
-                   &alignments, &z);
+      MeasureSpots(runner.Features(f), f.odometry.heading, setup.models, positions, setup.frames,
+                   &setup.appearance, depths.empty() ? nullptr : &depths, &alignments, &z);
       mcl.Update(z);
     };
     // Memorise the target: stand at the centre and look around. The paper imprints the spots'
@@ -648,18 +722,26 @@ json RunReturn(const ExperimentConfig& config, const ProgressFn& progress) {
     runner.robot().Teleport({c.x, c.y, runner.robot().true_pose().heading});
     if (best) mcl.Initialize(bounds);
     const double limit = config.runner.scan.head_pan_limit_deg * kDeg;
+    // "best" imprints the mean MCL position over the last full head sweep (60 frames): the
+    // estimate swings with the direction the head looks.
+    Eigen::Vector2d target_sum = Eigen::Vector2d::Zero();
+    int target_n = 0;
     for (int i = 0; i < 120; ++i) {
       runner.robot().SetHeadTarget((i / 30) % 2 ? -limit : limit, 0, 0);
       const sim::SimFrame& f = runner.Step();
       if (best) {
         mcl_step(f);
+        if (i >= 60) {
+          target_sum += mcl.Estimate().pose.head<2>();
+          ++target_n;
+        }
       } else {
         localizer.Update(runner.Features(f), f.odometry.heading);
       }
     }
     const std::vector<double> target = localizer.multi_spot().confidences();
-    const Eigen::Vector2d target_xy = best ? Eigen::Vector2d(mcl.Estimate().pose.head<2>())
-                                           : Eigen::Vector2d(c.x, c.y);
+    const Eigen::Vector2d target_xy =
+        best ? Eigen::Vector2d(target_sum / target_n) : Eigen::Vector2d(c.x, c.y);
     if (best) out["best_target_estimate"] = {target_xy.x(), target_xy.y()};
     std::mt19937 rng(config.seed * 104729u + 3);
     auto uniform = [&] { return rng() / 4294967296.0; };
@@ -673,15 +755,19 @@ json RunReturn(const ExperimentConfig& config, const ProgressFn& progress) {
       } while (world->Collides({start.x, start.y}, 0.2, 0.3));
       runner.robot().Teleport(start);
       const double t0 = runner.last().time_s;
-      std::optional<double> recovered_s;
+      std::optional<double> recovered_s, first_within_s, run_start_s;
+      int run_frames = 0;
       std::vector<double> pose_err;
+      int frames_since_put_down = 0;
       const core::GotoStatus status = runner.WalkTo(
           [&](const sim::SimFrame& f) -> std::optional<std::pair<Eigen::Vector2d, double>> {
+            // Both methods: put down, the robot first looks around before it walks.
+            const bool looking = ++frames_since_put_down <= kStartLookFrames;
             if (!best) {
               const core::LocalizationResult lr =
                   localizer.Update(runner.Features(f), f.odometry.heading);
               const auto disp = localizer.multi_spot().DisplacementToTarget(target);
-              if (!disp || !lr.heading_rad) return std::nullopt;
+              if (looking || !disp || !lr.heading_rad) return std::nullopt;
               return std::make_pair(*disp, *lr.heading_rad);
             }
             mcl_step(f);
@@ -690,9 +776,17 @@ json RunReturn(const ExperimentConfig& config, const ProgressFn& progress) {
             const sim::Pose2 truth = runner.robot().true_pose();
             const double err = std::hypot(e.pose.x() - truth.x, e.pose.y() - truth.y);
             pose_err.push_back(err);
-            if (!recovered_s && err <= kRecoveredWithinM) recovered_s = f.time_s - t0;
+            if (err <= kRecoveredWithinM) {
+              if (!first_within_s) first_within_s = f.time_s - t0;
+              if (run_frames++ == 0) run_start_s = f.time_s - t0;
+              if (!recovered_s && run_frames >= kRecoveredHoldFrames) recovered_s = run_start_s;
+            } else {
+              run_frames = 0;
+            }
             // Stand and look while the particles disagree (e.g. just after a kidnapping).
-            if (e.covariance(0, 0) + e.covariance(1, 1) > kWalkMaxPositionVar) return std::nullopt;
+            if (looking || e.covariance(0, 0) + e.covariance(1, 1) > kWalkMaxPositionVar) {
+              return std::nullopt;
+            }
             return std::make_pair(Eigen::Vector2d(target_xy - e.pose.head<2>()), e.pose.z());
           },
           config.quick ? 40.0 : 90.0);
@@ -708,8 +802,11 @@ json RunReturn(const ExperimentConfig& config, const ProgressFn& progress) {
       s["seconds"] = runner.last().time_s - t0;
       if (best) {
         // Kidnap recovery: simulated seconds from the teleport until the MCL position is within
-        // kRecoveredWithinM of the truth (null: never during the trial).
+        // kRecoveredWithinM of the truth to stay for kRecoveredHoldFrames frames or to the end
+        // (null: never during the trial); first_within_s: the first frame within it at all.
+        if (!recovered_s && run_frames > 0) recovered_s = run_start_s;
         s["recovered_s"] = recovered_s ? json(*recovered_s) : json(nullptr);
+        s["first_within_s"] = first_within_s ? json(*first_within_s) : json(nullptr);
         s["final_pose_error_m"] = pose_err.empty() ? 0.0 : pose_err.back();
       }
       out["samples"].push_back(s);
