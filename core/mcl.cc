@@ -19,6 +19,32 @@ const double kInvSqrtTwoPi = 1.0 / std::sqrt(2.0 * std::numbers::pi);
 // Wraps into [-pi, pi) without fmod (the argument is within a few turns).
 inline double FastWrap(double a) { return a - kTwoPi * std::floor((a + kPi) / kTwoPi); }
 
+// atan2 to within 2.1e-4 rad (a sector is 0.079 rad): a minimax polynomial of atan on [0, 1]
+// and the octant symmetries. About ten times cheaper than std::atan2 in the parallax loop.
+inline double FastAtan2(double y, double x) {
+  const double ax = std::abs(x), ay = std::abs(y);
+  const double mx = std::max(ax, ay);
+  if (mx == 0.0) return 0.0;
+  const double a = std::min(ax, ay) / mx;
+  const double s = a * a;
+  double r = ((-0.0464964749 * s + 0.15931422) * s - 0.327622764) * s * a + a;
+  if (ay > ax) r = 0.5 * kPi - r;
+  if (x < 0.0) r = kPi - r;
+  return y < 0.0 ? -r : r;
+}
+
+// The depth of `d` at a spot-frame azimuth in [-2 pi, 2 pi], as DepthAt.
+inline double FastDepthAt(const SectorDepths& d, double azimuth_rad) {
+  constexpr double kInvSector = kNumSectors / kTwoPi;
+  double u = azimuth_rad * kInvSector - 0.5;
+  if (u < 0.0) u += kNumSectors;
+  if (u < 0.0) u += kNumSectors;
+  if (u >= kNumSectors) u -= kNumSectors;
+  const int k = std::min(static_cast<int>(u), kNumSectors - 1);
+  const double f = u - k;
+  return d.depth_m[k] + f * (d.depth_m[k + 1 == kNumSectors ? 0 : k + 1] - d.depth_m[k]);
+}
+
 // AMCL's measure of a turn for the noise: walking backwards is a small turn, not a half turn.
 double TurnForNoise(double rot) {
   const double a = std::abs(WrapRad(rot));
@@ -159,8 +185,8 @@ void MonteCarloLocalizer::Predict(const Eigen::Vector3d& delta) {
     const double t = trans - s_trans * rng_.Normal();
     const double h2 = rot2 - s_rot2 * rng_.Normal();
     const double dir = theta_[i] + h1;
-    x_[i] += t * std::cos(dir);
-    y_[i] += t * std::sin(dir);
+    x_[i] = std::clamp(x_[i] + t * std::cos(dir), bounds_.min.x(), bounds_.max.x());
+    y_[i] = std::clamp(y_[i] + t * std::sin(dir), bounds_.min.y(), bounds_.max.y());
     theta_[i] = FastWrap(dir + h2);
   }
 }
@@ -202,12 +228,12 @@ inline double MonteCarloLocalizer::ParallaxLogLikelihood(const Prepared& m, doub
     const double ux = ct * cos_az_[k] - st * sin_az_[k];
     const double uy = st * cos_az_[k] + ct * sin_az_[k];
     const double b = ux * dx + uy * dy;
-    double psi = std::atan2(uy, ux);
+    double psi = FastAtan2(uy, ux);
     for (int it = 0; it < 2; ++it) {
-      const double r = DepthAt(*m.depths, psi - m.frame_rad);
+      const double r = FastDepthAt(*m.depths, psi - m.frame_rad);
       const double disc = b * b - dd + r * r;
       const double t = disc > 0.0 ? std::max(-b + std::sqrt(disc), 0.05) : r;
-      psi = std::atan2(dy + t * uy, dx + t * ux);
+      psi = FastAtan2(dy + t * uy, dx + t * ux);
     }
     double u = FastWrap(psi - m.frame_rad) / kSectorRad - 0.5;
     if (u < 0.0) u += kNumSectors;
@@ -285,7 +311,7 @@ bool MonteCarloLocalizer::Update(std::span<const MclMeasurement> measurements) {
                               static_cast<Eigen::Index>(z.observed_sectors.size());
     if (parallax) {
       p.depths = z.depths;
-      p.frame_rad = z.spot_frame_rad;
+      p.frame_rad = WrapRad(z.spot_frame_rad);
       p.row_begin = static_cast<int>(cos_az_.size());
       const float scale = static_cast<float>(1.0 / options_.parallax_temperature);
       const float clip = static_cast<float>(-options_.parallax_clip);
@@ -431,8 +457,8 @@ void MonteCarloLocalizer::Resample(int num_random, double log_avg) {
     for (int m = 0; m < draws; ++m) {
       while (u > c && i + 1 < n) c += w_[++i];
       const Eigen::Vector3d e = chol * Eigen::Vector3d(rng_.Normal(), rng_.Normal(), rng_.Normal());
-      nx_[m] = x_[i] + e.x();
-      ny_[m] = y_[i] + e.y();
+      nx_[m] = std::clamp(x_[i] + e.x(), bounds_.min.x(), bounds_.max.x());
+      ny_[m] = std::clamp(y_[i] + e.y(), bounds_.min.y(), bounds_.max.y());
       ntheta_[m] = FastWrap(theta_[i] + e.z());
       u += step;
     }

@@ -88,7 +88,9 @@ struct MclOptions {
   // scores the mean of the row's seen sectors. It replaces the heading term; at the spot itself the predicted psi_k are
   // the alignment's diagonal, away from it they bend with the parallax of near scene points,
   // which is what tells positions apart.
-  double parallax_temperature = 40.0;  // nats per unit log-likelihood, > 0
+  // With every frame weighted; the frames of a sweeping head are far from independent, and 40
+  // made the filter settle confidently on wrong poses in panoloc-eval's return experiment.
+  double parallax_temperature = 100.0;  // nats per unit log-likelihood, > 0
   double parallax_clip = 80.0;         // nats, > 0
   bool parallax_keep_confidence = false;  // also multiply by the appearance confidence term
   BearingRefinementOptions bearing;  // the curve's modes (temperature, widths, SNR inflation)
@@ -147,7 +149,9 @@ class MonteCarloLocalizer {
   // Throws std::invalid_argument for invalid options.
   explicit MonteCarloLocalizer(const MclOptions& options = {});
 
-  // Uniform over `bounds`, uniform heading; `bounds` also limits the recovery particles.
+  // Uniform over `bounds`, uniform heading; `bounds` also limits the recovery particles, and
+  // Predict and the resampling's jitter keep every particle inside them (clamped): without that
+  // a flat likelihood lets the regularisation inflate the set without limit.
   void Initialize(const MapBounds& bounds);
   // Gaussian around `pose` (x, y, heading) with standard deviations `stddev` (m, m, rad).
   void InitializeAround(const Eigen::Vector3d& pose, const Eigen::Vector3d& stddev,

@@ -338,11 +338,19 @@ TEST(MclTest, SameSeedSameResultDifferentSeedDifferentParticles) {
   EXPECT_FALSE(all_same_as_c);
 }
 
+MapBounds LargeRoom() {
+  MapBounds b;
+  b.min = Eigen::Vector2d(-5.0, -5.0);
+  b.max = Eigen::Vector2d(5.0, 5.0);
+  return b;
+}
+
 TEST(MclTest, PredictMovesParticlesWithTheOdometry) {
   MclOptions o;
   o.alpha1 = o.alpha2 = o.alpha3 = o.alpha4 = 0.0;
   MonteCarloLocalizer mcl(o);
-  mcl.InitializeAround(Eigen::Vector3d(1.0, 2.0, 90.0 * kDeg), Eigen::Vector3d::Zero(), Room());
+  mcl.InitializeAround(Eigen::Vector3d(1.0, 2.0, 90.0 * kDeg), Eigen::Vector3d::Zero(),
+                       LargeRoom());
   // One metre forward, half a metre to the left, then a quarter turn left.
   const Eigen::Vector3d from(5.0, -3.0, -0.4);
   const Eigen::Vector3d to =
@@ -360,7 +368,7 @@ TEST(MclTest, PredictMovesParticlesWithTheOdometry) {
   EXPECT_NEAR(e.covariance.norm(), 0.0, 1e-12);
   // With noise the particles spread, and more for a longer walk.
   MonteCarloLocalizer noisy;
-  noisy.InitializeAround(Eigen::Vector3d::Zero(), Eigen::Vector3d::Zero(), Room());
+  noisy.InitializeAround(Eigen::Vector3d::Zero(), Eigen::Vector3d::Zero(), LargeRoom());
   noisy.Predict(Eigen::Vector3d(0.5, 0.0, 0.0));
   const double short_walk = noisy.Estimate().covariance(0, 0);
   noisy.Predict(Eigen::Vector3d(1.5, 0.0, 0.0));
@@ -368,6 +376,22 @@ TEST(MclTest, PredictMovesParticlesWithTheOdometry) {
   EXPECT_GT(short_walk, 0.0);
   EXPECT_GT(long_walk, 2.0 * short_walk);
   EXPECT_NEAR(noisy.Estimate().pose.x(), 2.0, 0.05);
+}
+
+// The particles stay inside the map bounds: a walk past the wall ends on it.
+TEST(MclTest, PredictKeepsParticlesInsideTheBounds) {
+  MonteCarloLocalizer mcl;
+  mcl.InitializeAround(Eigen::Vector3d(1.0, 0.0, 0.0), Eigen::Vector3d(0.2, 0.2, 0.1), Room());
+  mcl.Predict(Eigen::Vector3d(3.0, 0.0, 0.0));
+  double max_x = -1e9;
+  for (const MclParticle& p : mcl.Particles()) {
+    EXPECT_GE(p.pose.x(), Room().min.x());
+    EXPECT_LE(p.pose.x(), Room().max.x());
+    EXPECT_GE(p.pose.y(), Room().min.y());
+    EXPECT_LE(p.pose.y(), Room().max.y());
+    max_x = std::max(max_x, p.pose.x());
+  }
+  EXPECT_EQ(max_x, Room().max.x());  // the walk pushed particles onto the wall
 }
 
 TEST(MclTest, FramesWithoutUsableCurvesChangeNothing) {

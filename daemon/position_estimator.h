@@ -76,7 +76,13 @@ std::unique_ptr<PositionEstimator> MakeMultiSpotPositionEstimator(
 
 // Options of the Monte Carlo estimator.
 struct MclEstimatorOptions {
-  core::MclOptions mcl;  // particles, motion noise, recovery, seed, parallax temperature
+  // Particles, motion noise, recovery, seed, parallax temperature: 40, as core's 100 on every
+  // frame is about 120 on every third (update_every_frames).
+  core::MclOptions mcl = [] {
+    core::MclOptions o;
+    o.parallax_temperature = 40.0;
+    return o;
+  }();
   // Parallax measurement (core::MclOptions, "Parallax"): with two or more spots whose learned
   // models are known, every spot's sectors get a depth from the others (EstimateSectorDepths,
   // recomputed when the spots change) and the particles are weighted by the frame's per-sector
