@@ -71,8 +71,8 @@ struct EngineOptions {
     double head_tilt_deg = 0.0;
     // MemorizeTarget averages the sliding confidences over this many frames.
     int memorize_frames = 60;
-    // Position estimation method: "mcl" (Monte Carlo localization with odometry, appearance
-    // models and recovery; the default) or "multi_spot" (the paper's equation 6).
+    // Position estimation method: "multi_spot" (the paper's equation 6; the default) or "mcl"
+    // (Monte Carlo localization with odometry, the parallax measurement and recovery).
     std::string position_method = "multi_spot";
     // Options of "mcl".
     MclEstimatorOptions mcl;

@@ -39,6 +39,8 @@ constexpr double kWalkMaxPositionVar = 0.3 * 0.3;
 // return: after a kidnapping both methods stand and look around (the head sweeps) for this many
 // frames before they walk.
 constexpr int kStartLookFrames = 60;
+// return, best: the GotoController's arrival radius (the paper's method keeps core's 0.12 m).
+constexpr double kBestArrivalRadiusM = 0.06;
 
 std::shared_ptr<const sim::World> LoadWorld(const std::string& name_or_path,
                                             const std::string& fallback) {
@@ -668,6 +670,9 @@ json RunReturn(const ExperimentConfig& config, const ProgressFn& progress) {
     const bool best = method == "best";
     RunnerOptions ro = config.runner;
     ro.robot.seed = config.seed;
+    // The MCL's distances are true metres (equation 6 compresses them toward the spots'
+    // centroid), so best arrives on a tighter radius, as the daemon's go_to.mcl_arrival_radius_m.
+    if (best) ro.go_to.arrival_radius_m = kBestArrivalRadiusM;
     Runner runner(world, ro, {spots[0].x(), spots[0].y(), 0.0});
     runner.Calibrate();
     std::vector<core::LocalizerSpot> learned;
