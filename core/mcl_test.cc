@@ -87,12 +87,14 @@ class SyntheticWorld {
   std::vector<MclMeasurement> measurements_;
 };
 
-MapBounds Room() {
+MapBounds Box(double min_x, double min_y, double max_x, double max_y) {
   MapBounds b;
-  b.min = Eigen::Vector2d(-1.5, -1.5);
-  b.max = Eigen::Vector2d(1.5, 1.5);
+  b.min = Eigen::Vector2d(min_x, min_y);
+  b.max = Eigen::Vector2d(max_x, max_y);
   return b;
 }
+
+MapBounds Room() { return Box(-1.5, -1.5, 1.5, 1.5); }
 
 // The robot walks a slow circle; odometry is exact. Moves `truth` and the odometry heading.
 Eigen::Vector3d Step(Eigen::Vector3d* truth, double* odom_heading) {
@@ -190,12 +192,7 @@ class ParallaxWorld {
 };
 
 // Bounds inside ParallaxWorld's room.
-MapBounds ParallaxRoom() {
-  MapBounds b;
-  b.min = Eigen::Vector2d(-2.0, -1.8);
-  b.max = Eigen::Vector2d(2.5, 2.2);
-  return b;
-}
+MapBounds ParallaxRoom() { return Box(-2.0, -1.8, 2.5, 2.2); }
 
 // Random poses among the spots (up to about 0.8 m from the nearest), with random odometry
 // headings (the last value).
@@ -338,12 +335,7 @@ TEST(MclTest, SameSeedSameResultDifferentSeedDifferentParticles) {
   EXPECT_FALSE(all_same_as_c);
 }
 
-MapBounds LargeRoom() {
-  MapBounds b;
-  b.min = Eigen::Vector2d(-5.0, -5.0);
-  b.max = Eigen::Vector2d(5.0, 5.0);
-  return b;
-}
+MapBounds LargeRoom() { return Box(-5.0, -5.0, 5.0, 5.0); }
 
 TEST(MclTest, PredictMovesParticlesWithTheOdometry) {
   MclOptions o;
