@@ -33,18 +33,6 @@ inline double FastAtan2(double y, double x) {
   return y < 0.0 ? -r : r;
 }
 
-// The depth of `d` at a spot-frame azimuth in [-2 pi, 2 pi], as DepthAt.
-inline double FastDepthAt(const SectorDepths& d, double azimuth_rad) {
-  constexpr double kInvSector = kNumSectors / kTwoPi;
-  double u = azimuth_rad * kInvSector - 0.5;
-  if (u < 0.0) u += kNumSectors;
-  if (u < 0.0) u += kNumSectors;
-  if (u >= kNumSectors) u -= kNumSectors;
-  const int k = std::min(static_cast<int>(u), kNumSectors - 1);
-  const double f = u - k;
-  return d.depth_m[k] + f * (d.depth_m[k + 1 == kNumSectors ? 0 : k + 1] - d.depth_m[k]);
-}
-
 // AMCL's measure of a turn for the noise: walking backwards is a small turn, not a half turn.
 double TurnForNoise(double rot) {
   const double a = std::abs(WrapRad(rot));
@@ -230,7 +218,7 @@ inline double MonteCarloLocalizer::ParallaxLogLikelihood(const Prepared& m, doub
     const double b = ux * dx + uy * dy;
     double psi = FastAtan2(uy, ux);
     for (int it = 0; it < 2; ++it) {
-      const double r = FastDepthAt(*m.depths, psi - m.frame_rad);
+      const double r = DepthAt(*m.depths, psi - m.frame_rad);
       const double disc = b * b - dd + r * r;
       const double t = disc > 0.0 ? std::max(-b + std::sqrt(disc), 0.05) : r;
       psi = FastAtan2(dy + t * uy, dx + t * ux);

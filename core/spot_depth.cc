@@ -73,13 +73,6 @@ std::string SpotDepthOptions::Validate() const {
   return err.str();
 }
 
-double DepthAt(const SectorDepths& depths, double azimuth_rad) {
-  const double u = SectorCoordinate(azimuth_rad);
-  const int k = static_cast<int>(u);
-  const double f = u - k;
-  return (1.0 - f) * depths.depth_m[k] + f * depths.depth_m[(k + 1) % kNumSectors];
-}
-
 std::vector<SectorDepths> EstimateSectorDepths(std::span<const SpotView> spots,
                                                const SpotDepthOptions& options) {
   if (const std::string e = options.Validate(); !e.empty()) {

@@ -3,6 +3,7 @@
 
 #include <Eigen/Core>
 #include <array>
+#include <cmath>
 #include <span>
 #include <string>
 #include <vector>
@@ -63,8 +64,19 @@ std::vector<SectorDepths> EstimateSectorDepths(std::span<const SpotView> spots,
                                                const SpotDepthOptions& options = {});
 
 // The depth of `depths` at a spot-frame azimuth (radians, any range), interpolated linearly
-// between sector centres.
-double DepthAt(const SectorDepths& depths, double azimuth_rad);
+// between sector centres. Inline: MCL's parallax measurement calls it for every particle.
+inline double DepthAt(const SectorDepths& depths, double azimuth_rad) {
+  constexpr double kSectorsPerRad = kNumSectors / (2.0 * 3.14159265358979323846);
+  double u = azimuth_rad * kSectorsPerRad - 0.5;  // sector k's centre is at k + 0.5
+  if (u < -kNumSectors || u >= 2 * kNumSectors) u -= kNumSectors * std::floor(u / kNumSectors);
+  if (u < 0.0) u += kNumSectors;  // branches: callers pass angles within a turn or two
+  if (u >= kNumSectors) u -= kNumSectors;
+  int k = static_cast<int>(u);
+  if (k >= kNumSectors) k = 0, u = 0.0;  // rounding at the top of the range
+  const double f = u - k;
+  const int next = k + 1 == kNumSectors ? 0 : k + 1;
+  return depths.depth_m[k] + f * (depths.depth_m[next] - depths.depth_m[k]);
+}
 
 }  // namespace panoloc::core
 
