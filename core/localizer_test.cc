@@ -38,7 +38,7 @@ std::shared_ptr<const MatchModel> LearnSpot(const testing::SyntheticPanorama& sc
 
 TEST(LocalizerTest, HeadingIsOdometryPlusTheSpotOffset) {
   const testing::SyntheticPanorama scene(5);
-  Localizer loc(LocalizerOptions{}, {{"a", Eigen::Vector2d(1, 2), 1.0, LearnSpot(scene)}});
+  Localizer loc(LocalizerOptions{}, {{"a", Eigen::Vector2d(1, 2), 1.0, LearnSpot(scene), nullptr}});
   // The odometry believes heading 10 degrees; the robot truly faces 55 degrees.
   const LocalizationResult r = loc.Update(Frame(scene, 10.0, 55.0), 10.0 * kDeg);
   ASSERT_EQ(r.matches.size(), 1u);
@@ -53,8 +53,8 @@ TEST(LocalizerTest, HeadingIsOdometryPlusTheSpotOffset) {
 
 TEST(LocalizerTest, TheSpotWhoseSceneIsSeenGetsTheConfidence) {
   const testing::SyntheticPanorama a(5), b(6);
-  Localizer loc(LocalizerOptions{}, {{"a", Eigen::Vector2d(0, 0), 1.0, LearnSpot(a)},
-                                     {"b", Eigen::Vector2d(2, 0), 1.0, LearnSpot(b)}});
+  Localizer loc(LocalizerOptions{}, {{"a", Eigen::Vector2d(0, 0), 1.0, LearnSpot(a), nullptr},
+                                     {"b", Eigen::Vector2d(2, 0), 1.0, LearnSpot(b), nullptr}});
   LocalizationResult r;
   for (int k = 0; k < 10; ++k) r = loc.Update(Frame(a, 36.0 * k, 36.0 * k), 36.0 * k * kDeg);
   EXPECT_GT(r.matches[0].smoothed_confidence, r.matches[1].smoothed_confidence);
@@ -67,9 +67,9 @@ TEST(LocalizerTest, PaperModeCyclesOneSpotPerFrame) {
   LocalizerOptions o;
   o.match_all_spots = false;
   auto model = LearnSpot(a);
-  Localizer loc(o, {{"a", Eigen::Vector2d(0, 0), 1.0, model},
-                    {"b", Eigen::Vector2d(1, 0), 1.0, model},
-                    {"c", Eigen::Vector2d(2, 0), 1.0, model}});
+  Localizer loc(o, {{"a", Eigen::Vector2d(0, 0), 1.0, model, nullptr},
+                    {"b", Eigen::Vector2d(1, 0), 1.0, model, nullptr},
+                    {"c", Eigen::Vector2d(2, 0), 1.0, model, nullptr}});
   std::vector<int> order;
   for (int k = 0; k < 4; ++k) order.push_back(loc.Update(Frame(a, 0, 0), 0).matches.at(0).spot);
   EXPECT_EQ(order, (std::vector<int>{0, 1, 2, 0}));

@@ -85,7 +85,8 @@ class PaperOrientation : public OrientationMethod {
   explicit PaperOrientation(const core::PanoramaModel& model)
       : localizer_(core::LocalizerOptions{},
                    {{"spot", Eigen::Vector2d::Zero(), 1.0,
-                     std::make_shared<core::MatchModel>(model, core::AlignmentOptions{})}}) {}
+                     std::make_shared<core::MatchModel>(model, core::AlignmentOptions{}),
+                     nullptr}}) {}
   Estimate Update(const core::FrameFeatures& features, double odom_heading_rad) override {
     const core::LocalizationResult r = localizer_.Update(features, odom_heading_rad);
     Estimate e;
@@ -681,7 +682,8 @@ json RunReturn(const ExperimentConfig& config, const ProgressFn& progress) {
       runner.robot().Teleport({spots[i].x(), spots[i].y(), runner.robot().true_pose().heading});
       const LearnedSpot ls = runner.LearnSpot();
       learned.push_back({"spot" + std::to_string(i), spots[i], 1.0,
-                         std::make_shared<core::MatchModel>(ls.model, core::AlignmentOptions{})});
+                         std::make_shared<core::MatchModel>(ls.model, core::AlignmentOptions{}),
+                         nullptr});
       setup.models.push_back(
           std::make_shared<core::MatchModel>(ls.corrected_model, core::AlignmentOptions{}));
       setup.corrected.push_back(ls.corrected_model);
