@@ -1,6 +1,7 @@
 #include "core/drift_correction.h"
 
 #include <cmath>
+#include <memory>
 #include <numbers>
 #include <sstream>
 
@@ -25,6 +26,8 @@ std::string DriftCorrectionOptions::Validate() const {
     err << "drift.closure_turn_deg must be > 0, got " << closure_turn_deg;
   } else if (!(min_total_turn_deg > 0 && std::isfinite(min_total_turn_deg))) {
     err << "drift.min_total_turn_deg must be > 0, got " << min_total_turn_deg;
+  } else if (!(body_window_deg > 0 && std::isfinite(body_window_deg))) {
+    err << "drift.body_window_deg must be > 0, got " << body_window_deg;
   } else if (min_seen < 1) {
     err << "drift.min_seen must be >= 1, got " << min_seen;
   } else if (min_overlap_sectors < 1) {
@@ -60,43 +63,76 @@ DriftCorrectionResult CorrectScanDrift(std::span<const ScanFrame> frames,
   out.total_turn_rad = total;
   const double e0 = prior_error_rad;
 
-  // 1. Anchor model from the first frames (at the error carried over from earlier scans).
-  PanoramaModel anchor;
+  // 1. Anchor frames: the first frames, at the error carried over from earlier scans.
+  struct Anchor {
+    FrameFeatures features;
+    double turned_rad;
+  };
+  std::vector<Anchor> anchors;
   for (const ScanFrame& f : frames) {
     if (f.turned_rad <= o.anchor_turn_deg * kDeg)
-      anchor.Add(FeaturesAt(f, geometry, f.odom_heading_rad - e0));
+      anchors.push_back({FeaturesAt(f, geometry, f.odom_heading_rad - e0), f.turned_rad});
   }
-  const MatchModel anchor_match(anchor, o.alignment);
 
-  // 2. Loop closure: e(u) - e0 = -(refined rotation) at the late frames; fit m in e = e0 + m u.
+  // 2. Loop closure. Each late frame is compared with a model of the anchor frames taken at
+  // about its body heading; e(u) - e0 = -(refined rotation) there; fit m in e = e0 + m u.
+  struct Closure {
+    const ScanFrame* frame;
+    PanoramaModel anchor;
+    std::unique_ptr<MatchModel> match;
+    double anchor_u;  // the anchor frames' mean turned / total
+  };
+  std::vector<Closure> closures;
+  if (total >= o.min_total_turn_deg * kDeg) {
+    for (const ScanFrame& f : frames) {
+      if (f.turned_rad < total - o.closure_turn_deg * kDeg) continue;
+      Closure c{&f, {}, nullptr, 0.0};
+      int added = 0;
+      for (const Anchor& a : anchors) {
+        const double d = std::remainder(f.turned_rad - a.turned_rad, 2 * std::numbers::pi);
+        if (std::abs(d) <= o.body_window_deg * kDeg) {
+          c.anchor.Add(a.features);
+          c.anchor_u += a.turned_rad / total;
+          ++added;
+        }
+      }
+      if (added == 0) continue;
+      c.anchor_u /= added;
+      c.match = std::make_unique<MatchModel>(c.anchor, o.alignment);
+      closures.push_back(std::move(c));
+    }
+  }
+  // The anchor frames carry the drift of their own part of the turn (at e0 they are off by
+  // m * anchor_u), so a late frame extracted at e0 + m u measures
+  //   -rotation = m_true (u - anchor_u) - m u,
+  // and m_true is the weighted least-squares fit of (-rotation + m u) on (u - anchor_u).
   double m = 0.0, suu = 0.0;
   for (int iteration = 0; iteration < o.max_iterations; ++iteration) {
     double suw = 0.0;
     suu = 0.0;
     int used = 0;
-    for (const ScanFrame& f : frames) {
-      if (total < o.min_total_turn_deg * kDeg || f.turned_rad < total - o.closure_turn_deg * kDeg) {
-        continue;
-      }
+    for (const Closure& c : closures) {
+      const ScanFrame& f = *c.frame;
       const double u = f.turned_rad / total;
       const FrameFeatures feats = FeaturesAt(f, geometry, f.odom_heading_rad - e0 - m * u);
       FrameFeatures overlap;
       for (const auto& obs : feats.sectors) {
-        if (anchor.times_seen(obs.sector) >= o.min_seen) overlap.sectors.push_back(obs);
+        if (c.anchor.times_seen(obs.sector) >= o.min_seen) overlap.sectors.push_back(obs);
       }
       if (static_cast<int>(overlap.sectors.size()) < o.min_overlap_sectors) continue;
-      const AlignmentResult a = Align(overlap, anchor_match, o.alignment, false);
+      const AlignmentResult a = Align(overlap, *c.match, o.alignment, false);
       const RefinedBearing rb = RefineBearing(a, o.bearing);
       if (!rb.valid || std::abs(rb.rotation_deg) > o.gate_deg) continue;
       const double sigma = rb.sigma_deg * kDeg;
       const double w = 1.0 / (sigma * sigma);
-      suw += w * u * (-rb.rotation_deg * kDeg);
-      suu += w * u * u;
+      const double x = u - c.anchor_u;
+      suw += w * x * (-rb.rotation_deg * kDeg + m * u);
+      suu += w * x * x;
       ++used;
     }
     out.corrections = used;
     if (!(suu > 0)) break;
-    const double dm = suw / suu;
+    const double dm = suw / suu - m;
     m += dm;
     if (std::abs(dm) < o.convergence_deg * kDeg) break;
   }

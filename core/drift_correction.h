@@ -4,15 +4,18 @@
 // Drift-corrected spot model (method "best"): a loop closure of the learning scan.
 //
 // The odometry's heading error while the body turns is a random walk in the angle turned; the
-// learning scan turns a full circle, so its last frames see what its first frames saw. Frames of
-// the first anchor_turn_deg of the turn form an anchor model; every frame after the body turned
-// (total - closure_turn_deg) is aligned (Align + RefineBearing) against the anchor's well-seen
-// sectors, which measures the odometry error at that frame. The error is modelled as
+// learning scan turns a full circle, so its last frames see what its first frames saw. Every
+// frame after the body turned (total - closure_turn_deg) is aligned (Align + RefineBearing)
+// against a model of the frames of the first anchor_turn_deg of the turn whose body heading is
+// within body_window_deg of its own (modulo a full turn: the camera then stands where it stood,
+// so a near wall shows no parallax), on that model's well-seen sectors. That measures the
+// odometry error between the two. The error is modelled as
 //   e(u) = e0 + m * u,   u = turned / total in [0, 1]
 // (e0 the error carried over from earlier scans; e - e0 is the mean of a random walk pinned at
-// zero at the start of the scan: a Brownian bridge), m is fitted by weighted least squares
-// (weights 1 / sigma^2 of the refined bearings), and every frame is extracted again at the
-// corrected heading (odometry - e) for the corrected model. A sub-sector peak fit pulls toward
+// zero at the start of the scan: a Brownian bridge), m is fitted by weighted least squares on
+// u - (the anchor frames' mean u) (weights 1 / sigma^2 of the refined bearings), and every
+// frame is extracted again at the corrected heading (odometry - e) for the corrected model.
+// A sub-sector peak fit pulls toward
 // the nearest sector centre, so the late frames are aligned again at the corrected heading and
 // the residual fitted again, up to max_iterations times.
 //
@@ -39,6 +42,11 @@ struct DriftCorrectionOptions {
   double anchor_turn_deg = 60.0;    // frames up to this turn form the anchor model; > 0
   double closure_turn_deg = 120.0;  // frames in the last this much of the turn close the loop; > 0
   double min_total_turn_deg = 324.0;  // a shorter scan is not closed (no fit; m = 0); > 0
+  // A late frame is compared only with the anchor frames whose body heading (turned, modulo a
+  // full turn) is within this of its own. The camera sits ahead of the body's axis, so frames
+  // that see one direction at different body headings see it from points up to 0.13 m apart;
+  // comparing them all let a near wall's parallax bias the closure by 2-5 degrees. > 0.
+  double body_window_deg = 15.0;
   int min_seen = 3;                   // anchor sectors must be seen this often to compare; >= 1
   int min_overlap_sectors = 6;        // and a frame must have this many of them; >= 1
   double gate_deg = 9.0;              // larger loop-closure residuals are ignored; > 0

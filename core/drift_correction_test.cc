@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <functional>
 #include <numbers>
 #include <vector>
 
@@ -27,9 +28,12 @@ ScanGeometry SmallGeometry() {
 // frame up to `total_deg` while the head sweeps +-60 degrees of pan. The odometry heading is the
 // true heading plus `prior_deg + drift_deg * turned / total` (an injected linear drift on top of
 // an error carried over from earlier scans), so the scan frame's x axis is the scene's.
+// `body_shift_deg` (optional) turns the scene a frame sees by an amount that depends on the
+// body's heading alone, as the parallax of a camera ahead of the body's axis does.
 std::vector<ScanFrame> Scan(const testing::SyntheticPanorama& scene, double drift_deg,
                             double prior_deg = 0.0, double total_deg = 370.0,
-                            double step_deg = 2.0) {
+                            double step_deg = 2.0,
+                            const std::function<double(double)>& body_shift_deg = nullptr) {
   const ScanGeometry geo = SmallGeometry();
   std::vector<ScanFrame> frames;
   double pan = 0.0, pan_step = 15.0;
@@ -42,7 +46,8 @@ std::vector<ScanFrame> Scan(const testing::SyntheticPanorama& scene, double drif
     // The view in the odometry frame, whose x axis is at -error in the scene.
     const ViewGeometry view =
         ViewGeometry::FromJoints(geo.intrinsics, f.joints, f.odom_heading_rad);
-    f.classes = scene.RenderClasses(view, -error);
+    const double shift = body_shift_deg ? body_shift_deg(turned) * kDeg : 0.0;
+    f.classes = scene.RenderClasses(view, shift - error);
     frames.push_back(std::move(f));
     if (std::abs(pan + pan_step) > 60.0) pan_step = -pan_step;
     pan += pan_step;
@@ -89,7 +94,7 @@ TEST(DriftCorrectionTest, RecoversAnInjectedLinearDriftToATenthOfASector) {
     const std::vector<ScanFrame> frames = Scan(scene, drift);
     const DriftCorrectionResult r = CorrectScanDrift(frames, SmallGeometry(), 0.0, 0.0, {});
     ASSERT_TRUE(r.fitted) << drift;
-    EXPECT_GT(r.corrections, 20) << drift;
+    EXPECT_GT(r.corrections, 8) << drift;  // the frames of the last 40 degrees
     EXPECT_NEAR(r.total_turn_rad, 370.0 * kDeg, 1e-9);
     EXPECT_NEAR(r.error_rad / kDeg, drift, 0.1 * kSectorWidthDeg) << drift;
     EXPECT_NEAR(r.slope_rad, r.error_rad, 1e-12);
@@ -97,6 +102,24 @@ TEST(DriftCorrectionTest, RecoversAnInjectedLinearDriftToATenthOfASector) {
     EXPECT_GT(r.error_sigma_rad, 0.0);
     EXPECT_LT(r.error_sigma_rad, 1.0 * kDeg);
   }
+}
+
+// The camera ahead of the body's axis sees a near wall from another point at every body
+// heading. Modelled as a scene turned by 3 sin(body heading) degrees: closing the loop against
+// the whole anchor (body_window_deg 180) fits that as a drift; comparing views at about the same
+// body heading does not. Measured: 0.02 degrees against 1.78 with the whole anchor.
+TEST(DriftCorrectionTest, BodyHeadingDependentViewsDoNotBiasTheClosure) {
+  const testing::SyntheticPanorama scene(13);
+  const auto parallax = [](double turned_deg) { return 3.0 * std::sin(turned_deg * kDeg); };
+  const std::vector<ScanFrame> frames = Scan(scene, 0.0, 0.0, 370.0, 2.0, parallax);
+  const DriftCorrectionResult r = CorrectScanDrift(frames, SmallGeometry(), 0.0, 0.0, {});
+  ASSERT_TRUE(r.fitted);
+  EXPECT_NEAR(r.error_rad / kDeg, 0.0, 0.1 * kSectorWidthDeg);
+  DriftCorrectionOptions whole;
+  whole.body_window_deg = 180.0;
+  const DriftCorrectionResult w = CorrectScanDrift(frames, SmallGeometry(), 0.0, 0.0, whole);
+  ASSERT_TRUE(w.fitted);
+  EXPECT_GT(std::abs(w.error_rad / kDeg), 0.2 * kSectorWidthDeg);
 }
 
 // Measured: 0.18 degrees.
@@ -181,6 +204,8 @@ TEST(DriftCorrectionTest, ValidateNamesTheBadField) {
   EXPECT_NE(bad([](auto& o) { o.closure_turn_deg = -1; }).find("closure_turn_deg"),
             std::string::npos);
   EXPECT_NE(bad([](auto& o) { o.min_total_turn_deg = NAN; }).find("min_total_turn_deg"),
+            std::string::npos);
+  EXPECT_NE(bad([](auto& o) { o.body_window_deg = 0; }).find("body_window_deg"),
             std::string::npos);
   EXPECT_NE(bad([](auto& o) { o.min_seen = 0; }).find("min_seen"), std::string::npos);
   EXPECT_NE(bad([](auto& o) { o.min_overlap_sectors = 0; }).find("min_overlap_sectors"),
