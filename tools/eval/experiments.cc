@@ -688,7 +688,13 @@ json RunReturn(const ExperimentConfig& config, const ProgressFn& progress) {
           std::make_shared<core::MatchModel>(ls.corrected_model, core::AlignmentOptions{}));
       setup.corrected.push_back(ls.corrected_model);
       setup.frames.push_back(0.0);
-      if (progress) progress(method + ": learned spot " + std::to_string(i + 1) + "/4");
+      if (progress) {
+        std::ostringstream m;
+        m << method << ": learned spot " << i + 1 << "/4; odometry heading error estimated "
+          << runner.odometry_error_rad() / kDeg << " deg (truth, for scoring only: "
+          << core::WrapDeg(-runner.OdometryFrameHeading() / kDeg) << ")";
+        progress(m.str());
+      }
     }
     std::vector<core::SectorDepths> depths;
     if (best) {
