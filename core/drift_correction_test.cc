@@ -86,8 +86,8 @@ double BearingAgainst(const PanoramaModel& model, const testing::SyntheticPanora
   return rb.rotation_deg;
 }
 
-// Measured: 5 -> 4.86, -4 -> -3.69 degrees (the sub-sector peak fit's pull toward sector
-// centres), sigma 0.08 degrees from 32 loop-closure frames.
+// Measured: 5 -> 5.05, -4 -> -4.13 degrees, sigma 0.13 degrees from 9 loop-closure frames
+// (those of the last 40 degrees of the 370-degree turn).
 TEST(DriftCorrectionTest, RecoversAnInjectedLinearDriftToATenthOfASector) {
   const testing::SyntheticPanorama scene(11);
   for (double drift : {5.0, -4.0}) {
@@ -107,7 +107,7 @@ TEST(DriftCorrectionTest, RecoversAnInjectedLinearDriftToATenthOfASector) {
 // The camera ahead of the body's axis sees a near wall from another point at every body
 // heading. Modelled as a scene turned by 3 sin(body heading) degrees: closing the loop against
 // the whole anchor (body_window_deg 180) fits that as a drift; comparing views at about the same
-// body heading does not. Measured: 0.02 degrees against 1.78 with the whole anchor.
+// body heading does not. Measured: 0.20 degrees against 3.12 with the whole anchor.
 TEST(DriftCorrectionTest, BodyHeadingDependentViewsDoNotBiasTheClosure) {
   const testing::SyntheticPanorama scene(13);
   const auto parallax = [](double turned_deg) { return 3.0 * std::sin(turned_deg * kDeg); };
@@ -122,7 +122,7 @@ TEST(DriftCorrectionTest, BodyHeadingDependentViewsDoNotBiasTheClosure) {
   EXPECT_GT(std::abs(w.error_rad / kDeg), 0.2 * kSectorWidthDeg);
 }
 
-// Measured: 0.18 degrees.
+// Measured: -0.10 degrees.
 TEST(DriftCorrectionTest, ZeroDriftStaysNearZero) {
   const testing::SyntheticPanorama scene(12);
   const std::vector<ScanFrame> frames = Scan(scene, 0.0);
@@ -144,7 +144,7 @@ TEST(DriftCorrectionTest, CorrectedModelGivesTheTrueHeadingWhereThePlainOneIsOff
     plain.Add(ExtractSectorFeatures(f.classes, view, geo.features), f.odom_heading_rad);
   }
   // Views late in the turn (where the plain model learned the scene about `drift` degrees off).
-  // Measured RMS: corrected 0.23, plain 3.84 degrees.
+  // Measured RMS: corrected 0.15, plain 3.84 degrees.
   double corrected_sq = 0.0, plain_sq = 0.0;
   int n = 0;
   for (double h = 250.0; h < 360.0; h += 10.0) {
