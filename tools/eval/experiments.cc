@@ -1,6 +1,7 @@
 #include "tools/eval/experiments.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -41,6 +42,8 @@ constexpr double kWalkMaxPositionVar = 0.3 * 0.3;
 constexpr int kStartLookFrames = 60;
 // return, best: the GotoController's arrival radius (the paper's method keeps core's 0.12 m).
 constexpr double kBestArrivalRadiusM = 0.06;
+// Method "best" imprints the target over a full body turn at this rate.
+constexpr double kImprintTurnRateDegS = 20.0;
 
 std::shared_ptr<const sim::World> LoadWorld(const std::string& name_or_path,
                                             const std::string& fallback) {
@@ -646,6 +649,40 @@ json ScoreDepths(const sim::World& w, const std::vector<Eigen::Vector2d>& spots,
   return out;
 }
 
+// The target of method "best" per view direction: the mean MCL position while the camera
+// looked along each of kViewBins map directions (MCL heading + head pan), per sweep direction.
+class ViewTarget {
+ public:
+  void Add(const Eigen::Vector3d& pose, const core::JointState& joints) {
+    Bin& b = bins_[Index(pose, joints)];
+    b.sum += pose.head<2>();
+    ++b.n;
+    all_.sum += pose.head<2>();
+    ++all_.n;
+  }
+  Eigen::Vector2d Mean() const { return all_.n ? Eigen::Vector2d(all_.sum / all_.n) : Eigen::Vector2d::Zero(); }
+  // The bin's mean, or the overall mean where the bin saw fewer than kMinSamples frames.
+  Eigen::Vector2d At(const Eigen::Vector3d& pose, const core::JointState& joints) const {
+    const Bin& b = bins_[Index(pose, joints)];
+    return b.n >= kMinSamples ? Eigen::Vector2d(b.sum / b.n) : Mean();
+  }
+
+ private:
+  static constexpr int kViewBins = 12;
+  static constexpr int kMinSamples = 5;
+  struct Bin {
+    Eigen::Vector2d sum = Eigen::Vector2d::Zero();
+    int n = 0;
+  };
+  static int Index(const Eigen::Vector3d& pose, const core::JointState& joints) {
+    const double view = WrapRad(pose.z() + joints.head_pan) + std::numbers::pi;  // [0, 2 pi]
+    const int k = std::min(kViewBins - 1, static_cast<int>(view / (2 * std::numbers::pi) * kViewBins));
+    return 2 * k + (joints.head_pan_rate >= 0 ? 1 : 0);
+  }
+  std::array<Bin, 2 * kViewBins> bins_{};
+  Bin all_;
+};
+
 json Quantiles(std::vector<double> v) {
   return {{"median", Median(v)}, {"p95", Percentile(v, 95)},
           {"max", v.empty() ? 0.0 : *std::max_element(v.begin(), v.end())}};
@@ -735,26 +772,38 @@ json RunReturn(const ExperimentConfig& config, const ProgressFn& progress) {
     runner.robot().Teleport({c.x, c.y, runner.robot().true_pose().heading});
     if (best) mcl.Initialize(bounds);
     const double limit = config.runner.scan.head_pan_limit_deg * kDeg;
-    // "best" imprints the mean MCL position over the last full head sweep (60 frames): the
-    // estimate swings with the direction the head looks.
-    Eigen::Vector2d target_sum = Eigen::Vector2d::Zero();
-    int target_n = 0;
+    // "best" imprints what the MCL says at the target as a function of where the camera looks:
+    // its estimate swings with the view direction (docs/results.md), so the target is the mean
+    // estimate per view direction (map heading + head pan, 12 bins) and sweep direction, over
+    // a full body turn with the head sweeping. The walk back compares like with like.
+    ViewTarget view_target;
     for (int i = 0; i < 120; ++i) {
       runner.robot().SetHeadTarget((i / 30) % 2 ? -limit : limit, 0, 0);
       const sim::SimFrame& f = runner.Step();
       if (best) {
         mcl_step(f);
-        if (i >= 60) {
-          target_sum += mcl.Estimate().pose.head<2>();
-          ++target_n;
-        }
       } else {
         localizer.Update(runner.Features(f), f.odometry.heading);
       }
     }
+    if (best) {
+      int sweep = 1;
+      double turned = 0.0, prev = runner.last().odometry.heading;
+      runner.robot().SetWalk(0.0, kImprintTurnRateDegS * kDeg);
+      while (turned < 2 * std::numbers::pi) {
+        if (sweep > 0 && runner.last().joints.head_pan >= limit - 2 * kDeg) sweep = -1;
+        if (sweep < 0 && runner.last().joints.head_pan <= -limit + 2 * kDeg) sweep = 1;
+        runner.robot().SetHeadTarget(sweep * limit, 0, 0);
+        const sim::SimFrame& f = runner.Step();
+        turned += std::abs(WrapRad(f.odometry.heading - prev));
+        prev = f.odometry.heading;
+        mcl_step(f);
+        view_target.Add(mcl.Estimate().pose, f.joints);
+      }
+      runner.robot().SetWalk(0.0, 0.0);
+    }
     const std::vector<double> target = localizer.multi_spot().confidences();
-    const Eigen::Vector2d target_xy =
-        best ? Eigen::Vector2d(target_sum / target_n) : Eigen::Vector2d(c.x, c.y);
+    const Eigen::Vector2d target_xy = best ? view_target.Mean() : Eigen::Vector2d(c.x, c.y);
     if (best) out["best_target_estimate"] = {target_xy.x(), target_xy.y()};
     std::mt19937 rng(config.seed * 104729u + 3);
     auto uniform = [&] { return rng() / 4294967296.0; };
@@ -800,7 +849,8 @@ json RunReturn(const ExperimentConfig& config, const ProgressFn& progress) {
             if (looking || e.covariance(0, 0) + e.covariance(1, 1) > kWalkMaxPositionVar) {
               return std::nullopt;
             }
-            return std::make_pair(Eigen::Vector2d(target_xy - e.pose.head<2>()), e.pose.z());
+            return std::make_pair(Eigen::Vector2d(view_target.At(e.pose, f.joints) - e.pose.head<2>()),
+                                  e.pose.z());
           },
           config.quick ? 40.0 : 90.0);
       const sim::Pose2 end = runner.robot().true_pose();
