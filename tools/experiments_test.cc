@@ -87,5 +87,40 @@ TEST(ExperimentsTest, BestBeatsOrEqualsPaperOnAQuickRotationOnTinyWorld) {
       << r["summary"].dump();
 }
 
+// A quick return experiment (3 kidnappings) with method "best": the target it imprints per view
+// direction lies near the true centre, every trial reports its kidnap-recovery fields, and the
+// filter finds the robot again after most kidnappings. Measured (seed 1): target 0.03 m off;
+// the estimate came within 0.3 m of the truth 2.9, 0.2 and 4.4 s after the three kidnappings.
+TEST(ExperimentsTest, QuickReturnImprintsTheTargetNearTheCentreAndRecoversFromKidnappings) {
+  ExperimentConfig c;
+  c.quick = true;
+  c.seed = 1;
+  c.methods = {"best"};
+  const nlohmann::json r = RunReturn(c, nullptr);
+  ASSERT_EQ(r["experiment"], "return");
+  const auto& target = r["config"]["target"];
+  const auto& imprinted = r["best_target_estimate"];
+  EXPECT_LT(std::hypot(imprinted[0].get<double>() - target[0].get<double>(),
+                       imprinted[1].get<double>() - target[1].get<double>()),
+            0.3)
+      << imprinted.dump();
+  ASSERT_EQ(r["samples"].size(), 3u);
+  int found = 0;
+  for (const auto& s : r["samples"]) {
+    ASSERT_TRUE(s.contains("restarts")) << s.dump();
+    EXPECT_GE(s["restarts"].get<int>(), 0);
+    ASSERT_TRUE(s.contains("first_within_s")) << s.dump();
+    found += !s["first_within_s"].is_null() && s["first_within_s"].get<double>() <= 10.0;
+    EXPECT_NEAR(s["final_distance_m"].get<double>(),
+                std::hypot(s["final"][0].get<double>() - target[0].get<double>(),
+                           s["final"][1].get<double>() - target[1].get<double>()),
+                1e-9);
+  }
+  EXPECT_GE(found, 2);
+  const auto& k = r["summary"]["best"]["kidnap"];
+  EXPECT_EQ(k["kidnappings"].get<int>(), 3);
+  EXPECT_GE(k["filter_restarts"].get<int>(), 0);
+}
+
 }  // namespace
 }  // namespace panoloc::eval

@@ -113,12 +113,13 @@ void PrintSummary(const json& r) {
     for (auto& [m, s] : r["summary"].items()) {
       if (!s.contains("kidnap")) continue;
       const auto& k = s["kidnap"];
-      std::printf("%-8s kidnap recovery (MCL within %s m): %d/%d recovered, %d within 10 s; "
-                  "median %s s, p95 %s s, max %s s\n",
-                  m.c_str(), Fmt(r["config"]["recovered_within_m"], 2).c_str(),
-                  k["recovered"].get<int>(), k["kidnappings"].get<int>(),
-                  k["recovered_within_10s"].get<int>(), Fmt(k["recovery_s"]["median"], 1).c_str(),
-                  Fmt(k["recovery_s"]["p95"], 1).c_str(), Fmt(k["recovery_s"]["max"], 1).c_str());
+      std::printf(
+          "%-8s kidnap recovery (MCL within %s m): %d/%d recovered, %d within 10 s; "
+          "median %s s, p95 %s s, max %s s; %d filter restarts after no progress\n",
+          m.c_str(), Fmt(r["config"]["recovered_within_m"], 2).c_str(), k["recovered"].get<int>(),
+          k["kidnappings"].get<int>(), k["recovered_within_10s"].get<int>(),
+          Fmt(k["recovery_s"]["median"], 1).c_str(), Fmt(k["recovery_s"]["p95"], 1).c_str(),
+          Fmt(k["recovery_s"]["max"], 1).c_str(), k.value("filter_restarts", 0));
     }
   }
   if (r.contains("paper")) std::printf("paper: %s\n", r["paper"].dump().c_str());

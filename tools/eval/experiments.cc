@@ -42,6 +42,9 @@ constexpr double kWalkMaxPositionVar = 0.3 * 0.3;
 constexpr int kStartLookFrames = 60;
 // return, best: the GotoController's arrival radius (the paper's method keeps core's 0.12 m).
 constexpr double kBestArrivalRadiusM = 0.06;
+// Method "best" starts its filter over after a walk without progress if this much of the
+// trial's time is left.
+constexpr double kRestartMinLeftS = 10.0;
 // Method "best" imprints the target over a full body turn at this rate.
 constexpr double kImprintTurnRateDegS = 20.0;
 
@@ -660,7 +663,9 @@ class ViewTarget {
     all_.sum += pose.head<2>();
     ++all_.n;
   }
-  Eigen::Vector2d Mean() const { return all_.n ? Eigen::Vector2d(all_.sum / all_.n) : Eigen::Vector2d::Zero(); }
+  Eigen::Vector2d Mean() const {
+    return all_.n ? Eigen::Vector2d(all_.sum / all_.n) : Eigen::Vector2d::Zero();
+  }
   // The bin's mean, or the overall mean where the bin saw fewer than kMinSamples frames.
   Eigen::Vector2d At(const Eigen::Vector3d& pose, const core::JointState& joints) const {
     const Bin& b = bins_[Index(pose, joints)];
@@ -676,7 +681,8 @@ class ViewTarget {
   };
   static int Index(const Eigen::Vector3d& pose, const core::JointState& joints) {
     const double view = WrapRad(pose.z() + joints.head_pan) + std::numbers::pi;  // [0, 2 pi]
-    const int k = std::min(kViewBins - 1, static_cast<int>(view / (2 * std::numbers::pi) * kViewBins));
+    const int k =
+        std::min(kViewBins - 1, static_cast<int>(view / (2 * std::numbers::pi) * kViewBins));
     return 2 * k + (joints.head_pan_rate >= 0 ? 1 : 0);
   }
   std::array<Bin, 2 * kViewBins> bins_{};
@@ -821,38 +827,51 @@ json RunReturn(const ExperimentConfig& config, const ProgressFn& progress) {
       int run_frames = 0;
       std::vector<double> pose_err;
       int frames_since_put_down = 0;
-      const core::GotoStatus status = runner.WalkTo(
-          [&](const sim::SimFrame& f) -> std::optional<std::pair<Eigen::Vector2d, double>> {
-            // Both methods: put down, the robot first looks around before it walks.
-            const bool looking = ++frames_since_put_down <= kStartLookFrames;
-            if (!best) {
-              const core::LocalizationResult lr =
-                  localizer.Update(runner.Features(f), f.odometry.heading);
-              const auto disp = localizer.multi_spot().DisplacementToTarget(target);
-              if (looking || !disp || !lr.heading_rad) return std::nullopt;
-              return std::make_pair(*disp, *lr.heading_rad);
-            }
-            mcl_step(f);
-            const core::MclEstimate e = mcl.Estimate();
-            // Scoring only: how far the estimate is from the truth.
-            const sim::Pose2 truth = runner.robot().true_pose();
-            const double err = std::hypot(e.pose.x() - truth.x, e.pose.y() - truth.y);
-            pose_err.push_back(err);
-            if (err <= kRecoveredWithinM) {
-              if (!first_within_s) first_within_s = f.time_s - t0;
-              if (run_frames++ == 0) run_start_s = f.time_s - t0;
-              if (!recovered_s && run_frames >= kRecoveredHoldFrames) recovered_s = run_start_s;
-            } else {
-              run_frames = 0;
-            }
-            // Stand and look while the particles disagree (e.g. just after a kidnapping).
-            if (looking || e.covariance(0, 0) + e.covariance(1, 1) > kWalkMaxPositionVar) {
-              return std::nullopt;
-            }
-            return std::make_pair(Eigen::Vector2d(view_target.At(e.pose, f.joints) - e.pose.head<2>()),
-                                  e.pose.z());
-          },
-          config.quick ? 40.0 : 90.0);
+      // Best: a walk that makes no progress means the filter has settled on a wrong pose (it
+      // steers into a wall or goal); the robot then starts the filter over on the whole field,
+      // looks again and walks on, within the trial's time.
+      const double trial_s = config.quick ? 40.0 : 90.0;
+      int restarts = 0;
+      core::GotoStatus status = core::GotoStatus::kRunning;
+      while (true) {
+        status = runner.WalkTo(
+            [&](const sim::SimFrame& f) -> std::optional<std::pair<Eigen::Vector2d, double>> {
+              // Both methods: put down, the robot first looks around before it walks.
+              const bool looking = ++frames_since_put_down <= kStartLookFrames;
+              if (!best) {
+                const core::LocalizationResult lr =
+                    localizer.Update(runner.Features(f), f.odometry.heading);
+                const auto disp = localizer.multi_spot().DisplacementToTarget(target);
+                if (looking || !disp || !lr.heading_rad) return std::nullopt;
+                return std::make_pair(*disp, *lr.heading_rad);
+              }
+              mcl_step(f);
+              const core::MclEstimate e = mcl.Estimate();
+              // Scoring only: how far the estimate is from the truth.
+              const sim::Pose2 truth = runner.robot().true_pose();
+              const double err = std::hypot(e.pose.x() - truth.x, e.pose.y() - truth.y);
+              pose_err.push_back(err);
+              if (err <= kRecoveredWithinM) {
+                if (!first_within_s) first_within_s = f.time_s - t0;
+                if (run_frames++ == 0) run_start_s = f.time_s - t0;
+                if (!recovered_s && run_frames >= kRecoveredHoldFrames) recovered_s = run_start_s;
+              } else {
+                run_frames = 0;
+              }
+              // Stand and look while the particles disagree (e.g. just after a kidnapping).
+              if (looking || e.covariance(0, 0) + e.covariance(1, 1) > kWalkMaxPositionVar) {
+                return std::nullopt;
+              }
+              return std::make_pair(
+                  Eigen::Vector2d(view_target.At(e.pose, f.joints) - e.pose.head<2>()), e.pose.z());
+            },
+            trial_s - (runner.last().time_s - t0));
+        const double left_s = trial_s - (runner.last().time_s - t0);
+        if (!best || status != core::GotoStatus::kNoProgress || left_s < kRestartMinLeftS) break;
+        mcl.Initialize(bounds);
+        frames_since_put_down = 0;
+        ++restarts;
+      }
       const sim::Pose2 end = runner.robot().true_pose();
       json s;
       s["method"] = method;
@@ -871,6 +890,7 @@ json RunReturn(const ExperimentConfig& config, const ProgressFn& progress) {
         s["recovered_s"] = recovered_s ? json(*recovered_s) : json(nullptr);
         s["first_within_s"] = first_within_s ? json(*first_within_s) : json(nullptr);
         s["final_pose_error_m"] = pose_err.empty() ? 0.0 : pose_err.back();
+        s["restarts"] = restarts;
       }
       out["samples"].push_back(s);
       if (progress) {
@@ -884,13 +904,14 @@ json RunReturn(const ExperimentConfig& config, const ProgressFn& progress) {
   }
   for (const auto& m : config.methods) {
     std::vector<double> dist, xs, ys, rec;
-    int arrived = 0, recovered = 0, within_10s = 0, kidnaps = 0;
+    int arrived = 0, recovered = 0, within_10s = 0, kidnaps = 0, restarts = 0;
     for (const json& s : out["samples"]) {
       if (s["method"] != m) continue;
       dist.push_back(s["final_distance_m"]);
       xs.push_back(s["final"][0]);
       ys.push_back(s["final"][1]);
       arrived += s["status"] == "arrived";
+      restarts += s.value("restarts", 0);
       if (s.contains("recovered_s")) {
         ++kidnaps;
         if (!s["recovered_s"].is_null()) {
@@ -917,6 +938,7 @@ json RunReturn(const ExperimentConfig& config, const ProgressFn& progress) {
       out["summary"][m]["kidnap"] = {{"kidnappings", kidnaps},
                                      {"recovered", recovered},
                                      {"recovered_within_10s", within_10s},
+                                     {"filter_restarts", restarts},
                                      {"recovery_s", Quantiles(rec)}};
     }
   }
