@@ -32,6 +32,8 @@ std::string DriftCorrectionOptions::Validate() const {
     err << "drift.min_seen must be >= 1, got " << min_seen;
   } else if (min_overlap_sectors < 1) {
     err << "drift.min_overlap_sectors must be >= 1, got " << min_overlap_sectors;
+  } else if (min_corrections < 1) {
+    err << "drift.min_corrections must be >= 1, got " << min_corrections;
   } else if (!(gate_deg > 0)) {
     err << "drift.gate_deg must be > 0, got " << gate_deg;
   } else if (max_iterations < 1) {
@@ -106,10 +108,9 @@ DriftCorrectionResult CorrectScanDrift(std::span<const ScanFrame> frames,
   // m * anchor_u), so a late frame extracted at e0 + m u measures
   //   -rotation = m_true (u - anchor_u) - m u,
   // and m_true is the weighted least-squares fit of (-rotation + m u) on (u - anchor_u).
-  double m = 0.0, suu = 0.0;
+  double m = 0.0, fitted_suu = 0.0;  // fitted_suu: of the last accepted iteration
   for (int iteration = 0; iteration < o.max_iterations; ++iteration) {
-    double suw = 0.0;
-    suu = 0.0;
+    double suw = 0.0, suu = 0.0;
     int used = 0;
     for (const Closure& c : closures) {
       const ScanFrame& f = *c.frame;
@@ -130,14 +131,17 @@ DriftCorrectionResult CorrectScanDrift(std::span<const ScanFrame> frames,
       suu += w * x * x;
       ++used;
     }
-    out.corrections = used;
-    if (!(suu > 0)) break;
+    // Too few frames closed the loop: refused at the first iteration; later, the last
+    // accepted fit stands.
+    if (iteration == 0 || used >= o.min_corrections) out.corrections = used;
+    if (used < o.min_corrections || !(suu > 0)) break;
+    fitted_suu = suu;
     const double dm = suw / suu - m;
     m += dm;
     if (std::abs(dm) < o.convergence_deg * kDeg) break;
   }
   out.slope_rad = m;
-  out.fitted = suu > 0;
+  out.fitted = fitted_suu > 0;
 
   // 3. The corrected model.
   for (const ScanFrame& f : frames) {
@@ -145,7 +149,7 @@ DriftCorrectionResult CorrectScanDrift(std::span<const ScanFrame> frames,
   }
   out.error_rad = e0 + m;
   // A Brownian bridge is pinned at both ends; what is left is the error of m itself.
-  if (out.fitted) out.error_sigma_rad = std::hypot(prior_sigma_rad, 1.0 / std::sqrt(suu));
+  if (out.fitted) out.error_sigma_rad = std::hypot(prior_sigma_rad, 1.0 / std::sqrt(fitted_suu));
   return out;
 }
 

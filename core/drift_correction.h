@@ -49,6 +49,9 @@ struct DriftCorrectionOptions {
   double body_window_deg = 15.0;
   int min_seen = 3;                   // anchor sectors must be seen this often to compare; >= 1
   int min_overlap_sectors = 6;        // and a frame must have this many of them; >= 1
+  // A fit on fewer loop-closure frames is refused (fitted false, m = 0): a fast scan closes the
+  // loop on a handful of frames, and those fits were several degrees off. >= 1.
+  int min_corrections = 8;
   double gate_deg = 9.0;              // larger loop-closure residuals are ignored; > 0
   int max_iterations = 4;             // re-alignments of the late frames; >= 1
   double convergence_deg = 0.05;      // stop when m changes by less; >= 0
@@ -81,8 +84,8 @@ struct DriftCorrectionResult {
   double total_turn_rad = 0.0;   // the last frame's turned_rad
   double error_rad = 0.0;        // e0 + m: the odometry heading error at the end (odom - true)
   double error_sigma_rad = 0.0;  // hypot(prior sigma, sigma of m)
-  int corrections = 0;           // loop-closure frames used in the last iteration
-  bool fitted = false;           // some frame closed the loop
+  int corrections = 0;  // loop-closure frames of the last accepted iteration (refused: the first)
+  bool fitted = false;           // at least min_corrections frames closed the loop
 
   // e at a frame that turned `turned_rad`: the correction to subtract from its odometry heading.
   double ErrorAt(double turned_rad) const;

@@ -185,6 +185,24 @@ TEST(DriftCorrectionTest, ShortScanIsNotClosedAndOnlyRemovesThePrior) {
   EXPECT_TRUE(r.model == TrueModel(frames, 2.0, 0.0));
 }
 
+// A fit on fewer loop-closure frames than min_corrections is refused: only the prior is
+// removed, and the result says how many frames did close the loop.
+TEST(DriftCorrectionTest, TooFewLoopClosureFramesAreRefused) {
+  const testing::SyntheticPanorama scene(15);
+  const std::vector<ScanFrame> frames = Scan(scene, 5.0);
+  DriftCorrectionOptions o;
+  const DriftCorrectionResult accepted = CorrectScanDrift(frames, SmallGeometry(), 0.0, 0.0, o);
+  ASSERT_TRUE(accepted.fitted);
+  o.min_corrections = accepted.corrections + 1;
+  const DriftCorrectionResult r =
+      CorrectScanDrift(frames, SmallGeometry(), 1.0 * kDeg, 0.5 * kDeg, o);
+  EXPECT_FALSE(r.fitted);
+  EXPECT_EQ(r.corrections, accepted.corrections);
+  EXPECT_DOUBLE_EQ(r.slope_rad, 0.0);
+  EXPECT_DOUBLE_EQ(r.error_rad, 1.0 * kDeg);
+  EXPECT_DOUBLE_EQ(r.error_sigma_rad, 0.5 * kDeg);
+}
+
 TEST(DriftCorrectionTest, NoFramesKeepThePrior) {
   const DriftCorrectionResult r = CorrectScanDrift({}, SmallGeometry(), 0.1, 0.02, {});
   EXPECT_FALSE(r.fitted);
@@ -209,6 +227,8 @@ TEST(DriftCorrectionTest, ValidateNamesTheBadField) {
             std::string::npos);
   EXPECT_NE(bad([](auto& o) { o.min_seen = 0; }).find("min_seen"), std::string::npos);
   EXPECT_NE(bad([](auto& o) { o.min_overlap_sectors = 0; }).find("min_overlap_sectors"),
+            std::string::npos);
+  EXPECT_NE(bad([](auto& o) { o.min_corrections = 0; }).find("min_corrections"),
             std::string::npos);
   EXPECT_NE(bad([](auto& o) { o.gate_deg = 0; }).find("gate_deg"), std::string::npos);
   EXPECT_NE(bad([](auto& o) { o.max_iterations = 0; }).find("max_iterations"), std::string::npos);

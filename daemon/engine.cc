@@ -967,7 +967,9 @@ void Engine::LearnStep(const RobotFrame& frame) {
                           Fixed(drift_error_rad_ / kDeg, 1) + " +- " +
                           Fixed(drift_sigma_rad_ / kDeg, 1) + " deg)";
       } else {
-        g.drift_summary = ", odometry drift not corrected (the scan did not close its loop)";
+        g.drift_summary = ", odometry drift not corrected (the scan did not close its loop: " +
+                          std::to_string(dc.corrections) + " loop-closure frames, fewer than " +
+                          std::to_string(options_.learning.drift.min_corrections) + ")";
       }
     }
     g.self_model = std::make_shared<core::MatchModel>(

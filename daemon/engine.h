@@ -47,9 +47,17 @@ struct EngineOptions {
     // Loop closure of the learning scan (core/drift_correction.h, docs/daemon.md "Drift-
     // corrected learning"): the scan's frames are kept as class images, and after the scan the
     // odometry heading drift of the turn is fitted and removed from the stored model.
-    // Off by default: in the daemon the fit is often wrong (docs/daemon.md).
-    bool drift_correction = false;
-    core::DriftCorrectionOptions drift;
+    // A scan that closes its loop on fewer than drift.min_corrections frames (a fast scan)
+    // keeps the plain model.
+    bool drift_correction = true;
+    // The daemon keeps every 2nd frame of a 20 deg/s scan (a 40 MB bound), so the loop closure
+    // compares each late frame with the anchor frames within 30 degrees of its body heading
+    // (core's default 15 left 3-4 frames in the demo's scans, fewer than min_corrections).
+    core::DriftCorrectionOptions drift = [] {
+      core::DriftCorrectionOptions o;
+      o.body_window_deg = 30.0;
+      return o;
+    }();
     // Memory bound of the kept frames: when the next frame would exceed it, every second kept
     // frame is dropped and from then on only every (twice as many)-th frame is kept.
     size_t drift_buffer_bytes = 40u << 20;
