@@ -49,9 +49,10 @@ struct DriftCorrectionOptions {
   double body_window_deg = 15.0;
   int min_seen = 3;                   // anchor sectors must be seen this often to compare; >= 1
   int min_overlap_sectors = 6;        // and a frame must have this many of them; >= 1
-  // A fit on fewer loop-closure frames is refused (fitted false, m = 0): a fast scan closes the
-  // loop on a handful of frames, and those fits were several degrees off. >= 1.
-  int min_corrections = 8;
+  // A fit on fewer loop-closure frames is refused (fitted false, m = 0). A 20 deg/s scan
+  // closes on 7-20 frames (panoloc-eval return, seed 1: 17, 9, 7, 11; the 7-frame fit was
+  // within 1 degree), the daemon tests' 60 deg/s scans on 1-5. >= 1.
+  int min_corrections = 6;
   double gate_deg = 9.0;              // larger loop-closure residuals are ignored; > 0
   int max_iterations = 4;             // re-alignments of the late frames; >= 1
   double convergence_deg = 0.05;      // stop when m changes by less; >= 0

@@ -47,9 +47,10 @@ struct EngineOptions {
     // Loop closure of the learning scan (core/drift_correction.h, docs/daemon.md "Drift-
     // corrected learning"): the scan's frames are kept as class images, and after the scan the
     // odometry heading drift of the turn is fitted and removed from the stored model.
-    // A scan that closes its loop on fewer than drift.min_corrections frames (a fast scan)
-    // keeps the plain model.
-    bool drift_correction = true;
+    // Off by default: the fit is now right (docs/daemon.md), but with it the paper's position
+    // rule ended a little farther from the target in both demo worlds. A scan that closes its
+    // loop on fewer than drift.min_corrections frames keeps the plain model.
+    bool drift_correction = false;
     // The daemon keeps every 2nd frame of a 20 deg/s scan (a 40 MB bound), so the loop closure
     // compares each late frame with the anchor frames within 30 degrees of its body heading
     // (core's default 15 left 3-4 frames in the demo's scans, fewer than min_corrections).

@@ -734,7 +734,8 @@ json RunReturn(const ExperimentConfig& config, const ProgressFn& progress) {
       if (progress) {
         std::ostringstream m;
         m << method << ": learned spot " << i + 1 << "/4; odometry heading error estimated "
-          << runner.odometry_error_rad() / kDeg << " deg (truth, for scoring only: "
+          << runner.odometry_error_rad() / kDeg << " deg from " << ls.corrections
+          << " loop-closure frames (truth, for scoring only: "
           << core::WrapDeg(-runner.OdometryFrameHeading() / kDeg) << ")";
         progress(m.str());
       }
