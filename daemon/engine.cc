@@ -733,7 +733,7 @@ void Engine::DoStartGoal(Command& c) {
                                  "no position for the new spot: give one (--at X Y); there is "
                                  "no odometry anchor in this run and no position estimate"));
       }
-      g->ref_offset_rad = spots_.empty() ? 0.0 : MapFromOdomOffset();
+      g->ref_offset_rad = spots_.empty() ? 0.0 : learn_offset_rad_.value_or(MapFromOdomOffset());
       g->planner = std::make_unique<core::ScanPlanner>(options_.learning.scan);
       break;
     }
@@ -1015,6 +1015,7 @@ void Engine::LearnStep(const RobotFrame& frame) {
   }
   for (const auto& sample : g.self_samples) position_->AddAppearanceSample(spot.name, sample);
   if (!anchor_) anchor_ = Anchor{g.position, frame.odometry, g.ref_offset_rad};
+  learn_offset_rad_ = g.ref_offset_rad;
   if (!map_offset_rad_) map_offset_rad_ = g.ref_offset_rad;
   if (std::string err = ReloadSpots(); !err.empty()) {
     return FinishGoal(proto::GoalInfo::ABORTED, err);

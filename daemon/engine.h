@@ -47,9 +47,9 @@ struct EngineOptions {
     // Loop closure of the learning scan (core/drift_correction.h, docs/daemon.md "Drift-
     // corrected learning"): the scan's frames are kept as class images, and after the scan the
     // odometry heading drift of the turn is fitted and removed from the stored model.
-    // Off by default: the fit is now right (docs/daemon.md), but with it the paper's position
-    // rule ended a little farther from the target in both demo worlds. A scan that closes its
-    // loop on fewer than drift.min_corrections frames keeps the plain model.
+    // Off by default: the fit is now right (docs/daemon.md), but the demos do not show a gain
+    // yet. A scan that closes its loop on fewer than drift.min_corrections frames keeps the
+    // plain model.
     bool drift_correction = false;
     // The daemon keeps every 2nd frame of a 20 deg/s scan (a 40 MB bound), so the loop closure
     // compares each late frame with the anchor frames within 30 degrees of its body heading
@@ -270,6 +270,11 @@ class Engine : public Service {
     double map_offset_rad = 0.0;
   };
   std::optional<Anchor> anchor_;
+  // The map heading of the odometry frame by dead reckoning from the first spot learned in this
+  // run, with every later scan's fitted drift removed: the reference heading of the next learn.
+  // (The localizer's heading, map_offset_rad_, is off by up to a sector and more between spots;
+  // spots learned in its frames disagreed by that much, which the MCL took for position.)
+  std::optional<double> learn_offset_rad_;
   // The odometry heading error estimated by the learning scans' loop closures (as panoloc-eval's
   // Runner carries it): the sum of the scans' fitted drifts and its sigma. The drift itself is
   // removed from the map heading through the learn's ref_offset_rad (anchor_, map_offset_rad_).
