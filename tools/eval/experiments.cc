@@ -798,9 +798,7 @@ json RunReturn(const ExperimentConfig& config, const ProgressFn& progress) {
       double turned = 0.0, prev = runner.last().odometry.heading;
       runner.robot().SetWalk(0.0, kImprintTurnRateDegS * kDeg);
       while (turned < 2 * std::numbers::pi) {
-        if (sweep > 0 && runner.last().joints.head_pan >= limit - 2 * kDeg) sweep = -1;
-        if (sweep < 0 && runner.last().joints.head_pan <= -limit + 2 * kDeg) sweep = 1;
-        runner.robot().SetHeadTarget(sweep * limit, 0, 0);
+        runner.SweepHead(&sweep);
         const sim::SimFrame& f = runner.Step();
         turned += std::abs(WrapRad(f.odometry.heading - prev));
         prev = f.odometry.heading;

@@ -107,19 +107,23 @@ double Runner::OdometryFrameHeading() const {
                         2 * std::numbers::pi);
 }
 
+void Runner::SweepHead(int* direction) {
+  const double limit = options_.scan.head_pan_limit_deg * kDeg;
+  if (*direction > 0 && last_.joints.head_pan >= limit - 2 * kDeg) *direction = -1;
+  if (*direction < 0 && last_.joints.head_pan <= -limit + 2 * kDeg) *direction = 1;
+  robot_->SetHeadTarget(*direction * limit, options_.scan.head_tilt_deg * kDeg, 0.0);
+}
+
 core::GotoStatus Runner::WalkTo(const EstimateFn& estimate, double max_seconds) {
   core::GotoOptions go = options_.go_to;
   go.timeout_s = std::min(go.timeout_s, max_seconds);
   core::GotoController controller(go);
-  const double limit = options_.scan.head_pan_limit_deg * kDeg;
   int sweep = 1;
   const double t_start = last_.time_s;
   while (true) {
     const sim::SimFrame& f = Step();
     if (f.time_s - t_start > max_seconds) break;
-    if (sweep > 0 && f.joints.head_pan >= limit - 2 * kDeg) sweep = -1;
-    if (sweep < 0 && f.joints.head_pan <= -limit + 2 * kDeg) sweep = 1;
-    robot_->SetHeadTarget(sweep * limit, options_.scan.head_tilt_deg * kDeg, 0.0);
+    SweepHead(&sweep);
     const auto est = estimate(f);
     if (!est) {
       robot_->SetWalk(0, 0);

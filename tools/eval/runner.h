@@ -74,6 +74,11 @@ class Runner {
   }
   double odometry_error_rad() const { return drift_e_; }
 
+  // One step of the side-to-side head sweep (to +-scan.head_pan_limit_deg at scan.head_tilt_deg):
+  // turns `*direction` (+1 or -1) around at the limit reached by the last frame and sets the
+  // head target. Call it once a frame.
+  void SweepHead(int* direction);
+
   // Stops walking, points the head and steps `frames` frames; returns the last frame.
   const sim::SimFrame& Hold(double pan_rad, double tilt_rad, int frames);
 
