@@ -17,6 +17,7 @@ add_library(panoloc_core STATIC
   scan_planner.cc
   sector_features.cc
   spot_depth.cc
+  view_target.cc
 )
 target_include_directories(panoloc_core PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(panoloc_core PUBLIC Eigen3::Eigen)
@@ -38,6 +39,7 @@ panoloc_test(panorama_model_test LIBS panoloc_core panoloc_core_testing)
 panoloc_test(scan_planner_test LIBS panoloc_core panoloc_core_testing)
 panoloc_test(sector_features_test LIBS panoloc_core panoloc_core_testing)
 panoloc_test(spot_depth_test LIBS panoloc_core panoloc_core_testing)
+panoloc_test(view_target_test LIBS panoloc_core)
 
 # Test fixtures shared by core's tests, benchmarks and demos.
 add_library(panoloc_core_testing STATIC testing/synthetic_panorama.cc testing/textured_room.cc)
