@@ -58,6 +58,8 @@ std::string MclOptions::Validate() const {
   } else if (!(alpha_slow > 0.0 && alpha_slow < alpha_fast)) {
     err << "mcl.alpha_slow must be in (0, mcl.alpha_fast = " << alpha_fast << "), got "
         << alpha_slow;
+  } else if (!(max_random_fraction > 0.0 && max_random_fraction <= 1.0)) {
+    err << "mcl.max_random_fraction must be in (0, 1], got " << max_random_fraction;
   } else if (!(resample_ess_fraction > 0.0 && resample_ess_fraction <= 1.0)) {
     err << "mcl.resample_ess_fraction must be in (0, 1], got " << resample_ess_fraction;
   } else if (!(roughening_xy_m >= 0.0 && std::isfinite(roughening_xy_m))) {
@@ -370,7 +372,9 @@ bool MonteCarloLocalizer::Update(std::span<const MclMeasurement> measurements) {
   const double inv = 1.0 / num_averaged_;
   w_slow_ += std::max(options_.alpha_slow, inv) * (w_avg - w_slow_);
   w_fast_ += std::max(options_.alpha_fast, inv) * (w_avg - w_fast_);
-  const double p_random = w_slow_ > 0.0 ? std::max(0.0, 1.0 - w_fast_ / w_slow_) : 0.0;
+  const double p_random =
+      w_slow_ > 0.0 ? std::clamp(1.0 - w_fast_ / w_slow_, 0.0, options_.max_random_fraction)
+                    : 0.0;
   const int num_random = std::min(n, static_cast<int>(p_random * n + rng_.Uniform()));
 
   // 4. Resample or replace.

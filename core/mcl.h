@@ -67,6 +67,11 @@ struct MclOptions {
   double alpha_slow = 0.001;           // (0, 1), < alpha_fast
   double alpha_fast = 0.1;             // (0, 1]
   double resample_ess_fraction = 0.5;  // (0, 1]
+  // At most this fraction of the particles is replaced by random ones per Update, (0, 1]. Where
+  // the measurement model fits the true pose worse than where w_slow was learned (between the
+  // spots of a small room), 1 - w_fast / w_slow stays high for many frames, and replacing that
+  // many particles on every frame lets random ones that happen to fit this frame win.
+  double max_random_fraction = 1.0;
   // After resampling each copy is moved by a Gaussian with covariance h^2 C + diag(r_xy^2,
   // r_xy^2, r_heading^2): C the weighted covariance of the set before resampling, h =
   // regularization * 0.97 N^(-1/7) (the optimal bandwidth of a regularised particle filter in 3

@@ -308,6 +308,45 @@ TEST(MclTest, RecoversFromAKidnapping) {
   EXPECT_LT(HeadingErrorDeg(mcl.Estimate(), truth), 3.0);
 }
 
+// The recovery cap: after the same kidnapping no update replaces more than 3 % of the
+// particles (15 of 500), and the robot is still found, later than without the cap.
+TEST(MclTest, RecoveryCapBoundsTheRandomParticlesPerUpdate) {
+  auto run = [](double cap, int* max_injected) {
+    SyntheticWorld world;
+    MclOptions o;
+    o.max_random_fraction = cap;
+    MonteCarloLocalizer mcl(o);
+    mcl.Initialize(Room());
+    Eigen::Vector3d truth(0.5, 0.4, 10.0 * kDeg);
+    double odom = 0.0;
+    for (int k = 0; k < 40; ++k) {
+      mcl.Predict(Step(&truth, &odom));
+      mcl.Update(world.Measure(truth, odom));
+    }
+    truth = Eigen::Vector3d(-0.6, -0.5, -150.0 * kDeg);
+    *max_injected = 0;
+    for (int k = 0; k < 300; ++k) {
+      mcl.Predict(Step(&truth, &odom));
+      mcl.Update(world.Measure(truth, odom));
+      *max_injected = std::max(*max_injected, mcl.last_injected());
+      const MclEstimate e = mcl.Estimate();
+      if (PositionError(e, truth) < 0.3 && HeadingErrorDeg(e, truth) < 10.0) return k + 1;
+    }
+    return -1;
+  };
+  int max_uncapped = 0, max_capped = 0;
+  const int uncapped = run(1.0, &max_uncapped);
+  const int capped = run(0.03, &max_capped);
+  std::cout << "recovered after " << uncapped << " updates (at most " << max_uncapped
+            << " random particles per update), capped at 3 %: " << capped << " (at most "
+            << max_capped << ")\n";
+  EXPECT_GT(max_uncapped, 15);
+  EXPECT_LE(max_capped, 15);
+  ASSERT_GT(uncapped, 0);
+  ASSERT_GT(capped, 0);
+  EXPECT_GE(capped, uncapped);
+}
+
 TEST(MclTest, SameSeedSameResultDifferentSeedDifferentParticles) {
   auto run = [](uint32_t seed) {
     SyntheticWorld world;  // same measurements for all runs
@@ -600,6 +639,11 @@ TEST(MclTest, OptionsNameTheBadField) {
     o.parallax_clip = bad;
     EXPECT_NE(o.Validate().find("mcl.parallax_clip"), std::string::npos) << bad;
     EXPECT_THROW(MonteCarloLocalizer{o}, std::invalid_argument);
+  }
+  for (double bad : {0.0, -0.1, 1.5}) {
+    o = {};
+    o.max_random_fraction = bad;
+    EXPECT_NE(o.Validate().find("mcl.max_random_fraction"), std::string::npos) << bad;
   }
   o = {};
   o.bearing.min_sigma_deg = 0;
