@@ -8,7 +8,9 @@
 #include "core/color_calibration.h"
 #include "core/panorama_model.h"
 #include "core/sector_features.h"
+#include "core/spot_depth.h"
 #include "core/testing/synthetic_panorama.h"
+#include "core/testing/textured_room.h"
 
 namespace panoloc::core {
 namespace {
@@ -106,6 +108,33 @@ void BM_FrameAgainstSpots(benchmark::State& state) {
   }
 }
 BENCHMARK(BM_FrameAgainstSpots)->Arg(1)->Arg(4)->Arg(20)->Unit(benchmark::kMicrosecond);
+
+// Work done once when the spots change (MCL's parallax measurement): four spots about 1.2 m
+// apart in the textured test room; the sector depths, and the frames' refinement before them.
+struct DepthFixture {
+  std::vector<PanoramaModel> models;
+  std::vector<SpotView> views;
+  DepthFixture() {
+    const testing::TexturedRoom room = testing::TexturedRoom::Irregular();
+    const std::vector<Eigen::Vector2d> at = {{-0.6, -0.5}, {0.7, -0.4}, {0.5, 0.7}, {-0.5, 0.6}};
+    for (const auto& p : at) models.push_back(room.LearnSpot(p, 0.0));
+    for (size_t j = 0; j < at.size(); ++j) {
+      views.push_back({at[j], j == 0 ? 0.0 : 2.0 * kDeg * j, &models[j]});
+    }
+  }
+};
+
+void BM_EstimateSectorDepths(benchmark::State& state) {
+  static const DepthFixture f;
+  for (auto _ : state) benchmark::DoNotOptimize(EstimateSectorDepths(f.views));
+}
+BENCHMARK(BM_EstimateSectorDepths)->Unit(benchmark::kMillisecond);
+
+void BM_RefineSpotFrames(benchmark::State& state) {
+  static const DepthFixture f;
+  for (auto _ : state) benchmark::DoNotOptimize(RefineSpotFrames(f.views));
+}
+BENCHMARK(BM_RefineSpotFrames)->Unit(benchmark::kMillisecond);
 
 }  // namespace
 }  // namespace panoloc::core

@@ -73,36 +73,45 @@ std::string SpotDepthOptions::Validate() const {
   return err.str();
 }
 
-std::vector<SectorDepths> EstimateSectorDepths(std::span<const SpotView> spots,
-                                               const SpotDepthOptions& options) {
-  if (const std::string e = options.Validate(); !e.empty()) {
-    throw std::invalid_argument("EstimateSectorDepths: " + e);
-  }
-  const int n = static_cast<int>(spots.size());
+namespace {
+
+// The similarity matrices S_AB of every ordered pair of spots at distinct positions (they do
+// not depend on the spots' frames), and the candidate depths: what every sweep reuses.
+struct SweepInputs {
+  int n = 0;
   std::vector<Tables> tables;
-  tables.reserve(n);
+  std::vector<double> depths;
+  // sim[a * n + b]: kNumSectors x kNumSectors, empty for a == b or coincident spots.
+  std::vector<std::vector<double>> sim;
+};
+
+SweepInputs PrepareSweep(std::span<const SpotView> spots, const SpotDepthOptions& options,
+                         const char* caller) {
+  if (const std::string e = options.Validate(); !e.empty()) {
+    throw std::invalid_argument(std::string(caller) + ": " + e);
+  }
+  SweepInputs in;
+  in.n = static_cast<int>(spots.size());
+  in.tables.reserve(in.n);
   for (const SpotView& v : spots) {
-    if (v.model == nullptr) throw std::invalid_argument("EstimateSectorDepths: null model");
-    tables.push_back(MakeTables(*v.model, options.log_floor_probability));
+    if (v.model == nullptr) throw std::invalid_argument(std::string(caller) + ": null model");
+    in.tables.push_back(MakeTables(*v.model, options.log_floor_probability));
   }
   // Candidate depths, even in 1 / r; the last is max_depth_m.
-  std::vector<double> depths(options.num_depths);
+  in.depths.resize(options.num_depths);
   const double inv_near = 1.0 / options.min_depth_m, inv_far = 1.0 / options.max_depth_m;
   for (int i = 0; i < options.num_depths; ++i) {
-    depths[i] = 1.0 / (inv_near + (inv_far - inv_near) * i / (options.num_depths - 1));
+    in.depths[i] = 1.0 / (inv_near + (inv_far - inv_near) * i / (options.num_depths - 1));
   }
-
-  std::vector<SectorDepths> out(n);
-  std::vector<double> sim(static_cast<size_t>(kNumSectors) * kNumSectors);
-  std::vector<double> score(static_cast<size_t>(kNumSectors) * options.num_depths);
-  for (int a = 0; a < n; ++a) {
-    std::fill(score.begin(), score.end(), 0.0);
-    std::array<int, kNumSectors> voters{};
-    for (int b = 0; b < n; ++b) {
+  in.sim.resize(static_cast<size_t>(in.n) * in.n);
+  for (int a = 0; a < in.n; ++a) {
+    for (int b = 0; b < in.n; ++b) {
       if (b == a || (spots[b].position - spots[a].position).norm() < 1e-6) continue;
+      std::vector<double>& sim = in.sim[static_cast<size_t>(a) * in.n + b];
+      sim.resize(static_cast<size_t>(kNumSectors) * kNumSectors);
       // S_AB, each row relative to its best column.
-      const Tables& ta = tables[a];
-      const Tables& tb = tables[b];
+      const Tables& ta = in.tables[a];
+      const Tables& tb = in.tables[b];
       for (int i = 0; i < kNumSectors; ++i) {
         double best = -1e300;
         for (int j = 0; j < kNumSectors; ++j) {
@@ -131,34 +140,84 @@ std::vector<SectorDepths> EstimateSectorDepths(std::span<const SpotView> spots,
           s = (s <= -1e299 || best <= -1e299) ? mean : s - best;
         }
       }
-      // Sweep.
-      for (int i = 0; i < kNumSectors; ++i) {
-        if (!ta.seen[i]) continue;
-        ++voters[i];
-        const double phi = spots[a].frame_rad + (i + 0.5) * kSectorRad;
-        const Eigen::Vector2d u(std::cos(phi), std::sin(phi));
-        const double* row = &sim[static_cast<size_t>(i) * kNumSectors];
-        for (int d = 0; d < options.num_depths; ++d) {
-          const Eigen::Vector2d l = spots[a].position + depths[d] * u - spots[b].position;
-          const double c = SectorCoordinate(std::atan2(l.y(), l.x()) - spots[b].frame_rad);
-          const int k = static_cast<int>(c);
-          const double f = c - k;
-          score[static_cast<size_t>(i) * options.num_depths + d] +=
-              (1.0 - f) * row[k] + f * row[(k + 1) % kNumSectors];
-        }
+    }
+  }
+  return in;
+}
+
+// The sweep of spot a with the given frames: score[i * num_depths + d] summed over the other
+// spots, and how many spots voted for each sector.
+void SweepSpot(const SweepInputs& in, std::span<const SpotView> spots,
+               std::span<const double> frames, int a, std::vector<double>* score,
+               std::array<int, kNumSectors>* voters) {
+  const int nd = static_cast<int>(in.depths.size());
+  score->assign(static_cast<size_t>(kNumSectors) * nd, 0.0);
+  voters->fill(0);
+  const Tables& ta = in.tables[a];
+  for (int b = 0; b < in.n; ++b) {
+    const std::vector<double>& sim = in.sim[static_cast<size_t>(a) * in.n + b];
+    if (sim.empty()) continue;
+    for (int i = 0; i < kNumSectors; ++i) {
+      if (!ta.seen[i]) continue;
+      ++(*voters)[i];
+      const double phi = frames[a] + (i + 0.5) * kSectorRad;
+      const Eigen::Vector2d u(std::cos(phi), std::sin(phi));
+      const double* row = &sim[static_cast<size_t>(i) * kNumSectors];
+      double* out = &(*score)[static_cast<size_t>(i) * nd];
+      for (int d = 0; d < nd; ++d) {
+        const Eigen::Vector2d l = spots[a].position + in.depths[d] * u - spots[b].position;
+        const double c = SectorCoordinate(std::atan2(l.y(), l.x()) - frames[b]);
+        const int k = static_cast<int>(c);
+        const double f = c - k;
+        out[d] += (1.0 - f) * row[k] + f * row[(k + 1) % kNumSectors];
       }
     }
+  }
+}
+
+// How well the spots' models agree with each other for the given frames: the sum over every
+// spot's seen sectors of the best depth's score.
+double Consistency(const SweepInputs& in, std::span<const SpotView> spots,
+                   std::span<const double> frames, std::vector<double>* score) {
+  const int nd = static_cast<int>(in.depths.size());
+  std::array<int, kNumSectors> voters;
+  double total = 0.0;
+  for (int a = 0; a < in.n; ++a) {
+    SweepSpot(in, spots, frames, a, score, &voters);
+    for (int i = 0; i < kNumSectors; ++i) {
+      if (voters[i] == 0) continue;
+      const double* s = &(*score)[static_cast<size_t>(i) * nd];
+      total += *std::max_element(s, s + nd);
+    }
+  }
+  return total;
+}
+
+}  // namespace
+
+std::vector<SectorDepths> EstimateSectorDepths(std::span<const SpotView> spots,
+                                               const SpotDepthOptions& options) {
+  const SweepInputs in = PrepareSweep(spots, options, "EstimateSectorDepths");
+  const int n = in.n;
+  const int nd = options.num_depths;
+  std::vector<double> frames(n);
+  for (int a = 0; a < n; ++a) frames[a] = spots[a].frame_rad;
+  std::vector<SectorDepths> out(n);
+  std::vector<double> score;
+  std::array<int, kNumSectors> voters;
+  for (int a = 0; a < n; ++a) {
+    SweepSpot(in, spots, frames, a, &score, &voters);
     SectorDepths& sd = out[a];
-    sd.seen = tables[a].seen;
+    sd.seen = in.tables[a].seen;
     std::vector<double> measured;
     for (int i = 0; i < kNumSectors; ++i) {
-      const double* s = &score[static_cast<size_t>(i) * options.num_depths];
-      const int best = static_cast<int>(std::max_element(s, s + options.num_depths) - s);
-      const double margin = s[best] - s[options.num_depths - 1];
-      sd.depth_m[i] = depths[best];
+      const double* s = &score[static_cast<size_t>(i) * nd];
+      const int best = static_cast<int>(std::max_element(s, s + nd) - s);
+      const double margin = s[best] - s[nd - 1];
+      sd.depth_m[i] = in.depths[best];
       sd.margin[i] = margin;
       sd.measured[i] = voters[i] > 0 && margin >= options.min_margin;
-      if (sd.measured[i]) measured.push_back(depths[best]);
+      if (sd.measured[i]) measured.push_back(in.depths[best]);
     }
     sd.num_measured = static_cast<int>(measured.size());
     if (options.median_window > 1) {
@@ -192,6 +251,63 @@ std::vector<SectorDepths> EstimateSectorDepths(std::span<const SpotView> spots,
     }
   }
   return out;
+}
+
+std::string SpotFrameOptions::Validate() const {
+  std::ostringstream err;
+  if (!(max_correction_deg > 0.0 && max_correction_deg <= 45.0)) {
+    err << "spot_frames.max_correction_deg must be in (0, 45], got " << max_correction_deg;
+  } else if (!(step_deg > 0.0 && step_deg <= max_correction_deg)) {
+    err << "spot_frames.step_deg must be in (0, max_correction_deg], got " << step_deg;
+  } else if (rounds < 1) {
+    err << "spot_frames.rounds must be >= 1, got " << rounds;
+  }
+  return err.str();
+}
+
+SpotFrameResult RefineSpotFrames(std::span<const SpotView> spots, const SpotFrameOptions& options,
+                                 const SpotDepthOptions& depth_options) {
+  if (const std::string e = options.Validate(); !e.empty()) {
+    throw std::invalid_argument("RefineSpotFrames: " + e);
+  }
+  const SweepInputs in = PrepareSweep(spots, depth_options, "RefineSpotFrames");
+  SpotFrameResult r;
+  r.frame_rad.resize(in.n);
+  for (int a = 0; a < in.n; ++a) r.frame_rad[a] = spots[a].frame_rad;
+  r.correction_rad.assign(in.n, 0.0);
+  std::vector<double> score;
+  r.initial_consistency = r.consistency = Consistency(in, spots, r.frame_rad, &score);
+  if (in.n < 3) return r;  // one other spot: a rotation trades against the depths freely
+  constexpr double kDeg = std::numbers::pi / 180.0;
+  const int steps = static_cast<int>(std::floor(options.max_correction_deg / options.step_deg));
+  // Coordinate ascent over every spot but the first (which fixes the map frame), each round
+  // over the whole range around the original frame.
+  for (int round = 0; round < options.rounds; ++round) {
+    bool changed = false;
+    for (int a = 1; a < in.n; ++a) {
+      const double original = spots[a].frame_rad;
+      int best_k = static_cast<int>(std::lround(r.correction_rad[a] / (options.step_deg * kDeg)));
+      double best = r.consistency;
+      auto try_step = [&](int k) {
+        if (k < -steps || k > steps || k == best_k) return;
+        r.frame_rad[a] = original + k * options.step_deg * kDeg;
+        const double v = Consistency(in, spots, r.frame_rad, &score);
+        if (v > best) best = v, best_k = k;
+      };
+      // Coarse to fine: every 4th step over the range, then the steps around the best.
+      for (int k = -steps; k <= steps; k += 4) try_step(k);
+      const int coarse = best_k;
+      for (int k = coarse - 3; k <= coarse + 3; ++k) try_step(k);
+      const double best_c = best_k * options.step_deg * kDeg;
+      r.frame_rad[a] = original + best_c;
+      if (best_c != r.correction_rad[a]) changed = true;
+      r.correction_rad[a] = best_c;
+      r.consistency = best;
+    }
+    ++r.rounds;
+    if (!changed) break;
+  }
+  return r;
 }
 
 }  // namespace panoloc::core

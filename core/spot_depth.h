@@ -63,6 +63,41 @@ struct SectorDepths {
 std::vector<SectorDepths> EstimateSectorDepths(std::span<const SpotView> spots,
                                                const SpotDepthOptions& options = {});
 
+// Refinement of the spots' frames (beyond the paper). A spot's model is built in the frame of
+// the odometry heading during its scan, so the models of spots learned one after the other
+// carry the odometry heading error left between their scans (each scan's loop closure fixes
+// its own turn's drift, not the sum). In panoloc-eval's return experiment a few degrees of that
+// error move the parallax measurement's best position by 0.1-0.3 m. The plane sweep tells how
+// well the models agree about the scene at the given positions: with three or more spots a
+// rotation of one spot's frame cannot be absorbed by the depths, so the frames that make the
+// models agree best are the right ones. Coordinate ascent: every spot but the first (which
+// fixes the map frame) in turn, over corrections in [-max_correction_deg, max_correction_deg]
+// in steps of step_deg (every 4th step, then the 3 either side of the best), maximising the sum
+// over every spot's seen sectors of the best depth's score; repeated until no correction
+// changes or `rounds` rounds. A rotation of all the models together against the positions is
+// not found this way (in the textured test room such a 3-degree error moved the objective's
+// best by 0.5 degrees only).
+struct SpotFrameOptions {
+  double max_correction_deg = 8.0;  // (0, 45]
+  double step_deg = 0.25;           // (0, max_correction_deg]
+  int rounds = 3;                   // >= 1
+  std::string Validate() const;
+};
+
+struct SpotFrameResult {
+  std::vector<double> frame_rad;       // refined frames, one per spot (input order)
+  std::vector<double> correction_rad;  // refined minus given; 0 for the first spot
+  double initial_consistency = 0.0;    // the objective at the given frames, nats
+  double consistency = 0.0;            // at the refined ones (>= initial_consistency)
+  int rounds = 0;                      // rounds run (0 with fewer than 3 spots)
+};
+
+// Throws std::invalid_argument for invalid options or a null model. With fewer than three
+// spots the frames are returned unchanged.
+SpotFrameResult RefineSpotFrames(std::span<const SpotView> spots,
+                                 const SpotFrameOptions& options = {},
+                                 const SpotDepthOptions& depth_options = {});
+
 // The depth of `depths` at a spot-frame azimuth (radians, any range), interpolated linearly
 // between sector centres. Inline: MCL's parallax measurement calls it for every particle.
 inline double DepthAt(const SectorDepths& depths, double azimuth_rad) {

@@ -368,5 +368,61 @@ TEST(SpotDepthTest, DepthAtInterpolatesBetweenSectorCentresAndWraps) {
   }
 }
 
+TEST(SpotFramesTest, OptionsNameTheBadField) {
+  SpotFrameOptions o;
+  EXPECT_EQ(o.Validate(), "");
+  o.max_correction_deg = 0.0;
+  EXPECT_NE(o.Validate().find("spot_frames.max_correction_deg"), std::string::npos);
+  o = {};
+  o.step_deg = 2.0 * o.max_correction_deg;
+  EXPECT_NE(o.Validate().find("spot_frames.step_deg"), std::string::npos);
+  o = {};
+  o.rounds = 0;
+  EXPECT_NE(o.Validate().find("spot_frames.rounds"), std::string::npos);
+  o.rounds = 1;
+  const TexturedRoom room = TexturedRoom::Irregular();
+  Learned l = Learn(room, SpotPositions(), {0.0, 0.0, 0.0, 0.0});
+  o.step_deg = -1.0;
+  EXPECT_THROW(RefineSpotFrames(l.views, o), std::invalid_argument);
+}
+
+// Three spots' models carry a heading error (their views are told frames 3, -2 and 4 degrees
+// off what they were learned in, the first none): the refinement finds each error to within a
+// step and a half, and the models' agreement grows. Frames that are right stay within two steps
+// (measured: two of the three move by -0.5 degrees, the sweep's interpolation between
+// 4.5-degree sectors).
+TEST(SpotFramesTest, FindsTheRotationErrorsOfTheModels) {
+  const TexturedRoom room = TexturedRoom::Irregular();
+  const std::vector<double> truth = {0.0, 0.3, -0.2, 0.5};
+  Learned l = Learn(room, SpotPositions(), truth);
+  const SpotFrameResult right = RefineSpotFrames(l.views);
+  for (size_t j = 0; j < truth.size(); ++j) {
+    EXPECT_NEAR(right.correction_rad[j], 0.0, 0.5 * kDeg + 1e-9) << j;
+  }
+  const std::vector<double> error_deg = {0.0, 3.0, -2.0, 4.0};
+  for (size_t j = 0; j < truth.size(); ++j) l.views[j].frame_rad = truth[j] + error_deg[j] * kDeg;
+  const SpotFrameResult r = RefineSpotFrames(l.views);
+  ASSERT_EQ(r.frame_rad.size(), truth.size());
+  EXPECT_EQ(r.correction_rad[0], 0.0);  // the first spot fixes the map frame
+  for (size_t j = 1; j < truth.size(); ++j) {
+    EXPECT_NEAR(r.correction_rad[j] / kDeg, -error_deg[j], 0.375) << j;
+    EXPECT_NEAR(r.frame_rad[j], l.views[j].frame_rad + r.correction_rad[j], 1e-12) << j;
+  }
+  EXPECT_GT(r.consistency, r.initial_consistency);
+  EXPECT_GE(r.rounds, 1);
+}
+
+// Two spots: a rotation of one trades against the depths, so nothing is changed.
+TEST(SpotFramesTest, LeavesTwoSpotsAlone) {
+  const TexturedRoom room = TexturedRoom::Irregular();
+  const auto positions = SpotPositions();
+  Learned l = Learn(room, {positions[0], positions[1]}, {0.0, 0.0});
+  l.views[1].frame_rad = 3.0 * kDeg;
+  const SpotFrameResult r = RefineSpotFrames(l.views);
+  EXPECT_EQ(r.rounds, 0);
+  EXPECT_EQ(r.frame_rad[1], 3.0 * kDeg);
+  EXPECT_EQ(r.correction_rad[1], 0.0);
+}
+
 }  // namespace
 }  // namespace panoloc::core
