@@ -4,6 +4,7 @@
 #include <array>
 #include <cmath>
 #include <cstdio>
+#include <limits>
 #include <stdexcept>
 #include <string>
 #include <utility>
@@ -64,9 +65,10 @@ Status CheckSpotFields(const std::string& name, double x, double y, double headi
   return OkStatus();
 }
 
-// Checks the confidences and pose of a target; `names` must be sorted.
+// Checks the confidences, pose and views of a target; `sorted` and `views` must be sorted.
 Status CheckTargetFields(const std::string& name, const std::vector<SpotConfidence>& sorted,
-                         const std::optional<PlanarPose>& pose, const std::string& prefix) {
+                         const std::optional<PlanarPose>& pose,
+                         const std::vector<TargetView>& views, const std::string& prefix) {
   if (Status s = ValidateName(name, (prefix + ".name").c_str()); !s.ok()) return s;
   for (size_t i = 0; i < sorted.size(); ++i) {
     const std::string field = prefix + ".confidences[" + sorted[i].spot_name + "]";
@@ -89,7 +91,30 @@ Status CheckTargetFields(const std::string& name, const std::vector<SpotConfiden
       return s;
     }
   }
+  for (size_t i = 0; i < views.size(); ++i) {
+    const TargetView& v = views[i];
+    const std::string field = prefix + ".views[" + std::to_string(i) + "]";
+    if (v.bin < 0 || v.bin >= kTargetViewBins) {
+      return InvalidArgumentError(field + ".bin is " + std::to_string(v.bin) + "; expected 0.." +
+                                  std::to_string(kTargetViewBins - 1));
+    }
+    if (i > 0 && views[i - 1].bin == v.bin) {
+      return InvalidArgumentError(prefix + ".views lists bin " + std::to_string(v.bin) + " twice");
+    }
+    if (Status s = CheckFinite(v.x_m, field + ".x_m"); !s.ok()) return s;
+    if (Status s = CheckFinite(v.y_m, field + ".y_m"); !s.ok()) return s;
+    if (v.count <= 0) {
+      return InvalidArgumentError(field + ".count is " + std::to_string(v.count) +
+                                  "; expected > 0");
+    }
+  }
   return OkStatus();
+}
+
+std::vector<TargetView> SortedViews(std::vector<TargetView> v) {
+  std::stable_sort(v.begin(), v.end(),
+                   [](const TargetView& a, const TargetView& b) { return a.bin < b.bin; });
+  return v;
 }
 
 std::vector<SpotConfidence> SortedConfidences(std::vector<SpotConfidence> c) {
@@ -406,7 +431,7 @@ Status FromProto(const proto::StoredSpot& stored, Spot* out) {
 
 Status Validate(const Target& target) {
   return CheckTargetFields(target.name, SortedConfidences(target.confidences), target.pose,
-                           "Target");
+                           SortedViews(target.views), "Target");
 }
 
 proto::StoredTarget ToProto(const Target& target) {
@@ -423,6 +448,13 @@ proto::StoredTarget ToProto(const Target& target) {
     pose->set_x_m(target.pose->x_m);
     pose->set_y_m(target.pose->y_m);
     pose->set_heading_rad(target.pose->heading_rad);
+  }
+  for (const TargetView& v : SortedViews(target.views)) {
+    proto::StoredTarget::View* pv = p.add_views();
+    pv->set_bin(static_cast<uint32_t>(v.bin));
+    pv->set_x_m(v.x_m);
+    pv->set_y_m(v.y_m);
+    pv->set_count(static_cast<uint32_t>(v.count));
   }
   p.set_created_time_us(target.created_time_us);
   return p;
@@ -444,10 +476,31 @@ Status FromProto(const proto::StoredTarget& stored, Target* out) {
   if (stored.has_pose()) {
     pose = PlanarPose{stored.pose().x_m(), stored.pose().y_m(), stored.pose().heading_rad()};
   }
-  if (Status s = CheckTargetFields(stored.name(), confidences, pose, prefix); !s.ok()) return s;
+  std::vector<TargetView> views;
+  views.reserve(stored.views_size());
+  for (int i = 0; i < stored.views_size(); ++i) {
+    const auto& pv = stored.views(i);
+    // Checked before narrowing to int; CheckTargetFields checks the rest.
+    const std::string field = prefix + ".views[" + std::to_string(i) + "]";
+    if (pv.bin() >= static_cast<uint32_t>(kTargetViewBins)) {
+      return InvalidArgumentError(field + ".bin is " + std::to_string(pv.bin()) +
+                                  "; expected 0.." + std::to_string(kTargetViewBins - 1));
+    }
+    if (pv.count() > static_cast<uint32_t>(std::numeric_limits<int>::max())) {
+      return InvalidArgumentError(field + ".count is " + std::to_string(pv.count()) +
+                                  "; too large");
+    }
+    views.push_back(
+        {static_cast<int>(pv.bin()), pv.x_m(), pv.y_m(), static_cast<int>(pv.count())});
+  }
+  views = SortedViews(std::move(views));
+  if (Status s = CheckTargetFields(stored.name(), confidences, pose, views, prefix); !s.ok()) {
+    return s;
+  }
   out->name = stored.name();
   out->confidences = std::move(confidences);
   out->pose = pose;
+  out->views = std::move(views);
   out->created_time_us = stored.created_time_us();
   return OkStatus();
 }

@@ -247,15 +247,22 @@ TEST(NameTest, AcceptsUtf8AndRejectsBadNames) {
 TEST(TargetConversionTest, RoundTripsWithAndWithoutPoseAndSortsConfidences) {
   for (bool with_pose : {true, false}) {
     Target t = RandomTarget("sofa", {"zeta", "alpha", "mid"}, 13, with_pose);
+    std::reverse(t.views.begin(), t.views.end());  // sorted on the way back
     ASSERT_TRUE(Validate(t).ok());
     Target back;
     ASSERT_TRUE(FromProto(Reparse(ToProto(t)), &back).ok());
     std::sort(
         t.confidences.begin(), t.confidences.end(),
         [](const SpotConfidence& a, const SpotConfidence& b) { return a.spot_name < b.spot_name; });
+    std::sort(t.views.begin(), t.views.end(),
+              [](const TargetView& a, const TargetView& b) { return a.bin < b.bin; });
     EXPECT_EQ(back, t);
     EXPECT_EQ(back.confidences.front().spot_name, "alpha");
     EXPECT_EQ(back.pose.has_value(), with_pose);
+    EXPECT_EQ(back.views.size(), with_pose ? 8u : 0u);
+    if (with_pose) {
+      EXPECT_EQ(back.views.front().bin, 2);
+    }
   }
 }
 
@@ -270,6 +277,34 @@ TEST(TargetConversionTest, RejectsDuplicateAndBadConfidences) {
   EXPECT_THAT(Validate(t).message, HasSubstr("pose.heading_rad is not finite"));
   t = RandomTarget("", {"a"}, 14);
   EXPECT_THAT(Validate(t).message, HasSubstr("name is empty"));
+}
+
+TEST(TargetConversionTest, RejectsBadViews) {
+  const Target good = RandomTarget("sofa", {"a"}, 16);
+  ASSERT_FALSE(good.views.empty());
+  Target t = good;
+  t.views.push_back(t.views.front());
+  EXPECT_THAT(Validate(t).message, HasSubstr("lists bin " + std::to_string(t.views[0].bin) + " twice"));
+  t = good;
+  t.views[0].bin = kTargetViewBins;
+  EXPECT_THAT(Validate(t).message, HasSubstr(".bin is 24; expected 0..23"));
+  t = good;
+  t.views[0].count = 0;
+  EXPECT_THAT(Validate(t).message, HasSubstr(".count is 0; expected > 0"));
+  t = good;
+  t.views[0].y_m = std::numeric_limits<double>::quiet_NaN();
+  EXPECT_THAT(Validate(t).message, HasSubstr(".y_m is not finite"));
+  // From the stored form: a bin out of range, a count beyond int.
+  proto::StoredTarget p = ToProto(good);
+  p.mutable_views(1)->set_bin(4000000000u);
+  Target back;
+  EXPECT_THAT(FromProto(p, &back).message, HasSubstr("views[1].bin is 4000000000"));
+  p = ToProto(good);
+  p.mutable_views(0)->set_count(3000000000u);
+  EXPECT_THAT(FromProto(p, &back).message, HasSubstr("views[0].count is 3000000000"));
+  p = ToProto(good);
+  p.mutable_views(0)->set_count(0);
+  EXPECT_THAT(FromProto(p, &back).message, HasSubstr("views[0].count is 0"));
 }
 
 // ---------------------------------------------------------------------------- robustness

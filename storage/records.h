@@ -60,13 +60,30 @@ struct SpotConfidence {
   friend bool operator==(const SpotConfidence&, const SpotConfidence&) = default;
 };
 
+// Bins of a target's per-view positions (core::ViewTarget: 12 view directions times 2 head sweep
+// directions).
+inline constexpr int kTargetViewBins = 24;
+
+// The mean position estimate at a target while the camera looked along one view direction
+// (beyond the paper: the Monte Carlo estimate swings with the view, docs/algorithm.md).
+struct TargetView {
+  int bin = 0;       // [0, kTargetViewBins)
+  double x_m = 0.0;  // mean estimate, map frame, finite
+  double y_m = 0.0;
+  int count = 0;  // estimates averaged, > 0
+  friend bool operator==(const TargetView&, const TargetView&) = default;
+};
+
 // A memorised target (the paper's imprinted target).
 struct Target {
   std::string name;  // unique; see ValidateName
   // Sorted by spot_name on the way out of the store; names unique.
   std::vector<SpotConfidence> confidences;
   std::optional<PlanarPose> pose;  // empty when there was no pose estimate
-  int64_t created_time_us = 0;     // caller's clock, microseconds
+  // Per view direction; sorted by bin on the way out of the store, bins unique. Empty when the
+  // target was memorised without them (the paper's method, or before they existed).
+  std::vector<TargetView> views;
+  int64_t created_time_us = 0;  // caller's clock, microseconds
   friend bool operator==(const Target&, const Target&) = default;
 };
 

@@ -79,7 +79,13 @@ inline Target RandomTarget(const std::string& name, const std::vector<std::strin
   Target t;
   t.name = name;
   for (const std::string& s : spots) t.confidences.push_back({s, u(rng)});
-  if (with_pose) t.pose = PlanarPose{u(rng) * 3.0 - 1.5, u(rng) * 2.0, u(rng) * 6.0 - 3.0};
+  if (with_pose) {
+    t.pose = PlanarPose{u(rng) * 3.0 - 1.5, u(rng) * 2.0, u(rng) * 6.0 - 3.0};
+    // Per-view positions in every third bin, sorted as the store returns them.
+    for (int b = 2; b < kTargetViewBins; b += 3) {
+      t.views.push_back({b, u(rng) - 0.5, u(rng) - 0.5, 5 + b});
+    }
+  }
   t.created_time_us = 1700000000000000 + seed * 3;
   return t;
 }
