@@ -422,7 +422,9 @@ std::vector<Command> Commands() {
                         continue;
                       }
                       std::cout << std::left << std::setw(20) << t.name() << std::right << " "
-                                << FormatPose(t.pose()) << "\n   confidences:";
+                                << FormatPose(t.pose());
+                      if (t.num_views() > 0) std::cout << " (" << t.num_views() << " view directions)";
+                      std::cout << "\n   confidences:";
                       for (const auto& sc : t.confidences()) {
                         std::cout << " " << sc.spot_name() << " " << std::setprecision(3)
                                   << sc.confidence();
@@ -454,15 +456,18 @@ std::vector<Command> Commands() {
                     return kExitOk;
                   }});
   cmds.push_back({"memorize-target", "NAME [--overwrite]",
-                  "Memorise the spot confidences seen here (and the pose estimate) as a target.",
+                  "Memorise the spot confidences seen here (and the pose estimate) as a target.\n"
+                  "With position_method \"mcl\" the robot turns once in place to keep the estimate\n"
+                  "per view direction.",
                   {{"overwrite", 0}}, 1, 1,
                   [](client::Client* c, const Args& a, const GlobalOptions&) {
                     a.ExpectPositional(1, 1);
                     proto::TargetInfo t;
                     auto s = c->MemorizeTarget(a.positional()[0], a.has("overwrite"), &t);
                     if (!s.ok()) return Refused("memorize-target", s);
-                    std::cout << "memorised target '" << t.name() << "': " << FormatPose(t.pose())
-                              << "\n";
+                    std::cout << "memorised target '" << t.name() << "': " << FormatPose(t.pose());
+                    if (t.num_views() > 0) std::cout << " (" << t.num_views() << " view directions)";
+                    std::cout << "\n";
                     return kExitOk;
                   }});
   cmds.push_back({"goto", "NAME [--no-wait]",

@@ -162,7 +162,7 @@ Status Client::MemorizeTarget(const std::string& name, bool overwrite, proto::Ta
                     r->mutable_memorize_target()->set_name(name);
                     r->mutable_memorize_target()->set_overwrite(overwrite);
                   }),
-                  &reply, default_timeout_ * 3);
+                  &reply, default_timeout_ * 6);
   if (s.ok() && out) *out = reply.target();
   return s;
 }

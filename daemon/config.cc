@@ -136,6 +136,7 @@ std::string ApplyConfigText(const std::string& text, const std::string& filename
   PANOLOC_SET(z, sample_step_px, ez.features.sample_step_px);
   PANOLOC_SET(z, max_elevation_deg, ez.features.max_elevation_deg);
   PANOLOC_SET(z, heading_filter, ez.heading_filter);
+  PANOLOC_SET(z, memorize_turn_rate_deg_s, ez.memorize_turn_rate_deg_s);
   const auto& mc = z.mcl();
   PANOLOC_SET(mc, num_particles, ez.mcl.mcl.num_particles);
   PANOLOC_SET(mc, seed, ez.mcl.mcl.seed);
@@ -147,6 +148,8 @@ std::string ApplyConfigText(const std::string& text, const std::string& filename
   PANOLOC_SET(mc, update_every_frames, ez.mcl.update_every_frames);
   PANOLOC_SET(mc, parallax, ez.mcl.parallax);
   PANOLOC_SET(mc, parallax_temperature, ez.mcl.mcl.parallax_temperature);
+  PANOLOC_SET(mc, max_random_fraction, ez.mcl.mcl.max_random_fraction);
+  PANOLOC_SET(mc, refine_spot_frames, ez.mcl.refine_spot_frames);
 
   const auto& g = config.go_to();
   auto& eg = s->engine.go_to;

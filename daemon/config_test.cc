@@ -187,6 +187,10 @@ TEST(ConfigTest, TheExampleConfigParsesSetsEveryFieldAndKeepsTheDefaults) {
                    b.localization.mcl.mcl.parallax_temperature);
   EXPECT_DOUBLE_EQ(a.localization.mcl.mcl.bearing.temperature,
                    b.localization.mcl.mcl.bearing.temperature);
+  EXPECT_DOUBLE_EQ(a.localization.mcl.mcl.max_random_fraction,
+                   b.localization.mcl.mcl.max_random_fraction);
+  EXPECT_EQ(a.localization.mcl.refine_spot_frames, b.localization.mcl.refine_spot_frames);
+  EXPECT_DOUBLE_EQ(a.localization.memorize_turn_rate_deg_s, b.localization.memorize_turn_rate_deg_s);
   EXPECT_DOUBLE_EQ(a.go_to.controller.arrival_radius_m, b.go_to.controller.arrival_radius_m);
   EXPECT_DOUBLE_EQ(a.go_to.controller.progress_min_m, b.go_to.controller.progress_min_m);
   EXPECT_DOUBLE_EQ(a.go_to.mcl_controller.arrival_radius_m,

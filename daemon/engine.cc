@@ -58,6 +58,7 @@ proto::TargetInfo ToTargetInfo(const storage::Target& target) {
     p->set_heading_deg(core::WrapDeg(target.pose->heading_rad / kDeg));
   }
   info.set_created_time_us(target.created_time_us);
+  info.set_num_views(static_cast<uint32_t>(target.views.size()));
   return info;
 }
 
@@ -119,6 +120,9 @@ std::string EngineOptions::Validate() const {
     return "localization.head_sweep_limit_deg must be in [0, 90]";
   }
   if (l.memorize_frames < 1) return "localization.memorize_frames must be >= 1";
+  if (!(l.memorize_turn_rate_deg_s >= 0 && l.memorize_turn_rate_deg_s <= 90)) {
+    return "localization.memorize_turn_rate_deg_s must be in [0, 90]";
+  }
   if (l.position_method != "mcl" && l.position_method != "multi_spot") {
     return "localization.position_method must be \"mcl\" (Monte Carlo localization, the "
            "default) or \"multi_spot\" (the paper's equation 6), got \"" +
@@ -200,6 +204,12 @@ struct Engine::Memorize {
   int total = 0;
   int used = 0;
   TargetConfidences sum;
+  // mcl with localization.memorize_turn_rate_deg_s > 0: after the settling third the robot
+  // turns once in place and the position estimate is kept per view direction.
+  bool turn = false;
+  double turned_rad = 0.0;
+  std::optional<double> last_odom_heading;
+  core::ViewTarget views;
 };
 
 Engine::Engine(const EngineOptions& options, std::unique_ptr<Robot> robot,
@@ -340,20 +350,12 @@ void Engine::Run() {
       // A bug or a bad model, not a robot failure: end the job, keep running.
       std::cerr << "panolocd: error while processing a frame: " << e.what() << "\n";
       if (goal_) FinishGoal(proto::GoalInfo::ABORTED, std::string("internal error: ") + e.what());
-      if (memorize_) {
-        memorize_->command.reply(MakeReply(memorize_->command.request.id(),
-                                           proto::Status::INTERNAL, e.what()));
-        memorize_.reset();
-      }
+      if (memorize_) AbortMemorize(proto::Status::INTERNAL, e.what());
     }
   }
   // Shutting down.
   if (goal_) FinishGoal(proto::GoalInfo::ABORTED, "the daemon is shutting down");
-  if (memorize_) {
-    memorize_->command.reply(MakeReply(memorize_->command.request.id(),
-                                       proto::Status::UNAVAILABLE, "the daemon is shutting down"));
-    memorize_.reset();
-  }
+  if (memorize_) AbortMemorize(proto::Status::UNAVAILABLE, "the daemon is shutting down");
   try {
     robot_->SetBody({});
   } catch (const std::exception&) {
@@ -487,11 +489,7 @@ void Engine::EnterFault(const std::string& reason) {
   std::cerr << "panolocd: fault: " << reason << "\n";
   fault_reason_ = reason;
   if (goal_) FinishGoal(proto::GoalInfo::ABORTED, reason);
-  if (memorize_) {
-    memorize_->command.reply(
-        MakeReply(memorize_->command.request.id(), proto::Status::ABORTED, reason));
-    memorize_.reset();
-  }
+  if (memorize_) AbortMemorize(proto::Status::ABORTED, reason);
   UpdateRestingState();
 }
 
@@ -651,6 +649,18 @@ void Engine::PublishProgress(const std::string& phase, double fraction, double c
   Publish(std::move(ev), g.owner);
 }
 
+void Engine::AbortMemorize(proto::Status::Code code, const std::string& reason) {
+  if (!memorize_) return;
+  std::unique_ptr<Memorize> m = std::move(memorize_);
+  if (m->turn) {
+    try {
+      robot_->SetBody({});
+    } catch (const std::exception&) {
+    }
+  }
+  m->command.reply(MakeReply(m->command.request.id(), code, reason));
+}
+
 void Engine::FinishGoal(proto::GoalInfo::State state, const std::string& reason) {
   if (!goal_) return;
   try {
@@ -755,6 +765,11 @@ void Engine::DoStartGoal(Command& c) {
         const bool by_confidences = options_.localization.position_method == "multi_spot";
         if (!by_confidences && target->pose) {
           g->target.position = Eigen::Vector2d(target->pose->x_m, target->pose->y_m);
+          std::array<core::ViewTarget::Bin, core::ViewTarget::kNumBins> bins{};
+          for (const auto& v : target->views) {
+            bins[v.bin] = {Eigen::Vector2d(v.x_m, v.y_m) * v.count, v.count};
+          }
+          g->target.views.SetBins(bins);  // the store checked the values
         }
         bool shared = false;
         for (const auto& s : spots_) shared |= g->target.confidences.count(s.name) > 0;
@@ -1131,7 +1146,7 @@ void Engine::GotoStep(const RobotFrame& frame) {
   g.last_update_s = frame.time_s;
   std::optional<Eigen::Vector2d> displacement;
   if (g.to_target) {
-    displacement = position_->DisplacementToTarget(g.target);
+    displacement = position_->DisplacementToTarget(g.target, frame.joints);
   } else if (auto p = position_->Position()) {
     displacement = g.spot_position - *p;
   }
@@ -1201,12 +1216,27 @@ void Engine::GotoStep(const RobotFrame& frame) {
 void Engine::MemorizeStep(const RobotFrame& frame) {
   Memorize& m = *memorize_;
   ++m.frames;
-  // The first third lets the sliding averages settle; the rest is averaged.
-  if (m.frames > m.total / 3) {
+  // The first third lets the sliding averages (and the filter) settle; the rest is averaged.
+  const bool settling = m.frames <= m.total / 3;
+  if (!settling) {
     for (const auto& [name, c] : position_->CurrentConfidences()) m.sum[name] += c;
     ++m.used;
+    if (m.turn) {
+      const auto p = position_->Position();
+      const auto h = position_->HeadingRad();
+      if (p && h) m.views.Add(Eigen::Vector3d(p->x(), p->y(), *h), frame.joints);
+      if (m.last_odom_heading) {
+        m.turned_rad += std::abs(WrapRad(frame.odometry.heading - *m.last_odom_heading));
+      }
+      m.last_odom_heading = frame.odometry.heading;
+    }
   }
-  if (m.frames < m.total) return;
+  const bool turning = m.turn && (settling || m.turned_rad < 2.0 * std::numbers::pi);
+  if (m.turn) {
+    robot_->SetBody(
+        {0.0, turning && !settling ? options_.localization.memorize_turn_rate_deg_s * kDeg : 0.0});
+  }
+  if (turning || m.frames < m.total) return;
   const uint64_t rid = m.command.request.id();
   storage::Target target;
   target.name = m.name;
@@ -1214,7 +1244,17 @@ void Engine::MemorizeStep(const RobotFrame& frame) {
     target.confidences.push_back({name, m.used ? sum / m.used : 0.0});
   }
   if (auto p = position_->Position()) {
-    target.pose = storage::PlanarPose{p->x(), p->y(), HeadingNow(frame.odometry)};
+    // With the turn: the mean over it (what the walk back compares with where a view direction
+    // has too few estimates), and the mean per view direction.
+    const Eigen::Vector2d xy = m.views.Mean().value_or(*p);
+    target.pose = storage::PlanarPose{xy.x(), xy.y(), HeadingNow(frame.odometry)};
+    static_assert(storage::kTargetViewBins == core::ViewTarget::kNumBins);
+    const auto& bins = m.views.bins();
+    for (int b = 0; b < core::ViewTarget::kNumBins; ++b) {
+      if (bins[b].count == 0) continue;
+      const Eigen::Vector2d mean = bins[b].sum / bins[b].count;
+      target.views.push_back({b, mean.x(), mean.y(), bins[b].count});
+    }
   }
   target.created_time_us = UnixMicros();
   const auto mode = m.overwrite ? storage::ModelStore::WriteMode::kInsertOrReplace
@@ -1253,6 +1293,8 @@ void Engine::DoMemorizeTarget(Command& c) {
   m->name = req.name();
   m->overwrite = req.overwrite();
   m->total = options_.localization.memorize_frames;
+  m->turn = options_.localization.position_method == "mcl" &&
+            options_.localization.memorize_turn_rate_deg_s > 0.0;
   m->command = std::move(c);
   memorize_ = std::move(m);
 }

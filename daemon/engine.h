@@ -80,6 +80,11 @@ struct EngineOptions {
     double head_tilt_deg = 0.0;
     // MemorizeTarget averages the sliding confidences over this many frames.
     int memorize_frames = 60;
+    // With "mcl", MemorizeTarget also turns the robot once in place at this rate (degrees per
+    // second, head sweeping) and stores the position estimate per view direction
+    // (core::ViewTarget): the estimate swings with the direction the camera looks, and go-to
+    // compares like with like. 0: it stands still and stores one position.
+    double memorize_turn_rate_deg_s = 20.0;
     // Position estimation method: "multi_spot" (the paper's equation 6; the default) or "mcl"
     // (Monte Carlo localization with odometry, the parallax measurement and recovery).
     std::string position_method = "multi_spot";
@@ -184,6 +189,8 @@ class Engine : public Service {
   bool WantsFrames() const;
   void ProcessFrame(RobotFrame& frame);
   void EnterFault(const std::string& reason);
+  // Answers the pending MemorizeTarget with `code` and stops its turn.
+  void AbortMemorize(proto::Status::Code code, const std::string& reason);
   void SetState(proto::EngineState state, const std::string& reason);
   proto::EngineState RestingState() const;
   void UpdateRestingState();

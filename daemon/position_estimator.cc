@@ -54,8 +54,8 @@ class MultiSpotPositionEstimator : public PositionEstimator {
     return total > 0 ? std::sqrt(sum / total) : 0.0;
   }
 
-  std::optional<Eigen::Vector2d> DisplacementToTarget(
-      const MemorisedTarget& memorised) const override {
+  std::optional<Eigen::Vector2d> DisplacementToTarget(const MemorisedTarget& memorised,
+                                                      const core::JointState&) const override {
     const TargetConfidences& target = memorised.confidences;
     if (!estimator_) return std::nullopt;
     // Equation (6) over the spots that both the target and the current set know.
@@ -108,6 +108,7 @@ class MclPositionEstimator : public PositionEstimator {
     for (const auto& s : spots) spots_.push_back({s.name, s.position, s.self_confidence});
     appearance_dirty_ = true;
     depths_.clear();
+    frames_.assign(spots.size(), 0.0);  // the daemon builds every model in the map frame
     if (options_.parallax && spots.size() >= 2) {
       std::vector<core::SpotView> views;
       for (const auto& s : spots) {
@@ -115,6 +116,13 @@ class MclPositionEstimator : public PositionEstimator {
         views.push_back({s.position, 0.0, s.panorama.get()});  // models are in the map frame
       }
       if (views.size() == spots.size()) {
+        if (options_.refine_spot_frames) {
+          // The models carry the odometry heading error left between their scans
+          // (core::RefineSpotFrames; a no-op with fewer than 3 spots).
+          const core::SpotFrameResult fr = core::RefineSpotFrames(views, {}, options_.depth);
+          for (size_t i = 0; i < views.size(); ++i) views[i].frame_rad = fr.frame_rad[i];
+          frames_ = fr.frame_rad;
+        }
         depths_ = core::EstimateSectorDepths(views, options_.depth);
         int measured = 0;
         for (const auto& d : depths_) measured += d.num_measured;
@@ -167,7 +175,7 @@ class MclPositionEstimator : public PositionEstimator {
       if (static_cast<int>(m.offset_log_likelihood.size()) != core::kNumSectors) continue;
       core::MclMeasurement z;
       z.spot_position = spots_[m.spot].position;
-      z.spot_frame_rad = 0.0;  // the daemon builds every model in the map frame
+      z.spot_frame_rad = frames_[m.spot];
       z.offset_log_likelihood = m.offset_log_likelihood;
       if (std::isfinite(m.snr)) z.snr = m.snr;
       z.odom_heading_rad = odometry.heading;
@@ -209,15 +217,17 @@ class MclPositionEstimator : public PositionEstimator {
     return std::sqrt(std::max(0.0, estimate_.covariance(2, 2)));
   }
 
-  std::optional<Eigen::Vector2d> DisplacementToTarget(
-      const MemorisedTarget& target) const override {
+  std::optional<Eigen::Vector2d> DisplacementToTarget(const MemorisedTarget& target,
+                                                      const core::JointState& head) const override {
     if (target.position) {
       const auto p = Position();
       if (!p) return std::nullopt;
-      return *target.position - *p;
+      // The target as the current view saw it at memorising time, where it was seen that way.
+      const Eigen::Vector2d goal = target.views.At(estimate_.pose, head).value_or(*target.position);
+      return goal - *p;
     }
     // A target stored without a position: the paper's rule on its confidences.
-    return multi_->DisplacementToTarget(target);
+    return multi_->DisplacementToTarget(target, head);
   }
 
   TargetConfidences CurrentConfidences() const override { return multi_->CurrentConfidences(); }
@@ -261,6 +271,7 @@ class MclPositionEstimator : public PositionEstimator {
   std::vector<Spot> spots_;
   std::vector<core::AppearanceModel> appearance_;  // one per spot; measurements point here
   std::vector<core::SectorDepths> depths_;  // one per spot, or empty: no parallax measurement
+  std::vector<double> frames_;  // per spot: its model's frame in the map frame (refined or 0)
   bool appearance_dirty_ = true;
   std::map<std::string, std::vector<core::AppearanceSample>> samples_;
   std::vector<core::MclMeasurement> measurements_;

@@ -18,6 +18,7 @@
 #include "core/mcl.h"
 #include "core/spot_depth.h"
 #include "core/multi_spot.h"
+#include "core/view_target.h"
 #include "daemon/robot.h"
 
 namespace panoloc::daemon {
@@ -30,6 +31,8 @@ using TargetConfidences = std::map<std::string, double>;
 struct MemorisedTarget {
   TargetConfidences confidences;
   std::optional<Eigen::Vector2d> position;  // metres, map frame
+  // The position per view direction (MemorizeTarget with mcl and a turn); empty otherwise.
+  core::ViewTarget views;
 };
 
 class PositionEstimator {
@@ -56,10 +59,12 @@ class PositionEstimator {
   // when the method does not estimate the heading (the engine then uses the localizer's).
   virtual std::optional<double> HeadingRad() const { return std::nullopt; }
   virtual double HeadingStdRad() const { return 0.0; }
-  // Displacement (metres, map frame) from the robot to a memorised target; empty when it cannot
-  // be computed (no estimate; for the paper's rule: no spot shared with the current set).
+  // Displacement (metres, map frame) from the robot to a memorised target, with the head at
+  // `head` (a target with per-view positions is compared with the one for the current view);
+  // empty when it cannot be computed (no estimate; for the paper's rule: no spot shared with the
+  // current set).
   virtual std::optional<Eigen::Vector2d> DisplacementToTarget(
-      const MemorisedTarget& target) const = 0;
+      const MemorisedTarget& target, const core::JointState& head) const = 0;
   // The current sliding confidences by spot name (what MemorizeTarget stores).
   virtual TargetConfidences CurrentConfidences() const = 0;
   // An observation of a spot from a known place (the robot on a spot it is learning):
@@ -76,11 +81,14 @@ std::unique_ptr<PositionEstimator> MakeMultiSpotPositionEstimator(
 
 // Options of the Monte Carlo estimator.
 struct MclEstimatorOptions {
-  // Particles, motion noise, recovery, seed, parallax temperature: 40, as core's 100 on every
-  // frame is about 120 on every third (update_every_frames).
+  // Particles, motion noise, recovery, seed, parallax temperature: core's, except that recovery
+  // replaces at most 3 % of the particles per frame (core::MclOptions::max_random_fraction):
+  // between the spots of a small room the parallax measurement fits the true pose worse than
+  // at the spots, and unlimited recovery then replaced 150-370 of the 500 particles on every
+  // frame, which made the estimate jump by 1-2 m while walking (docs/daemon.md).
   core::MclOptions mcl = [] {
     core::MclOptions o;
-    o.parallax_temperature = 40.0;
+    o.max_random_fraction = 0.03;
     return o;
   }();
   // Parallax measurement (core::MclOptions, "Parallax"): with two or more spots whose learned
@@ -89,13 +97,16 @@ struct MclEstimatorOptions {
   // correlations along the parallax each particle predicts, instead of the bearing curve.
   bool parallax = true;
   core::SpotDepthOptions depth;
+  // With three or more spots, refine the spots' frames by how well their models agree
+  // (core::RefineSpotFrames) before the depths are estimated; the measurements use them.
+  bool refine_spot_frames = true;
   // The map bounds (where particles live, and recovery particles are drawn) are the spots'
   // bounding box grown by this much on every side, metres.
   double bounds_margin_m = 0.5;
-  // The particles are weighted on every n-th localized frame (predicted on every one): the
-  // frames of a sweeping head are far from independent, and weighting all of them would make
-  // the filter overconfident.
-  int update_every_frames = 3;
+  // The particles are weighted on every n-th localized frame (predicted on every one). 1, as
+  // core's parallax temperature is for: every third with temperature 40 gave a median error of
+  // 1.21 m while walking back in the living room demo, every frame with 100 gave 0.24 m.
+  int update_every_frames = 1;
   // When the spots change while an estimate exists, the particles restart as a Gaussian around
   // it with at least these standard deviations (metres, degrees).
   double reinit_position_std_m = 0.1;

@@ -704,6 +704,52 @@ TEST_F(DaemonTest, GotoSpotMemorizedTargetExportImportRename) {
   EXPECT_NEAR(pose.heading_deg(), -45.0, 1e-9);
 }
 
+// With mcl, MemorizeTarget turns the robot once in place and stores the position estimate per
+// view direction; the target keeps them over a restart, and the paper's method memorises one
+// position without turning.
+TEST_F(DaemonTest, MemorizeWithMclTurnsOnceAndKeepsTheViewDirections) {
+  const std::string dir = NewDir(true);
+  {
+    DaemonProcess* d = Start(dir, {}, "position_method: \"mcl\"");
+    ASSERT_TRUE(d);
+    SocketClient* c = Connect(d);
+    ASSERT_TRUE(c);
+    ASSERT_TRUE(c->SimTeleport(1.0, 1.0, 30.0).ok());
+    proto::GetStatusReply before, after;
+    ASSERT_TRUE(c->GetStatus(&before).ok());
+    proto::TargetInfo t;
+    ASSERT_TRUE(c->MemorizeTarget("here", false, &t).ok());
+    ASSERT_TRUE(c->GetStatus(&after).ok());
+    // A full turn at 20 degrees per second after the settling third of the 30 frames.
+    EXPECT_GE(after.robot_time_s() - before.robot_time_s(), 18.0);
+    proto::SimPose pose;
+    ASSERT_TRUE(c->SimTruePose(&pose).ok());
+    EXPECT_NEAR(AngleDiffDeg(pose.heading_deg(), 30.0), 0.0, 25.0);  // about once round
+    ASSERT_TRUE(t.pose().valid());
+    // 12 view directions times 2 head sweep directions; a full turn with the head sweeping
+    // fills most of them.
+    EXPECT_GE(t.num_views(), 16u);
+    EXPECT_LE(t.num_views(), 24u);
+  }
+  daemons_.clear();
+  clients_.clear();
+  DaemonProcess* d = Start(dir);  // multi_spot
+  ASSERT_TRUE(d);
+  SocketClient* c = Connect(d);
+  ASSERT_TRUE(c);
+  std::vector<proto::TargetInfo> targets;
+  ASSERT_TRUE(c->ListTargets(&targets).ok());
+  ASSERT_EQ(targets.size(), 1u);
+  EXPECT_GE(targets[0].num_views(), 16u);
+  proto::GetStatusReply before, after;
+  ASSERT_TRUE(c->GetStatus(&before).ok());
+  proto::TargetInfo t;
+  ASSERT_TRUE(c->MemorizeTarget("still", false, &t).ok());
+  ASSERT_TRUE(c->GetStatus(&after).ok());
+  EXPECT_LT(after.robot_time_s() - before.robot_time_s(), 5.0);
+  EXPECT_EQ(t.num_views(), 0u);
+}
+
 // ---- the CLI ----
 
 TEST_F(DaemonTest, CliExitCodes) {
