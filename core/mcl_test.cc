@@ -272,16 +272,25 @@ TEST(MclTest, CovarianceShrinksAsMeasurementsComeIn) {
   EXPECT_LT(std::sqrt(mcl.Estimate().covariance(2, 2)) / kDeg, 5.0);
 }
 
+// 40 steps from a uniform start with the robot at (0.5, 0.4) facing 10 degrees (moving as Step
+// moves it); `truth` and `odom` are where they end.
+void SettleBeforeKidnap(SyntheticWorld* world, MonteCarloLocalizer* mcl, Eigen::Vector3d* truth,
+                        double* odom) {
+  mcl->Initialize(Room());
+  *truth = Eigen::Vector3d(0.5, 0.4, 10.0 * kDeg);
+  *odom = 0.0;
+  for (int k = 0; k < 40; ++k) {
+    mcl->Predict(Step(truth, odom));
+    mcl->Update(world->Measure(*truth, *odom));
+  }
+}
+
 TEST(MclTest, RecoversFromAKidnapping) {
   SyntheticWorld world;
   MonteCarloLocalizer mcl;
-  mcl.Initialize(Room());
-  Eigen::Vector3d truth(0.5, 0.4, 10.0 * kDeg);
+  Eigen::Vector3d truth;
   double odom = 0.0;
-  for (int k = 0; k < 40; ++k) {
-    mcl.Predict(Step(&truth, &odom));
-    mcl.Update(world.Measure(truth, odom));
-  }
+  SettleBeforeKidnap(&world, &mcl, &truth, &odom);
   ASSERT_LT(PositionError(mcl.Estimate(), truth), 0.1);
   // Carried away and turned round; the odometry notices nothing.
   truth = Eigen::Vector3d(-0.6, -0.5, -150.0 * kDeg);
@@ -316,13 +325,9 @@ TEST(MclTest, RecoveryCapBoundsTheRandomParticlesPerUpdate) {
     MclOptions o;
     o.max_random_fraction = cap;
     MonteCarloLocalizer mcl(o);
-    mcl.Initialize(Room());
-    Eigen::Vector3d truth(0.5, 0.4, 10.0 * kDeg);
+    Eigen::Vector3d truth;
     double odom = 0.0;
-    for (int k = 0; k < 40; ++k) {
-      mcl.Predict(Step(&truth, &odom));
-      mcl.Update(world.Measure(truth, odom));
-    }
+    SettleBeforeKidnap(&world, &mcl, &truth, &odom);
     truth = Eigen::Vector3d(-0.6, -0.5, -150.0 * kDeg);
     *max_injected = 0;
     for (int k = 0; k < 300; ++k) {
