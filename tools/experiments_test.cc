@@ -104,11 +104,22 @@ TEST(ExperimentsTest, QuickReturnImprintsTheTargetNearTheCentreAndRecoversFromKi
                        imprinted[1].get<double>() - target[1].get<double>()),
             0.3)
       << imprinted.dump();
+  // The spots' frames were refined; the first fixes the map frame, the rest stay in range.
+  const auto& corrections = r["spot_frame_corrections_deg"];
+  ASSERT_EQ(corrections.size(), 4u);
+  EXPECT_EQ(corrections[0].get<double>(), 0.0);
+  for (const auto& c : corrections) EXPECT_LE(std::abs(c.get<double>()), 8.0);
   ASSERT_EQ(r["samples"].size(), 3u);
   int found = 0;
   for (const auto& s : r["samples"]) {
     ASSERT_TRUE(s.contains("restarts")) << s.dump();
     EXPECT_GE(s["restarts"].get<int>(), 0);
+    // The final approach runs only after an arrival, at most 3 times.
+    ASSERT_TRUE(s.contains("final_steps")) << s.dump();
+    EXPECT_LE(s["final_steps"].get<int>(), 3);
+    if (s["status"] != "arrived") {
+      EXPECT_EQ(s["final_steps"].get<int>(), 0) << s.dump();
+    }
     ASSERT_TRUE(s.contains("first_within_s")) << s.dump();
     found += !s["first_within_s"].is_null() && s["first_within_s"].get<double>() <= 10.0;
     EXPECT_NEAR(s["final_distance_m"].get<double>(),

@@ -115,7 +115,7 @@ void PrintSummary(const json& r) {
       const auto& k = s["kidnap"];
       std::printf(
           "%-8s kidnap recovery (MCL within %s m): %d/%d recovered, %d within 10 s; "
-          "median %s s, p95 %s s, max %s s; %d filter restarts after no progress\n",
+          "median %s s, p95 %s s, max %s s; %d filter restarts (no progress, or 10 s unsure)\n",
           m.c_str(), Fmt(r["config"]["recovered_within_m"], 2).c_str(), k["recovered"].get<int>(),
           k["kidnappings"].get<int>(), k["recovered_within_10s"].get<int>(),
           Fmt(k["recovery_s"]["median"], 1).c_str(), Fmt(k["recovery_s"]["p95"], 1).c_str(),

@@ -17,6 +17,7 @@
 #include "core/heading_filter.h"
 #include "core/appearance_model.h"
 #include "core/mcl.h"
+#include "core/view_target.h"
 #include "core/spot_depth.h"
 #include "sim/image_io.h"
 #include "sim/kinematics.h"
@@ -42,11 +43,21 @@ constexpr double kWalkMaxPositionVar = 0.3 * 0.3;
 constexpr int kStartLookFrames = 60;
 // return, best: the GotoController's arrival radius (the paper's method keeps core's 0.12 m).
 constexpr double kBestArrivalRadiusM = 0.06;
-// Method "best" starts its filter over after a walk without progress if this much of the
+// Method "best" starts its filter over after a walk without progress, or after standing unsure
+// (position variance above kWalkMaxPositionVar) for kMaxUnsureFrames frames, if this much of the
 // trial's time is left.
 constexpr double kRestartMinLeftS = 10.0;
+constexpr int kMaxUnsureFrames = 300;
 // Method "best" imprints the target over a full body turn at this rate.
 constexpr double kImprintTurnRateDegS = 20.0;
+// Method "best", final approach: once arrived, the robot stands and looks for kFinalLookFrames
+// frames (head sweeping), averages the displacement to the target over them, and walks what is
+// left by dead reckoning (arrival radius kFinalStepRadiusM); at most kFinalSteps times, until
+// the averaged displacement is below kFinalToleranceM.
+constexpr int kFinalLookFrames = 90;
+constexpr int kFinalSteps = 3;
+constexpr double kFinalToleranceM = 0.03;
+constexpr double kFinalStepRadiusM = 0.01;
 
 std::shared_ptr<const sim::World> LoadWorld(const std::string& name_or_path,
                                             const std::string& fallback) {
@@ -652,43 +663,6 @@ json ScoreDepths(const sim::World& w, const std::vector<Eigen::Vector2d>& spots,
   return out;
 }
 
-// The target of method "best" per view direction: the mean MCL position while the camera
-// looked along each of kViewBins map directions (MCL heading + head pan), per sweep direction.
-class ViewTarget {
- public:
-  void Add(const Eigen::Vector3d& pose, const core::JointState& joints) {
-    Bin& b = bins_[Index(pose, joints)];
-    b.sum += pose.head<2>();
-    ++b.n;
-    all_.sum += pose.head<2>();
-    ++all_.n;
-  }
-  Eigen::Vector2d Mean() const {
-    return all_.n ? Eigen::Vector2d(all_.sum / all_.n) : Eigen::Vector2d::Zero();
-  }
-  // The bin's mean, or the overall mean where the bin saw fewer than kMinSamples frames.
-  Eigen::Vector2d At(const Eigen::Vector3d& pose, const core::JointState& joints) const {
-    const Bin& b = bins_[Index(pose, joints)];
-    return b.n >= kMinSamples ? Eigen::Vector2d(b.sum / b.n) : Mean();
-  }
-
- private:
-  static constexpr int kViewBins = 12;
-  static constexpr int kMinSamples = 5;
-  struct Bin {
-    Eigen::Vector2d sum = Eigen::Vector2d::Zero();
-    int n = 0;
-  };
-  static int Index(const Eigen::Vector3d& pose, const core::JointState& joints) {
-    const double view = WrapRad(pose.z() + joints.head_pan) + std::numbers::pi;  // [0, 2 pi]
-    const int k =
-        std::min(kViewBins - 1, static_cast<int>(view / (2 * std::numbers::pi) * kViewBins));
-    return 2 * k + (joints.head_pan_rate >= 0 ? 1 : 0);
-  }
-  std::array<Bin, 2 * kViewBins> bins_{};
-  Bin all_;
-};
-
 json Quantiles(std::vector<double> v) {
   return {{"median", Median(v)}, {"p95", Percentile(v, 95)},
           {"max", v.empty() ? 0.0 : *std::max_element(v.begin(), v.end())}};
@@ -746,6 +720,24 @@ json RunReturn(const ExperimentConfig& config, const ProgressFn& progress) {
       for (size_t i = 0; i < spots.size(); ++i) {
         views.push_back({spots[i], 0.0, &setup.corrected[i]});
       }
+      // The spots' models carry the odometry heading error left between their scans: refine
+      // their frames by how well the models agree (core::RefineSpotFrames).
+      const core::SpotFrameResult fr = core::RefineSpotFrames(views);
+      json corrections = json::array();
+      for (size_t i = 0; i < spots.size(); ++i) {
+        setup.frames[i] = fr.frame_rad[i];
+        views[i].frame_rad = fr.frame_rad[i];
+        corrections.push_back(fr.correction_rad[i] / kDeg);
+      }
+      out["spot_frame_corrections_deg"] = corrections;
+      if (progress) {
+        std::ostringstream m;
+        m << "best: spot frames corrected by";
+        for (size_t i = 0; i < spots.size(); ++i) m << " " << fr.correction_rad[i] / kDeg;
+        m << " deg (models' agreement " << fr.initial_consistency << " -> " << fr.consistency
+          << " nats)";
+        progress(m.str());
+      }
       depths = core::EstimateSectorDepths(views);
       out["depth"] = ScoreDepths(*world, spots, depths, 0.0, progress);
     }
@@ -783,7 +775,7 @@ json RunReturn(const ExperimentConfig& config, const ProgressFn& progress) {
     // its estimate swings with the view direction (docs/results.md), so the target is the mean
     // estimate per view direction (map heading + head pan, 12 bins) and sweep direction, over
     // a full body turn with the head sweeping. The walk back compares like with like.
-    ViewTarget view_target;
+    core::ViewTarget view_target;
     for (int i = 0; i < 120; ++i) {
       runner.robot().SetHeadTarget((i / 30) % 2 ? -limit : limit, 0, 0);
       const sim::SimFrame& f = runner.Step();
@@ -808,7 +800,8 @@ json RunReturn(const ExperimentConfig& config, const ProgressFn& progress) {
       runner.robot().SetWalk(0.0, 0.0);
     }
     const std::vector<double> target = localizer.multi_spot().confidences();
-    const Eigen::Vector2d target_xy = best ? view_target.Mean() : Eigen::Vector2d(c.x, c.y);
+    const Eigen::Vector2d target_xy =
+        best ? view_target.Mean().value_or(Eigen::Vector2d(c.x, c.y)) : Eigen::Vector2d(c.x, c.y);
     if (best) out["best_target_estimate"] = {target_xy.x(), target_xy.y()};
     std::mt19937 rng(config.seed * 104729u + 3);
     auto uniform = [&] { return rng() / 4294967296.0; };
@@ -826,11 +819,25 @@ json RunReturn(const ExperimentConfig& config, const ProgressFn& progress) {
       int run_frames = 0;
       std::vector<double> pose_err;
       int frames_since_put_down = 0;
+      int unsure_frames = 0;
       // Best: a walk that makes no progress means the filter has settled on a wrong pose (it
       // steers into a wall or goal); the robot then starts the filter over on the whole field,
       // looks again and walks on, within the trial's time.
       const double trial_s = config.quick ? 40.0 : 90.0;
       int restarts = 0;
+      // Scoring only: how far the estimate is from the truth, and when it came back.
+      auto score = [&](const sim::SimFrame& f, const core::MclEstimate& e) {
+        const sim::Pose2 truth = runner.robot().true_pose();
+        const double err = std::hypot(e.pose.x() - truth.x, e.pose.y() - truth.y);
+        pose_err.push_back(err);
+        if (err <= kRecoveredWithinM) {
+          if (!first_within_s) first_within_s = f.time_s - t0;
+          if (run_frames++ == 0) run_start_s = f.time_s - t0;
+          if (!recovered_s && run_frames >= kRecoveredHoldFrames) recovered_s = run_start_s;
+        } else {
+          run_frames = 0;
+        }
+      };
       core::GotoStatus status = core::GotoStatus::kRunning;
       while (true) {
         status = runner.WalkTo(
@@ -846,30 +853,69 @@ json RunReturn(const ExperimentConfig& config, const ProgressFn& progress) {
               }
               mcl_step(f);
               const core::MclEstimate e = mcl.Estimate();
-              // Scoring only: how far the estimate is from the truth.
-              const sim::Pose2 truth = runner.robot().true_pose();
-              const double err = std::hypot(e.pose.x() - truth.x, e.pose.y() - truth.y);
-              pose_err.push_back(err);
-              if (err <= kRecoveredWithinM) {
-                if (!first_within_s) first_within_s = f.time_s - t0;
-                if (run_frames++ == 0) run_start_s = f.time_s - t0;
-                if (!recovered_s && run_frames >= kRecoveredHoldFrames) recovered_s = run_start_s;
-              } else {
-                run_frames = 0;
+              score(f, e);
+              // Stand and look while the particles disagree (e.g. just after a kidnapping); when
+              // they keep disagreeing, start over on the whole field.
+              const bool unsure = e.covariance(0, 0) + e.covariance(1, 1) > kWalkMaxPositionVar;
+              unsure_frames = unsure ? unsure_frames + 1 : 0;
+              if (unsure_frames >= kMaxUnsureFrames &&
+                  trial_s - (f.time_s - t0) >= kRestartMinLeftS) {
+                mcl.Initialize(bounds);
+                frames_since_put_down = 0;
+                unsure_frames = 0;
+                ++restarts;
               }
-              // Stand and look while the particles disagree (e.g. just after a kidnapping).
-              if (looking || e.covariance(0, 0) + e.covariance(1, 1) > kWalkMaxPositionVar) {
-                return std::nullopt;
-              }
+              if (looking || unsure) return std::nullopt;
               return std::make_pair(
-                  Eigen::Vector2d(view_target.At(e.pose, f.joints) - e.pose.head<2>()), e.pose.z());
+                  Eigen::Vector2d(view_target.At(e.pose, f.joints).value_or(target_xy) - e.pose.head<2>()),
+                  e.pose.z());
             },
             trial_s - (runner.last().time_s - t0));
         const double left_s = trial_s - (runner.last().time_s - t0);
         if (!best || status != core::GotoStatus::kNoProgress || left_s < kRestartMinLeftS) break;
         mcl.Initialize(bounds);
         frames_since_put_down = 0;
+        unsure_frames = 0;
         ++restarts;
+      }
+      int final_steps = 0;
+      if (best && status == core::GotoStatus::kArrived) {
+        // Final approach: the estimate swings from frame to frame as the head sweeps; stand,
+        // average the displacement over the sweeps, and walk the rest by dead reckoning.
+        core::GotoOptions step_go = ro.go_to;
+        step_go.arrival_radius_m = kFinalStepRadiusM;
+        for (; final_steps < kFinalSteps; ++final_steps) {
+          if (runner.last().time_s - t0 > trial_s) break;
+          Eigen::Vector2d sum = Eigen::Vector2d::Zero();
+          double heading = 0.0;
+          runner.robot().SetWalk(0.0, 0.0);
+          int sweep = 1;
+          for (int i = 0; i < kFinalLookFrames; ++i) {
+            runner.SweepHead(&sweep);
+            const sim::SimFrame& f = runner.Step();
+            mcl_step(f);
+            const core::MclEstimate e = mcl.Estimate();
+            score(f, e);
+            sum += view_target.At(e.pose, f.joints).value_or(target_xy) - e.pose.head<2>();
+            heading = e.pose.z();
+          }
+          const Eigen::Vector2d d = sum / kFinalLookFrames;
+          if (d.norm() < kFinalToleranceM) break;
+          // The displacement in the odometry frame: map -> body by the estimated heading, body
+          // -> odometry by the odometry heading.
+          const Eigen::Vector3d odom0 = OdomPose(runner.last());
+          const double rot = odom0.z() - heading;
+          const Eigen::Vector2d goal =
+              odom0.head<2>() + Eigen::Rotation2Dd(rot) * d;
+          runner.WalkTo(
+              [&](const sim::SimFrame& f) -> std::optional<std::pair<Eigen::Vector2d, double>> {
+                mcl_step(f);
+                score(f, mcl.Estimate());
+                return std::make_pair(Eigen::Vector2d(goal - OdomPose(f).head<2>()),
+                                      f.odometry.heading);
+              },
+              10.0, &step_go);
+        }
       }
       const sim::Pose2 end = runner.robot().true_pose();
       json s;
@@ -890,6 +936,7 @@ json RunReturn(const ExperimentConfig& config, const ProgressFn& progress) {
         s["first_within_s"] = first_within_s ? json(*first_within_s) : json(nullptr);
         s["final_pose_error_m"] = pose_err.empty() ? 0.0 : pose_err.back();
         s["restarts"] = restarts;
+        s["final_steps"] = final_steps;
       }
       out["samples"].push_back(s);
       if (progress) {

@@ -114,8 +114,9 @@ void Runner::SweepHead(int* direction) {
   robot_->SetHeadTarget(*direction * limit, options_.scan.head_tilt_deg * kDeg, 0.0);
 }
 
-core::GotoStatus Runner::WalkTo(const EstimateFn& estimate, double max_seconds) {
-  core::GotoOptions go = options_.go_to;
+core::GotoStatus Runner::WalkTo(const EstimateFn& estimate, double max_seconds,
+                                const core::GotoOptions* go_to) {
+  core::GotoOptions go = go_to ? *go_to : options_.go_to;
   go.timeout_s = std::min(go.timeout_s, max_seconds);
   core::GotoController controller(go);
   int sweep = 1;

@@ -88,9 +88,11 @@ class Runner {
   // Walks toward a target with a position/heading estimate recomputed every frame by
   // `estimate` (which returns the displacement to the target and the heading, in the map frame,
   // or nothing while it has no estimate). The head sweeps side to side. Returns the final status.
+  // `go_to` replaces options().go_to when given.
   using EstimateFn =
       std::function<std::optional<std::pair<Eigen::Vector2d, double>>(const sim::SimFrame&)>;
-  core::GotoStatus WalkTo(const EstimateFn& estimate, double max_seconds);
+  core::GotoStatus WalkTo(const EstimateFn& estimate, double max_seconds,
+                          const core::GotoOptions* go_to = nullptr);
 
  private:
   std::shared_ptr<const sim::World> world_;
