@@ -2,6 +2,7 @@
 // Aibo's 576 MHz CPU, 6 ms of it from image to sectors, one spot matched per frame).
 #include <benchmark/benchmark.h>
 
+#include <map>
 #include <numbers>
 
 #include "core/alignment.h"
@@ -109,14 +110,19 @@ void BM_FrameAgainstSpots(benchmark::State& state) {
 }
 BENCHMARK(BM_FrameAgainstSpots)->Arg(1)->Arg(4)->Arg(20)->Unit(benchmark::kMicrosecond);
 
-// Work done once when the spots change (MCL's parallax measurement): four spots about 1.2 m
-// apart in the textured test room; the sector depths, and the frames' refinement before them.
+// Work done once when the spots change (MCL's parallax measurement): N spots in the textured
+// test room (4: about 1.2 m apart; more: on a grid 0.5 m apart), every later frame turned by 2
+// degrees more; the sector depths, and the frames' refinement before them.
 struct DepthFixture {
   std::vector<PanoramaModel> models;
   std::vector<SpotView> views;
-  DepthFixture() {
+  explicit DepthFixture(int n) {
     const testing::TexturedRoom room = testing::TexturedRoom::Irregular();
-    const std::vector<Eigen::Vector2d> at = {{-0.6, -0.5}, {0.7, -0.4}, {0.5, 0.7}, {-0.5, 0.6}};
+    std::vector<Eigen::Vector2d> at = {{-0.6, -0.5}, {0.7, -0.4}, {0.5, 0.7}, {-0.5, 0.6}};
+    if (n > 4) {
+      at.clear();
+      for (int j = 0; j < n; ++j) at.emplace_back(-0.75 + 0.5 * (j % 4), -0.75 + 0.5 * (j / 4));
+    }
     for (const auto& p : at) models.push_back(room.LearnSpot(p, 0.0));
     for (size_t j = 0; j < at.size(); ++j) {
       views.push_back({at[j], j == 0 ? 0.0 : 2.0 * kDeg * j, &models[j]});
@@ -124,17 +130,24 @@ struct DepthFixture {
   }
 };
 
+const DepthFixture& Depths(int n) {
+  static std::map<int, DepthFixture> fixtures;
+  auto it = fixtures.find(n);
+  if (it == fixtures.end()) it = fixtures.emplace(n, DepthFixture(n)).first;
+  return it->second;
+}
+
 void BM_EstimateSectorDepths(benchmark::State& state) {
-  static const DepthFixture f;
+  const DepthFixture& f = Depths(static_cast<int>(state.range(0)));
   for (auto _ : state) benchmark::DoNotOptimize(EstimateSectorDepths(f.views));
 }
-BENCHMARK(BM_EstimateSectorDepths)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_EstimateSectorDepths)->Arg(4)->Arg(12)->Unit(benchmark::kMillisecond);
 
 void BM_RefineSpotFrames(benchmark::State& state) {
-  static const DepthFixture f;
+  const DepthFixture& f = Depths(static_cast<int>(state.range(0)));
   for (auto _ : state) benchmark::DoNotOptimize(RefineSpotFrames(f.views));
 }
-BENCHMARK(BM_RefineSpotFrames)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_RefineSpotFrames)->Arg(4)->Arg(12)->Unit(benchmark::kMillisecond);
 
 }  // namespace
 }  // namespace panoloc::core

@@ -145,50 +145,64 @@ SweepInputs PrepareSweep(std::span<const SpotView> spots, const SpotDepthOptions
   return in;
 }
 
-// The sweep of spot a with the given frames: score[i * num_depths + d] summed over the other
-// spots, and how many spots voted for each sector.
-void SweepSpot(const SweepInputs& in, std::span<const SpotView> spots,
-               std::span<const double> frames, int a, std::vector<double>* score,
-               std::array<int, kNumSectors>* voters) {
+// Spot b's contribution to the sweep of spot a with the given frames: out[i * num_depths + d]
+// is S_AB of a's sector i at candidate depth d (0 for sectors a never saw). `out` must hold
+// kNumSectors * num_depths values; nothing is written when the pair has no similarity matrix.
+void PairSweep(const SweepInputs& in, std::span<const SpotView> spots,
+               std::span<const double> frames, int a, int b, double* out) {
   const int nd = static_cast<int>(in.depths.size());
-  score->assign(static_cast<size_t>(kNumSectors) * nd, 0.0);
-  voters->fill(0);
+  std::fill(out, out + static_cast<size_t>(kNumSectors) * nd, 0.0);
+  const std::vector<double>& sim = in.sim[static_cast<size_t>(a) * in.n + b];
+  if (sim.empty()) return;
   const Tables& ta = in.tables[a];
-  for (int b = 0; b < in.n; ++b) {
-    const std::vector<double>& sim = in.sim[static_cast<size_t>(a) * in.n + b];
-    if (sim.empty()) continue;
-    for (int i = 0; i < kNumSectors; ++i) {
-      if (!ta.seen[i]) continue;
-      ++(*voters)[i];
-      const double phi = frames[a] + (i + 0.5) * kSectorRad;
-      const Eigen::Vector2d u(std::cos(phi), std::sin(phi));
-      const double* row = &sim[static_cast<size_t>(i) * kNumSectors];
-      double* out = &(*score)[static_cast<size_t>(i) * nd];
-      for (int d = 0; d < nd; ++d) {
-        const Eigen::Vector2d l = spots[a].position + in.depths[d] * u - spots[b].position;
-        const double c = SectorCoordinate(std::atan2(l.y(), l.x()) - frames[b]);
-        const int k = static_cast<int>(c);
-        const double f = c - k;
-        out[d] += (1.0 - f) * row[k] + f * row[(k + 1) % kNumSectors];
-      }
+  for (int i = 0; i < kNumSectors; ++i) {
+    if (!ta.seen[i]) continue;
+    const double phi = frames[a] + (i + 0.5) * kSectorRad;
+    const Eigen::Vector2d u(std::cos(phi), std::sin(phi));
+    const double* row = &sim[static_cast<size_t>(i) * kNumSectors];
+    double* o = out + static_cast<size_t>(i) * nd;
+    for (int d = 0; d < nd; ++d) {
+      const Eigen::Vector2d l = spots[a].position + in.depths[d] * u - spots[b].position;
+      const double c = SectorCoordinate(std::atan2(l.y(), l.x()) - frames[b]);
+      const int k = static_cast<int>(c);
+      const double f = c - k;
+      o[d] = (1.0 - f) * row[k] + f * row[(k + 1) % kNumSectors];
     }
   }
 }
 
-// How well the spots' models agree with each other for the given frames: the sum over every
-// spot's seen sectors of the best depth's score.
-double Consistency(const SweepInputs& in, std::span<const SpotView> spots,
-                   std::span<const double> frames, std::vector<double>* score) {
-  const int nd = static_cast<int>(in.depths.size());
-  std::array<int, kNumSectors> voters;
+// How many other spots vote for each of spot a's sectors (frames do not matter).
+std::array<int, kNumSectors> Voters(const SweepInputs& in, int a) {
+  std::array<int, kNumSectors> voters{};
+  for (int b = 0; b < in.n; ++b) {
+    if (in.sim[static_cast<size_t>(a) * in.n + b].empty()) continue;
+    for (int i = 0; i < kNumSectors; ++i) voters[i] += in.tables[a].seen[i] ? 1 : 0;
+  }
+  return voters;
+}
+
+// The sweep of spot a with the given frames: score[i * num_depths + d] summed over the other
+// spots.
+void SweepSpot(const SweepInputs& in, std::span<const SpotView> spots,
+               std::span<const double> frames, int a, std::vector<double>* score) {
+  const size_t block = static_cast<size_t>(kNumSectors) * in.depths.size();
+  score->assign(block, 0.0);
+  std::vector<double> pair(block);
+  for (int b = 0; b < in.n; ++b) {
+    if (in.sim[static_cast<size_t>(a) * in.n + b].empty()) continue;
+    PairSweep(in, spots, frames, a, b, pair.data());
+    for (size_t j = 0; j < block; ++j) (*score)[j] += pair[j];
+  }
+}
+
+// One spot's part of the models' agreement: the sum over its voted sectors of the best depth's
+// score.
+double SpotAgreement(const double* score, int nd, const std::array<int, kNumSectors>& voters) {
   double total = 0.0;
-  for (int a = 0; a < in.n; ++a) {
-    SweepSpot(in, spots, frames, a, score, &voters);
-    for (int i = 0; i < kNumSectors; ++i) {
-      if (voters[i] == 0) continue;
-      const double* s = &(*score)[static_cast<size_t>(i) * nd];
-      total += *std::max_element(s, s + nd);
-    }
+  for (int i = 0; i < kNumSectors; ++i) {
+    if (voters[i] == 0) continue;
+    const double* s = score + static_cast<size_t>(i) * nd;
+    total += *std::max_element(s, s + nd);
   }
   return total;
 }
@@ -204,9 +218,9 @@ std::vector<SectorDepths> EstimateSectorDepths(std::span<const SpotView> spots,
   for (int a = 0; a < n; ++a) frames[a] = spots[a].frame_rad;
   std::vector<SectorDepths> out(n);
   std::vector<double> score;
-  std::array<int, kNumSectors> voters;
   for (int a = 0; a < n; ++a) {
-    SweepSpot(in, spots, frames, a, &score, &voters);
+    SweepSpot(in, spots, frames, a, &score);
+    const std::array<int, kNumSectors> voters = Voters(in, a);
     SectorDepths& sd = out[a];
     sd.seen = in.tables[a].seen;
     std::vector<double> measured;
@@ -271,27 +285,69 @@ SpotFrameResult RefineSpotFrames(std::span<const SpotView> spots, const SpotFram
     throw std::invalid_argument("RefineSpotFrames: " + e);
   }
   const SweepInputs in = PrepareSweep(spots, depth_options, "RefineSpotFrames");
+  const int n = in.n;
+  const int nd = static_cast<int>(in.depths.size());
+  const size_t block = static_cast<size_t>(kNumSectors) * nd;
   SpotFrameResult r;
-  r.frame_rad.resize(in.n);
-  for (int a = 0; a < in.n; ++a) r.frame_rad[a] = spots[a].frame_rad;
-  r.correction_rad.assign(in.n, 0.0);
-  std::vector<double> score;
-  r.initial_consistency = r.consistency = Consistency(in, spots, r.frame_rad, &score);
-  if (in.n < 3) return r;  // one other spot: a rotation trades against the depths freely
+  r.frame_rad.resize(n);
+  for (int a = 0; a < n; ++a) r.frame_rad[a] = spots[a].frame_rad;
+  r.correction_rad.assign(n, 0.0);
+  // Every pair's sweep contribution and every spot's sum of them: changing one spot's frame
+  // changes only the pairs it is in, 2 (n - 1) of the n (n - 1).
+  std::vector<std::array<int, kNumSectors>> voters(n);
+  std::vector<double> pair(static_cast<size_t>(n) * n * block, 0.0);
+  std::vector<double> total(static_cast<size_t>(n) * block, 0.0);
+  auto pair_at = [&](int a, int b) { return &pair[(static_cast<size_t>(a) * n + b) * block]; };
+  auto total_at = [&](int a) { return &total[static_cast<size_t>(a) * block]; };
+  for (int a = 0; a < n; ++a) {
+    voters[a] = Voters(in, a);
+    for (int b = 0; b < n; ++b) {
+      PairSweep(in, spots, r.frame_rad, a, b, pair_at(a, b));
+      for (size_t j = 0; j < block; ++j) total_at(a)[j] += pair_at(a, b)[j];
+    }
+  }
+  double agreement = 0.0;
+  for (int a = 0; a < n; ++a) agreement += SpotAgreement(total_at(a), nd, voters[a]);
+  r.initial_consistency = r.consistency = agreement;
+  if (n < 3) return r;  // one other spot: a rotation trades against the depths freely
   constexpr double kDeg = std::numbers::pi / 180.0;
   const int steps = static_cast<int>(std::floor(options.max_correction_deg / options.step_deg));
+  // Scratch for one candidate frame of spot k: its pairs as the sweeping spot (k, b) and as the
+  // swept one (c, k), and one spot's summed score.
+  std::vector<double> as_a(static_cast<size_t>(n) * block), as_b(static_cast<size_t>(n) * block);
+  std::vector<double> sum(block);
+  auto candidate = [&](int k) {
+    for (int b = 0; b < n; ++b) {
+      PairSweep(in, spots, r.frame_rad, k, b, &as_a[b * block]);
+      PairSweep(in, spots, r.frame_rad, b, k, &as_b[b * block]);
+    }
+    double v = 0.0;
+    std::fill(sum.begin(), sum.end(), 0.0);
+    for (int b = 0; b < n; ++b) {
+      for (size_t j = 0; j < block; ++j) sum[j] += as_a[b * block + j];
+    }
+    v += SpotAgreement(sum.data(), nd, voters[k]);
+    for (int c = 0; c < n; ++c) {
+      if (c == k) continue;
+      const double* t = total_at(c);
+      const double* old = pair_at(c, k);
+      for (size_t j = 0; j < block; ++j) sum[j] = t[j] - old[j] + as_b[c * block + j];
+      v += SpotAgreement(sum.data(), nd, voters[c]);
+    }
+    return v;
+  };
   // Coordinate ascent over every spot but the first (which fixes the map frame), each round
   // over the whole range around the original frame.
   for (int round = 0; round < options.rounds; ++round) {
     bool changed = false;
-    for (int a = 1; a < in.n; ++a) {
+    for (int a = 1; a < n; ++a) {
       const double original = spots[a].frame_rad;
       int best_k = static_cast<int>(std::lround(r.correction_rad[a] / (options.step_deg * kDeg)));
       double best = r.consistency;
       auto try_step = [&](int k) {
         if (k < -steps || k > steps || k == best_k) return;
         r.frame_rad[a] = original + k * options.step_deg * kDeg;
-        const double v = Consistency(in, spots, r.frame_rad, &score);
+        const double v = candidate(a);
         if (v > best) best = v, best_k = k;
       };
       // Coarse to fine: every 4th step over the range, then the steps around the best.
@@ -302,6 +358,20 @@ SpotFrameResult RefineSpotFrames(std::span<const SpotView> spots, const SpotFram
       r.frame_rad[a] = original + best_c;
       if (best_c != r.correction_rad[a]) changed = true;
       r.correction_rad[a] = best_c;
+      // Commit: spot a's pairs at the chosen frame, and the sums they are in.
+      for (int b = 0; b < n; ++b) {
+        PairSweep(in, spots, r.frame_rad, a, b, pair_at(a, b));
+        if (b == a) continue;
+        double* t = total_at(b);
+        double* p = pair_at(b, a);
+        for (size_t j = 0; j < block; ++j) t[j] -= p[j];
+        PairSweep(in, spots, r.frame_rad, b, a, p);
+        for (size_t j = 0; j < block; ++j) t[j] += p[j];
+      }
+      std::fill(total_at(a), total_at(a) + block, 0.0);
+      for (int b = 0; b < n; ++b) {
+        for (size_t j = 0; j < block; ++j) total_at(a)[j] += pair_at(a, b)[j];
+      }
       r.consistency = best;
     }
     ++r.rounds;
