@@ -116,7 +116,8 @@ class MclPositionEstimator : public PositionEstimator {
         views.push_back({s.position, 0.0, s.panorama.get()});  // models are in the map frame
       }
       if (views.size() == spots.size()) {
-        if (options_.refine_spot_frames) {
+        if (options_.refine_spot_frames &&
+            static_cast<int>(views.size()) <= options_.refine_max_spots) {
           // The models carry the odometry heading error left between their scans
           // (core::RefineSpotFrames; a no-op with fewer than 3 spots).
           const core::SpotFrameResult fr = core::RefineSpotFrames(views, {}, options_.depth);
@@ -289,6 +290,7 @@ std::string MclEstimatorOptions::Validate() const {
     return "localization.mcl.bounds_margin_m must be > 0";
   }
   if (update_every_frames < 1) return "localization.mcl.update_every_frames must be >= 1";
+  if (refine_max_spots < 3) return "localization.mcl.refine_max_spots must be >= 3";
   if (!(std::isfinite(reinit_position_std_m) && reinit_position_std_m > 0)) {
     return "localization.mcl.reinit_position_std_m must be > 0";
   }

@@ -98,8 +98,12 @@ struct MclEstimatorOptions {
   bool parallax = true;
   core::SpotDepthOptions depth;
   // With three or more spots, refine the spots' frames by how well their models agree
-  // (core::RefineSpotFrames) before the depths are estimated; the measurements use them.
+  // (core::RefineSpotFrames) before the depths are estimated; the measurements use them. It
+  // runs on the engine thread whenever the spots change, and its cost grows with the square of
+  // the spots (benchmark: 0.24 s for 4, 3.0 s for 12), so with more than refine_max_spots spots
+  // the frames are left as learned.
   bool refine_spot_frames = true;
+  int refine_max_spots = 8;
   // The map bounds (where particles live, and recovery particles are drawn) are the spots'
   // bounding box grown by this much on every side, metres.
   double bounds_margin_m = 0.5;
