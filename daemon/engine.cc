@@ -209,6 +209,7 @@ struct Engine::Memorize {
   bool turn = false;
   double turned_rad = 0.0;
   std::optional<double> last_odom_heading;
+  std::optional<double> turn_start_s;  // robot time of the turn's first frame
   core::ViewTarget views;
 };
 
@@ -1229,9 +1230,15 @@ void Engine::MemorizeStep(const RobotFrame& frame) {
         m.turned_rad += std::abs(WrapRad(frame.odometry.heading - *m.last_odom_heading));
       }
       m.last_odom_heading = frame.odometry.heading;
+      if (!m.turn_start_s) m.turn_start_s = frame.time_s;
     }
   }
-  const bool turning = m.turn && (settling || m.turned_rad < 2.0 * std::numbers::pi);
+  // The turn ends after a full circle by odometry, or after twice the time one takes (a body
+  // that does not turn, or odometry that does not show it, must not hold the request forever).
+  const double turn_limit_s = 2.0 * 360.0 / options_.localization.memorize_turn_rate_deg_s;
+  const bool turning =
+      m.turn && (settling || (m.turned_rad < 2.0 * std::numbers::pi &&
+                              frame.time_s - m.turn_start_s.value_or(frame.time_s) < turn_limit_s));
   if (m.turn) {
     robot_->SetBody(
         {0.0, turning && !settling ? options_.localization.memorize_turn_rate_deg_s * kDeg : 0.0});
