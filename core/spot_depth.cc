@@ -209,13 +209,14 @@ double SpotAgreement(const double* score, int nd, const std::array<int, kNumSect
 
 }  // namespace
 
-std::vector<SectorDepths> EstimateSectorDepths(std::span<const SpotView> spots,
-                                               const SpotDepthOptions& options) {
-  const SweepInputs in = PrepareSweep(spots, options, "EstimateSectorDepths");
+namespace {
+
+// Every spot's sector depths from prepared sweep inputs, with the spots' frames `frames`.
+std::vector<SectorDepths> DepthsFromSweep(const SweepInputs& in, std::span<const SpotView> spots,
+                                          std::span<const double> frames,
+                                          const SpotDepthOptions& options) {
   const int n = in.n;
   const int nd = options.num_depths;
-  std::vector<double> frames(n);
-  for (int a = 0; a < n; ++a) frames[a] = spots[a].frame_rad;
   std::vector<SectorDepths> out(n);
   std::vector<double> score;
   for (int a = 0; a < n; ++a) {
@@ -267,6 +268,16 @@ std::vector<SectorDepths> EstimateSectorDepths(std::span<const SpotView> spots,
   return out;
 }
 
+}  // namespace
+
+std::vector<SectorDepths> EstimateSectorDepths(std::span<const SpotView> spots,
+                                               const SpotDepthOptions& options) {
+  const SweepInputs in = PrepareSweep(spots, options, "EstimateSectorDepths");
+  std::vector<double> frames(in.n);
+  for (int a = 0; a < in.n; ++a) frames[a] = spots[a].frame_rad;
+  return DepthsFromSweep(in, spots, frames, options);
+}
+
 std::string SpotFrameOptions::Validate() const {
   std::ostringstream err;
   if (!(max_correction_deg > 0.0 && max_correction_deg <= 45.0)) {
@@ -309,7 +320,10 @@ SpotFrameResult RefineSpotFrames(std::span<const SpotView> spots, const SpotFram
   double agreement = 0.0;
   for (int a = 0; a < n; ++a) agreement += SpotAgreement(total_at(a), nd, voters[a]);
   r.initial_consistency = r.consistency = agreement;
-  if (n < 3) return r;  // one other spot: a rotation trades against the depths freely
+  if (n < 3) {  // one other spot: a rotation trades against the depths freely
+    r.depths = DepthsFromSweep(in, spots, r.frame_rad, depth_options);
+    return r;
+  }
   constexpr double kDeg = std::numbers::pi / 180.0;
   const int steps = static_cast<int>(std::floor(options.max_correction_deg / options.step_deg));
   // Scratch for one candidate frame of spot k: its pairs as the sweeping spot (k, b) and as the
@@ -377,6 +391,8 @@ SpotFrameResult RefineSpotFrames(std::span<const SpotView> spots, const SpotFram
     ++r.rounds;
     if (!changed) break;
   }
+  // The sweeps again from scratch (cheap next to PrepareSweep), as EstimateSectorDepths would.
+  r.depths = DepthsFromSweep(in, spots, r.frame_rad, depth_options);
   return r;
 }
 

@@ -90,6 +90,9 @@ struct SpotFrameResult {
   double initial_consistency = 0.0;    // the objective at the given frames, nats
   double consistency = 0.0;            // at the refined ones (>= initial_consistency)
   int rounds = 0;                      // rounds run (0 with fewer than 3 spots)
+  // EstimateSectorDepths at the refined frames, from the same similarity matrices (the costly
+  // part of both), so a caller need not run the sweep's preparation twice.
+  std::vector<SectorDepths> depths;
 };
 
 // Throws std::invalid_argument for invalid options or a null model. With fewer than three

@@ -410,6 +410,16 @@ TEST(SpotFramesTest, FindsTheRotationErrorsOfTheModels) {
   }
   EXPECT_GT(r.consistency, r.initial_consistency);
   EXPECT_GE(r.rounds, 1);
+  // The depths it gives are EstimateSectorDepths' at the refined frames.
+  std::vector<SpotView> refined = l.views;
+  for (size_t j = 0; j < truth.size(); ++j) refined[j].frame_rad = r.frame_rad[j];
+  const std::vector<SectorDepths> expected = EstimateSectorDepths(refined);
+  ASSERT_EQ(r.depths.size(), expected.size());
+  for (size_t j = 0; j < truth.size(); ++j) {
+    EXPECT_EQ(r.depths[j].depth_m, expected[j].depth_m) << j;
+    EXPECT_EQ(r.depths[j].measured, expected[j].measured) << j;
+    EXPECT_EQ(r.depths[j].num_measured, expected[j].num_measured) << j;
+  }
 }
 
 // Two spots: a rotation of one trades against the depths, so nothing is changed.
@@ -422,6 +432,7 @@ TEST(SpotFramesTest, LeavesTwoSpotsAlone) {
   EXPECT_EQ(r.rounds, 0);
   EXPECT_EQ(r.frame_rad[1], 3.0 * kDeg);
   EXPECT_EQ(r.correction_rad[1], 0.0);
+  EXPECT_EQ(r.depths.size(), 2u);
 }
 
 }  // namespace

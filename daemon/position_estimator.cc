@@ -119,12 +119,14 @@ class MclPositionEstimator : public PositionEstimator {
         if (options_.refine_spot_frames &&
             static_cast<int>(views.size()) <= options_.refine_max_spots) {
           // The models carry the odometry heading error left between their scans
-          // (core::RefineSpotFrames; a no-op with fewer than 3 spots).
-          const core::SpotFrameResult fr = core::RefineSpotFrames(views, {}, options_.depth);
-          for (size_t i = 0; i < views.size(); ++i) views[i].frame_rad = fr.frame_rad[i];
+          // (core::RefineSpotFrames; a no-op with fewer than 3 spots). It gives the depths at
+          // the refined frames too.
+          core::SpotFrameResult fr = core::RefineSpotFrames(views, {}, options_.depth);
           frames_ = fr.frame_rad;
+          depths_ = std::move(fr.depths);
+        } else {
+          depths_ = core::EstimateSectorDepths(views, options_.depth);
         }
-        depths_ = core::EstimateSectorDepths(views, options_.depth);
         int measured = 0;
         for (const auto& d : depths_) measured += d.num_measured;
         if (measured == 0) depths_.clear();  // e.g. all spots learned at one place

@@ -722,11 +722,10 @@ json RunReturn(const ExperimentConfig& config, const ProgressFn& progress) {
       }
       // The spots' models carry the odometry heading error left between their scans: refine
       // their frames by how well the models agree (core::RefineSpotFrames).
-      const core::SpotFrameResult fr = core::RefineSpotFrames(views);
+      core::SpotFrameResult fr = core::RefineSpotFrames(views);
       json corrections = json::array();
       for (size_t i = 0; i < spots.size(); ++i) {
         setup.frames[i] = fr.frame_rad[i];
-        views[i].frame_rad = fr.frame_rad[i];
         corrections.push_back(fr.correction_rad[i] / kDeg);
       }
       out["spot_frame_corrections_deg"] = corrections;
@@ -738,7 +737,7 @@ json RunReturn(const ExperimentConfig& config, const ProgressFn& progress) {
           << " nats)";
         progress(m.str());
       }
-      depths = core::EstimateSectorDepths(views);
+      depths = std::move(fr.depths);  // at the refined frames
       out["depth"] = ScoreDepths(*world, spots, depths, 0.0, progress);
     }
     core::Localizer localizer(core::LocalizerOptions{}, learned);
@@ -838,6 +837,18 @@ json RunReturn(const ExperimentConfig& config, const ProgressFn& progress) {
           run_frames = 0;
         }
       };
+      // Best: start the filter over on the whole field and look again.
+      auto restart = [&] {
+        mcl.Initialize(bounds);
+        frames_since_put_down = 0;
+        unsure_frames = 0;
+        ++restarts;
+      };
+      // Best: the displacement to the target as the current view saw it there.
+      auto to_target = [&](const core::MclEstimate& e, const core::JointState& joints) {
+        return Eigen::Vector2d(view_target.At(e.pose, joints).value_or(target_xy) -
+                               e.pose.head<2>());
+      };
       core::GotoStatus status = core::GotoStatus::kRunning;
       while (true) {
         status = runner.WalkTo(
@@ -860,23 +871,15 @@ json RunReturn(const ExperimentConfig& config, const ProgressFn& progress) {
               unsure_frames = unsure ? unsure_frames + 1 : 0;
               if (unsure_frames >= kMaxUnsureFrames &&
                   trial_s - (f.time_s - t0) >= kRestartMinLeftS) {
-                mcl.Initialize(bounds);
-                frames_since_put_down = 0;
-                unsure_frames = 0;
-                ++restarts;
+                restart();
               }
               if (looking || unsure) return std::nullopt;
-              return std::make_pair(
-                  Eigen::Vector2d(view_target.At(e.pose, f.joints).value_or(target_xy) - e.pose.head<2>()),
-                  e.pose.z());
+              return std::make_pair(to_target(e, f.joints), e.pose.z());
             },
             trial_s - (runner.last().time_s - t0));
         const double left_s = trial_s - (runner.last().time_s - t0);
         if (!best || status != core::GotoStatus::kNoProgress || left_s < kRestartMinLeftS) break;
-        mcl.Initialize(bounds);
-        frames_since_put_down = 0;
-        unsure_frames = 0;
-        ++restarts;
+        restart();
       }
       int final_steps = 0;
       if (best && status == core::GotoStatus::kArrived) {
@@ -896,7 +899,7 @@ json RunReturn(const ExperimentConfig& config, const ProgressFn& progress) {
             mcl_step(f);
             const core::MclEstimate e = mcl.Estimate();
             score(f, e);
-            sum += view_target.At(e.pose, f.joints).value_or(target_xy) - e.pose.head<2>();
+            sum += to_target(e, f.joints);
             heading = e.pose.z();
           }
           const Eigen::Vector2d d = sum / kFinalLookFrames;
