@@ -47,15 +47,33 @@ struct DriftCorrectionOptions {
   // that see one direction at different body headings see it from points up to 0.13 m apart;
   // comparing them all let a near wall's parallax bias the closure by 2-5 degrees. > 0.
   double body_window_deg = 15.0;
-  int min_seen = 3;                   // anchor sectors must be seen this often to compare; >= 1
-  int min_overlap_sectors = 6;        // and a frame must have this many of them; >= 1
+  int min_seen = 3;             // anchor sectors must be seen this often to compare; >= 1
+  int min_overlap_sectors = 6;  // and a frame must have this many of them; >= 1
   // A fit on fewer loop-closure frames is refused (fitted false, m = 0). A 20 deg/s scan
   // closes on 7-20 frames (panoloc-eval return, seed 1: 17, 9, 7, 11; the 7-frame fit was
   // within 1 degree), the daemon tests' 60 deg/s scans on 1-5. >= 1.
   int min_corrections = 6;
-  double gate_deg = 9.0;              // larger loop-closure residuals are ignored; > 0
-  int max_iterations = 4;             // re-alignments of the late frames; >= 1
-  double convergence_deg = 0.05;      // stop when m changes by less; >= 0
+  double gate_deg = 9.0;          // larger loop-closure residuals are ignored; > 0
+  int max_iterations = 4;         // re-alignments of the late frames; >= 1
+  double convergence_deg = 0.05;  // stop when m changes by less; >= 0
+  // The smoother (after a fitted loop closure): the error is a random walk in the angle turned,
+  // which a line pinned at the scan's two ends cannot follow (seed 1's living-room scan wanders
+  // 3-5 degrees inside one turn). Knots every knot_spacing_deg of turning carry the error, linear
+  // in between; each frame is aligned against the model of every other knot interval whose
+  // middle lies within smooth_window_deg of its body heading (modulo a full turn: the loop
+  // closure is one of these), which measures the error difference; the knots are the weighted
+  // least-squares fit of these differences with the random walk's increments (turn_noise per
+  // square root of the angle turned) as the prior, re-aligned smooth_iterations times.
+  bool smooth = true;
+  double knot_spacing_deg = 10.0;   // > 0
+  double smooth_window_deg = 20.0;  // > 0
+  double turn_noise = 0.03;         // odometry heading noise, rad per sqrt(rad turned); > 0
+  double min_sigma_deg = 0.25;      // floor of a difference's standard deviation; > 0
+  // The frames of one interval against another's model measure one difference, whose error
+  // has a floor: the parallax of the camera, 0.065 m ahead of the body's axis, between the two
+  // intervals' body headings, about 0.065 m / 1.5 m (a wall's distance) per radian. >= 0.
+  double parallax_per_rad = 0.045;
+  int smooth_iterations = 6;  // >= 1
   AlignmentOptions alignment;
   BearingRefinementOptions bearing;
   std::string Validate() const;
@@ -81,12 +99,18 @@ struct DriftCorrectionResult {
   // the correction (the spot frame), odometry drift removed.
   PanoramaModel model;
   double prior_error_rad = 0.0;  // e0
-  double slope_rad = 0.0;        // m; 0 when nothing was fitted
+  double slope_rad = 0.0;        // m (smoothed: the last knot minus e0); 0 when nothing was fitted
   double total_turn_rad = 0.0;   // the last frame's turned_rad
   double error_rad = 0.0;        // e0 + m: the odometry heading error at the end (odom - true)
   double error_sigma_rad = 0.0;  // hypot(prior sigma, sigma of m)
   int corrections = 0;  // loop-closure frames of the last accepted iteration (refused: the first)
-  bool fitted = false;           // at least min_corrections frames closed the loop
+  bool fitted = false;  // at least min_corrections frames closed the loop
+  // The smoother's knots (empty when it did not run): the error at knot_turned_rad[k], linear
+  // in between; knot_turned_rad starts at 0 and ends at total_turn_rad.
+  std::vector<double> knot_turned_rad;
+  std::vector<double> knot_error_rad;
+  int smoothed_differences = 0;     // frame-to-interval differences of the smoother's last solve
+  double smoothed_sigma_rad = 0.0;  // the smoother's sigma of the error at the end (vs e0)
 
   // e at a frame that turned `turned_rad`: the correction to subtract from its odometry heading.
   double ErrorAt(double turned_rad) const;

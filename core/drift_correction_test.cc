@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <functional>
 #include <numbers>
@@ -30,10 +31,11 @@ ScanGeometry SmallGeometry() {
 // an error carried over from earlier scans), so the scan frame's x axis is the scene's.
 // `body_shift_deg` (optional) turns the scene a frame sees by an amount that depends on the
 // body's heading alone, as the parallax of a camera ahead of the body's axis does.
+// `error_deg` (optional) replaces the linear drift by any error of the angle turned (degrees).
 std::vector<ScanFrame> Scan(const testing::SyntheticPanorama& scene, double drift_deg,
-                            double prior_deg = 0.0, double total_deg = 370.0,
-                            double step_deg = 2.0,
-                            const std::function<double(double)>& body_shift_deg = nullptr) {
+                            double prior_deg = 0.0, double total_deg = 370.0, double step_deg = 2.0,
+                            const std::function<double(double)>& body_shift_deg = nullptr,
+                            const std::function<double(double)>& error_deg = nullptr) {
   const ScanGeometry geo = SmallGeometry();
   std::vector<ScanFrame> frames;
   double pan = 0.0, pan_step = 15.0;
@@ -41,7 +43,8 @@ std::vector<ScanFrame> Scan(const testing::SyntheticPanorama& scene, double drif
     ScanFrame f;
     f.joints.head_pan = pan * kDeg;
     f.turned_rad = turned * kDeg;
-    const double error = (prior_deg + drift_deg * turned / total_deg) * kDeg;
+    const double error =
+        (error_deg ? error_deg(turned) : prior_deg + drift_deg * turned / total_deg) * kDeg;
     f.odom_heading_rad = turned * kDeg + error;
     // The view in the odometry frame, whose x axis is at -error in the scene.
     const ViewGeometry view =
@@ -86,8 +89,8 @@ double BearingAgainst(const PanoramaModel& model, const testing::SyntheticPanora
   return rb.rotation_deg;
 }
 
-// Measured: 5 -> 5.05, -4 -> -4.13 degrees, sigma 0.13 degrees from 9 loop-closure frames
-// (those of the last 40 degrees of the 370-degree turn).
+// Measured: 5 -> 4.87, -4 -> -4.09 degrees from 9 loop-closure frames (those of the last 40
+// degrees of the 370-degree turn); halfway the smoother reads 2.58 / -1.95.
 TEST(DriftCorrectionTest, RecoversAnInjectedLinearDriftToATenthOfASector) {
   const testing::SyntheticPanorama scene(11);
   for (double drift : {5.0, -4.0}) {
@@ -107,28 +110,71 @@ TEST(DriftCorrectionTest, RecoversAnInjectedLinearDriftToATenthOfASector) {
 // The camera ahead of the body's axis sees a near wall from another point at every body
 // heading. Modelled as a scene turned by 3 sin(body heading) degrees: closing the loop against
 // the whole anchor (body_window_deg 180) fits that as a drift; comparing views at about the same
-// body heading does not. Measured: 0.20 degrees against 3.12 with the whole anchor.
+// body heading does not. Measured (the loop closure alone): 0.20 degrees against 3.12 with the
+// whole anchor.
 TEST(DriftCorrectionTest, BodyHeadingDependentViewsDoNotBiasTheClosure) {
   const testing::SyntheticPanorama scene(13);
   const auto parallax = [](double turned_deg) { return 3.0 * std::sin(turned_deg * kDeg); };
   const std::vector<ScanFrame> frames = Scan(scene, 0.0, 0.0, 370.0, 2.0, parallax);
-  const DriftCorrectionResult r = CorrectScanDrift(frames, SmallGeometry(), 0.0, 0.0, {});
+  DriftCorrectionOptions line;  // the loop closure alone
+  line.smooth = false;
+  const DriftCorrectionResult r = CorrectScanDrift(frames, SmallGeometry(), 0.0, 0.0, line);
   ASSERT_TRUE(r.fitted);
   EXPECT_NEAR(r.error_rad / kDeg, 0.0, 0.1 * kSectorWidthDeg);
-  DriftCorrectionOptions whole;
+  // The smoother compares neighbouring body headings, between which this model's whole scene
+  // turns: it reads that as heading error and ends at minus the shift at 370 degrees (-0.52;
+  // measured -0.43). A real near wall shifts only its own sectors.
+  const DriftCorrectionResult smoothed = CorrectScanDrift(frames, SmallGeometry(), 0.0, 0.0, {});
+  ASSERT_TRUE(smoothed.fitted);
+  EXPECT_NEAR(smoothed.error_rad / kDeg, -parallax(370.0), 0.1 * kSectorWidthDeg);
+  DriftCorrectionOptions whole = line;
   whole.body_window_deg = 180.0;
   const DriftCorrectionResult w = CorrectScanDrift(frames, SmallGeometry(), 0.0, 0.0, whole);
   ASSERT_TRUE(w.fitted);
   EXPECT_GT(std::abs(w.error_rad / kDeg), 0.2 * kSectorWidthDeg);
 }
 
-// Measured: -0.10 degrees.
+// Measured: 0.05 degrees.
 TEST(DriftCorrectionTest, ZeroDriftStaysNearZero) {
   const testing::SyntheticPanorama scene(12);
   const std::vector<ScanFrame> frames = Scan(scene, 0.0);
   const DriftCorrectionResult r = CorrectScanDrift(frames, SmallGeometry(), 0.0, 0.0, {});
   ASSERT_TRUE(r.fitted);
   EXPECT_NEAR(r.error_rad / kDeg, 0.0, 0.1 * kSectorWidthDeg);
+}
+
+// The odometry's error wanders inside the turn and comes back: 3 sin(3 pi turned / total)
+// degrees, 0 at both ends. The loop closure's line sees no drift at all; the smoother follows
+// the wander. Measured: largest error 1.24 degrees (this scene has no parallax, so the
+// smoother's parallax floor only costs here), of the line 3.00.
+TEST(DriftCorrectionTest, SmootherFollowsAWanderThatTheLineCannotSee) {
+  const testing::SyntheticPanorama scene(16);
+  const double total = 370.0;
+  const auto wander = [&](double turned) {
+    return 3.0 * std::sin(3.0 * std::numbers::pi * turned / total);
+  };
+  const std::vector<ScanFrame> frames = Scan(scene, 0.0, 0.0, total, 2.0, nullptr, wander);
+  const DriftCorrectionResult r = CorrectScanDrift(frames, SmallGeometry(), 0.0, 0.0, {});
+  ASSERT_TRUE(r.fitted);
+  ASSERT_GE(r.knot_turned_rad.size(), 30u);
+  ASSERT_EQ(r.knot_turned_rad.size(), r.knot_error_rad.size());
+  EXPECT_GT(r.smoothed_differences, 100);
+  EXPECT_DOUBLE_EQ(r.knot_turned_rad.front(), 0.0);
+  EXPECT_DOUBLE_EQ(r.knot_turned_rad.back(), r.total_turn_rad);
+  DriftCorrectionOptions line;
+  line.smooth = false;
+  const DriftCorrectionResult l = CorrectScanDrift(frames, SmallGeometry(), 0.0, 0.0, line);
+  EXPECT_TRUE(l.knot_turned_rad.empty());
+  double worst = 0.0, worst_line = 0.0;
+  for (const ScanFrame& f : frames) {
+    const double truth = wander(f.turned_rad / kDeg);
+    worst = std::max(worst, std::abs(r.ErrorAt(f.turned_rad) / kDeg - truth));
+    worst_line = std::max(worst_line, std::abs(l.ErrorAt(f.turned_rad) / kDeg - truth));
+  }
+  EXPECT_LT(worst, 0.3 * kSectorWidthDeg);
+  EXPECT_GT(worst_line, 2.5);
+  EXPECT_NEAR(r.error_rad / kDeg, 0.0, 0.1 * kSectorWidthDeg);
+  EXPECT_GT(r.error_sigma_rad, 0.0);
 }
 
 TEST(DriftCorrectionTest, CorrectedModelGivesTheTrueHeadingWhereThePlainOneIsOff) {
@@ -144,7 +190,7 @@ TEST(DriftCorrectionTest, CorrectedModelGivesTheTrueHeadingWhereThePlainOneIsOff
     plain.Add(ExtractSectorFeatures(f.classes, view, geo.features), f.odom_heading_rad);
   }
   // Views late in the turn (where the plain model learned the scene about `drift` degrees off).
-  // Measured RMS: corrected 0.15, plain 3.84 degrees.
+  // Measured RMS: corrected 0.21, plain 3.84 degrees.
   double corrected_sq = 0.0, plain_sq = 0.0;
   int n = 0;
   for (double h = 250.0; h < 360.0; h += 10.0) {
@@ -223,16 +269,24 @@ TEST(DriftCorrectionTest, ValidateNamesTheBadField) {
             std::string::npos);
   EXPECT_NE(bad([](auto& o) { o.min_total_turn_deg = NAN; }).find("min_total_turn_deg"),
             std::string::npos);
-  EXPECT_NE(bad([](auto& o) { o.body_window_deg = 0; }).find("body_window_deg"),
-            std::string::npos);
+  EXPECT_NE(bad([](auto& o) { o.body_window_deg = 0; }).find("body_window_deg"), std::string::npos);
   EXPECT_NE(bad([](auto& o) { o.min_seen = 0; }).find("min_seen"), std::string::npos);
   EXPECT_NE(bad([](auto& o) { o.min_overlap_sectors = 0; }).find("min_overlap_sectors"),
             std::string::npos);
-  EXPECT_NE(bad([](auto& o) { o.min_corrections = 0; }).find("min_corrections"),
-            std::string::npos);
+  EXPECT_NE(bad([](auto& o) { o.min_corrections = 0; }).find("min_corrections"), std::string::npos);
   EXPECT_NE(bad([](auto& o) { o.gate_deg = 0; }).find("gate_deg"), std::string::npos);
   EXPECT_NE(bad([](auto& o) { o.max_iterations = 0; }).find("max_iterations"), std::string::npos);
   EXPECT_NE(bad([](auto& o) { o.convergence_deg = -1; }).find("convergence_deg"),
+            std::string::npos);
+  EXPECT_NE(bad([](auto& o) { o.knot_spacing_deg = 0; }).find("knot_spacing_deg"),
+            std::string::npos);
+  EXPECT_NE(bad([](auto& o) { o.smooth_window_deg = INFINITY; }).find("smooth_window_deg"),
+            std::string::npos);
+  EXPECT_NE(bad([](auto& o) { o.turn_noise = 0; }).find("turn_noise"), std::string::npos);
+  EXPECT_NE(bad([](auto& o) { o.min_sigma_deg = -1; }).find("min_sigma_deg"), std::string::npos);
+  EXPECT_NE(bad([](auto& o) { o.parallax_per_rad = -0.1; }).find("parallax_per_rad"),
+            std::string::npos);
+  EXPECT_NE(bad([](auto& o) { o.smooth_iterations = 0; }).find("smooth_iterations"),
             std::string::npos);
   EXPECT_NE(bad([](auto& o) {
               o.alignment.log_floor_probability = 2;
