@@ -7,6 +7,7 @@
 
 #include "core/alignment.h"
 #include "core/color_calibration.h"
+#include "core/drift_correction.h"
 #include "core/panorama_model.h"
 #include "core/sector_features.h"
 #include "core/spot_depth.h"
@@ -148,6 +149,44 @@ void BM_RefineSpotFrames(benchmark::State& state) {
   for (auto _ : state) benchmark::DoNotOptimize(RefineSpotFrames(f.views));
 }
 BENCHMARK(BM_RefineSpotFrames)->Arg(4)->Arg(12)->Unit(benchmark::kMillisecond);
+
+// Work done once at the end of a learning scan (method best): the loop closure alone (arg 0)
+// and with the smoother (arg 1), on a scan shaped like the fake robot's: 30 frames a second
+// while the body turns 370 degrees at 20 degrees/s (555 frames) and the head sweeps +-75 degrees
+// at 90 degrees/s, with a drift of 4 degrees over the turn.
+struct ScanFixture {
+  ScanGeometry geometry;
+  std::vector<ScanFrame> frames;
+  ScanFixture() {
+    geometry.intrinsics.width = 208;
+    geometry.intrinsics.height = 160;
+    const testing::SyntheticPanorama scene(7);
+    double pan = 0.0, pan_step = 3.0;
+    for (double turned = 0.0; turned <= 370.0 + 1e-9; turned += 20.0 / 30.0) {
+      ScanFrame f;
+      f.joints.head_pan = pan * kDeg;
+      f.turned_rad = turned * kDeg;
+      const double error = 4.0 * turned / 370.0 * kDeg;
+      f.odom_heading_rad = turned * kDeg + error;
+      const ViewGeometry view =
+          ViewGeometry::FromJoints(geometry.intrinsics, f.joints, f.odom_heading_rad);
+      f.classes = scene.RenderClasses(view, -error);
+      frames.push_back(std::move(f));
+      if (std::abs(pan + pan_step) > 75.0) pan_step = -pan_step;
+      pan += pan_step;
+    }
+  }
+};
+
+void BM_CorrectScanDrift(benchmark::State& state) {
+  static const ScanFixture* f = new ScanFixture();
+  DriftCorrectionOptions o;
+  o.smooth = state.range(0) != 0;
+  for (auto _ : state) {
+    benchmark::DoNotOptimize(CorrectScanDrift(f->frames, f->geometry, 0.0, 0.0, o));
+  }
+}
+BENCHMARK(BM_CorrectScanDrift)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond);
 
 }  // namespace
 }  // namespace panoloc::core
