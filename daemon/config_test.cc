@@ -66,6 +66,12 @@ TEST(ConfigTest, BadValuesNameTheField) {
   s = DaemonSettings();
   err = ApplyConfigText("calibration { sweep_frames: 0 }", "c.conf", &s);
   EXPECT_NE(err.find("sweep_frames"), std::string::npos) << err;
+  s = DaemonSettings();
+  err = ApplyConfigText("go_to { final_steps: -1 }", "c.conf", &s);
+  EXPECT_NE(err.find("go_to.final_steps"), std::string::npos) << err;
+  s = DaemonSettings();
+  err = ApplyConfigText("go_to { final_look_s: 0 }", "c.conf", &s);
+  EXPECT_NE(err.find("go_to.final_look_s"), std::string::npos) << err;
 }
 
 TEST(ConfigTest, ListenAddresses) {
@@ -197,6 +203,10 @@ TEST(ConfigTest, TheExampleConfigParsesSetsEveryFieldAndKeepsTheDefaults) {
                    b.go_to.mcl_controller.arrival_radius_m);
   EXPECT_DOUBLE_EQ(a.go_to.mcl_controller.progress_min_m, b.go_to.mcl_controller.progress_min_m);
   EXPECT_DOUBLE_EQ(a.go_to.mcl_settle_std_m, b.go_to.mcl_settle_std_m);
+  EXPECT_EQ(a.go_to.final_steps, b.go_to.final_steps);
+  EXPECT_DOUBLE_EQ(a.go_to.final_look_s, b.go_to.final_look_s);
+  EXPECT_DOUBLE_EQ(a.go_to.final_tolerance_m, b.go_to.final_tolerance_m);
+  EXPECT_DOUBLE_EQ(a.go_to.final_no_progress_m, b.go_to.final_no_progress_m);
   EXPECT_DOUBLE_EQ(a.go_to.settle_max_s, b.go_to.settle_max_s);
   EXPECT_DOUBLE_EQ(a.go_to.settle_s, b.go_to.settle_s);
   EXPECT_DOUBLE_EQ(a.idle_time_factor, b.idle_time_factor);

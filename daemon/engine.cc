@@ -140,6 +140,10 @@ std::string EngineOptions::Validate() const {
   if (!(go_to.mcl_settle_std_m > 0)) return "go_to.mcl_settle_std_m must be > 0";
   if (!(go_to.settle_max_s >= go_to.settle_s)) return "go_to.settle_max_s must be >= go_to.settle_s";
   if (!(go_to.no_estimate_timeout_s > 0)) return "go_to.no_estimate_timeout_s must be > 0";
+  if (go_to.final_steps < 0) return "go_to.final_steps must be >= 0";
+  if (!(go_to.final_look_s > 0)) return "go_to.final_look_s must be > 0";
+  if (!(go_to.final_tolerance_m >= 0)) return "go_to.final_tolerance_m must be >= 0";
+  if (!(go_to.final_no_progress_m >= 0)) return "go_to.final_no_progress_m must be >= 0";
   if (!(go_to.progress_interval_s >= 0)) return "go_to.progress_interval_s must be >= 0";
   if (!(go_to.settle_s >= 0)) return "go_to.settle_s must be >= 0";
   if (!(go_to.update_interval_s >= 0)) return "go_to.update_interval_s must be >= 0";
@@ -194,6 +198,15 @@ struct Engine::Goal {
   double last_estimate_s = 0.0;
   double last_update_s = -1e300;
   bool controller_started = false;  // the settle period is over
+  // The final approach (mcl; go_to.final_*): looking (no step controller) or walking a step.
+  bool final_phase = false;
+  int final_steps = 0;  // steps walked
+  double final_look_start_s = 0.0;
+  int final_looks = 0;  // frames of the current look with an estimate
+  Eigen::Vector2d final_sum = Eigen::Vector2d::Zero();
+  double final_heading_rad = 0.0;  // the map heading at the look's last estimate
+  Eigen::Vector2d step_goal = Eigen::Vector2d::Zero();  // odometry frame
+  std::unique_ptr<core::GotoController> step_controller;
 };
 
 struct Engine::Memorize {
@@ -1143,14 +1156,10 @@ void Engine::GotoStep(const RobotFrame& frame) {
     g.last_estimate_s = frame.time_s;
     return;
   }
+  if (g.final_phase) return FinalApproachStep(frame);
   if (frame.time_s - g.last_update_s < options_.go_to.update_interval_s) return;
   g.last_update_s = frame.time_s;
-  std::optional<Eigen::Vector2d> displacement;
-  if (g.to_target) {
-    displacement = position_->DisplacementToTarget(g.target, frame.joints);
-  } else if (auto p = position_->Position()) {
-    displacement = g.spot_position - *p;
-  }
+  const std::optional<Eigen::Vector2d> displacement = GotoDisplacement(frame);
   double mean_conf = 0.0;
   const auto& confs = localizer_->multi_spot().confidences();
   for (double cf : confs) mean_conf += cf;
@@ -1176,9 +1185,18 @@ void Engine::GotoStep(const RobotFrame& frame) {
     *r->mutable_pose() = PoseNow();
     r->set_elapsed_s(frame.time_s - g.start_time_s);
   };
-  const core::GotoOptions& co = options_.localization.position_method == "multi_spot"
-                                    ? options_.go_to.controller
-                                    : options_.go_to.mcl_controller;
+  const bool mcl = options_.localization.position_method != "multi_spot";
+  const core::GotoOptions& co = mcl ? options_.go_to.mcl_controller : options_.go_to.controller;
+  const bool final_approach = mcl && options_.go_to.final_steps > 0 &&
+                              (d.status == core::GotoStatus::kArrived ||
+                               (d.status == core::GotoStatus::kNoProgress &&
+                                d.distance_m <= options_.go_to.final_no_progress_m));
+  if (final_approach) {
+    robot_->SetBody({});
+    g.final_phase = true;
+    g.final_look_start_s = frame.time_s;
+    return;
+  }
   switch (d.status) {
     case core::GotoStatus::kArrived:
       fill_result();
@@ -1212,6 +1230,83 @@ void Engine::GotoStep(const RobotFrame& frame) {
     p->set_confidence(mean_conf);
     Publish(std::move(ev), g.owner);
   }
+}
+
+std::optional<Eigen::Vector2d> Engine::GotoDisplacement(const RobotFrame& frame) const {
+  const Goal& g = *goal_;
+  if (g.to_target) return position_->DisplacementToTarget(g.target, frame.joints);
+  if (auto p = position_->Position()) return Eigen::Vector2d(g.spot_position - *p);
+  return std::nullopt;
+}
+
+// A step of the final approach walks at most this long (robot seconds) and arrives within this
+// radius (metres) by dead reckoning.
+constexpr double kFinalStepTimeoutS = 10.0;
+constexpr double kFinalStepRadiusM = 0.01;
+
+void Engine::FinalApproachStep(const RobotFrame& frame) {
+  Goal& g = *goal_;
+  const Eigen::Vector2d odom_xy(frame.odometry.x, frame.odometry.y);
+  if (g.step_controller) {
+    // Walking a step: the controller runs in the odometry frame.
+    if (frame.time_s - g.last_update_s < options_.go_to.update_interval_s) return;
+    g.last_update_s = frame.time_s;
+    const core::GotoDecision d =
+        g.step_controller->Update(g.step_goal - odom_xy, frame.odometry.heading, frame.time_s);
+    if (d.status == core::GotoStatus::kRunning) {
+      robot_->SetBody({d.command.forward_m_s, d.command.turn_rate_rad_s});
+      return;
+    }
+    robot_->SetBody({});
+    g.step_controller.reset();
+    ++g.final_steps;
+    g.final_look_start_s = frame.time_s;
+    g.final_looks = 0;
+    g.final_sum.setZero();
+    return;
+  }
+  // Looking: stand with the head sweeping and average the displacement.
+  robot_->SetBody({});
+  const std::optional<Eigen::Vector2d> disp = GotoDisplacement(frame);
+  const std::optional<double> heading = position_->HeadingRad();
+  if (disp && heading) {
+    g.final_sum += *disp;
+    ++g.final_looks;
+    g.final_heading_rad = *heading;
+  }
+  if (frame.time_s - g.final_look_start_s < options_.go_to.final_look_s) {
+    if (frame.time_s - g.last_progress_s >= options_.go_to.progress_interval_s) {
+      g.last_progress_s = frame.time_s;
+      PublishProgress("final approach", 0.95);
+    }
+    return;
+  }
+  if (g.final_looks == 0) {
+    return FinishGoal(proto::GoalInfo::ABORTED,
+                      "no position estimate for " + Fixed(options_.go_to.final_look_s, 1) +
+                          " s of the final approach (go_to.final_look_s)");
+  }
+  const Eigen::Vector2d d = g.final_sum / g.final_looks;
+  if (d.norm() < options_.go_to.final_tolerance_m || g.final_steps >= options_.go_to.final_steps) {
+    auto* r = g.result.mutable_go_to();
+    r->set_distance_m(d.norm());
+    *r->mutable_pose() = PoseNow();
+    r->set_elapsed_s(frame.time_s - g.start_time_s);
+    r->set_final_steps(g.final_steps);
+    return FinishGoal(proto::GoalInfo::SUCCEEDED,
+                      "arrived: estimated distance " + Fixed(d.norm()) + " m (averaged over " +
+                          Fixed(options_.go_to.final_look_s, 1) + " s) after " +
+                          std::to_string(g.final_steps) + " final-approach steps, " +
+                          Fixed(frame.time_s - g.start_time_s, 1) + " s");
+  }
+  // The displacement in the odometry frame: map -> body by the estimated heading, body ->
+  // odometry by the odometry heading.
+  g.step_goal = odom_xy + Eigen::Rotation2Dd(frame.odometry.heading - g.final_heading_rad) * d;
+  core::GotoOptions step = options_.go_to.mcl_controller;
+  step.arrival_radius_m = kFinalStepRadiusM;
+  step.timeout_s = kFinalStepTimeoutS;
+  g.step_controller = std::make_unique<core::GotoController>(step);
+  g.last_update_s = -1e300;
 }
 
 void Engine::MemorizeStep(const RobotFrame& frame) {

@@ -128,6 +128,16 @@ struct EngineOptions {
     // find the robot again.
     double mcl_settle_std_m = 0.15;
     double settle_max_s = 10.0;
+    // With "mcl", the final approach (as panoloc-eval's best): the per-frame estimate swings as
+    // the head sweeps, so once the controller arrives (or stops making progress within
+    // final_no_progress_m of the target) the robot stands for final_look_s robot seconds with
+    // the head sweeping, averages the displacement to the target, and walks it by dead
+    // reckoning; at most final_steps times, until the average is below final_tolerance_m.
+    // final_steps 0: no final approach.
+    int final_steps = 3;
+    double final_look_s = 3.0;
+    double final_tolerance_m = 0.03;
+    double final_no_progress_m = 0.25;
     // Abort when no position estimate was available for this long (robot seconds).
     double no_estimate_timeout_s = 10.0;
     // Robot seconds of localizing (head sweeping, body still) before the first step, so that
@@ -220,6 +230,10 @@ class Engine : public Service {
   // Predicts and updates the heading filter with one localized frame.
   void HeadingFilterStep(const core::LocalizationResult& r, const RobotFrame& frame);
   void GotoStep(const RobotFrame& frame);
+  // The final approach of a go-to with "mcl" (Goto::final_steps).
+  void FinalApproachStep(const RobotFrame& frame);
+  // The goal's displacement to its target or spot in the map frame, if there is an estimate.
+  std::optional<Eigen::Vector2d> GotoDisplacement(const RobotFrame& frame) const;
   void MemorizeStep(const RobotFrame& frame);
   void SweepHead(const RobotFrame& frame, double limit_deg);
 

@@ -256,6 +256,19 @@ TEST_F(DaemonTest, DemoWithMcl) {
   ASSERT_FALSE(std::isnan(d.distance)) << out;
   EXPECT_NEAR(d.kidnapped, 0.361, 0.01) << out;
   EXPECT_LT(d.distance, 0.25) << out;
+  // The walk ends with the final approach: the displacement averaged while standing, then at
+  // most go_to.final_steps (3) dead-reckoned steps.
+  const auto line = out.find("goto centre: succeeded");
+  const double averaged = NumberAfter(out, "arrived: estimated distance ", line);
+  const double steps = NumberAfter(out, " s) after ", line);
+  ASSERT_FALSE(std::isnan(steps)) << out;
+  EXPECT_NE(out.find("final-approach steps", line), std::string::npos) << out;
+  EXPECT_GE(steps, 0);
+  EXPECT_LE(steps, 3);
+  // Fewer than 3 steps: the average fell below go_to.final_tolerance_m.
+  if (steps < 3) {
+    EXPECT_LE(averaged, 0.035) << out;  // printed to 2 decimals
+  }
 }
 
 // The default, the paper's method: the imprinted-target rule walks back to within a few
@@ -670,6 +683,9 @@ TEST_F(DaemonTest, GotoSpotMemorizedTargetExportImportRename) {
               info.state() == proto::GoalInfo::ABORTED)
       << info.reason();
   EXPECT_FALSE(info.reason().empty());
+  // The paper's method has no final approach (position_method "mcl" only).
+  EXPECT_EQ(info.reason().find("final-approach"), std::string::npos) << info.reason();
+  EXPECT_EQ(info.go_to().final_steps(), 0);
   EXPECT_GT(progress, 0);
   // Export, forget, import under another name.
   std::string file;
