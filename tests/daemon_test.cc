@@ -244,9 +244,10 @@ DemoRun RunDemo(const std::string& config) {
 
 // Monte Carlo localization (selected by the configuration; experimental): the filter finds the
 // kidnapped robot again and walks it to the target memorised per view direction. Measured in
-// "tiny" with this configuration (kidnapped 0.36 m): final true distance 0.033, 0.094 and 0.101
-// m for the fake robot's seeds 1-3 (0.28-0.39 m before stop 9); the bound leaves margin and
-// still fails when the filter gets lost (it then ends a metre or more away, or aborts).
+// "tiny" with this configuration (kidnapped 0.36 m): final true distance 0.015, 0.057 and 0.051
+// m for the fake robot's seeds 1-3 with the final approach (stop 10; 0.033, 0.094, 0.101 m
+// without it, 0.28-0.39 m before stop 9); the bound leaves margin and still fails when the
+// filter gets lost (it then ends a metre or more away, or aborts).
 TEST_F(DaemonTest, DemoWithMcl) {
   const std::string dir = NewDir(false);
   const DemoRun d = RunDemo(WriteConfigWithMethod(dir, "mcl"));
@@ -255,7 +256,7 @@ TEST_F(DaemonTest, DemoWithMcl) {
   EXPECT_NE(out.find("goto centre: succeeded"), std::string::npos) << out;
   ASSERT_FALSE(std::isnan(d.distance)) << out;
   EXPECT_NEAR(d.kidnapped, 0.361, 0.01) << out;
-  EXPECT_LT(d.distance, 0.25) << out;
+  EXPECT_LT(d.distance, 0.15) << out;
   // The walk ends with the final approach: the displacement averaged while standing, then at
   // most go_to.final_steps (3) dead-reckoned steps.
   const auto line = out.find("goto centre: succeeded");
