@@ -89,6 +89,16 @@ int RunDemo(const std::vector<std::string>& argv, const GlobalOptions& g) {
       }
       data_dir = tmpl;
       made_temp = true;
+    } else {
+      // The daemon's log goes into the data directory, which must exist before it starts (the
+      // daemon would create it, but only after its stderr was opened).
+      std::error_code ec;
+      std::filesystem::create_directories(data_dir, ec);
+      if (ec) {
+        std::cerr << "panoloc demo: cannot create the data directory " << data_dir << ": "
+                  << ec.message() << "\n";
+        return kExitConnection;
+      }
     }
     if (daemon_path.empty()) daemon_path = client::FindDaemonBinary();
     std::vector<std::string> args = {"--data-dir", data_dir, "--listen", "127.0.0.1:0",

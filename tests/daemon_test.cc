@@ -216,10 +216,10 @@ struct DemoRun {
   double kidnapped = 0.0;  // how far the kidnapping put the robot, metres
 };
 
-DemoRun RunDemo(const std::string& config) {
+DemoRun RunDemo(const std::string& config, const std::string& extra_args = "") {
   DemoRun d;
   d.run = RunCommand(std::string(PANOLOC_PATH) + " --timeout 120 demo --world tiny --daemon " +
-                     PANOLOCD_PATH + " --config " + config);
+                     PANOLOCD_PATH + " --config " + config + extra_args);
   const std::string& out = d.run.output;
   d.distance = NumberAfter(out, "true distance from the target: ");
   d.kidnapped = NumberAfter(out, "(kidnapped ", out.find("true distance from the target: "));
@@ -276,8 +276,13 @@ TEST_F(DaemonTest, DemoWithMcl) {
 // centimetres (measured 0.014 m in "tiny", kidnapped 0.36 m).
 TEST_F(DaemonTest, DemoWithTheDefaultPapersMultiSpotMethod) {
   const std::string dir = NewDir(false);
-  const DemoRun d = RunDemo(WriteConfig(dir));
+  // A --data-dir that does not exist yet: the demo creates it, keeps it, and the daemon's log is
+  // in it.
+  const std::string data = dir + "/new/data";
+  const DemoRun d = RunDemo(WriteConfig(dir), " --data-dir " + data + " --keep");
   const std::string& out = d.run.output;
+  EXPECT_TRUE(fs::exists(data + "/panolocd.log")) << out;
+  EXPECT_TRUE(fs::exists(data + "/models.db")) << out;
   EXPECT_NE(out.find("position method 'multi_spot'"), std::string::npos) << out;
   EXPECT_NE(out.find("goto centre: succeeded"), std::string::npos) << out;
   EXPECT_EQ(d.run.exit_code, 0) << out;
