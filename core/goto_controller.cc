@@ -1,5 +1,6 @@
 #include "core/goto_controller.h"
 
+#include <Eigen/Geometry>
 #include <algorithm>
 #include <cmath>
 #include <numbers>
@@ -84,6 +85,18 @@ GotoDecision GotoController::Update(const Eigen::Vector2d& displacement, double 
                             std::cos(bearing);
   }
   return d;
+}
+
+GotoOptions FinalStepOptions(const GotoOptions& walk, const FinalApproachOptions& options) {
+  GotoOptions step = walk;
+  step.arrival_radius_m = options.step_radius_m;
+  step.timeout_s = std::min(walk.timeout_s, options.step_timeout_s);
+  return step;
+}
+
+Eigen::Vector2d FinalStepGoal(const Eigen::Vector2d& odom_xy, double odom_heading_rad,
+                              double map_heading_rad, const Eigen::Vector2d& displacement) {
+  return odom_xy + Eigen::Rotation2Dd(odom_heading_rad - map_heading_rad) * displacement;
 }
 
 }  // namespace panoloc::core

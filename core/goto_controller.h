@@ -57,6 +57,28 @@ class GotoController {
   int inside_count_ = 0;
 };
 
+// The final approach (panoloc-eval's method best; the daemon's go-to with "mcl"): the estimate
+// swings from frame to frame as the head sweeps, so once arrived the robot stands look_s
+// seconds with the head sweeping, averages the displacement to the target, and walks it by
+// dead reckoning (a GotoController on odometry with FinalStepOptions); at most max_steps
+// times, until the average is below tolerance_m.
+struct FinalApproachOptions {
+  int max_steps = 3;
+  double look_s = 3.0;
+  double tolerance_m = 0.03;
+  double step_radius_m = 0.01;  // a step's arrival radius, by odometry
+  double step_timeout_s = 10.0;
+};
+
+// A step's controller options: `walk` with the step's arrival radius and time limit.
+GotoOptions FinalStepOptions(const GotoOptions& walk, const FinalApproachOptions& options);
+
+// A step's goal in the odometry frame: the averaged map-frame `displacement` turned from the
+// map frame to the odometry frame (by odometry heading minus map heading) and added to the
+// odometry position.
+Eigen::Vector2d FinalStepGoal(const Eigen::Vector2d& odom_xy, double odom_heading_rad,
+                              double map_heading_rad, const Eigen::Vector2d& displacement);
+
 }  // namespace panoloc::core
 
 #endif  // PANOLOC_CORE_GOTO_CONTROLLER_H_

@@ -62,5 +62,32 @@ TEST(GotoControllerTest, AbortsWithoutProgress) {
   EXPECT_STREQ(GotoStatusName(status), "no progress");
 }
 
+// The body sees the target 1 m ahead in the map (heading 90 deg there) while its odometry reads
+// heading 0: the step's goal is 1 m along the odometry's x axis from where the odometry is.
+TEST(GotoControllerTest, FinalStepGoalTurnsTheDisplacementIntoTheOdometryFrame) {
+  const double quarter = std::numbers::pi / 2;
+  const Eigen::Vector2d goal =
+      FinalStepGoal(Eigen::Vector2d(2.0, 3.0), 0.0, quarter, Eigen::Vector2d(0.0, 1.0));
+  EXPECT_NEAR(goal.x(), 3.0, 1e-12);
+  EXPECT_NEAR(goal.y(), 3.0, 1e-12);
+  // The same heading in both frames: the displacement as it is.
+  const Eigen::Vector2d same =
+      FinalStepGoal(Eigen::Vector2d(1.0, 0.0), 0.3, 0.3, Eigen::Vector2d(-0.2, 0.1));
+  EXPECT_NEAR(same.x(), 0.8, 1e-12);
+  EXPECT_NEAR(same.y(), 0.1, 1e-12);
+}
+
+TEST(GotoControllerTest, FinalStepOptionsTightenTheRadiusAndTheTime) {
+  GotoOptions walk;
+  walk.max_forward_speed_m_s = 0.15;
+  FinalApproachOptions fa;
+  const GotoOptions step = FinalStepOptions(walk, fa);
+  EXPECT_DOUBLE_EQ(step.arrival_radius_m, fa.step_radius_m);
+  EXPECT_DOUBLE_EQ(step.timeout_s, fa.step_timeout_s);
+  EXPECT_DOUBLE_EQ(step.max_forward_speed_m_s, 0.15);
+  walk.timeout_s = 4.0;  // a walk's shorter limit stays
+  EXPECT_DOUBLE_EQ(FinalStepOptions(walk, fa).timeout_s, 4.0);
+}
+
 }  // namespace
 }  // namespace panoloc::core

@@ -170,9 +170,9 @@ std::string ApplyConfigText(const std::string& text, const std::string& filename
   }
   PANOLOC_SET(g, mcl_settle_std_m, eg.mcl_settle_std_m);
   PANOLOC_SET(g, settle_max_s, eg.settle_max_s);
-  PANOLOC_SET(g, final_steps, eg.final_steps);
-  PANOLOC_SET(g, final_look_s, eg.final_look_s);
-  PANOLOC_SET(g, final_tolerance_m, eg.final_tolerance_m);
+  PANOLOC_SET(g, final_steps, eg.final_approach.max_steps);
+  PANOLOC_SET(g, final_look_s, eg.final_approach.look_s);
+  PANOLOC_SET(g, final_tolerance_m, eg.final_approach.tolerance_m);
   PANOLOC_SET(g, final_no_progress_m, eg.final_no_progress_m);
   PANOLOC_SET(g, no_estimate_timeout_s, eg.no_estimate_timeout_s);
   PANOLOC_SET(g, progress_interval_s, eg.progress_interval_s);

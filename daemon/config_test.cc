@@ -203,9 +203,9 @@ TEST(ConfigTest, TheExampleConfigParsesSetsEveryFieldAndKeepsTheDefaults) {
                    b.go_to.mcl_controller.arrival_radius_m);
   EXPECT_DOUBLE_EQ(a.go_to.mcl_controller.progress_min_m, b.go_to.mcl_controller.progress_min_m);
   EXPECT_DOUBLE_EQ(a.go_to.mcl_settle_std_m, b.go_to.mcl_settle_std_m);
-  EXPECT_EQ(a.go_to.final_steps, b.go_to.final_steps);
-  EXPECT_DOUBLE_EQ(a.go_to.final_look_s, b.go_to.final_look_s);
-  EXPECT_DOUBLE_EQ(a.go_to.final_tolerance_m, b.go_to.final_tolerance_m);
+  EXPECT_EQ(a.go_to.final_approach.max_steps, b.go_to.final_approach.max_steps);
+  EXPECT_DOUBLE_EQ(a.go_to.final_approach.look_s, b.go_to.final_approach.look_s);
+  EXPECT_DOUBLE_EQ(a.go_to.final_approach.tolerance_m, b.go_to.final_approach.tolerance_m);
   EXPECT_DOUBLE_EQ(a.go_to.final_no_progress_m, b.go_to.final_no_progress_m);
   EXPECT_DOUBLE_EQ(a.go_to.settle_max_s, b.go_to.settle_max_s);
   EXPECT_DOUBLE_EQ(a.go_to.settle_s, b.go_to.settle_s);

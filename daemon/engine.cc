@@ -140,9 +140,9 @@ std::string EngineOptions::Validate() const {
   if (!(go_to.mcl_settle_std_m > 0)) return "go_to.mcl_settle_std_m must be > 0";
   if (!(go_to.settle_max_s >= go_to.settle_s)) return "go_to.settle_max_s must be >= go_to.settle_s";
   if (!(go_to.no_estimate_timeout_s > 0)) return "go_to.no_estimate_timeout_s must be > 0";
-  if (go_to.final_steps < 0) return "go_to.final_steps must be >= 0";
-  if (!(go_to.final_look_s > 0)) return "go_to.final_look_s must be > 0";
-  if (!(go_to.final_tolerance_m >= 0)) return "go_to.final_tolerance_m must be >= 0";
+  if (go_to.final_approach.max_steps < 0) return "go_to.final_steps must be >= 0";
+  if (!(go_to.final_approach.look_s > 0)) return "go_to.final_look_s must be > 0";
+  if (!(go_to.final_approach.tolerance_m >= 0)) return "go_to.final_tolerance_m must be >= 0";
   if (!(go_to.final_no_progress_m >= 0)) return "go_to.final_no_progress_m must be >= 0";
   if (!(go_to.progress_interval_s >= 0)) return "go_to.progress_interval_s must be >= 0";
   if (!(go_to.settle_s >= 0)) return "go_to.settle_s must be >= 0";
@@ -1187,7 +1187,7 @@ void Engine::GotoStep(const RobotFrame& frame) {
   };
   const bool mcl = options_.localization.position_method != "multi_spot";
   const core::GotoOptions& co = mcl ? options_.go_to.mcl_controller : options_.go_to.controller;
-  const bool final_approach = mcl && options_.go_to.final_steps > 0 &&
+  const bool final_approach = mcl && options_.go_to.final_approach.max_steps > 0 &&
                               (d.status == core::GotoStatus::kArrived ||
                                (d.status == core::GotoStatus::kNoProgress &&
                                 d.distance_m <= options_.go_to.final_no_progress_m));
@@ -1239,13 +1239,9 @@ std::optional<Eigen::Vector2d> Engine::GotoDisplacement(const RobotFrame& frame)
   return std::nullopt;
 }
 
-// A step of the final approach walks at most this long (robot seconds) and arrives within this
-// radius (metres) by dead reckoning.
-constexpr double kFinalStepTimeoutS = 10.0;
-constexpr double kFinalStepRadiusM = 0.01;
-
 void Engine::FinalApproachStep(const RobotFrame& frame) {
   Goal& g = *goal_;
+  const core::FinalApproachOptions& fa = options_.go_to.final_approach;
   const Eigen::Vector2d odom_xy(frame.odometry.x, frame.odometry.y);
   if (g.step_controller) {
     // Walking a step: the controller runs in the odometry frame.
@@ -1274,7 +1270,7 @@ void Engine::FinalApproachStep(const RobotFrame& frame) {
     ++g.final_looks;
     g.final_heading_rad = *heading;
   }
-  if (frame.time_s - g.final_look_start_s < options_.go_to.final_look_s) {
+  if (frame.time_s - g.final_look_start_s < fa.look_s) {
     if (frame.time_s - g.last_progress_s >= options_.go_to.progress_interval_s) {
       g.last_progress_s = frame.time_s;
       PublishProgress("final approach", 0.95);
@@ -1283,11 +1279,11 @@ void Engine::FinalApproachStep(const RobotFrame& frame) {
   }
   if (g.final_looks == 0) {
     return FinishGoal(proto::GoalInfo::ABORTED,
-                      "no position estimate for " + Fixed(options_.go_to.final_look_s, 1) +
+                      "no position estimate for " + Fixed(fa.look_s, 1) +
                           " s of the final approach (go_to.final_look_s)");
   }
   const Eigen::Vector2d d = g.final_sum / g.final_looks;
-  if (d.norm() < options_.go_to.final_tolerance_m || g.final_steps >= options_.go_to.final_steps) {
+  if (d.norm() < fa.tolerance_m || g.final_steps >= fa.max_steps) {
     auto* r = g.result.mutable_go_to();
     r->set_distance_m(d.norm());
     *r->mutable_pose() = PoseNow();
@@ -1295,17 +1291,13 @@ void Engine::FinalApproachStep(const RobotFrame& frame) {
     r->set_final_steps(g.final_steps);
     return FinishGoal(proto::GoalInfo::SUCCEEDED,
                       "arrived: estimated distance " + Fixed(d.norm()) + " m (averaged over " +
-                          Fixed(options_.go_to.final_look_s, 1) + " s) after " +
-                          std::to_string(g.final_steps) + " final-approach steps, " +
-                          Fixed(frame.time_s - g.start_time_s, 1) + " s");
+                          Fixed(fa.look_s, 1) + " s) after " + std::to_string(g.final_steps) +
+                          " final-approach steps, " + Fixed(frame.time_s - g.start_time_s, 1) +
+                          " s");
   }
-  // The displacement in the odometry frame: map -> body by the estimated heading, body ->
-  // odometry by the odometry heading.
-  g.step_goal = odom_xy + Eigen::Rotation2Dd(frame.odometry.heading - g.final_heading_rad) * d;
-  core::GotoOptions step = options_.go_to.mcl_controller;
-  step.arrival_radius_m = kFinalStepRadiusM;
-  step.timeout_s = kFinalStepTimeoutS;
-  g.step_controller = std::make_unique<core::GotoController>(step);
+  g.step_goal = core::FinalStepGoal(odom_xy, frame.odometry.heading, g.final_heading_rad, d);
+  g.step_controller = std::make_unique<core::GotoController>(
+      core::FinalStepOptions(options_.go_to.mcl_controller, fa));
   g.last_update_s = -1e300;
 }
 

@@ -128,15 +128,11 @@ struct EngineOptions {
     // find the robot again.
     double mcl_settle_std_m = 0.15;
     double settle_max_s = 10.0;
-    // With "mcl", the final approach (as panoloc-eval's best): the per-frame estimate swings as
-    // the head sweeps, so once the controller arrives (or stops making progress within
-    // final_no_progress_m of the target) the robot stands for final_look_s robot seconds with
-    // the head sweeping, averages the displacement to the target, and walks it by dead
-    // reckoning; at most final_steps times, until the average is below final_tolerance_m.
-    // final_steps 0: no final approach.
-    int final_steps = 3;
-    double final_look_s = 3.0;
-    double final_tolerance_m = 0.03;
+    // With "mcl", the final approach (core::FinalApproachOptions, as panoloc-eval's best): once
+    // the controller arrives, or stops making progress within final_no_progress_m of the
+    // target. The config's final_steps, final_look_s and final_tolerance_m are its max_steps
+    // (0: no final approach), look_s and tolerance_m.
+    core::FinalApproachOptions final_approach;
     double final_no_progress_m = 0.25;
     // Abort when no position estimate was available for this long (robot seconds).
     double no_estimate_timeout_s = 10.0;

@@ -50,14 +50,7 @@ constexpr double kRestartMinLeftS = 10.0;
 constexpr int kMaxUnsureFrames = 300;
 // Method "best" imprints the target over a full body turn at this rate.
 constexpr double kImprintTurnRateDegS = 20.0;
-// Method "best", final approach: once arrived, the robot stands and looks for kFinalLookFrames
-// frames (head sweeping), averages the displacement to the target over them, and walks what is
-// left by dead reckoning (arrival radius kFinalStepRadiusM); at most kFinalSteps times, until
-// the averaged displacement is below kFinalToleranceM.
-constexpr int kFinalLookFrames = 90;
-constexpr int kFinalSteps = 3;
-constexpr double kFinalToleranceM = 0.03;
-constexpr double kFinalStepRadiusM = 0.01;
+// Method "best", final approach: core::FinalApproachOptions' defaults, as the daemon's.
 
 std::shared_ptr<const sim::World> LoadWorld(const std::string& name_or_path,
                                             const std::string& fallback) {
@@ -885,15 +878,16 @@ json RunReturn(const ExperimentConfig& config, const ProgressFn& progress) {
       if (best && status == core::GotoStatus::kArrived) {
         // Final approach: the estimate swings from frame to frame as the head sweeps; stand,
         // average the displacement over the sweeps, and walk the rest by dead reckoning.
-        core::GotoOptions step_go = ro.go_to;
-        step_go.arrival_radius_m = kFinalStepRadiusM;
-        for (; final_steps < kFinalSteps; ++final_steps) {
+        const core::FinalApproachOptions fa;
+        const core::GotoOptions step_go = core::FinalStepOptions(ro.go_to, fa);
+        const int look_frames = static_cast<int>(std::lround(fa.look_s * ro.robot.frame_rate_hz));
+        for (; final_steps < fa.max_steps; ++final_steps) {
           if (runner.last().time_s - t0 > trial_s) break;
           Eigen::Vector2d sum = Eigen::Vector2d::Zero();
           double heading = 0.0;
           runner.robot().SetWalk(0.0, 0.0);
           int sweep = 1;
-          for (int i = 0; i < kFinalLookFrames; ++i) {
+          for (int i = 0; i < look_frames; ++i) {
             runner.SweepHead(&sweep);
             const sim::SimFrame& f = runner.Step();
             mcl_step(f);
@@ -902,14 +896,10 @@ json RunReturn(const ExperimentConfig& config, const ProgressFn& progress) {
             sum += to_target(e, f.joints);
             heading = e.pose.z();
           }
-          const Eigen::Vector2d d = sum / kFinalLookFrames;
-          if (d.norm() < kFinalToleranceM) break;
-          // The displacement in the odometry frame: map -> body by the estimated heading, body
-          // -> odometry by the odometry heading.
+          const Eigen::Vector2d d = sum / look_frames;
+          if (d.norm() < fa.tolerance_m) break;
           const Eigen::Vector3d odom0 = OdomPose(runner.last());
-          const double rot = odom0.z() - heading;
-          const Eigen::Vector2d goal =
-              odom0.head<2>() + Eigen::Rotation2Dd(rot) * d;
+          const Eigen::Vector2d goal = core::FinalStepGoal(odom0.head<2>(), odom0.z(), heading, d);
           runner.WalkTo(
               [&](const sim::SimFrame& f) -> std::optional<std::pair<Eigen::Vector2d, double>> {
                 mcl_step(f);
@@ -917,7 +907,7 @@ json RunReturn(const ExperimentConfig& config, const ProgressFn& progress) {
                 return std::make_pair(Eigen::Vector2d(goal - OdomPose(f).head<2>()),
                                       f.odometry.heading);
               },
-              10.0, &step_go);
+              fa.step_timeout_s, &step_go);
         }
       }
       const sim::Pose2 end = runner.robot().true_pose();
