@@ -99,4 +99,12 @@ Eigen::Vector2d FinalStepGoal(const Eigen::Vector2d& odom_xy, double odom_headin
   return odom_xy + Eigen::Rotation2Dd(odom_heading_rad - map_heading_rad) * displacement;
 }
 
+FinalApproachNext NextFinalApproachStep(double averaged_distance_m, int steps_walked,
+                                        const FinalApproachOptions& options, double accept_m) {
+  if (averaged_distance_m < options.tolerance_m) return FinalApproachNext::kArrived;
+  if (steps_walked < options.max_steps) return FinalApproachNext::kStep;
+  return averaged_distance_m <= accept_m ? FinalApproachNext::kArrived
+                                         : FinalApproachNext::kNotArrived;
+}
+
 }  // namespace panoloc::core

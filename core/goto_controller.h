@@ -79,6 +79,17 @@ GotoOptions FinalStepOptions(const GotoOptions& walk, const FinalApproachOptions
 Eigen::Vector2d FinalStepGoal(const Eigen::Vector2d& odom_xy, double odom_heading_rad,
                               double map_heading_rad, const Eigen::Vector2d& displacement);
 
+// What the final approach does after a look whose averaged displacement to the target is
+// `averaged_distance_m`, with `steps_walked` steps walked so far.
+enum class FinalApproachNext {
+  kArrived,     // the average is below tolerance_m, or within accept_m after every step
+  kStep,        // walk another step
+  kNotArrived,  // every step walked and the average still beyond accept_m: the steps did not
+                // bring the estimate to the target (it disagrees with the dead reckoning)
+};
+FinalApproachNext NextFinalApproachStep(double averaged_distance_m, int steps_walked,
+                                        const FinalApproachOptions& options, double accept_m);
+
 }  // namespace panoloc::core
 
 #endif  // PANOLOC_CORE_GOTO_CONTROLLER_H_

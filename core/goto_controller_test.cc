@@ -89,5 +89,22 @@ TEST(GotoControllerTest, FinalStepOptionsTightenTheRadiusAndTheTime) {
   EXPECT_DOUBLE_EQ(FinalStepOptions(walk, fa).timeout_s, 4.0);
 }
 
+TEST(GotoControllerTest, FinalApproachStepsUntilCloseAndRefusesToCallAFarEndArrived) {
+  FinalApproachOptions fa;
+  fa.max_steps = 3;
+  fa.tolerance_m = 0.03;
+  const double accept = 0.25;
+  EXPECT_EQ(NextFinalApproachStep(0.02, 0, fa, accept), FinalApproachNext::kArrived);
+  EXPECT_EQ(NextFinalApproachStep(0.02, 3, fa, accept), FinalApproachNext::kArrived);
+  EXPECT_EQ(NextFinalApproachStep(0.60, 0, fa, accept), FinalApproachNext::kStep);
+  EXPECT_EQ(NextFinalApproachStep(0.10, 2, fa, accept), FinalApproachNext::kStep);
+  // Every step walked: near enough counts as arrived, a far average does not.
+  EXPECT_EQ(NextFinalApproachStep(0.10, 3, fa, accept), FinalApproachNext::kArrived);
+  EXPECT_EQ(NextFinalApproachStep(0.25, 3, fa, accept), FinalApproachNext::kArrived);
+  EXPECT_EQ(NextFinalApproachStep(0.51, 3, fa, accept), FinalApproachNext::kNotArrived);
+  fa.max_steps = 0;  // no steps: the first look decides
+  EXPECT_EQ(NextFinalApproachStep(0.51, 0, fa, accept), FinalApproachNext::kNotArrived);
+}
+
 }  // namespace
 }  // namespace panoloc::core

@@ -1283,17 +1283,27 @@ void Engine::FinalApproachStep(const RobotFrame& frame) {
                           " s of the final approach (go_to.final_look_s)");
   }
   const Eigen::Vector2d d = g.final_sum / g.final_looks;
-  if (d.norm() < fa.tolerance_m || g.final_steps >= fa.max_steps) {
+  // After every step, an average within final_no_progress_m (where the final approach starts)
+  // still counts as arrived; beyond it the steps did not bring the estimate to the target.
+  const core::FinalApproachNext next =
+      core::NextFinalApproachStep(d.norm(), g.final_steps, fa, options_.go_to.final_no_progress_m);
+  if (next != core::FinalApproachNext::kStep) {
     auto* r = g.result.mutable_go_to();
     r->set_distance_m(d.norm());
     *r->mutable_pose() = PoseNow();
     r->set_elapsed_s(frame.time_s - g.start_time_s);
     r->set_final_steps(g.final_steps);
-    return FinishGoal(proto::GoalInfo::SUCCEEDED,
-                      "arrived: estimated distance " + Fixed(d.norm()) + " m (averaged over " +
-                          Fixed(fa.look_s, 1) + " s) after " + std::to_string(g.final_steps) +
-                          " final-approach steps, " + Fixed(frame.time_s - g.start_time_s, 1) +
-                          " s");
+    const std::string averaged = "estimated distance " + Fixed(d.norm()) + " m (averaged over " +
+                                 Fixed(fa.look_s, 1) + " s) after " +
+                                 std::to_string(g.final_steps) + " final-approach steps, " +
+                                 Fixed(frame.time_s - g.start_time_s, 1) + " s";
+    if (next == core::FinalApproachNext::kNotArrived) {
+      return FinishGoal(proto::GoalInfo::ABORTED,
+                        "final approach did not converge: " + averaged + "; more than " +
+                            Fixed(options_.go_to.final_no_progress_m) +
+                            " m (go_to.final_no_progress_m) after go_to.final_steps steps");
+    }
+    return FinishGoal(proto::GoalInfo::SUCCEEDED, "arrived: " + averaged);
   }
   g.step_goal = core::FinalStepGoal(odom_xy, frame.odometry.heading, g.final_heading_rad, d);
   g.step_controller = std::make_unique<core::GotoController>(

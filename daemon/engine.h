@@ -131,7 +131,8 @@ struct EngineOptions {
     // With "mcl", the final approach (core::FinalApproachOptions, as panoloc-eval's best): once
     // the controller arrives, or stops making progress within final_no_progress_m of the
     // target. The config's final_steps, final_look_s and final_tolerance_m are its max_steps
-    // (0: no final approach), look_s and tolerance_m.
+    // (0: no final approach), look_s and tolerance_m. After the last step an average beyond
+    // final_no_progress_m aborts the goal ("did not converge") instead of calling it arrived.
     core::FinalApproachOptions final_approach;
     double final_no_progress_m = 0.25;
     // Abort when no position estimate was available for this long (robot seconds).
