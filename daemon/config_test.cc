@@ -103,8 +103,12 @@ TEST(ConfigTest, RobotSpecs) {
   EXPECT_NE(ParseRobotSpec("aibo:10.0.0.2", &o), "");
 }
 
-TEST(ConfigTest, PositionMethodIsMultiSpotByDefaultAndMclIsSelectable) {
+TEST(ConfigTest, PositionMethodIsMclByDefaultAndThePapersIsSelectable) {
   DaemonSettings s;
+  EXPECT_EQ(s.engine.localization.position_method, "mcl");
+  EXPECT_TRUE(s.engine.learning.drift_correction);
+  ASSERT_EQ(ApplyConfigText(R"(localization { position_method: "multi_spot" } )", "p.conf", &s),
+            "");
   EXPECT_EQ(s.engine.localization.position_method, "multi_spot");
   ASSERT_EQ(ApplyConfigText(R"(localization { position_method: "mcl"
                                               mcl { num_particles: 50 seed: 7 } }

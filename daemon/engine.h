@@ -47,10 +47,11 @@ struct EngineOptions {
     // Loop closure of the learning scan (core/drift_correction.h, docs/daemon.md "Drift-
     // corrected learning"): the scan's frames are kept as class images, and after the scan the
     // odometry heading drift of the turn is fitted and removed from the stored model.
-    // Off by default: the fit is now right (docs/daemon.md), but the demos do not show a gain
-    // yet. A scan that closes its loop on fewer than drift.min_corrections frames keeps the
-    // plain model.
-    bool drift_correction = false;
+    // On by default: with it the default "mcl" demo in the living room ended 0.074 / 0.138 /
+    // 0.032 m from its target (seeds 1-3), without it 0.286 / 0.151 / 0.054 m (docs/daemon.md).
+    // A scan that closes its loop on fewer than drift.min_corrections frames keeps the plain
+    // model. Scans much faster than 20 deg/s fit worse with the smoother (docs/daemon.md).
+    bool drift_correction = true;
     // The daemon keeps every 2nd frame of a 20 deg/s scan (a 40 MB bound), so the loop closure
     // compares each late frame with the anchor frames within 30 degrees of its body heading
     // (core's default 15 left 3-4 frames in the demo's scans, fewer than min_corrections).
@@ -85,9 +86,10 @@ struct EngineOptions {
     // (core::ViewTarget): the estimate swings with the direction the camera looks, and go-to
     // compares like with like. 0: it stands still and stores one position.
     double memorize_turn_rate_deg_s = 20.0;
-    // Position estimation method: "multi_spot" (the paper's equation 6; the default) or "mcl"
-    // (Monte Carlo localization with odometry, the parallax measurement and recovery).
-    std::string position_method = "multi_spot";
+    // Position estimation method: "mcl" (Monte Carlo localization with odometry, the parallax
+    // measurement and recovery; the default) or "multi_spot" (the paper's equation 6 and its
+    // imprinted-target rule).
+    std::string position_method = "mcl";
     // Options of "mcl".
     MclEstimatorOptions mcl;
     // The heading filter (docs/daemon.md, "Heading filter"): one core::HeadingFilter over the

@@ -30,11 +30,14 @@ using client::SocketClient;
 namespace fs = std::filesystem;
 
 // Fewer views and faster turns than the paper's defaults, so that a whole learn takes about a
-// second of wall time in the small world.
+// second of wall time in the small world. Most tests exercise the protocol and the state
+// machine, not the position method, so this pins the paper's "multi_spot" (its MemorizeTarget
+// stands for a second; the default "mcl" turns the robot once) and the plain learning scan (the
+// drift smoother fits 60 deg/s scans worse, docs/daemon.md). WriteConfigWithMethod selects mcl.
 constexpr const char* kFastConfig = R"(
 calibration { sweep_frames: 60 body_turn_rate_deg_s: 90 em_max_iterations: 40 }
-learning { min_views_per_sector: 3 body_turn_rate_deg_s: 60 self_check_frames: 15 }
-localization { memorize_frames: 30 }
+learning { min_views_per_sector: 3 body_turn_rate_deg_s: 60 self_check_frames: 15 drift_correction: false }
+localization { position_method: "multi_spot" memorize_frames: 30 }
 go_to { timeout_s: 60 progress_window_s: 20 }
 )";
 
@@ -53,8 +56,8 @@ std::string WriteConfig(const std::string& dir, const std::string& extra = "") {
 // The fast configuration with localization.position_method set to `method`.
 std::string WriteConfigWithMethod(const std::string& dir, const std::string& method) {
   std::string config = kFastConfig;
-  const std::string key = "localization { ";
-  config.insert(config.find(key) + key.size(), "position_method: \"" + method + "\" ");
+  const std::string key = "position_method: \"multi_spot\"";
+  config.replace(config.find(key), key.size(), "position_method: \"" + method + "\"");
   const std::string path = dir + "/" + method + ".conf";
   std::ofstream(path) << config;
   return path;
@@ -129,6 +132,10 @@ class DaemonTest : public ::testing::Test {
     if (!localization_extra.empty()) {
       // Into the fast configuration's localization block (a block may not be given twice).
       std::string text = kFastConfig;
+      const std::string pinned = "position_method: \"multi_spot\" ";
+      if (localization_extra.find("position_method") != std::string::npos) {
+        text.erase(text.find(pinned), pinned.size());
+      }
       const std::string key = "localization { ";
       text.insert(text.find(key) + key.size(), localization_extra + " ");
       config = dir + "/extra.conf";
@@ -272,9 +279,9 @@ TEST_F(DaemonTest, DemoWithMcl) {
   }
 }
 
-// The default, the paper's method: the imprinted-target rule walks back to within a few
+// The paper's method (the fast config's): the imprinted-target rule walks back to within a few
 // centimetres (measured 0.014 m in "tiny", kidnapped 0.36 m).
-TEST_F(DaemonTest, DemoWithTheDefaultPapersMultiSpotMethod) {
+TEST_F(DaemonTest, DemoWithThePapersMultiSpotMethod) {
   const std::string dir = NewDir(false);
   // A --data-dir that does not exist yet: the demo creates it, keeps it, and the daemon's log is
   // in it.
@@ -320,7 +327,7 @@ TEST_F(DaemonTest, RestartKeepsSpotsColourTableAndTargets) {
   EXPECT_EQ(s.num_targets(), 1u);
   EXPECT_EQ(s.state(), proto::ENGINE_STATE_LOCALIZING);
   EXPECT_EQ(s.matching_policy(), "all");
-  EXPECT_EQ(s.position_method(), "multi_spot");  // the default
+  EXPECT_EQ(s.position_method(), "multi_spot");  // kFastConfig's
   std::vector<proto::SpotInfo> spots;
   ASSERT_TRUE(c->ListSpots(&spots).ok());
   ASSERT_EQ(spots.size(), 2u);
