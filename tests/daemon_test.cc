@@ -279,6 +279,28 @@ TEST_F(DaemonTest, DemoWithMcl) {
   }
 }
 
+// What a user gets with no configuration: the daemon's defaults (mcl, drift-corrected learning
+// at 20 deg/s; about 20 s of wall time in "tiny"). Measured in "tiny": 0.067, 0.036 and 0.065 m
+// from the target for the fake robot's seeds 1-3 (stop 11), every scan drift-corrected from
+// 11-17 loop-closure frames.
+TEST_F(DaemonTest, DemoWithTheShippedDefaults) {
+  const std::string dir = NewDir(false);
+  const std::string config = dir + "/empty.conf";
+  std::ofstream(config) << "# every field at its default\n";
+  const DemoRun d = RunDemo(config);
+  const std::string& out = d.run.output;
+  EXPECT_NE(out.find("position method 'mcl'"), std::string::npos) << out;
+  for (const char* spot : {"east", "north", "west", "south"}) {
+    const auto line = out.find(std::string("learn-spot ") + spot + ": succeeded");
+    ASSERT_NE(line, std::string::npos) << out;
+    // The learn's result line says its scan was drift-corrected.
+    EXPECT_LT(out.find("odometry drift corrected by", line), out.find('\n', line)) << spot << out;
+  }
+  EXPECT_NE(out.find("demo: verdict: SUCCESS"), std::string::npos) << out;
+  ASSERT_FALSE(std::isnan(d.distance)) << out;
+  EXPECT_LT(d.distance, 0.15) << out;
+}
+
 // The paper's method (the fast config's): the imprinted-target rule walks back to within a few
 // centimetres (measured 0.014 m in "tiny", kidnapped 0.36 m).
 TEST_F(DaemonTest, DemoWithThePapersMultiSpotMethod) {
