@@ -38,9 +38,15 @@ constexpr int kRecoveredHoldFrames = 30;
 // ... and the robot walks only while the particles' position variance (m^2, x plus y) is below
 // this; otherwise it stands and looks around.
 constexpr double kWalkMaxPositionVar = 0.3 * 0.3;
-// return: after a kidnapping both methods stand and look around (the head sweeps) for this many
-// frames before they walk.
+// return: after a kidnapping both methods look around (the head sweeps) for this many frames
+// before they walk.
 constexpr int kStartLookFrames = 60;
+// return, best: while it looks (those frames, and whenever the particles disagree) the body
+// turns in place at this rate, so that the camera sees the whole panorama rather than the head
+// sweep's 240 degrees: a narrow view fits wrong poses as well as the true one. 12 kidnappings
+// of seed 1: 10 held within 0.3 m within 10 s and 12 arrived, largest final distance 0.17 m,
+// against 7, 10 and 1.26 m standing (30 deg/s: 7, 12, 0.13 m; 90: 8, 12, 0.16 m).
+constexpr double kBestLookTurnDegS = 45.0;
 // return, best: the GotoController's arrival radius (the paper's method keeps core's 0.12 m).
 constexpr double kBestArrivalRadiusM = 0.06;
 // Method "best" starts its filter over after a walk without progress, or after standing unsure
@@ -869,7 +875,7 @@ json RunReturn(const ExperimentConfig& config, const ProgressFn& progress) {
               if (looking || unsure) return std::nullopt;
               return std::make_pair(to_target(e, f.joints), e.pose.z());
             },
-            trial_s - (runner.last().time_s - t0));
+            trial_s - (runner.last().time_s - t0), nullptr, best ? kBestLookTurnDegS * kDeg : 0.0);
         const double left_s = trial_s - (runner.last().time_s - t0);
         if (!best || status != core::GotoStatus::kNoProgress || left_s < kRestartMinLeftS) break;
         restart();

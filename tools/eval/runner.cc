@@ -115,7 +115,7 @@ void Runner::SweepHead(int* direction) {
 }
 
 core::GotoStatus Runner::WalkTo(const EstimateFn& estimate, double max_seconds,
-                                const core::GotoOptions* go_to) {
+                                const core::GotoOptions* go_to, double idle_turn_rate_rad_s) {
   core::GotoOptions go = go_to ? *go_to : options_.go_to;
   go.timeout_s = std::min(go.timeout_s, max_seconds);
   core::GotoController controller(go);
@@ -127,7 +127,7 @@ core::GotoStatus Runner::WalkTo(const EstimateFn& estimate, double max_seconds,
     SweepHead(&sweep);
     const auto est = estimate(f);
     if (!est) {
-      robot_->SetWalk(0, 0);
+      robot_->SetWalk(0, idle_turn_rate_rad_s);
       continue;
     }
     const core::GotoDecision d = controller.Update(est->first, est->second, f.time_s);

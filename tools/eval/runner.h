@@ -88,11 +88,13 @@ class Runner {
   // Walks toward a target with a position/heading estimate recomputed every frame by
   // `estimate` (which returns the displacement to the target and the heading, in the map frame,
   // or nothing while it has no estimate). The head sweeps side to side. Returns the final status.
-  // `go_to` replaces options().go_to when given.
+  // `go_to` replaces options().go_to when given. While `estimate` returns nothing the body
+  // turns in place at `idle_turn_rate_rad_s` (0: it stands).
   using EstimateFn =
       std::function<std::optional<std::pair<Eigen::Vector2d, double>>(const sim::SimFrame&)>;
   core::GotoStatus WalkTo(const EstimateFn& estimate, double max_seconds,
-                          const core::GotoOptions* go_to = nullptr);
+                          const core::GotoOptions* go_to = nullptr,
+                          double idle_turn_rate_rad_s = 0.0);
 
  private:
   std::shared_ptr<const sim::World> world_;
