@@ -36,7 +36,7 @@ using core::WrapRad;  // (-pi, pi]
 constexpr double kRecoveredWithinM = 0.30;
 constexpr int kRecoveredHoldFrames = 30;
 // ... and the robot walks only while the particles' position variance (m^2, x plus y) is below
-// this; otherwise it stands and looks around.
+// this; otherwise it turns in place and looks around (kBestLookTurnDegS).
 constexpr double kWalkMaxPositionVar = 0.3 * 0.3;
 // return: after a kidnapping both methods look around (the head sweeps) for this many frames
 // before they walk.
@@ -864,8 +864,8 @@ json RunReturn(const ExperimentConfig& config, const ProgressFn& progress) {
               mcl_step(f);
               const core::MclEstimate e = mcl.Estimate();
               score(f, e);
-              // Stand and look while the particles disagree (e.g. just after a kidnapping); when
-              // they keep disagreeing, start over on the whole field.
+              // Turn in place and look while the particles disagree (e.g. just after a kidnapping);
+              // when they keep disagreeing, start over on the whole field.
               const bool unsure = e.covariance(0, 0) + e.covariance(1, 1) > kWalkMaxPositionVar;
               unsure_frames = unsure ? unsure_frames + 1 : 0;
               if (unsure_frames >= kMaxUnsureFrames &&
