@@ -301,6 +301,28 @@ TEST_F(DaemonTest, DemoWithTheShippedDefaults) {
   EXPECT_LT(d.distance, 0.15) << out;
 }
 
+// A final approach whose last average is still beyond go_to.final_no_progress_m aborts the goal
+// rather than calling it arrived. With a tolerance and a limit of 0 no average can pass, so the
+// one step allowed is walked and the goal ends "did not converge".
+TEST_F(DaemonTest, FinalApproachThatDoesNotConvergeAbortsTheGoTo) {
+  const std::string dir = NewDir(false);
+  std::string config = kFastConfig;
+  const std::string method = "position_method: \"multi_spot\"";
+  config.replace(config.find(method), method.size(), "position_method: \"mcl\"");
+  const std::string go_to = "go_to { ";
+  config.insert(config.find(go_to) + go_to.size(),
+                "final_steps: 1 final_tolerance_m: 0 final_no_progress_m: 0 ");
+  const std::string path = dir + "/no_converge.conf";
+  std::ofstream(path) << config;
+  const DemoRun d = RunDemo(path);
+  const std::string& out = d.run.output;
+  const auto line = out.find("goto centre: aborted: final approach did not converge");
+  ASSERT_NE(line, std::string::npos) << out;
+  EXPECT_NE(out.find("after 1 final-approach steps", line), std::string::npos) << out;
+  EXPECT_NE(out.find("demo: verdict: FAILURE"), std::string::npos) << out;
+  EXPECT_EQ(d.run.exit_code, 4) << out;
+}
+
 // The paper's method (the fast config's): the imprinted-target rule walks back to within a few
 // centimetres (measured 0.014 m in "tiny", kidnapped 0.36 m).
 TEST_F(DaemonTest, DemoWithThePapersMultiSpotMethod) {
