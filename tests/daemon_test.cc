@@ -53,13 +53,18 @@ std::string WriteConfig(const std::string& dir, const std::string& extra = "") {
   return path;
 }
 
-// The fast configuration with localization.position_method set to `method`.
-std::string WriteConfigWithMethod(const std::string& dir, const std::string& method) {
+// The fast configuration's text with localization.position_method set to `method`.
+std::string FastConfigWithMethod(const std::string& method) {
   std::string config = kFastConfig;
   const std::string key = "position_method: \"multi_spot\"";
   config.replace(config.find(key), key.size(), "position_method: \"" + method + "\"");
+  return config;
+}
+
+// ... written to a file in `dir`.
+std::string WriteConfigWithMethod(const std::string& dir, const std::string& method) {
   const std::string path = dir + "/" + method + ".conf";
-  std::ofstream(path) << config;
+  std::ofstream(path) << FastConfigWithMethod(method);
   return path;
 }
 
@@ -306,9 +311,7 @@ TEST_F(DaemonTest, DemoWithTheShippedDefaults) {
 // one step allowed is walked and the goal ends "did not converge".
 TEST_F(DaemonTest, FinalApproachThatDoesNotConvergeAbortsTheGoTo) {
   const std::string dir = NewDir(false);
-  std::string config = kFastConfig;
-  const std::string method = "position_method: \"multi_spot\"";
-  config.replace(config.find(method), method.size(), "position_method: \"mcl\"");
+  std::string config = FastConfigWithMethod("mcl");
   const std::string go_to = "go_to { ";
   config.insert(config.find(go_to) + go_to.size(),
                 "final_steps: 1 final_tolerance_m: 0 final_no_progress_m: 0 ");
