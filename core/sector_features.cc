@@ -165,6 +165,26 @@ FrameFeatures Extract(ClassAt class_at, const ViewGeometry& geometry,
 
 }  // namespace
 
+SectorSignature RescaledSignature(const SectorObservation& obs, double scale,
+                                  const SectorFeatureOptions& options) {
+  if (obs.samples <= 0) return obs.bins;
+  const double per_100 = 100.0 / obs.samples;
+  SectorSignature out{};
+  for (int i = 0; i < kNumClasses; ++i) {
+    double off = 0.0;
+    for (int j = 0; j < kNumClasses; ++j) {
+      if (j == i) continue;
+      const double f = obs.counts[i * kNumClasses + j] * per_100;
+      off += f;
+      out[i * kNumClasses + j] = static_cast<uint8_t>(FrequencyBin(f * scale, options));
+    }
+    const double diag = obs.counts[i * kNumClasses + i] * per_100;
+    out[i * kNumClasses + i] =
+        static_cast<uint8_t>(FrequencyBin(std::max(diag + off * (1.0 - scale), 0.0), options));
+  }
+  return out;
+}
+
 FrameFeatures ExtractSectorFeatures(const std::vector<uint8_t>& classes,
                                     const ViewGeometry& geometry,
                                     const SectorFeatureOptions& options) {

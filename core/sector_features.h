@@ -64,6 +64,20 @@ int SectorOfAzimuth(double azimuth_rad);
 // Bin of a frequency (pairs per 100 samples).
 int FrequencyBin(double freq, const SectorFeatureOptions& options);
 
+// View scales for MCL's parallax measurement (MclMeasurement::scaled_correlation): a sector
+// seen from t metres whose scene point a spot saw from r metres matches the spot's sector best
+// after its colour-transition frequencies are multiplied by r / t. Half-octave steps.
+inline constexpr std::array<double, 5> kParallaxScales = {0.5, 0.70710678118654752, 1.0,
+                                                          1.41421356237309505, 2.0};
+
+// The signature `obs` would have seen from `scale` times as far (beyond the paper): each
+// off-diagonal pair's frequency (a colour transition) multiplied by `scale`, each class's
+// diagonal pair given what its row's transitions lost or gained, so that the class keeps its
+// share of the samples (clamped at 0), binned again. scale 1 gives obs.bins. A sector seen
+// from nearer shows fewer, larger transitions (scale < 1 for the farther view's signature).
+SectorSignature RescaledSignature(const SectorObservation& obs, double scale,
+                                  const SectorFeatureOptions& options);
+
 // Extracts the sector features of one frame. `classes` is the segmented image (row-major,
 // geometry.intrinsics() size), for example from ColorTable::Segment. A frame whose horizon lies
 // entirely above the image gives no sectors.

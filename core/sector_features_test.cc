@@ -69,6 +69,41 @@ TEST(SectorFeaturesTest, StripedImageGivesExactTransitionCounts) {
   }
 }
 
+// Stripes of `rows` image rows above the level horizon, classes 1 and 2 in turn (as above).
+FrameFeatures StripedFeatures(int rows) {
+  CameraIntrinsics cam;
+  std::vector<uint8_t> classes(cam.width * cam.height);
+  for (int v = 0; v < cam.height; ++v) {
+    const uint8_t c = v >= 160 ? 3 : (((159 - v) / rows) % 2 == 0 ? 1 : 2);
+    for (int u = 0; u < cam.width; ++u) classes[v * cam.width + u] = c;
+  }
+  return ExtractSectorFeatures(classes, ViewGeometry::FromJoints(cam, JointState{}, 0.0),
+                               SectorFeatureOptions{});
+}
+
+// The same striped wall from four times as near: stripes of 40 rows instead of 10. Its 1->2 and
+// 2->1 transitions (1.26 and 0.63 per 100 samples, bin 2) are a quarter of the far view's (5.03
+// and 4.40, bin 3); rescaled by 4 the near view's signature is the far view's, and rescaled by
+// 1 it is its own.
+TEST(SectorFeaturesTest, RescaledSignatureOfANearerViewMatchesTheFartherView) {
+  const SectorFeatureOptions o;
+  const FrameFeatures far = StripedFeatures(10), near = StripedFeatures(40);
+  ASSERT_EQ(far.sectors.size(), near.sectors.size());
+  for (size_t k = 0; k < near.sectors.size(); ++k) {
+    SCOPED_TRACE(near.sectors[k].sector);
+    const SectorObservation& n = near.sectors[k];
+    EXPECT_EQ(n.bins[Pair(1, 2)], 2);
+    EXPECT_NE(n.bins, far.sectors[k].bins);
+    EXPECT_EQ(RescaledSignature(n, 1.0, o), n.bins);
+    EXPECT_EQ(RescaledSignature(n, 4.0, o), far.sectors[k].bins);
+    // Seen from much farther the transitions take the samples of the classes' own pairs, which
+    // stop at zero: (1, 1) had 49.1 per 100 and its row's transitions gain 49 times 1.26.
+    const SectorSignature very_far = RescaledSignature(n, 50.0, o);
+    EXPECT_EQ(very_far[Pair(1, 1)], 0);
+    EXPECT_EQ(very_far[Pair(1, 2)], 4);
+  }
+}
+
 // The world is painted by azimuth: every sector has its own class (sector mod 10). A scan-line
 // that stays within one azimuth sees only its own class, so the diagonal dominates. With the
 // body rolled by 20 degrees this holds only if scan-lines run perpendicular to the horizon.
