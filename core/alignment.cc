@@ -1,6 +1,7 @@
 #include "core/alignment.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <limits>
 #include <sstream>
@@ -103,6 +104,32 @@ AlignmentResult Align(const FrameFeatures& features, const MatchModel& model,
   r.valid = true;
   if (keep_matrix) r.matrix = corr;
   return r;
+}
+
+Eigen::MatrixXf CorrelationMatrix(std::span<const SectorSignature> signatures,
+                                  const MatchModel& model) {
+  Eigen::MatrixXf corr(static_cast<Eigen::Index>(signatures.size()), kNumSectors);
+  std::array<float, kNumSectors> row{};
+  for (size_t i = 0; i < signatures.size(); ++i) {
+    model.LogCorrelationAll(signatures[i], row.data());
+    for (int k = 0; k < kNumSectors; ++k) {
+      corr(static_cast<Eigen::Index>(i), k) = std::exp(row[k] / static_cast<float>(kNumPairs));
+    }
+  }
+  return corr;
+}
+
+std::vector<SectorSignature> RescaledSignatures(const FrameFeatures& features,
+                                                std::span<const double> scales,
+                                                const SectorFeatureOptions& options) {
+  std::vector<SectorSignature> out;
+  out.reserve(scales.size() * features.sectors.size());
+  for (const double scale : scales) {
+    for (const SectorObservation& obs : features.sectors) {
+      out.push_back(RescaledSignature(obs, scale, options));
+    }
+  }
+  return out;
 }
 
 }  // namespace panoloc::core

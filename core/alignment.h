@@ -1,6 +1,7 @@
 #ifndef PANOLOC_CORE_ALIGNMENT_H_
 #define PANOLOC_CORE_ALIGNMENT_H_
 
+#include <span>
 #include <string>
 #include <vector>
 
@@ -61,6 +62,18 @@ struct AlignmentResult {
 // Correlates every sector of the frame with every learned sector and finds the best diagonal.
 AlignmentResult Align(const FrameFeatures& features, const MatchModel& model,
                       const AlignmentOptions& options, bool keep_matrix = true);
+
+// The correlation matrix of `signatures` (one row each) against every learned sector of `model`,
+// values corr in (0, 1] as AlignmentResult::matrix. With the frame's RescaledSignature at one of
+// kParallaxScales per row it is one of MclMeasurement::scaled_correlation.
+Eigen::MatrixXf CorrelationMatrix(std::span<const SectorSignature> signatures,
+                                  const MatchModel& model);
+
+// Every sector of `features` rescaled at each of `scales` (RescaledSignature), scale-major:
+// entry q * sectors + i is sector i at scales[q].
+std::vector<SectorSignature> RescaledSignatures(const FrameFeatures& features,
+                                                std::span<const double> scales,
+                                                const SectorFeatureOptions& options);
 
 // Per-frame confidence from the SNR: 1 - 1/SNR, in [0, 1).
 double ConfidenceFromSnr(double snr);

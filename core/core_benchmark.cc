@@ -111,6 +111,26 @@ void BM_FrameAgainstSpots(benchmark::State& state) {
 }
 BENCHMARK(BM_FrameAgainstSpots)->Arg(1)->Arg(4)->Arg(20)->Unit(benchmark::kMicrosecond);
 
+// What the view-scaled parallax measurement adds per frame for N spots: the frame's sectors
+// rescaled at the five kParallaxScales, and one correlation matrix per scale and spot.
+void BM_ScaledCorrelations(benchmark::State& state) {
+  Fixture& f = GetFixture();
+  const int n = static_cast<int>(state.range(0));
+  const FrameFeatures feats = ExtractSectorFeatures(f.frame, f.table, f.geometry, f.features);
+  const size_t m = feats.sectors.size();
+  for (auto _ : state) {
+    const std::vector<SectorSignature> sigs =
+        RescaledSignatures(feats, kParallaxScales, f.features);
+    for (int i = 0; i < n; ++i) {
+      for (size_t q = 0; q < kParallaxScales.size(); ++q) {
+        benchmark::DoNotOptimize(CorrelationMatrix(
+            std::span<const SectorSignature>(sigs).subspan(q * m, m), f.models[i]));
+      }
+    }
+  }
+}
+BENCHMARK(BM_ScaledCorrelations)->Arg(4)->Arg(20)->Unit(benchmark::kMicrosecond);
+
 // Work done once when the spots change (MCL's parallax measurement): N spots in the textured
 // test room (4: about 1.2 m apart; more: on a grid 0.5 m apart), every later frame turned by 2
 // degrees more; the sector depths, and the frames' refinement before them.

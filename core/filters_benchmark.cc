@@ -80,7 +80,8 @@ BENCHMARK(BM_MclUpdate)
     ->Unit(benchmark::kMicrosecond);
 
 // The same with the parallax measurement: 13 observed sectors (a 57-degree view) per spot,
-// random correlations, every sector at 2.5 m.
+// random correlations, every sector at 2.5 m; the third argument 1: read at the scale of the
+// view (the same matrix at every kParallaxScales).
 void BM_MclUpdateParallax(benchmark::State& state) {
   MclFixture f(static_cast<int>(state.range(1)));
   internal::SeededRandom rng(2);
@@ -93,10 +94,12 @@ void BM_MclUpdateParallax(benchmark::State& state) {
   }
   std::vector<int> sectors(13);
   for (int i = 0; i < 13; ++i) sectors[i] = 10 + i;
+  const std::vector<Eigen::MatrixXf> scaled(kParallaxScales.size(), corr);
   for (MclMeasurement& m : f.measurements) {
     m.sector_correlation = &corr;
     m.observed_sectors = sectors;
     m.depths = &depths;
+    if (state.range(2)) m.scaled_correlation = scaled;
   }
   MclOptions o;
   o.num_particles = static_cast<int>(state.range(0));
@@ -109,8 +112,10 @@ void BM_MclUpdateParallax(benchmark::State& state) {
   state.SetItemsProcessed(state.iterations() * state.range(0) * state.range(1));
 }
 BENCHMARK(BM_MclUpdateParallax)
-    ->Args({500, 4})
-    ->Args({500, 20})
+    ->Args({500, 4, 0})
+    ->Args({500, 4, 1})
+    ->Args({500, 20, 0})
+    ->Args({500, 20, 1})
     ->Unit(benchmark::kMicrosecond);
 
 void BM_MclPredict(benchmark::State& state) {

@@ -14,6 +14,7 @@ namespace {
 constexpr double kPi = std::numbers::pi;
 constexpr double kTwoPi = 2.0 * std::numbers::pi;
 constexpr double kDegToRad = std::numbers::pi / 180.0;
+constexpr int kNumScales = static_cast<int>(kParallaxScales.size());
 const double kInvSqrtTwoPi = 1.0 / std::sqrt(2.0 * std::numbers::pi);
 
 // Wraps into [-pi, pi) without fmod (the argument is within a few turns).
@@ -219,18 +220,31 @@ inline double MonteCarloLocalizer::ParallaxLogLikelihood(const Prepared& m, doub
     const double uy = st * cos_az_[k] + ct * sin_az_[k];
     const double b = ux * dx + uy * dy;
     double psi = FastAtan2(uy, ux);
+    double r = 0.0, t = 0.0;  // the scene point's distance from the spot and from the particle
     for (int it = 0; it < 2; ++it) {
-      const double r = DepthAt(*m.depths, psi - m.frame_rad);
+      r = DepthAt(*m.depths, psi - m.frame_rad);
       const double disc = b * b - dd + r * r;
-      const double t = disc > 0.0 ? std::max(-b + std::sqrt(disc), 0.05) : r;
+      t = disc > 0.0 ? std::max(-b + std::sqrt(disc), 0.05) : r;
       psi = FastAtan2(dy + t * uy, dx + t * ux);
     }
     double u = FastWrap(psi - m.frame_rad) / kSectorRad - 0.5;
     if (u < 0.0) u += kNumSectors;
     const int i = std::min(static_cast<int>(u), kNumSectors - 1);
     const double f = u - i;
-    const float* row = &rows_[static_cast<size_t>(k) * (kNumSectors + 1)];
-    sum += row[i] + f * (row[i + 1] - row[i]);
+    if (!m.scaled) {
+      const float* row = &rows_[static_cast<size_t>(k) * (kNumSectors + 1)];
+      sum += row[i] + f * (row[i + 1] - row[i]);
+      continue;
+    }
+    // The scale r / t of the last fixed-point step, in half-octaves from kParallaxScales[0].
+    const double q = std::clamp(2.0 * std::log2(r / t) + 2.0, 0.0, kNumScales - 1.000001);
+    const int qi = static_cast<int>(q);
+    const double qf = q - qi;
+    const float* lo = &scaled_rows_[(static_cast<size_t>(k) * kNumScales + qi) * (kNumSectors + 1)];
+    const float* hi = lo + (kNumSectors + 1);
+    const double vlo = lo[i] + f * (lo[i + 1] - lo[i]);
+    const double vhi = hi[i] + f * (hi[i + 1] - hi[i]);
+    sum += vlo + qf * (vhi - vlo);
   }
   return sum;
 }
@@ -263,6 +277,7 @@ bool MonteCarloLocalizer::Update(std::span<const MclMeasurement> measurements) {
   modes_.clear();
   tables_.clear();
   rows_.clear();
+  scaled_rows_.clear();
   cos_az_.clear();
   sin_az_.clear();
   best_measurement_ = -1;
@@ -305,28 +320,51 @@ bool MonteCarloLocalizer::Update(std::span<const MclMeasurement> measurements) {
       p.row_begin = static_cast<int>(cos_az_.size());
       const float scale = static_cast<float>(1.0 / options_.parallax_temperature);
       const float clip = static_cast<float>(-options_.parallax_clip);
-      for (Eigen::Index i = 0; i < z.sector_correlation->rows(); ++i) {
-        const size_t base = rows_.size();
-        rows_.resize(base + kNumSectors + 1);
-        float best = -std::numeric_limits<float>::infinity();
+      p.scaled = z.scaled_correlation.size() == kParallaxScales.size();
+      for (const Eigen::MatrixXf& c : z.scaled_correlation) {
+        p.scaled = p.scaled && c.rows() == z.sector_correlation->rows() && c.cols() == kNumSectors;
+      }
+      // Row i of `corr` as log Corr relative to `best`, clipped, scaled, unseen sectors neutral,
+      // wrapped (kNumSectors + 1 values at dst).
+      auto fill_row = [&](const Eigen::MatrixXf& corr, Eigen::Index i, float best, float* dst) {
         for (int b = 0; b < kNumSectors; ++b) {
-          const float v = kNumPairs * std::log(std::max((*z.sector_correlation)(i, b), 1e-30f));
-          rows_[base + b] = v;
-          if (z.depths->seen[b]) best = std::max(best, v);
+          const float v = kNumPairs * std::log(std::max(corr(i, b), 1e-30f));
+          dst[b] = std::max(v - best, clip) * scale;
         }
-        if (!std::isfinite(best)) best = 0.0f;
         double mean = 0.0;
         int seen = 0;
         for (int b = 0; b < kNumSectors; ++b) {
-          rows_[base + b] = std::max(rows_[base + b] - best, clip) * scale;
-          if (z.depths->seen[b]) mean += rows_[base + b], ++seen;
+          if (z.depths->seen[b]) mean += dst[b], ++seen;
         }
         if (seen > 0 && seen < kNumSectors) {
           for (int b = 0; b < kNumSectors; ++b) {
-            if (!z.depths->seen[b]) rows_[base + b] = static_cast<float>(mean / seen);
+            if (!z.depths->seen[b]) dst[b] = static_cast<float>(mean / seen);
           }
         }
-        rows_[base + kNumSectors] = rows_[base];
+        dst[kNumSectors] = dst[0];
+      };
+      for (Eigen::Index i = 0; i < z.sector_correlation->rows(); ++i) {
+        // Relative to the row's best seen sector at the frame's own scale.
+        float best = -std::numeric_limits<float>::infinity();
+        for (int b = 0; b < kNumSectors; ++b) {
+          if (z.depths->seen[b]) {
+            best = std::max(best,
+                            kNumPairs * std::log(std::max((*z.sector_correlation)(i, b), 1e-30f)));
+          }
+        }
+        if (!std::isfinite(best)) best = 0.0f;
+        const size_t base = rows_.size();
+        rows_.resize(base + kNumSectors + 1);
+        fill_row(*z.sector_correlation, i, best, &rows_[base]);
+        const size_t sbase =
+            (rows_.size() / (kNumSectors + 1) - 1) * kNumScales * (kNumSectors + 1);
+        if (p.scaled) {
+          scaled_rows_.resize(sbase + kNumScales * (kNumSectors + 1));
+          for (int q = 0; q < kNumScales; ++q) {
+            fill_row(z.scaled_correlation[q], i, best,
+                     &scaled_rows_[sbase + q * (kNumSectors + 1)]);
+          }
+        }
         // The sector's centre relative to the body.
         const double c = (z.observed_sectors[i] + 0.5) * (kTwoPi / kNumSectors) - z.odom_heading_rad;
         cos_az_.push_back(std::cos(c));

@@ -129,6 +129,12 @@ struct MclMeasurement {
   const Eigen::MatrixXf* sector_correlation = nullptr;
   std::span<const int> observed_sectors;
   const SectorDepths* depths = nullptr;
+  // Optional, with the three above: the frame's correlation matrices against this spot after
+  // each observed sector's transition frequencies were multiplied by kParallaxScales[q]
+  // (RescaledSignature), one per scale, each shaped as sector_correlation. Then each sector's
+  // term is read at the scale r / t of its scene point (interpolated in log scale between the
+  // matrices): nearer than the spot, a sector shows fewer and larger colour transitions.
+  std::span<const Eigen::MatrixXf> scaled_correlation;
 };
 
 struct MclEstimate {
@@ -202,6 +208,7 @@ class MonteCarloLocalizer {
     double confidence;
     // Parallax rows [row_begin, row_end) in rows_ / rel_az_, or empty.
     int row_begin = 0, row_end = 0;
+    bool scaled = false;  // rows also in scaled_rows_
     double frame_rad = 0.0;
     const SectorDepths* depths = nullptr;
   };
@@ -235,6 +242,8 @@ class MonteCarloLocalizer {
   std::vector<BearingMode> bearing_modes_;
   std::vector<double> tables_;  // per prepared measurement: kTableSize log p_conf, then sigma_a^2
   std::vector<float> rows_;     // parallax rows, kNumSectors + 1 values each (wrapped)
+  // Per parallax row of a scaled measurement: kParallaxScales.size() rows as rows_ (else unused).
+  std::vector<float> scaled_rows_;
   std::vector<double> cos_az_, sin_az_;  // per parallax row: the relative azimuth c_k
   int best_measurement_ = -1;
   double w_slow_ = 0.0, w_fast_ = 0.0;

@@ -622,6 +622,62 @@ TEST(MclTest, ParallaxTermScalesWithTheTemperatureAndIsBoundedByTheClip) {
   EXPECT_TRUE(conf_varies);
 }
 
+TEST(MclTest, ScaledParallaxReadsEachSectorAtTheScaleOfItsView) {
+  ParallaxWorld world;
+  const Eigen::Vector3d truth(0.2, 0.0, 100.0 * kDeg);
+  const ParallaxWorld::Frame frame(world, truth, 0.7);
+  const std::vector<MclMeasurement>& parallax = frame.parallax();
+  ASSERT_EQ(parallax.size(), 4u);
+  // Per spot: the five scales all the frame's own matrix; the real matrix only at the scales
+  // below 1 (a view from farther than the spot's) or above 1 (nearer), a poor one elsewhere.
+  constexpr int kScales = static_cast<int>(kParallaxScales.size());
+  std::vector<std::vector<Eigen::MatrixXf>> same, farther, nearer;
+  for (const MclMeasurement& m : parallax) {
+    const Eigen::MatrixXf& real = *m.sector_correlation;
+    const Eigen::MatrixXf poor = Eigen::MatrixXf::Constant(real.rows(), real.cols(), 1e-3f);
+    same.emplace_back(kScales, real);
+    farther.emplace_back(kScales, poor);
+    nearer.emplace_back(kScales, poor);
+    for (int q = 0; q < kScales; ++q) {
+      if (kParallaxScales[q] < 1.0) farther.back()[q] = real;
+      if (kParallaxScales[q] > 1.0) nearer.back()[q] = real;
+    }
+  }
+  auto with = [&](const std::vector<std::vector<Eigen::MatrixXf>>& scaled) {
+    std::vector<MclMeasurement> z = parallax;
+    for (size_t j = 0; j < z.size(); ++j) z[j].scaled_correlation = scaled[j];
+    auto mcl = std::make_unique<MonteCarloLocalizer>();
+    mcl->Initialize(ParallaxRoom());
+    EXPECT_TRUE(mcl->Update(z));
+    return mcl;
+  };
+  auto plain = std::make_unique<MonteCarloLocalizer>();
+  plain->Initialize(ParallaxRoom());
+  ASSERT_TRUE(plain->Update(parallax));
+  // The same matrix at every scale is the unscaled measurement.
+  const auto s = with(same);
+  for (const Eigen::Vector4d& pose : RandomPoses(6, 10)) {
+    const double l = plain->MeasurementLogLikelihood(pose.head<3>());
+    EXPECT_NEAR(s->MeasurementLogLikelihood(pose.head<3>()), l, 1e-5 * std::abs(l));
+  }
+  // 0.5 m back, the robot sees its scene points from farther than the spot did (scales below
+  // 1); 0.5 m ahead, from nearer. Each scaled measurement favours the pose its real matrices
+  // are read at, against the unscaled one.
+  const Eigen::Vector2d ahead(std::cos(truth.z()), std::sin(truth.z()));
+  const Eigen::Vector2d back_xy = truth.head<2>() - 0.5 * ahead;
+  const Eigen::Vector2d ahead_xy = truth.head<2>() + 0.5 * ahead;
+  auto back_minus_ahead = [&](const MonteCarloLocalizer& mcl) {
+    return BestOverHeading(mcl, back_xy, truth.z()) - BestOverHeading(mcl, ahead_xy, truth.z());
+  };
+  const double d_plain = back_minus_ahead(*plain);
+  const double d_farther = back_minus_ahead(*with(farther));
+  const double d_nearer = back_minus_ahead(*with(nearer));
+  std::cout << "log-likelihood back minus ahead: unscaled " << d_plain << ", real at scales < 1 "
+            << d_farther << ", real at scales > 1 " << d_nearer << "\n";
+  EXPECT_GT(d_farther, d_plain + 1.0);
+  EXPECT_LT(d_nearer, d_plain - 1.0);
+}
+
 TEST(MclTest, OptionsNameTheBadField) {
   MclOptions o;
   EXPECT_EQ(o.Validate(), "");
