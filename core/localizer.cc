@@ -10,6 +10,9 @@ constexpr double kDeg = std::numbers::pi / 180.0;
 
 std::string LocalizerOptions::Validate() const {
   if (std::string e = alignment.Validate(); !e.empty()) return e;
+  if (keep_scaled_correlation) {
+    if (std::string e = features.Validate(); !e.empty()) return e;
+  }
   return multi_spot.Validate();
 }
 
@@ -46,6 +49,9 @@ LocalizationResult Localizer::Update(const FrameFeatures& features, double odom_
     which.push_back(next_spot_);
     next_spot_ = (next_spot_ + 1) % spots_.size();
   }
+  const bool scaled = options_.keep_sector_correlation && options_.keep_scaled_correlation;
+  if (scaled) rescaled_ = RescaledSignatures(features, kParallaxScales, options_.features);
+  const size_t num_sectors = features.sectors.size();
   for (size_t i : which) {
     SpotMatch m;
     m.spot = static_cast<int>(i);
@@ -61,6 +67,13 @@ LocalizationResult Localizer::Update(const FrameFeatures& features, double odom_
       if (options_.keep_sector_correlation) {
         m.sector_correlation = std::move(a.matrix);
         m.observed_sectors = std::move(a.observed_sectors);
+      }
+      if (scaled) {
+        for (size_t q = 0; q < kParallaxScales.size(); ++q) {
+          m.scaled_correlation.push_back(CorrelationMatrix(
+              std::span<const SectorSignature>(rescaled_).subspan(q * num_sectors, num_sectors),
+              *spots_[i].model));
+        }
       }
       multi_spot_.Update(static_cast<int>(i), m.confidence);
       offsets_rad_[i] = a.rotation_deg * kDeg;

@@ -24,6 +24,10 @@ struct LocalizerOptions {
   // Keep each match's correlation matrix (SpotMatch::sector_correlation), for MCL's parallax
   // measurement.
   bool keep_sector_correlation = false;
+  // With keep_sector_correlation, also keep the matrices of the frame's sectors rescaled to
+  // each of kParallaxScales (SpotMatch::scaled_correlation), binned with `features`' edges.
+  bool keep_scaled_correlation = false;
+  SectorFeatureOptions features;
   std::string Validate() const;
 };
 
@@ -52,6 +56,9 @@ struct SpotMatch {
   // observed_sectors; empty otherwise.
   Eigen::MatrixXf sector_correlation;
   std::vector<int> observed_sectors;
+  // With LocalizerOptions::keep_scaled_correlation: one matrix per kParallaxScales (the middle
+  // one is sector_correlation's), for MclMeasurement::scaled_correlation; empty otherwise.
+  std::vector<Eigen::MatrixXf> scaled_correlation;
 };
 
 struct LocalizationResult {
@@ -82,6 +89,7 @@ class Localizer {
   std::vector<LocalizerSpot> spots_;
   MultiSpotEstimator multi_spot_;
   std::vector<std::optional<double>> offsets_rad_;  // last odometry->spot rotation per spot
+  std::vector<SectorSignature> rescaled_;           // scratch: RescaledSignatures of the frame
   size_t next_spot_ = 0;
 };
 

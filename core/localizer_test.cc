@@ -75,6 +75,37 @@ TEST(LocalizerTest, PaperModeCyclesOneSpotPerFrame) {
   EXPECT_EQ(order, (std::vector<int>{0, 1, 2, 0}));
 }
 
+TEST(LocalizerTest, KeepsTheScaledCorrelationsOnlyWhenAsked) {
+  const testing::SyntheticPanorama scene(5);
+  const std::vector<LocalizerSpot> spots = {
+      {"a", Eigen::Vector2d(0, 0), 1.0, LearnSpot(scene), nullptr}};
+  const FrameFeatures f = Frame(scene, 10.0, 55.0);
+  LocalizerOptions o;
+  o.keep_sector_correlation = true;
+  o.features = SmallOptions();
+  const SpotMatch plain = Localizer(o, spots).Update(f, 10.0 * kDeg).matches.at(0);
+  EXPECT_TRUE(plain.scaled_correlation.empty());
+  o.keep_scaled_correlation = true;
+  const SpotMatch m = Localizer(o, spots).Update(f, 10.0 * kDeg).matches.at(0);
+  ASSERT_TRUE(m.valid);
+  ASSERT_EQ(m.scaled_correlation.size(), kParallaxScales.size());
+  for (size_t q = 0; q < kParallaxScales.size(); ++q) {
+    SCOPED_TRACE(kParallaxScales[q]);
+    ASSERT_EQ(m.scaled_correlation[q].rows(), m.sector_correlation.rows());
+    ASSERT_EQ(m.scaled_correlation[q].cols(), kNumSectors);
+    // Scale 1 is the frame as seen; the others bin the transitions differently.
+    const float diff = (m.scaled_correlation[q] - m.sector_correlation).cwiseAbs().maxCoeff();
+    if (kParallaxScales[q] == 1.0) {
+      EXPECT_LT(diff, 1e-6f);
+    } else {
+      EXPECT_GT(diff, 1e-3f);
+    }
+  }
+  // Without the plain matrix there is nothing to scale.
+  o.keep_sector_correlation = false;
+  EXPECT_TRUE(Localizer(o, spots).Update(f, 10.0 * kDeg).matches.at(0).scaled_correlation.empty());
+}
+
 TEST(LocalizerTest, CircularMeanWrapsAround) {
   const auto m = CircularMean({179 * kDeg, -179 * kDeg}, {1, 1});
   ASSERT_TRUE(m.has_value());
