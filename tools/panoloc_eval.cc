@@ -46,6 +46,8 @@ options:
   --step M            translation: spacing of the positions (default 0.1)
   --grid-step M       grid: spacing (default 0.3)
   --trials N          return: number of kidnappings (default 50)
+  --parallax-scale    return, best: read each sector at the scale of its view (off by
+                      default; docs/results.md, "Return to target")
   --manifest CSV      panoset: a panorama set "image,x_m,y_m,yaw_deg"
   -h, --help          this text
 )";
@@ -211,6 +213,8 @@ int main(int argc, char** argv) {
       config.grid_step_m = ParseDouble(a, value());
     } else if (a == "--trials") {
       config.trials = static_cast<int>(ParseDouble(a, value()));
+    } else if (a == "--parallax-scale") {
+      config.parallax_scale = true;
     } else if (a == "--manifest") {
       config.manifest = value();
     } else {

@@ -500,20 +500,41 @@ double MatchQuality(const core::AlignmentResult& a) {
   return a.observed_sectors.empty() ? 0.0 : a.path_correlation / a.observed_sectors.size();
 }
 
-// Aligns a frame against every spot; fills one MclMeasurement per valid alignment. `curves`
-// keeps the curves alive while the measurements point at them.
+// One frame's measurements against every spot, and the storage they point into.
+struct SpotMeasurements {
+  std::vector<core::AlignmentResult> alignments;  // per spot
+  // Per spot, with depths: the frame's correlation matrices at each of core::kParallaxScales.
+  std::vector<std::vector<Eigen::MatrixXf>> scaled;
+  std::vector<core::MclMeasurement> z;  // one per valid alignment
+};
+
+// Aligns a frame against every spot; fills out->z. With depths the measurements are parallax
+// measurements; with `scale_features` too they read each sector at the scale of its view
+// (core::MclMeasurement::scaled_correlation), binned with its edges.
 void MeasureSpots(const core::FrameFeatures& feats, double odom_heading,
                   const std::vector<std::shared_ptr<core::MatchModel>>& models,
-                  const std::vector<Eigen::Vector2d>& positions,
-                  const std::vector<double>& frames,
+                  const std::vector<Eigen::Vector2d>& positions, const std::vector<double>& frames,
                   const std::vector<core::AppearanceModel>* appearance,
                   const std::vector<core::SectorDepths>* depths,
-                  std::vector<core::AlignmentResult>* alignments,
-                  std::vector<core::MclMeasurement>* out) {
+                  const core::SectorFeatureOptions* scale_features, SpotMeasurements* out) {
+  std::vector<core::AlignmentResult>* alignments = &out->alignments;
   alignments->resize(models.size());
-  out->clear();
+  out->z.clear();
   for (size_t j = 0; j < models.size(); ++j) {
     (*alignments)[j] = core::Align(feats, *models[j], core::AlignmentOptions{}, depths != nullptr);
+  }
+  out->scaled.resize(models.size());
+  for (auto& s : out->scaled) s.clear();
+  if (depths && scale_features) {
+    const size_t m = feats.sectors.size();
+    const std::vector<core::SectorSignature> sigs =
+        core::RescaledSignatures(feats, core::kParallaxScales, *scale_features);
+    for (size_t j = 0; j < models.size(); ++j) {
+      for (size_t q = 0; q < core::kParallaxScales.size(); ++q) {
+        out->scaled[j].push_back(core::CorrelationMatrix(
+            std::span<const core::SectorSignature>(sigs).subspan(q * m, m), *models[j]));
+      }
+    }
   }
   for (size_t j = 0; j < models.size(); ++j) {
     const core::AlignmentResult& a = (*alignments)[j];
@@ -530,8 +551,9 @@ void MeasureSpots(const core::FrameFeatures& feats, double odom_heading,
       z.sector_correlation = &a.matrix;
       z.observed_sectors = a.observed_sectors;
       z.depths = &(*depths)[j];
+      z.scaled_correlation = out->scaled[j];
     }
-    out->push_back(z);
+    out->z.push_back(z);
   }
 }
 
@@ -571,8 +593,7 @@ void CalibrationWalk(Runner& runner, const std::vector<Eigen::Vector2d>& spots,
                            core::WrapRad(map0.z() + d.z()));
   };
   const double t0 = runner.last().time_s;
-  std::vector<core::AlignmentResult> alignments;
-  std::vector<core::MclMeasurement> z;
+  SpotMeasurements meas;
   int frame = 0;
   for (const Eigen::Vector2d& w : waypoints) {
     runner.WalkTo(
@@ -580,9 +601,9 @@ void CalibrationWalk(Runner& runner, const std::vector<Eigen::Vector2d>& spots,
           const Eigen::Vector3d p = map_pose(f);
           if (++frame % 2 == 0) {
             MeasureSpots(runner.Features(f), f.odometry.heading, setup->models, spots,
-                         setup->frames, nullptr, nullptr, &alignments, &z);
+                         setup->frames, nullptr, nullptr, nullptr, &meas);
             for (size_t j = 0; j < spots.size(); ++j) {
-              const core::AlignmentResult& a = alignments[j];
+              const core::AlignmentResult& a = meas.alignments[j];
               if (!a.valid) continue;
               const core::RefinedBearing rb = core::RefineBearing(a, core::BearingRefinementOptions{});
               const double heading = f.odometry.heading + rb.rotation_deg * kDeg;
@@ -678,10 +699,13 @@ json RunReturn(const ExperimentConfig& config, const ProgressFn& progress) {
       {c.x + r, c.y}, {c.x, c.y + r}, {c.x - r, c.y}, {c.x, c.y - r}};
   json out = Header("return", *world, config);
   const int trials = config.quick ? 3 : config.trials;
-  out["config"] = {{"trials", trials}, {"spot_distance_m", r},
-                   {"kidnap_radius_m", config.kidnap_radius_m}, {"target", {c.x, c.y}},
+  out["config"] = {{"trials", trials},
+                   {"spot_distance_m", r},
+                   {"kidnap_radius_m", config.kidnap_radius_m},
+                   {"target", {c.x, c.y}},
                    {"recovered_within_m", kRecoveredWithinM},
-                   {"recovered_hold_frames", kRecoveredHoldFrames}};
+                   {"recovered_hold_frames", kRecoveredHoldFrames},
+                   {"parallax_scale", config.parallax_scale}};
   out["samples"] = json::array();
   for (const std::string& method : config.methods) {
     const bool best = method == "best";
@@ -750,8 +774,7 @@ json RunReturn(const ExperimentConfig& config, const ProgressFn& progress) {
       out["appearance"] = setup.appearance_json;
       out["calibration_walk_s"] = setup.calibration_walk_s;
     }
-    std::vector<core::AlignmentResult> alignments;
-    std::vector<core::MclMeasurement> z;
+    SpotMeasurements meas;
     std::optional<Eigen::Vector3d> last_odom;
     const std::vector<Eigen::Vector2d>& positions = spots;
     // One frame of method "best": predict with the odometry since the last frame, weight with
@@ -761,8 +784,9 @@ json RunReturn(const ExperimentConfig& config, const ProgressFn& progress) {
       if (last_odom) mcl.Predict(core::OdometryDelta(*last_odom, odom));
       last_odom = odom;
       MeasureSpots(runner.Features(f), f.odometry.heading, setup.models, positions, setup.frames,
-                   &setup.appearance, depths.empty() ? nullptr : &depths, &alignments, &z);
-      mcl.Update(z);
+                   &setup.appearance, depths.empty() ? nullptr : &depths,
+                   config.parallax_scale ? &runner.options().features : nullptr, &meas);
+      mcl.Update(meas.z);
     };
     // Memorise the target: stand at the centre and look around. The paper imprints the spots'
     // confidences; "best" imprints the MCL position found there (no map coordinate is given).

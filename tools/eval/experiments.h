@@ -32,6 +32,9 @@ struct ExperimentConfig {
   int trials = 50;
   double spot_distance_m = 1.0;
   double kidnap_radius_m = 1.5;
+  // return, best: the parallax measurement reads each sector at the scale of its view
+  // (core::MclMeasurement::scaled_correlation); off by default (docs/results.md).
+  bool parallax_scale = false;
   // panoset
   std::string manifest;                   // empty: a synthetic set rendered from `world`
   std::string out_dir = ".";              // where a synthetic panorama set is written
