@@ -623,6 +623,9 @@ void Engine::RebuildLocalizer() {
   core::LocalizerOptions lo = options_.localization.localizer;
   lo.keep_sector_correlation =
       options_.localization.position_method == "mcl" && options_.localization.mcl.parallax;
+  lo.keep_scaled_correlation =
+      lo.keep_sector_correlation && options_.localization.mcl.parallax_scale;
+  lo.features = options_.localization.features;
   localizer_ = std::make_unique<core::Localizer>(lo, std::move(spots));
 }
 

@@ -188,6 +188,7 @@ class MclPositionEstimator : public PositionEstimator {
         z.sector_correlation = &m.sector_correlation;
         z.observed_sectors = m.observed_sectors;
         z.depths = &depths_[m.spot];
+        if (options_.parallax_scale) z.scaled_correlation = m.scaled_correlation;
       }
       measurements_.push_back(z);
     }

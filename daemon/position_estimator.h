@@ -96,6 +96,11 @@ struct MclEstimatorOptions {
   // recomputed when the spots change) and the particles are weighted by the frame's per-sector
   // correlations along the parallax each particle predicts, instead of the bearing curve.
   bool parallax = true;
+  // ... reading each sector at the scale of its view (core::MclMeasurement::scaled_correlation):
+  // a sector seen from nearer than the spot shows fewer, larger colour transitions. Off: in the
+  // living room demo it ended 5 of 6 seeds SUCCESS as without it, but the README's seed 1 went
+  // from 0.074 m SUCCESS to 0.144 m FAILURE (docs/daemon.md).
+  bool parallax_scale = false;
   core::SpotDepthOptions depth;
   // With three or more spots, refine the spots' frames by how well their models agree
   // (core::RefineSpotFrames) before the depths are estimated; the measurements use them. It
