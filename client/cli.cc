@@ -159,7 +159,11 @@ int WaitGoalAndReport(client::Client* c, uint64_t goal_id, const std::string& la
     if (p.kind() == proto::GoalInfo::LEARN_SPOT) {
       out << "  coverage " << static_cast<int>(100 * p.coverage() + 0.5) << "%";
     }
-    if (walking) {
+    if (walking && p.phase() == "final approach") {
+      // The displacement averaged so far while standing (0 before the first estimate).
+      out << "  average distance " << std::setprecision(2) << p.distance_m() << " m, bearing "
+          << FormatDeg(p.bearing_to_target_deg());
+    } else if (walking) {
       out << "  distance " << std::setprecision(2) << p.distance_m() << " m, bearing "
           << FormatDeg(p.bearing_to_target_deg()) << ", confidence " << std::setprecision(2)
           << p.confidence();

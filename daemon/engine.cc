@@ -1276,7 +1276,21 @@ void Engine::FinalApproachStep(const RobotFrame& frame) {
   if (frame.time_s - g.final_look_start_s < fa.look_s) {
     if (frame.time_s - g.last_progress_s >= options_.go_to.progress_interval_s) {
       g.last_progress_s = frame.time_s;
-      PublishProgress("final approach", 0.95);
+      // The average so far, as the walk's progress reports its estimate.
+      proto::Event ev;
+      auto* p = ev.mutable_goal_progress();
+      p->set_goal_id(g.id);
+      p->set_kind(g.kind);
+      p->set_fraction(0.95);
+      p->set_phase("final approach");
+      p->set_elapsed_s(frame.time_s - g.start_time_s);
+      if (g.final_looks > 0) {
+        const Eigen::Vector2d avg = g.final_sum / g.final_looks;
+        p->set_distance_m(avg.norm());
+        p->set_bearing_to_target_deg(WrapRad(std::atan2(avg.y(), avg.x()) - g.final_heading_rad) /
+                                     kDeg);
+      }
+      Publish(std::move(ev), g.owner);
     }
     return;
   }

@@ -282,6 +282,20 @@ TEST_F(DaemonTest, DemoWithMcl) {
   if (steps < 3) {
     EXPECT_LE(averaged, 0.035) << out;  // printed to 2 decimals
   }
+  // While it stands and looks, the progress lines report the average so far.
+  int looks = 0;
+  double largest = 0.0;
+  for (auto at = out.find("  final approach"); at < line;
+       at = out.find("  final approach", at + 1)) {
+    const std::string progress = out.substr(at, out.find('\n', at) - at);
+    const double avg = NumberAfter(progress, "average distance ");
+    ASSERT_FALSE(std::isnan(avg)) << progress;
+    largest = std::max(largest, avg);
+    ++looks;
+  }
+  EXPECT_GE(looks, 1) << out;
+  EXPECT_GT(largest, 0.0) << out;
+  EXPECT_LT(largest, 1.0) << out;
 }
 
 // What a user gets with no configuration: the daemon's defaults (mcl, drift-corrected learning
