@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <future>
 #include <numbers>
 #include <sstream>
 
@@ -109,27 +110,44 @@ class MclPositionEstimator : public PositionEstimator {
     appearance_dirty_ = true;
     depths_.clear();
     frames_.assign(spots.size(), 0.0);  // the daemon builds every model in the map frame
+    pending_depths_ = {};  // waits for a job still running for the previous spots, drops it
     if (options_.parallax && spots.size() >= 2) {
-      std::vector<core::SpotView> views;
+      std::vector<std::shared_ptr<const core::PanoramaModel>> models;
+      std::vector<Eigen::Vector2d> positions;
       for (const auto& s : spots) {
         if (!s.panorama) break;
-        views.push_back({s.position, 0.0, s.panorama.get()});  // models are in the map frame
+        models.push_back(s.panorama);
+        positions.push_back(s.position);
       }
-      if (views.size() == spots.size()) {
-        if (options_.refine_spot_frames &&
-            static_cast<int>(views.size()) <= options_.refine_max_spots) {
-          // The models carry the odometry heading error left between their scans
-          // (core::RefineSpotFrames; a no-op with fewer than 3 spots). It gives the depths at
-          // the refined frames too.
-          core::SpotFrameResult fr = core::RefineSpotFrames(views, {}, options_.depth);
-          frames_ = fr.frame_rad;
-          depths_ = std::move(fr.depths);
-        } else {
-          depths_ = core::EstimateSectorDepths(views, options_.depth);
-        }
-        int measured = 0;
-        for (const auto& d : depths_) measured += d.num_measured;
-        if (measured == 0) depths_.clear();  // e.g. all spots learned at one place
+      if (models.size() == spots.size()) {
+        // The refinement takes 0.24 s with 4 spots (docs/results.md, "Speed"): it runs on a
+        // worker thread, and the first Update after this installs its result (waiting for it
+        // only if it is not done yet), so the estimates are the same as if it ran here.
+        const bool refine = options_.refine_spot_frames &&
+                            static_cast<int>(models.size()) <= options_.refine_max_spots;
+        pending_depths_ = std::async(std::launch::async, [models, positions, refine,
+                                                          depth = options_.depth] {
+          std::vector<core::SpotView> views;
+          for (size_t i = 0; i < models.size(); ++i) {
+            views.push_back({positions[i], 0.0, models[i].get()});  // models are in the map frame
+          }
+          SpotDepthJob job;
+          if (refine) {
+            // The models carry the odometry heading error left between their scans
+            // (core::RefineSpotFrames; a no-op with fewer than 3 spots). It gives the depths at
+            // the refined frames too.
+            core::SpotFrameResult fr = core::RefineSpotFrames(views, {}, depth);
+            job.frames = fr.frame_rad;
+            job.depths = std::move(fr.depths);
+          } else {
+            job.frames.assign(views.size(), 0.0);
+            job.depths = core::EstimateSectorDepths(views, depth);
+          }
+          int measured = 0;
+          for (const auto& d : job.depths) measured += d.num_measured;
+          if (measured == 0) job.depths.clear();  // e.g. all spots learned at one place
+          return job;
+        });
       }
     }
     if (spots_.empty()) {
@@ -162,6 +180,11 @@ class MclPositionEstimator : public PositionEstimator {
   void Update(const core::LocalizationResult& result, const std::vector<double>& smoothed,
               const Odometry& odometry) override {
     multi_->Update(result, smoothed, odometry);
+    if (pending_depths_.valid()) {
+      SpotDepthJob job = pending_depths_.get();
+      frames_ = std::move(job.frames);
+      depths_ = std::move(job.depths);
+    }
     if (spots_.empty() || !mcl_.initialized()) return;
     const Eigen::Vector3d odom(odometry.x, odometry.y, odometry.heading);
     if (last_odom_) mcl_.Predict(core::OdometryDelta(*last_odom_, odom));
@@ -276,6 +299,13 @@ class MclPositionEstimator : public PositionEstimator {
   std::vector<core::AppearanceModel> appearance_;  // one per spot; measurements point here
   std::vector<core::SectorDepths> depths_;  // one per spot, or empty: no parallax measurement
   std::vector<double> frames_;  // per spot: its model's frame in the map frame (refined or 0)
+  // The spots' frames and depths being computed for the last SetSpots, until an Update takes
+  // them.
+  struct SpotDepthJob {
+    std::vector<double> frames;
+    std::vector<core::SectorDepths> depths;
+  };
+  std::future<SpotDepthJob> pending_depths_;
   bool appearance_dirty_ = true;
   std::map<std::string, std::vector<core::AppearanceSample>> samples_;
   std::vector<core::MclMeasurement> measurements_;

@@ -104,9 +104,10 @@ struct MclEstimatorOptions {
   core::SpotDepthOptions depth;
   // With three or more spots, refine the spots' frames by how well their models agree
   // (core::RefineSpotFrames) before the depths are estimated; the measurements use them. It
-  // runs on the engine thread whenever the spots change, and its cost grows with the square of
-  // the spots (benchmark: 0.24 s for 4, 3.0 s for 12), so with more than refine_max_spots spots
-  // the frames are left as learned.
+  // runs on a worker thread whenever the spots change (the first Update after the change takes
+  // its result, waiting for it if need be), and its cost grows with the square of the spots
+  // (benchmark: 0.24 s for 4, 3.0 s for 12), so with more than refine_max_spots spots the
+  // frames are left as learned.
   bool refine_spot_frames = true;
   int refine_max_spots = 8;
   // The map bounds (where particles live, and recovery particles are drawn) are the spots'
