@@ -30,5 +30,7 @@ if(TARGET config_test)
   target_compile_definitions(config_test PRIVATE PANOLOC_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 endif()
 
+panoloc_test(position_estimator_test LIBS panoloc_daemon panoloc_core_testing)
+
 # Install rules for the programs, the systemd unit and the example configuration.
 include(${PROJECT_SOURCE_DIR}/deploy/install.cmake)

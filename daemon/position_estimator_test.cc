@@ -1,0 +1,91 @@
+// The daemon's MCL position estimator with the parallax measurement: the spots' frames and
+// depths are computed on a worker thread after SetSpots and taken by the first Update, so the
+// estimates are those of an inline computation whatever the thread's timing.
+
+#include "daemon/position_estimator.h"
+
+#include <cmath>
+#include <iostream>
+#include <memory>
+#include <numbers>
+
+#include <gtest/gtest.h>
+
+#include "core/alignment.h"
+#include "core/localizer.h"
+#include "core/testing/textured_room.h"
+
+namespace panoloc::daemon {
+namespace {
+
+constexpr double kDeg = std::numbers::pi / 180.0;
+
+// Four spots 1.2 m apart in core's textured test room, their models learned in the map frame.
+std::vector<core::LocalizerSpot> RoomSpots(const core::testing::TexturedRoom& room) {
+  std::vector<core::LocalizerSpot> spots;
+  const std::vector<Eigen::Vector2d> at = {{-0.6, -0.5}, {0.7, -0.4}, {0.5, 0.7}, {-0.5, 0.6}};
+  for (size_t j = 0; j < at.size(); ++j) {
+    auto panorama = std::make_shared<core::PanoramaModel>(room.LearnSpot(at[j], 0.0));
+    std::string name = "s";
+    name += std::to_string(j);
+    spots.push_back({name, at[j], 1.0,
+                     std::make_shared<core::MatchModel>(*panorama, core::AlignmentOptions{}),
+                     panorama});
+  }
+  return spots;
+}
+
+// A robot at (0.2, 0.0) turning on the spot in 12-degree steps with exact odometry, 30 frames
+// of a 60-degree view, fed to `estimator` after SetSpots(spots) `set_spots` times. Returns the
+// estimate's position.
+Eigen::Vector2d TurnOnTheSpot(const core::testing::TexturedRoom& room,
+                              const std::vector<core::LocalizerSpot>& spots,
+                              PositionEstimator* estimator, int set_spots = 1) {
+  core::LocalizerOptions lo;
+  lo.keep_sector_correlation = true;
+  core::Localizer localizer(lo, spots);
+  for (int i = 0; i < set_spots; ++i) estimator->SetSpots(spots);
+  Eigen::Vector3d truth(0.2, 0.0, 100.0 * kDeg);
+  double odom = 0.7;
+  for (int k = 0; k < 30; ++k) {
+    const core::FrameFeatures f = room.View(truth, odom, 60.0 * kDeg);
+    const core::LocalizationResult r = localizer.Update(f, odom);
+    estimator->Update(r, localizer.multi_spot().confidences(), Odometry{0.0, 0.0, odom});
+    truth.z() += 12.0 * kDeg;
+    odom += 12.0 * kDeg;
+  }
+  const std::optional<Eigen::Vector2d> p = estimator->Position();
+  EXPECT_TRUE(p.has_value());
+  return p.value_or(Eigen::Vector2d(1e9, 1e9));
+}
+
+TEST(MclPositionEstimatorTest, TheFirstUpdateTakesTheDepthsComputedOnTheWorkerThread) {
+  const auto room = core::testing::TexturedRoom::Irregular(5, 10);
+  const std::vector<core::LocalizerSpot> spots = RoomSpots(room);
+  const core::MultiSpotOptions multi;
+  MclEstimatorOptions with;
+  MclEstimatorOptions without = with;
+  without.parallax = false;
+  const Eigen::Vector2d truth(0.2, 0.0);
+  auto run = [&](const MclEstimatorOptions& o, int set_spots = 1) {
+    const std::unique_ptr<PositionEstimator> e = MakeMclPositionEstimator(o, multi);
+    return TurnOnTheSpot(room, spots, e.get(), set_spots);
+  };
+  const Eigen::Vector2d parallax = run(with);
+  const Eigen::Vector2d curve = run(without);
+  std::cout << "after a turn: parallax " << (parallax - truth).norm() << " m off, bearing curves "
+            << (curve - truth).norm() << " m off\n";
+  // The depths were used: the parallax measurement finds the robot (measured 0.046 m off), the
+  // bearing curves alone end farther off (0.22 m).
+  EXPECT_LT((parallax - truth).norm(), 0.15);
+  EXPECT_LT((parallax - truth).norm(), (curve - truth).norm());
+  // The same inputs give the same estimate, however long the worker took.
+  EXPECT_EQ(run(with), parallax);
+  EXPECT_EQ(run(with), parallax);
+  // Spots set again while the first job may still run: that job is dropped, and the second's
+  // depths are used (the filter restarts on each SetSpots, so its draws differ).
+  EXPECT_LT((run(with, 2) - truth).norm(), 0.15);
+}
+
+}  // namespace
+}  // namespace panoloc::daemon
