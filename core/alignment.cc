@@ -132,4 +132,16 @@ std::vector<SectorSignature> RescaledSignatures(const FrameFeatures& features,
   return out;
 }
 
+std::vector<Eigen::MatrixXf> ScaledCorrelations(std::span<const SectorSignature> rescaled,
+                                                size_t num_scales, const MatchModel& model) {
+  std::vector<Eigen::MatrixXf> out;
+  if (num_scales == 0) return out;
+  const size_t per_scale = rescaled.size() / num_scales;
+  out.reserve(num_scales);
+  for (size_t q = 0; q < num_scales; ++q) {
+    out.push_back(CorrelationMatrix(rescaled.subspan(q * per_scale, per_scale), model));
+  }
+  return out;
+}
+
 }  // namespace panoloc::core

@@ -65,7 +65,7 @@ AlignmentResult Align(const FrameFeatures& features, const MatchModel& model,
 
 // The correlation matrix of `signatures` (one row each) against every learned sector of `model`,
 // values corr in (0, 1] as AlignmentResult::matrix. With the frame's RescaledSignature at one of
-// kParallaxScales per row it is one of MclMeasurement::scaled_correlation.
+// kParallaxScales per row it is one of MclMeasurement::scaled_correlation (ScaledCorrelations).
 Eigen::MatrixXf CorrelationMatrix(std::span<const SectorSignature> signatures,
                                   const MatchModel& model);
 
@@ -74,6 +74,11 @@ Eigen::MatrixXf CorrelationMatrix(std::span<const SectorSignature> signatures,
 std::vector<SectorSignature> RescaledSignatures(const FrameFeatures& features,
                                                 std::span<const double> scales,
                                                 const SectorFeatureOptions& options);
+
+// The correlation matrices of RescaledSignatures' output (num_scales blocks of equal size)
+// against `model`, one per scale: MclMeasurement::scaled_correlation.
+std::vector<Eigen::MatrixXf> ScaledCorrelations(std::span<const SectorSignature> rescaled,
+                                                size_t num_scales, const MatchModel& model);
 
 // Per-frame confidence from the SNR: 1 - 1/SNR, in [0, 1).
 double ConfidenceFromSnr(double snr);

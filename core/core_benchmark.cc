@@ -117,15 +117,11 @@ void BM_ScaledCorrelations(benchmark::State& state) {
   Fixture& f = GetFixture();
   const int n = static_cast<int>(state.range(0));
   const FrameFeatures feats = ExtractSectorFeatures(f.frame, f.table, f.geometry, f.features);
-  const size_t m = feats.sectors.size();
   for (auto _ : state) {
     const std::vector<SectorSignature> sigs =
         RescaledSignatures(feats, kParallaxScales, f.features);
     for (int i = 0; i < n; ++i) {
-      for (size_t q = 0; q < kParallaxScales.size(); ++q) {
-        benchmark::DoNotOptimize(CorrelationMatrix(
-            std::span<const SectorSignature>(sigs).subspan(q * m, m), f.models[i]));
-      }
+      benchmark::DoNotOptimize(ScaledCorrelations(sigs, kParallaxScales.size(), f.models[i]));
     }
   }
 }

@@ -51,7 +51,6 @@ LocalizationResult Localizer::Update(const FrameFeatures& features, double odom_
   }
   const bool scaled = options_.keep_sector_correlation && options_.keep_scaled_correlation;
   if (scaled) rescaled_ = RescaledSignatures(features, kParallaxScales, options_.features);
-  const size_t num_sectors = features.sectors.size();
   for (size_t i : which) {
     SpotMatch m;
     m.spot = static_cast<int>(i);
@@ -69,11 +68,8 @@ LocalizationResult Localizer::Update(const FrameFeatures& features, double odom_
         m.observed_sectors = std::move(a.observed_sectors);
       }
       if (scaled) {
-        for (size_t q = 0; q < kParallaxScales.size(); ++q) {
-          m.scaled_correlation.push_back(CorrelationMatrix(
-              std::span<const SectorSignature>(rescaled_).subspan(q * num_sectors, num_sectors),
-              *spots_[i].model));
-        }
+        m.scaled_correlation =
+            ScaledCorrelations(rescaled_, kParallaxScales.size(), *spots_[i].model);
       }
       multi_spot_.Update(static_cast<int>(i), m.confidence);
       offsets_rad_[i] = a.rotation_deg * kDeg;

@@ -356,9 +356,9 @@ bool MonteCarloLocalizer::Update(std::span<const MclMeasurement> measurements) {
         const size_t base = rows_.size();
         rows_.resize(base + kNumSectors + 1);
         fill_row(*z.sector_correlation, i, best, &rows_[base]);
-        const size_t sbase =
-            (rows_.size() / (kNumSectors + 1) - 1) * kNumScales * (kNumSectors + 1);
         if (p.scaled) {
+          // This row's index is cos_az_.size(), pushed below.
+          const size_t sbase = cos_az_.size() * kNumScales * (kNumSectors + 1);
           scaled_rows_.resize(sbase + kNumScales * (kNumSectors + 1));
           for (int q = 0; q < kNumScales; ++q) {
             fill_row(z.scaled_correlation[q], i, best,

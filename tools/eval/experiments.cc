@@ -523,17 +523,12 @@ void MeasureSpots(const core::FrameFeatures& feats, double odom_heading,
   for (size_t j = 0; j < models.size(); ++j) {
     (*alignments)[j] = core::Align(feats, *models[j], core::AlignmentOptions{}, depths != nullptr);
   }
-  out->scaled.resize(models.size());
-  for (auto& s : out->scaled) s.clear();
+  out->scaled.assign(models.size(), {});
   if (depths && scale_features) {
-    const size_t m = feats.sectors.size();
     const std::vector<core::SectorSignature> sigs =
         core::RescaledSignatures(feats, core::kParallaxScales, *scale_features);
     for (size_t j = 0; j < models.size(); ++j) {
-      for (size_t q = 0; q < core::kParallaxScales.size(); ++q) {
-        out->scaled[j].push_back(core::CorrelationMatrix(
-            std::span<const core::SectorSignature>(sigs).subspan(q * m, m), *models[j]));
-      }
+      out->scaled[j] = core::ScaledCorrelations(sigs, core::kParallaxScales.size(), *models[j]);
     }
   }
   for (size_t j = 0; j < models.size(); ++j) {
