@@ -666,6 +666,22 @@ void Engine::PublishProgress(const std::string& phase, double fraction, double c
   Publish(std::move(ev), g.owner);
 }
 
+void Engine::PublishGotoProgress(const std::string& phase, double fraction, double distance_m,
+                                 double bearing_rad, double confidence) {
+  Goal& g = *goal_;
+  proto::Event ev;
+  auto* p = ev.mutable_goal_progress();
+  p->set_goal_id(g.id);
+  p->set_kind(g.kind);
+  p->set_fraction(std::clamp(fraction, 0.0, 1.0));
+  p->set_phase(phase);
+  p->set_elapsed_s(have_frame_ ? last_frame_.time_s - g.start_time_s : 0.0);
+  p->set_bearing_to_target_deg(bearing_rad / kDeg);
+  p->set_distance_m(distance_m);
+  p->set_confidence(confidence);
+  Publish(std::move(ev), g.owner);
+}
+
 void Engine::AbortMemorize(proto::Status::Code code, const std::string& reason) {
   if (!memorize_) return;
   std::unique_ptr<Memorize> m = std::move(memorize_);
@@ -1221,17 +1237,8 @@ void Engine::GotoStep(const RobotFrame& frame) {
   }
   if (frame.time_s - g.last_progress_s >= options_.go_to.progress_interval_s) {
     g.last_progress_s = frame.time_s;
-    proto::Event ev;
-    auto* p = ev.mutable_goal_progress();
-    p->set_goal_id(g.id);
-    p->set_kind(g.kind);
-    p->set_fraction(std::clamp(1.0 - d.distance_m / *g.initial_distance, 0.0, 1.0));
-    p->set_phase("walking");
-    p->set_elapsed_s(frame.time_s - g.start_time_s);
-    p->set_bearing_to_target_deg(d.bearing_to_target_rad / kDeg);
-    p->set_distance_m(d.distance_m);
-    p->set_confidence(mean_conf);
-    Publish(std::move(ev), g.owner);
+    PublishGotoProgress("walking", 1.0 - d.distance_m / *g.initial_distance, d.distance_m,
+                        d.bearing_to_target_rad, mean_conf);
   }
 }
 
@@ -1277,20 +1284,12 @@ void Engine::FinalApproachStep(const RobotFrame& frame) {
     if (frame.time_s - g.last_progress_s >= options_.go_to.progress_interval_s) {
       g.last_progress_s = frame.time_s;
       // The average so far, as the walk's progress reports its estimate.
-      proto::Event ev;
-      auto* p = ev.mutable_goal_progress();
-      p->set_goal_id(g.id);
-      p->set_kind(g.kind);
-      p->set_fraction(0.95);
-      p->set_phase("final approach");
-      p->set_elapsed_s(frame.time_s - g.start_time_s);
-      if (g.final_looks > 0) {
-        const Eigen::Vector2d avg = g.final_sum / g.final_looks;
-        p->set_distance_m(avg.norm());
-        p->set_bearing_to_target_deg(WrapRad(std::atan2(avg.y(), avg.x()) - g.final_heading_rad) /
-                                     kDeg);
-      }
-      Publish(std::move(ev), g.owner);
+      const Eigen::Vector2d avg = g.final_looks > 0 ? Eigen::Vector2d(g.final_sum / g.final_looks)
+                                                    : Eigen::Vector2d::Zero();
+      PublishGotoProgress(
+          "final approach", 0.95, avg.norm(),
+          g.final_looks > 0 ? WrapRad(std::atan2(avg.y(), avg.x()) - g.final_heading_rad) : 0.0,
+          0.0);
     }
     return;
   }

@@ -239,6 +239,9 @@ class Engine : public Service {
   // Goals.
   void FinishGoal(proto::GoalInfo::State state, const std::string& reason);
   void PublishProgress(const std::string& phase, double fraction, double coverage = 0.0);
+  // A go-to's progress with its estimate: distance (m) and bearing (rad) to the target.
+  void PublishGotoProgress(const std::string& phase, double fraction, double distance_m,
+                           double bearing_rad, double confidence);
   proto::GoalInfo* FindGoal(uint64_t goal_id);
 
   // Spots and localization.
