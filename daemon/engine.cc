@@ -653,8 +653,8 @@ void Engine::SweepHead(const RobotFrame& frame, double limit_deg) {
 // ---------------------------------------------------------------------------------------------
 // Goals
 
-void Engine::PublishProgress(const std::string& phase, double fraction, double coverage) {
-  Goal& g = *goal_;
+proto::Event Engine::ProgressEvent(const std::string& phase, double fraction) const {
+  const Goal& g = *goal_;
   proto::Event ev;
   auto* p = ev.mutable_goal_progress();
   p->set_goal_id(g.id);
@@ -662,24 +662,23 @@ void Engine::PublishProgress(const std::string& phase, double fraction, double c
   p->set_fraction(std::clamp(fraction, 0.0, 1.0));
   p->set_phase(phase);
   p->set_elapsed_s(have_frame_ ? last_frame_.time_s - g.start_time_s : 0.0);
-  p->set_coverage(coverage);
-  Publish(std::move(ev), g.owner);
+  return ev;
+}
+
+void Engine::PublishProgress(const std::string& phase, double fraction, double coverage) {
+  proto::Event ev = ProgressEvent(phase, fraction);
+  ev.mutable_goal_progress()->set_coverage(coverage);
+  Publish(std::move(ev), goal_->owner);
 }
 
 void Engine::PublishGotoProgress(const std::string& phase, double fraction, double distance_m,
                                  double bearing_rad, double confidence) {
-  Goal& g = *goal_;
-  proto::Event ev;
+  proto::Event ev = ProgressEvent(phase, fraction);
   auto* p = ev.mutable_goal_progress();
-  p->set_goal_id(g.id);
-  p->set_kind(g.kind);
-  p->set_fraction(std::clamp(fraction, 0.0, 1.0));
-  p->set_phase(phase);
-  p->set_elapsed_s(have_frame_ ? last_frame_.time_s - g.start_time_s : 0.0);
   p->set_bearing_to_target_deg(bearing_rad / kDeg);
   p->set_distance_m(distance_m);
   p->set_confidence(confidence);
-  Publish(std::move(ev), g.owner);
+  Publish(std::move(ev), goal_->owner);
 }
 
 void Engine::AbortMemorize(proto::Status::Code code, const std::string& reason) {

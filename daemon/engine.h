@@ -238,6 +238,8 @@ class Engine : public Service {
 
   // Goals.
   void FinishGoal(proto::GoalInfo::State state, const std::string& reason);
+  // The current goal's progress event with its id, kind, phase, fraction and elapsed time.
+  proto::Event ProgressEvent(const std::string& phase, double fraction) const;
   void PublishProgress(const std::string& phase, double fraction, double coverage = 0.0);
   // A go-to's progress with its estimate: distance (m) and bearing (rad) to the target.
   void PublishGotoProgress(const std::string& phase, double fraction, double distance_m,
