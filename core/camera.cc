@@ -28,6 +28,24 @@ std::string CameraIntrinsics::Validate() const {
   return err.str();
 }
 
+std::string HeadGeometry::Validate() const {
+  std::ostringstream err;
+  if (!neck_pivot.allFinite() || neck_pivot.norm() > 1.0) {
+    err << "head geometry: neck_pivot must be finite and within 1 m of the body's origin";
+  } else if (!(neck_length_m >= 0.0 && neck_length_m < 1.0)) {
+    err << "head geometry: neck_length_m must be in [0, 1), got " << neck_length_m;
+  } else if (!camera_in_head.allFinite() || camera_in_head.norm() > 1.0) {
+    err << "head geometry: camera_in_head must be finite and within 1 m of the head's axes";
+  }
+  return err.str();
+}
+
+Eigen::Vector3d CameraPositionInBody(const HeadGeometry& g, const JointState& j) {
+  const Eigen::Vector3d in_neck = Eigen::Vector3d(0.0, 0.0, g.neck_length_m) +
+                                  YawRotation(j.head_pan) * RotY(-j.head_tilt) * g.camera_in_head;
+  return RotX(j.body_roll) * RotY(j.body_pitch) * (g.neck_pivot + RotY(-j.neck_tilt) * in_neck);
+}
+
 Eigen::Matrix3d YawRotation(double yaw) {
   return Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitZ()).matrix();
 }

@@ -45,6 +45,22 @@ struct JointState {
 // directions, the horizon and azimuths, so they are not modelled here.
 Eigen::Matrix3d CameraToBody(const JointState& joints);
 
+// Where the camera sits on the robot: the translations of the chain whose rotations
+// CameraToBody gives, in metres, ERS-7 defaults. Positions matter only where the scene is near:
+// the parallax measurement (MclMeasurement::camera_in_body).
+struct HeadGeometry {
+  Eigen::Vector3d neck_pivot{0.065, 0.0, 0.17};    // the tilt1 axis, in the body frame
+  double neck_length_m = 0.08;                     // tilt1 to the pan / tilt2 axes, along the neck
+  Eigen::Vector3d camera_in_head{0.07, 0.0, 0.0};  // camera centre from tilt2, head frame
+  // Empty when valid, otherwise a message naming the bad field.
+  std::string Validate() const;
+};
+
+// The camera centre in the body frame (x forward, y left, z up, origin on the body's turning
+// axis at the floor): neck_pivot + Ry(-neck_tilt) ((0, 0, neck_length) + Rz(head_pan)
+// Ry(-head_tilt) camera_in_head), rotated by the body's roll and pitch as CameraToBody is.
+Eigen::Vector3d CameraPositionInBody(const HeadGeometry& geometry, const JointState& joints);
+
 // Rotation about z (counter-clockwise seen from above) by `yaw` radians.
 Eigen::Matrix3d YawRotation(double yaw);
 

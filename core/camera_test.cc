@@ -21,6 +21,23 @@ TEST(CameraIntrinsicsTest, FocalLengthFromOpeningAngle) {
   EXPECT_NE(cam.Validate().find("horizontal_fov_deg"), std::string::npos);
 }
 
+TEST(HeadGeometryTest, CameraSitsAheadOfTheTurningAxisAndSwingsWithThePan) {
+  const HeadGeometry g;
+  EXPECT_EQ(g.Validate(), "");
+  JointState j;
+  EXPECT_TRUE(CameraPositionInBody(g, j).isApprox(Eigen::Vector3d(0.135, 0.0, 0.25), 1e-12));
+  // Panned left by 90 degrees: the camera swings about the pan axis to the left.
+  j.head_pan = 90 * kDeg;
+  EXPECT_TRUE(CameraPositionInBody(g, j).isApprox(Eigen::Vector3d(0.065, 0.07, 0.25), 1e-12));
+  // The neck tilted down by 90 degrees points the neck forward.
+  j = JointState{};
+  j.neck_tilt = -90 * kDeg;
+  EXPECT_TRUE(CameraPositionInBody(g, j).isApprox(Eigen::Vector3d(0.145, 0.0, 0.10), 1e-12));
+  HeadGeometry bad;
+  bad.neck_length_m = -0.1;
+  EXPECT_NE(bad.Validate().find("neck_length_m"), std::string::npos);
+}
+
 TEST(ViewGeometryTest, LevelCameraLooksForwardAndRightIsClockwise) {
   CameraIntrinsics cam;
   const ViewGeometry g = ViewGeometry::FromJoints(cam, JointState{}, 0.0);

@@ -98,6 +98,17 @@ TEST(KinematicsTest, RotationMatchesCoreCameraToBody) {
   }
 }
 
+// Core's camera position (the parallax measurement's lever arm) against this chain's.
+TEST(KinematicsTest, PositionMatchesCoreCameraPositionInBody) {
+  internal::Rng rng(11);
+  for (int i = 0; i < 200; ++i) {
+    const core::JointState j = RandomJoints(rng);
+    const CameraPose pose = CameraPoseInWorld(RobotGeometry(), 0, 0, 0, j);
+    EXPECT_TRUE(pose.position.isApprox(core::CameraPositionInBody(core::HeadGeometry(), j), 1e-12))
+        << "sample " << i;
+  }
+}
+
 // Core computes the horizon from its own kinematics; far-away points at the camera's height,
 // projected through this chain, must lie on it.
 TEST(KinematicsTest, FarPointsAtCameraHeightLieOnCoresHorizon) {
