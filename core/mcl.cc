@@ -211,7 +211,9 @@ inline double MonteCarloLocalizer::ParallaxLogLikelihood(const Prepared& m, doub
                                                          double theta) const {
   constexpr double kSectorRad = kTwoPi / kNumSectors;
   const double ct = std::cos(theta), st = std::sin(theta);
-  const double dx = x - m.sx, dy = y - m.sy;
+  // The camera's position relative to the spot.
+  const double dx = x + ct * m.cam_x - st * m.cam_y - m.sx;
+  const double dy = y + st * m.cam_x + ct * m.cam_y - m.sy;
   const double dd = dx * dx + dy * dy;
   double sum = 0.0;
   for (int k = m.row_begin; k < m.row_end; ++k) {
@@ -317,6 +319,8 @@ bool MonteCarloLocalizer::Update(std::span<const MclMeasurement> measurements) {
     if (parallax) {
       p.depths = z.depths;
       p.frame_rad = WrapRad(z.spot_frame_rad);
+      p.cam_x = z.camera_in_body.allFinite() ? z.camera_in_body.x() : 0.0;
+      p.cam_y = z.camera_in_body.allFinite() ? z.camera_in_body.y() : 0.0;
       p.row_begin = static_cast<int>(cos_az_.size());
       const float scale = static_cast<float>(1.0 / options_.parallax_temperature);
       const float clip = static_cast<float>(-options_.parallax_clip);

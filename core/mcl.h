@@ -135,6 +135,13 @@ struct MclMeasurement {
   // term is read at the scale r / t of its scene point (interpolated in log scale between the
   // matrices): nearer than the spot, a sector shows fewer and larger colour transitions.
   std::span<const Eigen::MatrixXf> scaled_correlation;
+  // Optional, with the parallax measurement: where the camera was at capture in the body frame
+  // (x forward, y left, metres). The rays then start there rather than at the body's origin. On
+  // the ERS-7 the camera sits 0.135 m ahead of the body's turning axis with the head straight
+  // and moves sideways by up to 0.07 m as the head pans, which in a small room is several
+  // degrees of parallax. The learned sector depths stay measured from the spot (the body's
+  // origin there): over a learning scan the camera's sideways offsets from each ray cancel.
+  Eigen::Vector2d camera_in_body = Eigen::Vector2d::Zero();
 };
 
 struct MclEstimate {
@@ -210,6 +217,7 @@ class MonteCarloLocalizer {
     int row_begin = 0, row_end = 0;
     bool scaled = false;  // rows also in scaled_rows_
     double frame_rad = 0.0;
+    double cam_x = 0.0, cam_y = 0.0;  // MclMeasurement::camera_in_body
     const SectorDepths* depths = nullptr;
   };
   static constexpr int kTableSize = 64;

@@ -580,6 +580,29 @@ TEST(MclTest, ParallaxNeedsAllThreeFields) {
   EXPECT_TRUE(differs);
 }
 
+TEST(MclTest, CameraInBodyStartsTheRaysAtTheCamera) {
+  // A view from the camera at `camera`: the body is behind it, by the lever arm turned with the
+  // heading. With camera_in_body set, a body pose scores what the camera's pose scores without.
+  ParallaxWorld world;
+  const Eigen::Vector3d camera(0.3, -0.2, 40.0 * kDeg);
+  const ParallaxWorld::Frame frame(world, camera, -0.4);
+  const Eigen::Vector2d arm(0.135, 0.06);
+  std::vector<MclMeasurement> with_arm = frame.parallax();
+  for (MclMeasurement& m : with_arm) m.camera_in_body = arm;
+  MonteCarloLocalizer at_origin, at_camera;
+  at_origin.Initialize(ParallaxRoom());
+  at_camera.Initialize(ParallaxRoom());
+  ASSERT_TRUE(at_origin.Update(frame.parallax()));
+  ASSERT_TRUE(at_camera.Update(with_arm));
+  for (const Eigen::Vector4d& pose : RandomPoses(5, 10)) {
+    const Eigen::Vector3d body = pose.head<3>();
+    const Eigen::Vector2d cam = body.head<2>() + Eigen::Rotation2Dd(body.z()) * arm;
+    const double expected = at_origin.MeasurementLogLikelihood({cam.x(), cam.y(), body.z()});
+    EXPECT_NEAR(at_camera.MeasurementLogLikelihood(body), expected,
+                1e-9 * std::abs(expected) + 1e-9);
+  }
+}
+
 TEST(MclTest, ParallaxTermScalesWithTheTemperatureAndIsBoundedByTheClip) {
   ParallaxWorld world;
   const Eigen::Vector3d truth(-0.3, 0.0, -30.0 * kDeg);
