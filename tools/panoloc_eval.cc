@@ -48,6 +48,9 @@ options:
   --trials N          return: number of kidnappings (default 50)
   --parallax-scale    return, best: read each sector at the scale of its view (off by
                       default; docs/results.md, "Return to target")
+  --no-camera-offset  return, best: the parallax measurement's rays start at the body's
+                      turning axis, not at the camera placed from the head's joints (the
+                      default since stop 13)
   --manifest CSV      panoset: a panorama set "image,x_m,y_m,yaw_deg"
   -h, --help          this text
 )";
@@ -215,6 +218,8 @@ int main(int argc, char** argv) {
       config.trials = static_cast<int>(ParseDouble(a, value()));
     } else if (a == "--parallax-scale") {
       config.parallax_scale = true;
+    } else if (a == "--no-camera-offset") {
+      config.camera_offset = false;
     } else if (a == "--manifest") {
       config.manifest = value();
     } else {

@@ -516,7 +516,8 @@ void MeasureSpots(const core::FrameFeatures& feats, double odom_heading,
                   const std::vector<Eigen::Vector2d>& positions, const std::vector<double>& frames,
                   const std::vector<core::AppearanceModel>* appearance,
                   const std::vector<core::SectorDepths>* depths,
-                  const core::SectorFeatureOptions* scale_features, SpotMeasurements* out) {
+                  const core::SectorFeatureOptions* scale_features,
+                  const Eigen::Vector2d& camera_in_body, SpotMeasurements* out) {
   std::vector<core::AlignmentResult>* alignments = &out->alignments;
   alignments->resize(models.size());
   out->z.clear();
@@ -547,9 +548,21 @@ void MeasureSpots(const core::FrameFeatures& feats, double odom_heading,
       z.observed_sectors = a.observed_sectors;
       z.depths = &(*depths)[j];
       z.scaled_correlation = out->scaled[j];
+      z.camera_in_body = camera_in_body;
     }
     out->z.push_back(z);
   }
+}
+
+// Where the frame's camera was in the body frame (x forward, y left), from its joints and the
+// fake robot's geometry, as core's parallax measurement takes it.
+Eigen::Vector2d CameraInBody(const Runner& runner, const sim::SimFrame& f) {
+  const sim::RobotGeometry& g = runner.options().robot.geometry;
+  core::HeadGeometry head;
+  head.neck_pivot = g.neck_pivot;
+  head.neck_length_m = g.neck_length_m;
+  head.camera_in_head = g.camera_in_head;
+  return core::CameraPositionInBody(head, f.joints).head<2>();
 }
 
 Eigen::Vector3d OdomPose(const sim::SimFrame& f) {
@@ -596,7 +609,7 @@ void CalibrationWalk(Runner& runner, const std::vector<Eigen::Vector2d>& spots,
           const Eigen::Vector3d p = map_pose(f);
           if (++frame % 2 == 0) {
             MeasureSpots(runner.Features(f), f.odometry.heading, setup->models, spots,
-                         setup->frames, nullptr, nullptr, nullptr, &meas);
+                         setup->frames, nullptr, nullptr, nullptr, Eigen::Vector2d::Zero(), &meas);
             for (size_t j = 0; j < spots.size(); ++j) {
               const core::AlignmentResult& a = meas.alignments[j];
               if (!a.valid) continue;
@@ -700,7 +713,8 @@ json RunReturn(const ExperimentConfig& config, const ProgressFn& progress) {
                    {"target", {c.x, c.y}},
                    {"recovered_within_m", kRecoveredWithinM},
                    {"recovered_hold_frames", kRecoveredHoldFrames},
-                   {"parallax_scale", config.parallax_scale}};
+                   {"parallax_scale", config.parallax_scale},
+                   {"camera_offset", config.camera_offset}};
   out["samples"] = json::array();
   for (const std::string& method : config.methods) {
     const bool best = method == "best";
@@ -780,7 +794,8 @@ json RunReturn(const ExperimentConfig& config, const ProgressFn& progress) {
       last_odom = odom;
       MeasureSpots(runner.Features(f), f.odometry.heading, setup.models, positions, setup.frames,
                    &setup.appearance, depths.empty() ? nullptr : &depths,
-                   config.parallax_scale ? &runner.options().features : nullptr, &meas);
+                   config.parallax_scale ? &runner.options().features : nullptr,
+                   config.camera_offset ? CameraInBody(runner, f) : Eigen::Vector2d::Zero(), &meas);
       mcl.Update(meas.z);
     };
     // Memorise the target: stand at the centre and look around. The paper imprints the spots'

@@ -35,6 +35,9 @@ struct ExperimentConfig {
   // return, best: the parallax measurement reads each sector at the scale of its view
   // (core::MclMeasurement::scaled_correlation); off by default (docs/results.md).
   bool parallax_scale = false;
+  // return, best: the parallax measurement's rays start at the camera, from the frame's joints
+  // (core::MclMeasurement::camera_in_body); false: at the body's turning axis (before stop 13).
+  bool camera_offset = true;
   // panoset
   std::string manifest;                   // empty: a synthetic set rendered from `world`
   std::string out_dir = ".";              // where a synthetic panorama set is written
