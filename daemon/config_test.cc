@@ -194,6 +194,7 @@ TEST(ConfigTest, TheExampleConfigParsesSetsEveryFieldAndKeepsTheDefaults) {
   EXPECT_DOUBLE_EQ(a.localization.mcl.mcl.alpha_fast, b.localization.mcl.mcl.alpha_fast);
   EXPECT_EQ(a.localization.mcl.parallax, b.localization.mcl.parallax);
   EXPECT_EQ(a.localization.mcl.parallax_scale, b.localization.mcl.parallax_scale);
+  EXPECT_EQ(a.localization.mcl.camera_offset, b.localization.mcl.camera_offset);
   EXPECT_DOUBLE_EQ(a.localization.mcl.mcl.parallax_temperature,
                    b.localization.mcl.mcl.parallax_temperature);
   EXPECT_DOUBLE_EQ(a.localization.mcl.mcl.bearing.temperature,

@@ -1079,7 +1079,7 @@ void Engine::LearnStep(const RobotFrame& frame) {
 void Engine::LocalizeStep(const RobotFrame& frame) {
   const core::FrameFeatures features = Features(frame, frame.odometry.heading);
   core::LocalizationResult r = localizer_->Update(features, frame.odometry.heading);
-  position_->Update(r, localizer_->multi_spot().confidences(), frame.odometry);
+  position_->Update(r, localizer_->multi_spot().confidences(), frame.odometry, frame.joints);
   if (r.heading_rad) map_offset_rad_ = WrapRad(*r.heading_rad - frame.odometry.heading);
   proto::Event ev;
   auto* b = ev.mutable_bearing();

@@ -33,8 +33,8 @@ class MultiSpotPositionEstimator : public PositionEstimator {
     confidences_.assign(spots.size(), 0.0);
   }
 
-  void Update(const core::LocalizationResult&, const std::vector<double>& smoothed,
-              const Odometry&) override {
+  void Update(const core::LocalizationResult&, const std::vector<double>& smoothed, const Odometry&,
+              const core::JointState&) override {
     if (smoothed.size() == confidences_.size()) confidences_ = smoothed;
   }
 
@@ -178,8 +178,8 @@ class MclPositionEstimator : public PositionEstimator {
   }
 
   void Update(const core::LocalizationResult& result, const std::vector<double>& smoothed,
-              const Odometry& odometry) override {
-    multi_->Update(result, smoothed, odometry);
+              const Odometry& odometry, const core::JointState& joints) override {
+    multi_->Update(result, smoothed, odometry, joints);
     if (pending_depths_.valid()) {
       SpotDepthJob job = pending_depths_.get();
       frames_ = std::move(job.frames);
@@ -196,6 +196,9 @@ class MclPositionEstimator : public PositionEstimator {
     frames_since_update_ = 0;
     if (appearance_dirty_) RebuildAppearance();
     measurements_.clear();
+    Eigen::Vector2d camera = Eigen::Vector2d::Zero();
+    if (options_.camera_offset)
+      camera = core::CameraPositionInBody(options_.head, joints).head<2>();
     for (const auto& m : result.matches) {
       if (!m.valid || m.spot < 0 || m.spot >= static_cast<int>(spots_.size())) continue;
       if (static_cast<int>(m.offset_log_likelihood.size()) != core::kNumSectors) continue;
@@ -212,6 +215,7 @@ class MclPositionEstimator : public PositionEstimator {
         z.observed_sectors = m.observed_sectors;
         z.depths = &depths_[m.spot];
         if (options_.parallax_scale) z.scaled_correlation = m.scaled_correlation;
+        z.camera_in_body = camera;
       }
       measurements_.push_back(z);
     }

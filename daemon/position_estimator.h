@@ -5,19 +5,19 @@
 // odometry ("mcl", the default) and the paper's equation (6) ("multi_spot") sit side by side and
 // are chosen by `localization.position_method` (docs/daemon.md, "Localize").
 
+#include <Eigen/Core>
 #include <map>
 #include <memory>
 #include <optional>
 #include <string>
 #include <vector>
 
-#include <Eigen/Core>
-
 #include "core/appearance_model.h"
+#include "core/camera.h"
 #include "core/localizer.h"
 #include "core/mcl.h"
-#include "core/spot_depth.h"
 #include "core/multi_spot.h"
+#include "core/spot_depth.h"
 #include "core/view_target.h"
 #include "daemon/robot.h"
 
@@ -44,11 +44,11 @@ class PositionEstimator {
   // confidences; a method that tracks the pose keeps it (the spots moved, not the robot).
   virtual void SetSpots(const std::vector<core::LocalizerSpot>& spots) = 0;
   // One localized frame: the localizer's verdict (with every matched spot's alignment cost
-  // curve), its sliding-average confidences (one per spot, in SetSpots order) and the odometry
-  // at capture.
+  // curve), its sliding-average confidences (one per spot, in SetSpots order), the odometry
+  // and the joints at capture.
   virtual void Update(const core::LocalizationResult& result,
-                      const std::vector<double>& smoothed_confidences,
-                      const Odometry& odometry) = 0;
+                      const std::vector<double>& smoothed_confidences, const Odometry& odometry,
+                      const core::JointState& joints) = 0;
   // Metres, map frame; empty when there is no estimate yet.
   virtual std::optional<Eigen::Vector2d> Position() const = 0;
   // Uncertainty of Position(), metres (sqrt of the covariance's trace).
@@ -101,6 +101,13 @@ struct MclEstimatorOptions {
   // living room demo it ended 5 of 6 seeds SUCCESS as without it, but the README's seed 1 went
   // from 0.074 m SUCCESS to 0.144 m FAILURE (docs/daemon.md).
   bool parallax_scale = false;
+  // The parallax measurement's rays start at the camera, placed from the frame's joints through
+  // `head` (core::MclMeasurement::camera_in_body), rather than at the body's turning axis. Off:
+  // panoloc-eval's return found kidnapped robots faster with it, but in the living room demo it
+  // ended 4 of 6 seeds SUCCESS against 5 without, and the README's seed 1 went from 0.074 m
+  // SUCCESS to 0.658 m FAILURE (docs/daemon.md).
+  bool camera_offset = false;
+  core::HeadGeometry head;
   core::SpotDepthOptions depth;
   // With three or more spots, refine the spots' frames by how well their models agree
   // (core::RefineSpotFrames) before the depths are estimated; the measurements use them. It

@@ -37,10 +37,12 @@ std::vector<core::LocalizerSpot> RoomSpots(const core::testing::TexturedRoom& ro
 
 // A robot at (0.2, 0.0) turning on the spot in 12-degree steps with exact odometry, 30 frames
 // of a 60-degree view, fed to `estimator` after SetSpots(spots) `set_spots` times. Returns the
-// estimate's position.
+// estimate's position. The views are taken `camera_ahead_m` ahead of the body's origin, where
+// the head at zero joints puts the camera (0.135 m on an ERS-7), or at the origin (0).
 Eigen::Vector2d TurnOnTheSpot(const core::testing::TexturedRoom& room,
                               const std::vector<core::LocalizerSpot>& spots,
-                              PositionEstimator* estimator, int set_spots = 1) {
+                              PositionEstimator* estimator, int set_spots = 1,
+                              double camera_ahead_m = 0.0) {
   core::LocalizerOptions lo;
   lo.keep_sector_correlation = true;
   core::Localizer localizer(lo, spots);
@@ -48,9 +50,12 @@ Eigen::Vector2d TurnOnTheSpot(const core::testing::TexturedRoom& room,
   Eigen::Vector3d truth(0.2, 0.0, 100.0 * kDeg);
   double odom = 0.7;
   for (int k = 0; k < 30; ++k) {
-    const core::FrameFeatures f = room.View(truth, odom, 60.0 * kDeg);
+    const Eigen::Vector3d camera(truth.x() + camera_ahead_m * std::cos(truth.z()),
+                                 truth.y() + camera_ahead_m * std::sin(truth.z()), truth.z());
+    const core::FrameFeatures f = room.View(camera, odom, 60.0 * kDeg);
     const core::LocalizationResult r = localizer.Update(f, odom);
-    estimator->Update(r, localizer.multi_spot().confidences(), Odometry{0.0, 0.0, odom});
+    estimator->Update(r, localizer.multi_spot().confidences(), Odometry{0.0, 0.0, odom},
+                      core::JointState{});
     truth.z() += 12.0 * kDeg;
     odom += 12.0 * kDeg;
   }
@@ -64,6 +69,7 @@ TEST(MclPositionEstimatorTest, TheFirstUpdateTakesTheDepthsComputedOnTheWorkerTh
   const std::vector<core::LocalizerSpot> spots = RoomSpots(room);
   const core::MultiSpotOptions multi;
   MclEstimatorOptions with;
+  with.camera_offset = false;  // the test room's views are taken from the body's origin
   MclEstimatorOptions without = with;
   without.parallax = false;
   const Eigen::Vector2d truth(0.2, 0.0);
@@ -85,6 +91,31 @@ TEST(MclPositionEstimatorTest, TheFirstUpdateTakesTheDepthsComputedOnTheWorkerTh
   // Spots set again while the first job may still run: that job is dropped, and the second's
   // depths are used (the filter restarts on each SetSpots, so its draws differ).
   EXPECT_LT((run(with, 2) - truth).norm(), 0.15);
+}
+
+TEST(MclPositionEstimatorTest, TheRaysStartAtTheCameraThatTheJointsPlace) {
+  // The views are taken from the camera, 0.135 m ahead of the body, which circles the body as
+  // it turns. With camera_offset the estimator places the camera from the joints and finds the
+  // body; without, it takes the views for the body's and ends farther off.
+  const auto room = core::testing::TexturedRoom::Irregular(5, 10);
+  const std::vector<core::LocalizerSpot> spots = RoomSpots(room);
+  const core::MultiSpotOptions multi;
+  MclEstimatorOptions with;
+  with.camera_offset = true;
+  MclEstimatorOptions without = with;
+  without.camera_offset = false;
+  const double ahead = core::CameraPositionInBody(with.head, core::JointState{}).x();
+  EXPECT_NEAR(ahead, 0.135, 1e-12);
+  auto run = [&](const MclEstimatorOptions& o) {
+    const std::unique_ptr<PositionEstimator> e = MakeMclPositionEstimator(o, multi);
+    return TurnOnTheSpot(room, spots, e.get(), 1, ahead);
+  };
+  const Eigen::Vector2d truth(0.2, 0.0);
+  const double off_with = (run(with) - truth).norm(), off_without = (run(without) - truth).norm();
+  std::cout << "views from the camera: " << off_with << " m off with camera_offset, " << off_without
+            << " m without\n";
+  EXPECT_LT(off_with, 0.15);
+  EXPECT_LT(off_with, off_without);
 }
 
 }  // namespace
