@@ -46,8 +46,8 @@ options:
   --step M            translation: spacing of the positions (default 0.1)
   --grid-step M       grid: spacing (default 0.3)
   --trials N          return: number of kidnappings (default 50)
-  --parallax-scale    return, best: read each sector at the scale of its view (off by
-                      default; docs/results.md, "Return to target")
+  --no-parallax-scale return, best: read each sector as seen, not at the scale of its view
+                      (the default since stop 13; docs/results.md, "Return to a target")
   --no-camera-offset  return, best: the parallax measurement's rays start at the body's
                       turning axis, not at the camera placed from the head's joints (the
                       default since stop 13)
@@ -216,8 +216,10 @@ int main(int argc, char** argv) {
       config.grid_step_m = ParseDouble(a, value());
     } else if (a == "--trials") {
       config.trials = static_cast<int>(ParseDouble(a, value()));
-    } else if (a == "--parallax-scale") {
+    } else if (a == "--parallax-scale") {  // the default; kept for stop 12's commands
       config.parallax_scale = true;
+    } else if (a == "--no-parallax-scale") {
+      config.parallax_scale = false;
     } else if (a == "--no-camera-offset") {
       config.camera_offset = false;
     } else if (a == "--manifest") {

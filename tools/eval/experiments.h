@@ -33,8 +33,9 @@ struct ExperimentConfig {
   double spot_distance_m = 1.0;
   double kidnap_radius_m = 1.5;
   // return, best: the parallax measurement reads each sector at the scale of its view
-  // (core::MclMeasurement::scaled_correlation); off by default (docs/results.md).
-  bool parallax_scale = false;
+  // (core::MclMeasurement::scaled_correlation); on by default since stop 13, with the camera
+  // offset below (docs/results.md).
+  bool parallax_scale = true;
   // return, best: the parallax measurement's rays start at the camera, from the frame's joints
   // (core::MclMeasurement::camera_in_body); false: at the body's turning axis (before stop 13).
   bool camera_offset = true;
