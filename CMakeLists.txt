@@ -10,6 +10,7 @@ if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
 endif()
 
 option(PANOLOC_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+option(PANOLOC_SANITIZE_THREAD "Build with ThreadSanitizer (not with PANOLOC_SANITIZE)" OFF)
 option(PANOLOC_BUILD_TESTS "Build the unit and integration tests" ON)
 option(PANOLOC_BUILD_BENCHMARKS "Build the Google Benchmark programs" ON)
 
@@ -17,6 +18,14 @@ add_compile_options(-Wall -Wextra -Wno-unused-parameter)
 if(PANOLOC_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
   add_link_options(-fsanitize=address,undefined)
+endif()
+if(PANOLOC_SANITIZE_THREAD)
+  if(PANOLOC_SANITIZE)
+    message(FATAL_ERROR "PANOLOC_SANITIZE_THREAD and PANOLOC_SANITIZE cannot be combined: "
+                        "ThreadSanitizer does not run with AddressSanitizer; use two build trees")
+  endif()
+  add_compile_options(-fsanitize=thread -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=thread)
 endif()
 
 list(APPEND CMAKE_MODULE_PATH ${CMAKE_CURRENT_SOURCE_DIR}/cmake)
