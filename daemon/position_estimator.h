@@ -104,7 +104,7 @@ struct MclEstimatorOptions {
   // The parallax measurement's rays start at the camera, placed from the frame's joints through
   // `head` (core::MclMeasurement::camera_in_body), rather than at the body's turning axis. Off:
   // panoloc-eval's return found kidnapped robots faster with it, but in the living room demo it
-  // ended 4 of 6 seeds SUCCESS against 5 without, and the README's seed 1 went from 0.074 m
+  // ended 7 of 12 seeds SUCCESS against 8 without, and the README's seed 1 went from 0.074 m
   // SUCCESS to 0.658 m FAILURE (docs/daemon.md).
   bool camera_offset = false;
   core::HeadGeometry head;
