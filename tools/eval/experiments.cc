@@ -701,7 +701,11 @@ json Quantiles(std::vector<double> v) {
 json RunReturn(const ExperimentConfig& config, const ProgressFn& progress) {
   CheckMethods(config.methods);
   auto world = LoadWorld(config.world, "robocup_field");
-  const sim::Pose2 c = SpotPose(*world);
+  // The target: the world's "centre" pose, else its spot. The living room names the place the
+  // daemon's demo uses, since around its spot the south one would be under the coffee table.
+  const auto centre = world->FindPose("centre");
+  const sim::Pose2 c =
+      centre ? sim::Pose2{centre->x_m, centre->y_m, centre->heading_rad} : SpotPose(*world);
   const double r = config.spot_distance_m;
   const std::vector<Eigen::Vector2d> spots = {
       {c.x + r, c.y}, {c.x, c.y + r}, {c.x - r, c.y}, {c.x, c.y - r}};
