@@ -319,8 +319,10 @@ bool MonteCarloLocalizer::Update(std::span<const MclMeasurement> measurements) {
     if (parallax) {
       p.depths = z.depths;
       p.frame_rad = WrapRad(z.spot_frame_rad);
-      p.cam_x = z.camera_in_body.allFinite() ? z.camera_in_body.x() : 0.0;
-      p.cam_y = z.camera_in_body.allFinite() ? z.camera_in_body.y() : 0.0;
+      if (z.camera_in_body.allFinite()) {
+        p.cam_x = z.camera_in_body.x();
+        p.cam_y = z.camera_in_body.y();
+      }
       p.row_begin = static_cast<int>(cos_az_.size());
       const float scale = static_cast<float>(1.0 / options_.parallax_temperature);
       const float clip = static_cast<float>(-options_.parallax_clip);

@@ -336,6 +336,7 @@ std::string MclEstimatorOptions::Validate() const {
   }
   if (std::string e = appearance.Validate(); !e.empty()) return "localization.mcl.appearance: " + e;
   if (std::string e = depth.Validate(); !e.empty()) return "localization.mcl." + e;
+  if (std::string e = head.Validate(); !e.empty()) return "localization.mcl." + e;
   return {};
 }
 

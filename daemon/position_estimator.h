@@ -5,12 +5,13 @@
 // odometry ("mcl", the default) and the paper's equation (6) ("multi_spot") sit side by side and
 // are chosen by `localization.position_method` (docs/daemon.md, "Localize").
 
-#include <Eigen/Core>
 #include <map>
 #include <memory>
 #include <optional>
 #include <string>
 #include <vector>
+
+#include <Eigen/Core>
 
 #include "core/appearance_model.h"
 #include "core/camera.h"

@@ -104,8 +104,12 @@ TEST(MclPositionEstimatorTest, TheRaysStartAtTheCameraThatTheJointsPlace) {
   with.camera_offset = true;
   MclEstimatorOptions without = with;
   without.camera_offset = false;
+  EXPECT_EQ(with.Validate(), "");
   const double ahead = core::CameraPositionInBody(with.head, core::JointState{}).x();
   EXPECT_NEAR(ahead, 0.135, 1e-12);
+  MclEstimatorOptions bad = with;
+  bad.head.neck_length_m = -0.1;
+  EXPECT_NE(bad.Validate().find("neck_length_m"), std::string::npos) << bad.Validate();
   auto run = [&](const MclEstimatorOptions& o) {
     const std::unique_ptr<PositionEstimator> e = MakeMclPositionEstimator(o, multi);
     return TurnOnTheSpot(room, spots, e.get(), 1, ahead);

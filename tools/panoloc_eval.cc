@@ -46,11 +46,12 @@ options:
   --step M            translation: spacing of the positions (default 0.1)
   --grid-step M       grid: spacing (default 0.3)
   --trials N          return: number of kidnappings (default 50)
-  --no-parallax-scale return, best: read each sector as seen, not at the scale of its view
-                      (the default since stop 13; docs/results.md, "Return to a target")
+  --no-parallax-scale return, best: read each sector as seen; by default (since stop 13)
+                      each is read at the scale of its view (docs/results.md, "Return to a
+                      target")
   --no-camera-offset  return, best: the parallax measurement's rays start at the body's
-                      turning axis, not at the camera placed from the head's joints (the
-                      default since stop 13)
+                      turning axis; by default (since stop 13) they start at the camera,
+                      placed from the head's joints
   --manifest CSV      panoset: a panorama set "image,x_m,y_m,yaw_deg"
   -h, --help          this text
 )";
