@@ -17,6 +17,7 @@ add_library(panoloc_core STATIC
   scan_planner.cc
   sector_features.cc
   spot_depth.cc
+  unseen_turn.cc
   view_target.cc
 )
 target_include_directories(panoloc_core PUBLIC ${PROJECT_SOURCE_DIR})
@@ -38,6 +39,7 @@ panoloc_test(multi_spot_test LIBS panoloc_core panoloc_core_testing)
 panoloc_test(panorama_model_test LIBS panoloc_core panoloc_core_testing)
 panoloc_test(scan_planner_test LIBS panoloc_core panoloc_core_testing)
 panoloc_test(sector_features_test LIBS panoloc_core panoloc_core_testing)
+panoloc_test(unseen_turn_test LIBS panoloc_core panoloc_core_testing)
 panoloc_test(spot_depth_test LIBS panoloc_core panoloc_core_testing)
 panoloc_test(view_target_test LIBS panoloc_core)
 
