@@ -111,6 +111,7 @@ std::string ApplyConfigText(const std::string& text, const std::string& filename
   PANOLOC_SET(l, max_duration_s, el.scan.max_duration_s);
   PANOLOC_SET(l, self_check_frames, el.self_check_frames);
   PANOLOC_SET(l, drift_correction, el.drift_correction);
+  PANOLOC_SET(l, unseen_turn_check, el.unseen_turn_check);
 
   const auto& z = config.localization();
   auto& ez = s->engine.localization;

@@ -107,6 +107,7 @@ TEST(ConfigTest, PositionMethodIsMclByDefaultAndThePapersIsSelectable) {
   DaemonSettings s;
   EXPECT_EQ(s.engine.localization.position_method, "mcl");
   EXPECT_TRUE(s.engine.learning.drift_correction);
+  EXPECT_TRUE(s.engine.learning.unseen_turn_check);
   ASSERT_EQ(ApplyConfigText(R"(localization { position_method: "multi_spot" } )", "p.conf", &s),
             "");
   EXPECT_EQ(s.engine.localization.position_method, "multi_spot");
@@ -186,6 +187,7 @@ TEST(ConfigTest, TheExampleConfigParsesSetsEveryFieldAndKeepsTheDefaults) {
   EXPECT_DOUBLE_EQ(a.learning.scan.max_duration_s, b.learning.scan.max_duration_s);
   EXPECT_EQ(a.learning.self_check_frames, b.learning.self_check_frames);
   EXPECT_EQ(a.learning.drift_correction, b.learning.drift_correction);
+  EXPECT_EQ(a.learning.unseen_turn_check, b.learning.unseen_turn_check);
   EXPECT_DOUBLE_EQ(a.localization.localizer.multi_spot.smoothing,
                    b.localization.localizer.multi_spot.smoothing);
   EXPECT_EQ(a.localization.mcl.mcl.num_particles, b.localization.mcl.mcl.num_particles);

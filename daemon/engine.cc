@@ -113,6 +113,7 @@ std::string EngineOptions::Validate() const {
   if (learning.self_check_frames < 1) return "learning.self_check_frames must be >= 1";
   if (std::string e = learning.drift.Validate(); !e.empty()) return "learning." + e;
   if (learning.drift_buffer_bytes < 1) return "learning.drift_buffer_bytes must be >= 1";
+  if (std::string e = learning.unseen_turn.Validate(); !e.empty()) return "learning." + e;
   const auto& l = localization;
   if (std::string e = l.features.Validate(); !e.empty()) return "localization." + e;
   if (std::string e = l.localizer.Validate(); !e.empty()) return "localization." + e;
@@ -181,6 +182,9 @@ struct Engine::Goal {
   int scan_frame_count = 0;
   std::optional<core::PanoramaModel> corrected_model;
   std::string drift_summary;
+  // The scan's frames against the spots learned before: a turn the odometry did not see.
+  core::UnseenTurnCheck turn_check;
+  std::string turn_summary;
   double coverage = 0.0;
   bool self_check = false;
   std::shared_ptr<const core::MatchModel> self_model;
@@ -775,6 +779,14 @@ void Engine::DoStartGoal(Command& c) {
                                  "no position for the new spot: give one (--at X Y); there is "
                                  "no odometry anchor in this run and no position estimate"));
       }
+      if (!spots_.empty() && !learn_offset_rad_ && !map_offset_rad_) {
+        // Its model would be built in heading 0 of an odometry frame the map does not know.
+        return c.reply(
+            MakeReply(rid, proto::Status::FAILED_PRECONDITION,
+                      "no heading estimate yet against the " + std::to_string(spots_.size()) +
+                          " spots learned before: let the daemon localize first (status shows the "
+                          "heading once it has one)"));
+      }
       g->ref_offset_rad = spots_.empty() ? 0.0 : learn_offset_rad_.value_or(MapFromOdomOffset());
       g->planner = std::make_unique<core::ScanPlanner>(options_.learning.scan);
       break;
@@ -951,6 +963,14 @@ void Engine::LearnStep(const RobotFrame& frame) {
   const core::FrameFeatures features = Features(frame, reference);
   if (!g.self_check) {
     g.learner.Add(features, reference);
+    if (options_.learning.unseen_turn_check && localizer_) {
+      for (const auto& spot : localizer_->spots()) {
+        g.turn_check.Add(
+            core::Align(features, *spot.model, options_.localization.localizer.alignment,
+                        /*keep_matrix=*/false),
+            options_.learning.unseen_turn);
+      }
+    }
     const int index = g.scan_frame_count++;
     if (options_.learning.drift_correction && index % g.keep_every == 0) {
       const size_t bytes = static_cast<size_t>(frame.image.width) * frame.image.height;
@@ -993,6 +1013,11 @@ void Engine::LearnStep(const RobotFrame& frame) {
                             " s (learning.scan.max_duration_s); nothing stored");
     }
     g.self_check = true;
+    if (options_.learning.unseen_turn_check && localizer_) {
+      if (std::string err = CheckUnseenTurn(g); !err.empty()) {
+        return FinishGoal(proto::GoalInfo::ABORTED, "learning spot '" + g.name + "': " + err);
+      }
+    }
     if (options_.learning.drift_correction && !g.scan_frames.empty()) {
       // The frames' headings are the map headings by dead reckoning (odometry + ref_offset_rad),
       // whose error at the scan's start is 0 by definition of ref_offset_rad; the scan's drift
@@ -1071,7 +1096,28 @@ void Engine::LearnStep(const RobotFrame& frame) {
   FinishGoal(proto::GoalInfo::SUCCEEDED,
              "learned spot '" + spot.name + "' at (" + Fixed(g.position.x()) + ", " +
                  Fixed(g.position.y()) + ") in " + Fixed(frame.time_s - g.start_time_s, 1) +
-                 " s, self confidence " + Fixed(self, 3) + g.drift_summary);
+                 " s, self confidence " + Fixed(self, 3) + g.turn_summary + g.drift_summary);
+}
+
+std::string Engine::CheckUnseenTurn(Goal& g) {
+  const core::UnseenTurnVerdict v = g.turn_check.Decide(options_.learning.unseen_turn);
+  const std::string votes = std::to_string(v.votes) + " frame matches with the " +
+                            std::to_string(localizer_->spots().size()) + " spots learned before";
+  if (!v.turned) {
+    g.turn_summary = ", heading check: " + std::to_string(v.agree_with_odometry) + " of " + votes +
+                     " agree with the odometry";
+    return {};
+  }
+  // The votes' rotation is off by the parallax between the spots (20-40 degrees in the living
+  // room), too far to turn the model by it: refuse rather than store a model turned against
+  // the map.
+  return "the robot was turned by about " + Fixed(v.turn_deg, 0) +
+         " deg since the last spot without the odometry seeing it (carried?): " +
+         std::to_string(v.agree_with_turn) + " of " + votes + " say so, " +
+         std::to_string(v.agree_with_odometry) +
+         " agree with the odometry. The new model would be turned against the map; nothing "
+         "stored. Carry the robot without turning it (or let it walk), turn it back, and learn "
+         "again (learning.unseen_turn_check)";
 }
 
 // ---- localize, go to, memorize ----

@@ -22,6 +22,7 @@
 #include "core/localizer.h"
 #include "core/scan_planner.h"
 #include "core/sector_features.h"
+#include "core/unseen_turn.h"
 #include "daemon/position_estimator.h"
 #include "daemon/robot.h"
 #include "daemon/service.h"
@@ -63,6 +64,12 @@ struct EngineOptions {
     // Memory bound of the kept frames: when the next frame would exceed it, every second kept
     // frame is dropped and from then on only every (twice as many)-th frame is kept.
     size_t drift_buffer_bytes = 40u << 20;
+    // A turn the odometry did not see (core/unseen_turn.h): every scan frame of a spot learned
+    // after others is aligned against them; when many put the rotation 60 degrees or more from
+    // the dead-reckoned heading, the robot was carried and turned on the way, and the learn is
+    // refused with nothing stored (its model would be turned against the map).
+    bool unseen_turn_check = true;
+    core::UnseenTurnOptions unseen_turn;
   } learning;
 
   struct Localization {
@@ -225,6 +232,9 @@ class Engine : public Service {
   // Jobs, one frame at a time.
   void CalibrateStep(const RobotFrame& frame);
   void LearnStep(const RobotFrame& frame);
+  // At the end of a learn's scan: the verdict of its frames on a turn the odometry did not see.
+  // Returns the reason to refuse the spot, or empty (and the verdict in g.turn_summary).
+  std::string CheckUnseenTurn(Goal& g);
   void LocalizeStep(const RobotFrame& frame);
   // Predicts and updates the heading filter with one localized frame.
   void HeadingFilterStep(const core::LocalizationResult& r, const RobotFrame& frame);

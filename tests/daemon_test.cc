@@ -3,8 +3,10 @@
 // path, a client that disconnects mid-goal, two clients at once. Waits are on replies and
 // events with timeouts, never sleeps.
 
+#include <gtest/gtest.h>
 #include <sys/wait.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -13,8 +15,6 @@
 #include <memory>
 #include <sstream>
 #include <string>
-
-#include <gtest/gtest.h>
 
 #include "client/client.h"
 #include "client/daemon_process.h"
@@ -190,6 +190,16 @@ class DaemonTest : public ::testing::Test {
     if (!s.ok()) return nullptr;
     clients_.push_back(std::move(c));
     return clients_.back().get();
+  }
+
+  // Waits until the daemon has a heading estimate against the spots it loaded: a learn before
+  // that is refused. Subscribes `c` to POSE.
+  static void WaitForHeading(SocketClient* c) {
+    ASSERT_TRUE(c->Subscribe({proto::SubscribeRequest::POSE}).ok());
+    ASSERT_TRUE(c->WaitForEvent(
+        [](const proto::Event& ev) { return ev.has_pose() && ev.pose().pose().heading_valid(); },
+        30s))
+        << "no heading estimate within 30 s";
   }
 
   std::string Cli(const DaemonProcess* d) {
@@ -533,6 +543,75 @@ TEST_F(DaemonTest, FilteredHeadingFollowsTruthAndAKidnapping) {
   EXPECT_LT(std::abs(AngleDiffDeg(after.back().pose.filtered_heading_deg(), truth2)), 2.0);
 }
 
+// A robot carried to a new spot and turned on the way: the odometry does not see the turn, so
+// the new scan's dead-reckoned heading is off by it and its model would be turned against the
+// map. The scan's frames against the spots learned before find the turn and the learn is
+// refused with nothing stored; carried without the turn, the spot is learned in the map's
+// frame (its own bearing on it is the true heading). Measured (seed 1): the turned scan's
+// verdict 80 degrees, from 218 of 424 votes and none at 0; carried without the turn, 201 of 414
+// votes agree with the odometry and the new spot's median own bearing is 2.6 degrees from the
+// truth.
+TEST_F(DaemonTest, LearnAfterAnUnseenTurnIsRefused) {
+  const std::string dir = NewDir(true);
+  DaemonProcess* d = Start(dir);
+  ASSERT_TRUE(d);
+  SocketClient* c = Connect(d);
+  ASSERT_TRUE(c);
+  // Until the daemon has a heading against a and b it refuses to learn.
+  WaitForHeading(c);
+  proto::SimPose start;
+  ASSERT_TRUE(c->SimTruePose(&start).ok());
+  auto learn = [&](const std::string& name, double x, double y) {
+    uint64_t id = 0;
+    proto::GoalInfo info;
+    EXPECT_TRUE(c->StartLearnSpot(name, std::make_pair(x, y), &id).ok());
+    EXPECT_TRUE(c->WaitGoal(id, 120s, nullptr, &info).ok());
+    return info;
+  };
+  // A first spot in this run, 0.3 m north of b: later learns dead-reckon from it.
+  ASSERT_TRUE(c->SimTeleport(1.3, 1.3, start.heading_deg()).ok());
+  const proto::GoalInfo first = learn("c", 0.3, 0.3);
+  ASSERT_EQ(first.state(), proto::GoalInfo::SUCCEEDED) << first.reason();
+  EXPECT_NE(first.reason().find("agree with the odometry"), std::string::npos) << first.reason();
+
+  // Carried 0.6 m west and turned by 90 degrees on the way.
+  ASSERT_TRUE(c->SimTeleport(0.7, 1.3, start.heading_deg() + 90.0).ok());
+  const proto::GoalInfo turned = learn("d", -0.3, 0.3);
+  EXPECT_EQ(turned.state(), proto::GoalInfo::ABORTED) << turned.reason();
+  EXPECT_NE(turned.reason().find("learning spot 'd': the robot was turned by about"),
+            std::string::npos)
+      << turned.reason();
+  EXPECT_NE(turned.reason().find("nothing stored"), std::string::npos) << turned.reason();
+  const double found = NumberAfter(turned.reason(), "turned by about ");
+  EXPECT_NEAR(found, 90.0, 30.0) << turned.reason();
+  std::vector<proto::SpotInfo> spots;
+  ASSERT_TRUE(c->ListSpots(&spots).ok());
+  ASSERT_EQ(spots.size(), 3u);  // a, b, c
+
+  // Turned back (carried without the turn): learned, in the map's frame.
+  ASSERT_TRUE(c->SimTeleport(0.7, 1.3, start.heading_deg()).ok());
+  const proto::GoalInfo back = learn("d", -0.3, 0.3);
+  ASSERT_EQ(back.state(), proto::GoalInfo::SUCCEEDED) << back.reason();
+  EXPECT_NE(back.reason().find("heading check: "), std::string::npos) << back.reason();
+  ASSERT_TRUE(c->Subscribe({proto::SubscribeRequest::BEARING}).ok());
+  proto::SimPose now;
+  ASSERT_TRUE(c->SimTruePose(&now).ok());
+  const double truth = now.heading_deg() + map_from_world_deg_;
+  std::vector<double> own;
+  while (own.size() < 30) {
+    proto::Event e;
+    ASSERT_TRUE(c->NextEvent(&e, 10s)) << "no bearing event within 10 s";
+    if (!e.has_bearing() || e.time_s() <= now.time_s()) continue;
+    for (const auto& b : e.bearing().spots()) {
+      if (b.spot_name() == "d" && b.matched()) own.push_back(b.refined_bearing_deg());
+    }
+  }
+  std::sort(own.begin(), own.end(),
+            [&](double x, double y) { return AngleDiffDeg(x, truth) < AngleDiffDeg(y, truth); });
+  EXPECT_LT(std::abs(AngleDiffDeg(own[own.size() / 2], truth)), 5.0)
+      << "median own bearing " << own[own.size() / 2] << ", truth " << truth;
+}
+
 // Switched off (localization.heading_filter: false): no filtered heading, refined bearings
 // still reported.
 TEST_F(DaemonTest, HeadingFilterSwitchedOff) {
@@ -682,6 +761,7 @@ TEST_F(DaemonTest, ClientThatDisconnectsMidGoalCanFetchTheResultLater) {
   {
     std::unique_ptr<SocketClient> a;
     ASSERT_TRUE(ConnectTo(*d, "", &a).ok());
+    WaitForHeading(a.get());
     ASSERT_TRUE(a->StartLearnSpot("c", std::make_pair(0.0, 0.3), &id).ok());
     // Wait for the first progress event, then vanish.
     ASSERT_TRUE(a->WaitForEvent([](const proto::Event& e) { return e.has_goal_progress(); }, 30s));
@@ -720,6 +800,7 @@ TEST_F(DaemonTest, TwoClientsAtOnce) {
   ASSERT_TRUE(watcher->GetStatus(&st).ok());
   EXPECT_EQ(st.sessions(), 2u);
   uint64_t id = 0;
+  WaitForHeading(driver);
   ASSERT_TRUE(driver->StartLearnSpot("c", std::make_pair(0.0, -0.3), &id).ok());
   // The watcher cannot start another goal meanwhile, but sees this one's progress and states.
   uint64_t other = 0;
