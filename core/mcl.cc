@@ -67,6 +67,10 @@ std::string MclOptions::Validate() const {
     err << "mcl.roughening_xy_m must be >= 0, got " << roughening_xy_m;
   } else if (!(roughening_heading_deg >= 0.0 && std::isfinite(roughening_heading_deg))) {
     err << "mcl.roughening_heading_deg must be >= 0, got " << roughening_heading_deg;
+  } else if (!(parallax_confidence_above_spread_m >= 0.0 &&
+               std::isfinite(parallax_confidence_above_spread_m))) {
+    err << "mcl.parallax_confidence_above_spread_m must be >= 0, got "
+        << parallax_confidence_above_spread_m;
   } else if (!(regularization >= 0.0 && std::isfinite(regularization))) {
     err << "mcl.regularization must be >= 0, got " << regularization;
   } else if (!(heading_outlier_weight >= 0.0 && heading_outlier_weight < 1.0)) {
@@ -256,8 +260,7 @@ inline double MonteCarloLocalizer::LogLikelihood(const Prepared& m, double x, do
   double log_conf, var_a;
   Lookup(m, x, y, &log_conf, &var_a);
   if (m.depths != nullptr) {
-    return (options_.parallax_keep_confidence ? log_conf : 0.0) +
-           ParallaxLogLikelihood(m, x, y, theta);
+    return (use_confidence_ ? log_conf : 0.0) + ParallaxLogLikelihood(m, x, y, theta);
   }
   const double eps = options_.heading_outlier_weight;
   const double p_heading = (1.0 - eps) * HeadingDensity(m, var_a, theta) + eps / kTwoPi;
@@ -274,6 +277,12 @@ bool MonteCarloLocalizer::Update(std::span<const MclMeasurement> measurements) {
   last_injected_ = 0;
   last_resampled_ = false;
   if (!initialized_) return false;
+  use_confidence_ = options_.parallax_keep_confidence;
+  if (!use_confidence_ && options_.parallax_confidence_above_spread_m > 0.0 && !global_pending_) {
+    const Eigen::Matrix3d c = Estimate().covariance;
+    use_confidence_ =
+        std::sqrt(0.5 * (c(0, 0) + c(1, 1))) > options_.parallax_confidence_above_spread_m;
+  }
   // 1. Prepare each usable measurement: modes in the map frame, tables over distance.
   prepared_.clear();
   modes_.clear();

@@ -98,6 +98,11 @@ struct MclOptions {
   double parallax_temperature = 100.0;  // nats per unit log-likelihood, > 0
   double parallax_clip = 80.0;         // nats, > 0
   bool parallax_keep_confidence = false;  // also multiply by the appearance confidence term
+  // ... or only while the particles' position spread (sqrt of the mean of the x and y variances
+  // before the update) is above this, metres (0: never). The confidence term tells places apart
+  // coarsely (it sped up the recovery from kidnappings), but it pulls a set that has found the
+  // place off the parallax measurement's finer best.
+  double parallax_confidence_above_spread_m = 0.0;  // >= 0
   BearingRefinementOptions bearing;  // the curve's modes (temperature, widths, SNR inflation)
   uint32_t seed = 1;
   std::string Validate() const;
@@ -259,6 +264,7 @@ class MonteCarloLocalizer {
   bool global_pending_ = false;  // Initialize(bounds) called, no frame used since
   int last_injected_ = 0;
   bool last_resampled_ = false;
+  bool use_confidence_ = false;  // this update's parallax terms include the confidence term
   AppearanceModel default_appearance_;
 };
 

@@ -645,6 +645,38 @@ TEST(MclTest, ParallaxTermScalesWithTheTemperatureAndIsBoundedByTheClip) {
   EXPECT_TRUE(conf_varies);
 }
 
+TEST(MclTest, ConfidenceTermOnlyWhileTheSetIsSpread) {
+  ParallaxWorld world;
+  const Eigen::Vector3d truth(-0.3, 0.0, -30.0 * kDeg);
+  const ParallaxWorld::Frame frame(world, truth, -1.0);
+  const std::vector<MclMeasurement>& z = frame.parallax();
+  MclOptions spread, keep;
+  spread.parallax_confidence_above_spread_m = 0.3;
+  keep.parallax_keep_confidence = true;
+  // Particles around the truth with a position spread of `std_m`, updated once.
+  auto updated = [&](const MclOptions& o, double std_m) {
+    auto mcl = std::make_unique<MonteCarloLocalizer>(o);
+    mcl->InitializeAround(truth, Eigen::Vector3d(std_m, std_m, 5.0 * kDeg), ParallaxRoom());
+    EXPECT_TRUE(mcl->Update(z));
+    return mcl;
+  };
+  const auto base = updated({}, 0.05), with = updated(keep, 0.05);
+  const auto narrow = updated(spread, 0.05), wide = updated(spread, 0.8);
+  int differs = 0;
+  for (const Eigen::Vector4d& pose : RandomPoses(6, 10)) {
+    const Eigen::Vector3d x = pose.head<3>();
+    const double l = base->MeasurementLogLikelihood(x);
+    const double lk = with->MeasurementLogLikelihood(x);
+    EXPECT_DOUBLE_EQ(narrow->MeasurementLogLikelihood(x), l);  // found: parallax only
+    EXPECT_DOUBLE_EQ(wide->MeasurementLogLikelihood(x), lk);   // spread: with the confidence
+    differs += std::abs(lk - l) > 1e-6;
+  }
+  EXPECT_GT(differs, 5);
+  MclOptions bad;
+  bad.parallax_confidence_above_spread_m = -0.1;
+  EXPECT_NE(bad.Validate().find("parallax_confidence_above_spread_m"), std::string::npos);
+}
+
 TEST(MclTest, ScaledParallaxReadsEachSectorAtTheScaleOfItsView) {
   ParallaxWorld world;
   const Eigen::Vector3d truth(0.2, 0.0, 100.0 * kDeg);
