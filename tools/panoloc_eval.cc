@@ -52,6 +52,10 @@ options:
   --no-camera-offset  return, best: the parallax measurement's rays start at the body's
                       turning axis; by default (since stop 13) they start at the camera,
                       placed from the head's joints
+  --confidence-spread M
+                      return, best: the appearance confidence term joins the parallax
+                      measurement while the particles' position spread is above M metres
+                      (default 0.3, since stop 14; 0: never, as before)
   --manifest CSV      panoset: a panorama set "image,x_m,y_m,yaw_deg"
   -h, --help          this text
 )";
@@ -223,6 +227,9 @@ int main(int argc, char** argv) {
       config.parallax_scale = false;
     } else if (a == "--no-camera-offset") {
       config.camera_offset = false;
+    } else if (a == "--confidence-spread") {
+      config.confidence_spread_m = ParseDouble(a, value());
+      if (!(config.confidence_spread_m >= 0.0)) Die("--confidence-spread must be >= 0");
     } else if (a == "--manifest") {
       config.manifest = value();
     } else {

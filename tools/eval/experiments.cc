@@ -718,7 +718,8 @@ json RunReturn(const ExperimentConfig& config, const ProgressFn& progress) {
                    {"recovered_within_m", kRecoveredWithinM},
                    {"recovered_hold_frames", kRecoveredHoldFrames},
                    {"parallax_scale", config.parallax_scale},
-                   {"camera_offset", config.camera_offset}};
+                   {"camera_offset", config.camera_offset},
+                   {"confidence_spread_m", config.confidence_spread_m}};
   out["samples"] = json::array();
   for (const std::string& method : config.methods) {
     const bool best = method == "best";
@@ -779,6 +780,7 @@ json RunReturn(const ExperimentConfig& config, const ProgressFn& progress) {
     core::Localizer localizer(core::LocalizerOptions{}, learned);
     core::MclOptions mo;
     mo.seed = config.seed * 2654435761u + 17;
+    mo.parallax_confidence_above_spread_m = config.confidence_spread_m;
     core::MonteCarloLocalizer mcl(mo);
     core::MapBounds bounds{world->min_corner(), world->max_corner()};
     if (best) {

@@ -39,6 +39,10 @@ struct ExperimentConfig {
   // return, best: the parallax measurement's rays start at the camera, from the frame's joints
   // (core::MclMeasurement::camera_in_body); false: at the body's turning axis (before stop 13).
   bool camera_offset = true;
+  // return, best: the appearance confidence term joins the parallax measurement while the
+  // particles' position spread is above this, metres (core::MclOptions::
+  // parallax_confidence_above_spread_m; 0: never, as before stop 14).
+  double confidence_spread_m = 0.3;
   // panoset
   std::string manifest;                   // empty: a synthetic set rendered from `world`
   std::string out_dir = ".";              // where a synthetic panorama set is written
