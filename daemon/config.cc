@@ -153,6 +153,8 @@ std::string ApplyConfigText(const std::string& text, const std::string& filename
   PANOLOC_SET(mc, refine_spot_frames, ez.mcl.refine_spot_frames);
   PANOLOC_SET(mc, parallax_scale, ez.mcl.parallax_scale);
   PANOLOC_SET(mc, camera_offset, ez.mcl.camera_offset);
+  PANOLOC_SET(mc, parallax_confidence_above_spread_m,
+              ez.mcl.mcl.parallax_confidence_above_spread_m);
 
   const auto& g = config.go_to();
   auto& eg = s->engine.go_to;

@@ -197,6 +197,8 @@ TEST(ConfigTest, TheExampleConfigParsesSetsEveryFieldAndKeepsTheDefaults) {
   EXPECT_EQ(a.localization.mcl.parallax, b.localization.mcl.parallax);
   EXPECT_EQ(a.localization.mcl.parallax_scale, b.localization.mcl.parallax_scale);
   EXPECT_EQ(a.localization.mcl.camera_offset, b.localization.mcl.camera_offset);
+  EXPECT_DOUBLE_EQ(a.localization.mcl.mcl.parallax_confidence_above_spread_m,
+                   b.localization.mcl.mcl.parallax_confidence_above_spread_m);
   EXPECT_DOUBLE_EQ(a.localization.mcl.mcl.parallax_temperature,
                    b.localization.mcl.mcl.parallax_temperature);
   EXPECT_DOUBLE_EQ(a.localization.mcl.mcl.bearing.temperature,

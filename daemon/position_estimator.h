@@ -86,7 +86,10 @@ struct MclEstimatorOptions {
   // replaces at most 3 % of the particles per frame (core::MclOptions::max_random_fraction):
   // between the spots of a small room the parallax measurement fits the true pose worse than
   // at the spots, and unlimited recovery then replaced 150-370 of the 500 particles on every
-  // frame, which made the estimate jump by 1-2 m while walking (docs/daemon.md).
+  // frame, which made the estimate jump by 1-2 m while walking (docs/daemon.md). The confidence
+  // term while the set is spread (parallax_confidence_above_spread_m), panoloc-eval's default
+  // since stop 14, stays off: at 0.3 m the living-room demo ended 3 of seeds 1-6 SUCCESS against
+  // 5 without it.
   core::MclOptions mcl = [] {
     core::MclOptions o;
     o.max_random_fraction = 0.03;
