@@ -103,6 +103,10 @@ void BM_MclUpdateParallax(benchmark::State& state) {
   }
   MclOptions o;
   o.num_particles = static_cast<int>(state.range(0));
+  // Third argument 2: the scaled reading and the confidence term while the set is spread
+  // (panoloc-eval's best since stop 14; the set over the whole room stays spread, so the term
+  // is added on every update: the worst case).
+  if (state.range(2) == 2) o.parallax_confidence_above_spread_m = 0.3;
   MonteCarloLocalizer mcl(o);
   mcl.Initialize(Room());
   for (auto _ : state) {
@@ -114,8 +118,10 @@ void BM_MclUpdateParallax(benchmark::State& state) {
 BENCHMARK(BM_MclUpdateParallax)
     ->Args({500, 4, 0})
     ->Args({500, 4, 1})
+    ->Args({500, 4, 2})
     ->Args({500, 20, 0})
     ->Args({500, 20, 1})
+    ->Args({500, 20, 2})
     ->Unit(benchmark::kMicrosecond);
 
 void BM_MclPredict(benchmark::State& state) {
