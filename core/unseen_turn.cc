@@ -4,6 +4,11 @@
 #include <sstream>
 
 namespace panoloc::core {
+namespace {
+
+int WrapSector(int k) { return ((k % kNumSectors) + kNumSectors) % kNumSectors; }
+
+}  // namespace
 
 std::string UnseenTurnOptions::Validate() const {
   std::ostringstream err;
@@ -26,9 +31,7 @@ std::string UnseenTurnOptions::Validate() const {
 
 void UnseenTurnCheck::Add(const AlignmentResult& alignment, const UnseenTurnOptions& options) {
   if (!alignment.valid || !(alignment.snr >= options.min_snr)) return;
-  const int k = ((alignment.offset_sectors % kNumSectors) + kNumSectors) % kNumSectors;
-  ++histogram_[k];
-  rotation_sum_[k] += alignment.rotation_deg;
+  ++histogram_[WrapSector(alignment.offset_sectors)];
   ++votes_;
 }
 
@@ -40,7 +43,7 @@ UnseenTurnVerdict UnseenTurnCheck::Decide(const UnseenTurnOptions& options) cons
   auto within = [&](int centre) {
     int n = 0;
     for (int d = -w; d <= w; ++d) {
-      n += histogram_[((centre + d) % kNumSectors + kNumSectors) % kNumSectors];
+      n += histogram_[WrapSector(centre + d)];
     }
     return n;
   };
@@ -51,14 +54,10 @@ UnseenTurnVerdict UnseenTurnCheck::Decide(const UnseenTurnOptions& options) cons
     if (n > best_votes) best = c, best_votes = n;
   }
   v.agree_with_turn = best_votes;
-  // The mean rotation of the agreeing votes, unwrapped around the window's centre.
-  const double centre_deg = WrapDeg(best * kSectorWidthDeg);
+  // The mean rotation of the agreeing votes, around the window's centre (no wrap inside it).
   double sum = 0.0;
   for (int d = -w; d <= w; ++d) {
-    const int k = ((best + d) % kNumSectors + kNumSectors) % kNumSectors;
-    if (histogram_[k] == 0) continue;
-    const double mean_k = rotation_sum_[k] / histogram_[k];
-    sum += histogram_[k] * (centre_deg + WrapDeg(mean_k - centre_deg));
+    sum += histogram_[WrapSector(best + d)] * (best + d) * kSectorWidthDeg;
   }
   v.turn_deg = best_votes > 0 ? WrapDeg(sum / best_votes) : 0.0;
   v.turned = votes_ >= options.min_votes && std::abs(v.turn_deg) >= options.min_turn_deg &&

@@ -59,8 +59,7 @@ class UnseenTurnCheck {
   int votes() const { return votes_; }
 
  private:
-  std::array<int, kNumSectors> histogram_{};        // votes per offset sector
-  std::array<double, kNumSectors> rotation_sum_{};  // their rotations, degrees
+  std::array<int, kNumSectors> histogram_{};  // votes per offset sector
   int votes_ = 0;
 };
 

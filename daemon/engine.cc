@@ -1108,9 +1108,9 @@ std::string Engine::CheckUnseenTurn(Goal& g) {
                      " agree with the odometry";
     return {};
   }
-  // The votes' rotation is off by the parallax between the spots (20-40 degrees in the living
-  // room), too far to turn the model by it: refuse rather than store a model turned against
-  // the map.
+  // The votes' rotation is off by the parallax between the spots (27-48 degrees off in the living
+  // room, docs/daemon.md), too far to turn the model by it: refuse rather than store a model turned
+  // against the map.
   return "the robot was turned by about " + Fixed(v.turn_deg, 0) +
          " deg since the last spot without the odometry seeing it (carried?): " +
          std::to_string(v.agree_with_turn) + " of " + votes + " say so, " +
