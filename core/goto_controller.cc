@@ -99,6 +99,17 @@ Eigen::Vector2d FinalStepGoal(const Eigen::Vector2d& odom_xy, double odom_headin
   return odom_xy + Eigen::Rotation2Dd(odom_heading_rad - map_heading_rad) * displacement;
 }
 
+void FinalApproachTarget::Add(const Eigen::Vector2d& odom_xy, double odom_heading_rad,
+                              double map_heading_rad, const Eigen::Vector2d& displacement) {
+  sum_ += FinalStepGoal(odom_xy, odom_heading_rad, map_heading_rad, displacement);
+  ++count_;
+}
+
+std::optional<Eigen::Vector2d> FinalApproachTarget::Mean() const {
+  if (count_ == 0) return std::nullopt;
+  return Eigen::Vector2d(sum_ / count_);
+}
+
 FinalApproachNext NextFinalApproachStep(double averaged_distance_m, int steps_walked,
                                         const FinalApproachOptions& options, double accept_m) {
   if (averaged_distance_m < options.tolerance_m) return FinalApproachNext::kArrived;

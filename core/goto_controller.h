@@ -1,9 +1,10 @@
 #ifndef PANOLOC_CORE_GOTO_CONTROLLER_H_
 #define PANOLOC_CORE_GOTO_CONTROLLER_H_
 
-#include <string>
-
 #include <Eigen/Core>
+#include <limits>
+#include <optional>
+#include <string>
 
 namespace panoloc::core {
 
@@ -47,6 +48,11 @@ class GotoController {
   // robot's heading estimate in the map frame; `time_s`: any monotonic time.
   GotoDecision Update(const Eigen::Vector2d& displacement, double heading_rad, double time_s);
   void Reset();
+  // The smallest estimated distance so far (that the no-progress rule counts as progress); +inf
+  // before the first Update.
+  double best_distance_m() const {
+    return started_ ? best_distance_ : std::numeric_limits<double>::infinity();
+  }
 
  private:
   GotoOptions options_;
@@ -78,6 +84,26 @@ GotoOptions FinalStepOptions(const GotoOptions& walk, const FinalApproachOptions
 // odometry position.
 Eigen::Vector2d FinalStepGoal(const Eigen::Vector2d& odom_xy, double odom_heading_rad,
                               double map_heading_rad, const Eigen::Vector2d& displacement);
+
+// The target of the final approach in the odometry frame, pooled over every estimate of every
+// look. The target does not move, so each estimate (a map-frame displacement taken at an
+// odometry pose under a map heading) places the same odometry-frame point (FinalStepGoal), and
+// over a few centimetres of steps the odometry is far better than one look's average: the
+// estimate also wanders over seconds, not only with the head's sweep, so that a single look
+// can end 0.1-0.3 m off while the robot stands at the target. The next step walks to the pooled
+// mean and the verdict reads the distance to it.
+class FinalApproachTarget {
+ public:
+  void Add(const Eigen::Vector2d& odom_xy, double odom_heading_rad, double map_heading_rad,
+           const Eigen::Vector2d& displacement);
+  int count() const { return count_; }
+  // The mean of the placed points (odometry frame); nullopt before the first Add.
+  std::optional<Eigen::Vector2d> Mean() const;
+
+ private:
+  Eigen::Vector2d sum_ = Eigen::Vector2d::Zero();
+  int count_ = 0;
+};
 
 // What the final approach does after a look whose averaged displacement to the target is
 // `averaged_distance_m`, with `steps_walked` steps walked so far.

@@ -62,6 +62,24 @@ TEST(GotoControllerTest, AbortsWithoutProgress) {
   EXPECT_STREQ(GotoStatusName(status), "no progress");
 }
 
+// The best distance is the smallest the no-progress rule counted: a swing back out does not
+// raise it, and a gain under progress_min_m does not lower it.
+TEST(GotoControllerTest, RemembersTheBestDistance) {
+  GotoOptions o;
+  o.progress_min_m = 0.02;
+  GotoController c(o);
+  EXPECT_TRUE(std::isinf(c.best_distance_m()));
+  c.Update(Eigen::Vector2d(0.5, 0), 0.0, 0.0);
+  EXPECT_DOUBLE_EQ(c.best_distance_m(), 0.5);
+  c.Update(Eigen::Vector2d(0.2, 0), 0.0, 0.2);
+  c.Update(Eigen::Vector2d(0.4, 0), 0.0, 0.4);
+  EXPECT_DOUBLE_EQ(c.best_distance_m(), 0.2);
+  c.Update(Eigen::Vector2d(0.19, 0), 0.0, 0.6);
+  EXPECT_DOUBLE_EQ(c.best_distance_m(), 0.2);
+  c.Reset();
+  EXPECT_TRUE(std::isinf(c.best_distance_m()));
+}
+
 // The body sees the target 1 m ahead in the map (heading 90 deg there) while its odometry reads
 // heading 0: the step's goal is 1 m along the odometry's x axis from where the odometry is.
 TEST(GotoControllerTest, FinalStepGoalTurnsTheDisplacementIntoTheOdometryFrame) {
@@ -104,6 +122,26 @@ TEST(GotoControllerTest, FinalApproachStepsUntilCloseAndRefusesToCallAFarEndArri
   EXPECT_EQ(NextFinalApproachStep(0.51, 3, fa, accept), FinalApproachNext::kNotArrived);
   fa.max_steps = 0;  // no steps: the first look decides
   EXPECT_EQ(NextFinalApproachStep(0.51, 0, fa, accept), FinalApproachNext::kNotArrived);
+}
+
+// Looks taken at different odometry poses and map headings place one target point: their pool
+// is the mean of the points, and a look that is off moves it by its share only.
+TEST(GotoControllerTest, FinalApproachTargetPoolsEveryLookInTheOdometryFrame) {
+  FinalApproachTarget pool;
+  EXPECT_FALSE(pool.Mean().has_value());
+  const double quarter = std::numbers::pi / 2;
+  // The target 1 m along the odometry's x axis, seen from the origin with the map turned by a
+  // quarter (map +y = odometry +x) and from (0.5, 0) with both frames alike.
+  pool.Add(Eigen::Vector2d(0.0, 0.0), 0.0, quarter, Eigen::Vector2d(0.0, 1.0));
+  pool.Add(Eigen::Vector2d(0.5, 0.0), 0.2, 0.2, Eigen::Vector2d(0.5, 0.0));
+  ASSERT_EQ(pool.count(), 2);
+  EXPECT_NEAR(pool.Mean()->x(), 1.0, 1e-12);
+  EXPECT_NEAR(pool.Mean()->y(), 0.0, 1e-12);
+  // Two more looks 0.3 m off to the side: the pool moves by half of that.
+  pool.Add(Eigen::Vector2d(1.0, 0.0), 0.0, 0.0, Eigen::Vector2d(0.0, 0.3));
+  pool.Add(Eigen::Vector2d(1.0, 0.0), 0.0, 0.0, Eigen::Vector2d(0.0, 0.3));
+  EXPECT_NEAR(pool.Mean()->x(), 1.0, 1e-12);
+  EXPECT_NEAR(pool.Mean()->y(), 0.15, 1e-12);
 }
 
 }  // namespace

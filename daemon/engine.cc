@@ -207,8 +207,7 @@ struct Engine::Goal {
   int final_steps = 0;  // steps walked
   double final_look_start_s = 0.0;
   int final_looks = 0;  // frames of the current look with an estimate
-  Eigen::Vector2d final_sum = Eigen::Vector2d::Zero();
-  double final_heading_rad = 0.0;  // the map heading at the look's last estimate
+  core::FinalApproachTarget final_target;  // every look's estimates, pooled (odometry frame)
   Eigen::Vector2d step_goal = Eigen::Vector2d::Zero();  // odometry frame
   std::unique_ptr<core::GotoController> step_controller;
 };
@@ -1251,10 +1250,14 @@ void Engine::GotoStep(const RobotFrame& frame) {
   };
   const bool mcl = options_.localization.position_method != "multi_spot";
   const core::GotoOptions& co = mcl ? options_.go_to.mcl_controller : options_.go_to.controller;
-  const bool final_approach = mcl && options_.go_to.final_approach.max_steps > 0 &&
-                              (d.status == core::GotoStatus::kArrived ||
-                               (d.status == core::GotoStatus::kNoProgress &&
-                                d.distance_m <= options_.go_to.final_no_progress_m));
+  // A walk without progress that came within final_no_progress_m of the target (its best
+  // estimate, not the last: near the target the estimate swings by 0.2-0.4 m from one second to
+  // the next) hands over to the final approach, whose pooled looks decide.
+  const bool final_approach =
+      mcl && options_.go_to.final_approach.max_steps > 0 &&
+      (d.status == core::GotoStatus::kArrived ||
+       (d.status == core::GotoStatus::kNoProgress &&
+        g.controller->best_distance_m() <= options_.go_to.final_no_progress_m));
   if (final_approach) {
     robot_->SetBody({});
     g.final_phase = true;
@@ -1270,8 +1273,8 @@ void Engine::GotoStep(const RobotFrame& frame) {
     case core::GotoStatus::kNoProgress:
       return FinishGoal(proto::GoalInfo::ABORTED,
                         "no progress: the estimated distance (" + Fixed(d.distance_m) +
-                            " m) did not shrink by " +
-                            Fixed(co.progress_min_m) + " m within " +
+                            " m, best " + Fixed(g.controller->best_distance_m()) +
+                            " m) did not shrink by " + Fixed(co.progress_min_m) + " m within " +
                             Fixed(co.progress_window_s, 0) + " s");
     case core::GotoStatus::kTimeout:
       return FinishGoal(proto::GoalInfo::ABORTED,
@@ -1313,28 +1316,26 @@ void Engine::FinalApproachStep(const RobotFrame& frame) {
     ++g.final_steps;
     g.final_look_start_s = frame.time_s;
     g.final_looks = 0;
-    g.final_sum.setZero();
     return;
   }
-  // Looking: stand with the head sweeping and average the displacement.
+  // Looking: stand with the head sweeping and pool the displacements (odometry frame).
   robot_->SetBody({});
   const std::optional<Eigen::Vector2d> disp = GotoDisplacement(frame);
   const std::optional<double> heading = position_->HeadingRad();
   if (disp && heading) {
-    g.final_sum += *disp;
+    g.final_target.Add(odom_xy, frame.odometry.heading, *heading, *disp);
     ++g.final_looks;
-    g.final_heading_rad = *heading;
   }
+  // The pooled target as seen from here, in the odometry frame.
+  const std::optional<Eigen::Vector2d> pooled = g.final_target.Mean();
+  const Eigen::Vector2d d = pooled ? Eigen::Vector2d(*pooled - odom_xy) : Eigen::Vector2d::Zero();
   if (frame.time_s - g.final_look_start_s < fa.look_s) {
     if (frame.time_s - g.last_progress_s >= options_.go_to.progress_interval_s) {
       g.last_progress_s = frame.time_s;
-      // The average so far, as the walk's progress reports its estimate.
-      const Eigen::Vector2d avg = g.final_looks > 0 ? Eigen::Vector2d(g.final_sum / g.final_looks)
-                                                    : Eigen::Vector2d::Zero();
-      PublishGotoProgress(
-          "final approach", 0.95, avg.norm(),
-          g.final_looks > 0 ? WrapRad(std::atan2(avg.y(), avg.x()) - g.final_heading_rad) : 0.0,
-          0.0);
+      // The pooled average so far, as the walk's progress reports its estimate.
+      PublishGotoProgress("final approach", 0.95, d.norm(),
+                          pooled ? WrapRad(std::atan2(d.y(), d.x()) - frame.odometry.heading) : 0.0,
+                          0.0);
     }
     return;
   }
@@ -1343,7 +1344,6 @@ void Engine::FinalApproachStep(const RobotFrame& frame) {
                       "no position estimate for " + Fixed(fa.look_s, 1) +
                           " s of the final approach (go_to.final_look_s)");
   }
-  const Eigen::Vector2d d = g.final_sum / g.final_looks;
   // After every step, an average within final_no_progress_m (where the final approach starts)
   // still counts as arrived; beyond it the steps did not bring the estimate to the target.
   const core::FinalApproachNext next =
@@ -1354,10 +1354,11 @@ void Engine::FinalApproachStep(const RobotFrame& frame) {
     *r->mutable_pose() = PoseNow();
     r->set_elapsed_s(frame.time_s - g.start_time_s);
     r->set_final_steps(g.final_steps);
-    const std::string averaged = "estimated distance " + Fixed(d.norm()) + " m (averaged over " +
-                                 Fixed(fa.look_s, 1) + " s) after " +
-                                 std::to_string(g.final_steps) + " final-approach steps, " +
-                                 Fixed(frame.time_s - g.start_time_s, 1) + " s";
+    const std::string averaged =
+        "estimated distance " + Fixed(d.norm()) + " m (averaged over " +
+        std::to_string(g.final_steps + 1) + (g.final_steps == 0 ? " look of " : " looks of ") +
+        Fixed(fa.look_s, 1) + " s) after " + std::to_string(g.final_steps) +
+        " final-approach steps, " + Fixed(frame.time_s - g.start_time_s, 1) + " s";
     if (next == core::FinalApproachNext::kNotArrived) {
       return FinishGoal(proto::GoalInfo::ABORTED,
                         "final approach did not converge: " + averaged + "; more than " +
@@ -1366,7 +1367,7 @@ void Engine::FinalApproachStep(const RobotFrame& frame) {
     }
     return FinishGoal(proto::GoalInfo::SUCCEEDED, "arrived: " + averaged);
   }
-  g.step_goal = core::FinalStepGoal(odom_xy, frame.odometry.heading, g.final_heading_rad, d);
+  g.step_goal = *pooled;
   g.step_controller = std::make_unique<core::GotoController>(
       core::FinalStepOptions(options_.go_to.mcl_controller, fa));
   g.last_update_s = -1e300;
