@@ -31,6 +31,7 @@ if(TARGET config_test)
 endif()
 
 panoloc_test(position_estimator_test LIBS panoloc_daemon panoloc_core_testing)
+panoloc_test(engine_test LIBS panoloc_daemon)
 
 # Install rules for the programs, the systemd unit and the example configuration.
 include(${PROJECT_SOURCE_DIR}/deploy/install.cmake)

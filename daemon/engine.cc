@@ -783,7 +783,8 @@ void Engine::DoStartGoal(Command& c) {
         return c.reply(
             MakeReply(rid, proto::Status::FAILED_PRECONDITION,
                       "no heading estimate yet against the " + std::to_string(spots_.size()) +
-                          " spots learned before: let the daemon localize first (status shows the "
+                          (spots_.size() == 1 ? " spot" : " spots") +
+                          " learned before: let the daemon localize first (status shows the "
                           "heading once it has one)"));
       }
       g->ref_offset_rad = spots_.empty() ? 0.0 : learn_offset_rad_.value_or(MapFromOdomOffset());
