@@ -927,10 +927,10 @@ json RunReturn(const ExperimentConfig& config, const ProgressFn& progress) {
         const core::FinalApproachOptions fa;
         const core::GotoOptions step_go = core::FinalStepOptions(ro.go_to, fa);
         const int look_frames = static_cast<int>(std::lround(fa.look_s * ro.robot.frame_rate_hz));
+        // Every look's estimates pooled in the odometry frame, as the daemon does.
+        core::FinalApproachTarget pool;
         for (; final_steps < fa.max_steps; ++final_steps) {
           if (runner.last().time_s - t0 > trial_s) break;
-          Eigen::Vector2d sum = Eigen::Vector2d::Zero();
-          double heading = 0.0;
           runner.robot().SetWalk(0.0, 0.0);
           int sweep = 1;
           for (int i = 0; i < look_frames; ++i) {
@@ -939,13 +939,11 @@ json RunReturn(const ExperimentConfig& config, const ProgressFn& progress) {
             mcl_step(f);
             const core::MclEstimate e = mcl.Estimate();
             score(f, e);
-            sum += to_target(e, f.joints);
-            heading = e.pose.z();
+            const Eigen::Vector3d odom = OdomPose(f);
+            pool.Add(odom.head<2>(), odom.z(), e.pose.z(), to_target(e, f.joints));
           }
-          const Eigen::Vector2d d = sum / look_frames;
-          if (d.norm() < fa.tolerance_m) break;
-          const Eigen::Vector3d odom0 = OdomPose(runner.last());
-          const Eigen::Vector2d goal = core::FinalStepGoal(odom0.head<2>(), odom0.z(), heading, d);
+          const Eigen::Vector2d goal = *pool.Mean();
+          if ((goal - OdomPose(runner.last()).head<2>()).norm() < fa.tolerance_m) break;
           runner.WalkTo(
               [&](const sim::SimFrame& f) -> std::optional<std::pair<Eigen::Vector2d, double>> {
                 mcl_step(f);
