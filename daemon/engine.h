@@ -138,8 +138,8 @@ struct EngineOptions {
     double mcl_settle_std_m = 0.15;
     double settle_max_s = 10.0;
     // With "mcl", the final approach (core::FinalApproachOptions, as panoloc-eval's best): once
-    // the controller arrives, or stops making progress within final_no_progress_m of the
-    // target. The config's final_steps, final_look_s and final_tolerance_m are its max_steps
+    // the controller arrives, or stops making progress after its best distance came within
+    // final_no_progress_m of the target. Every look is pooled (core::FinalApproachTarget). The config's final_steps, final_look_s and final_tolerance_m are its max_steps
     // (0: no final approach), look_s and tolerance_m. After the last step an average beyond
     // final_no_progress_m aborts the goal ("did not converge") instead of calling it arrived.
     core::FinalApproachOptions final_approach;
