@@ -273,17 +273,9 @@ double MonteCarloLocalizer::TotalLogLikelihood(double x, double y, double theta)
   return ll;
 }
 
-bool MonteCarloLocalizer::Update(std::span<const MclMeasurement> measurements) {
-  last_injected_ = 0;
-  last_resampled_ = false;
-  if (!initialized_) return false;
-  use_confidence_ = options_.parallax_keep_confidence;
-  if (!use_confidence_ && options_.parallax_confidence_above_spread_m > 0.0 && !global_pending_) {
-    const Eigen::Matrix3d c = Estimate().covariance;
-    use_confidence_ =
-        std::sqrt(0.5 * (c(0, 0) + c(1, 1))) > options_.parallax_confidence_above_spread_m;
-  }
-  // 1. Prepare each usable measurement: modes in the map frame, tables over distance.
+// Step 1 of Update: each usable measurement's modes in the map frame, its tables over distance
+// and its parallax rows, into prepared_ and the scratch arrays. Returns whether any was usable.
+bool MonteCarloLocalizer::Prepare(std::span<const MclMeasurement> measurements) {
   prepared_.clear();
   modes_.clear();
   tables_.clear();
@@ -392,7 +384,34 @@ bool MonteCarloLocalizer::Update(std::span<const MclMeasurement> measurements) {
     }
     prepared_.push_back(p);
   }
-  if (prepared_.empty()) return false;
+  return !prepared_.empty();
+}
+
+void MonteCarloLocalizer::ScorePoses(std::span<const MclMeasurement> measurements,
+                                     std::span<const Eigen::Vector3d> poses,
+                                     std::span<double> log_likelihood) {
+  if (log_likelihood.size() != poses.size()) {
+    throw std::invalid_argument("MonteCarloLocalizer::ScorePoses: one log-likelihood per pose");
+  }
+  use_confidence_ = options_.parallax_keep_confidence;
+  if (!Prepare(measurements)) return;
+  for (size_t k = 0; k < poses.size(); ++k) {
+    log_likelihood[k] += TotalLogLikelihood(poses[k].x(), poses[k].y(), poses[k].z());
+  }
+}
+
+bool MonteCarloLocalizer::Update(std::span<const MclMeasurement> measurements) {
+  last_injected_ = 0;
+  last_resampled_ = false;
+  if (!initialized_) return false;
+  use_confidence_ = options_.parallax_keep_confidence;
+  if (!use_confidence_ && options_.parallax_confidence_above_spread_m > 0.0 && !global_pending_) {
+    const Eigen::Matrix3d c = Estimate().covariance;
+    use_confidence_ =
+        std::sqrt(0.5 * (c(0, 0) + c(1, 1))) > options_.parallax_confidence_above_spread_m;
+  }
+  // 1. Prepare each usable measurement: modes in the map frame, tables over distance.
+  if (!Prepare(measurements)) return false;
   const int n = options_.num_particles;
   const int num_spots = static_cast<int>(prepared_.size());
   if (global_pending_) {

@@ -195,6 +195,14 @@ class MonteCarloLocalizer {
   double MeasurementLogLikelihood(const Eigen::Vector3d& pose) const {
     return TotalLogLikelihood(pose.x(), pose.y(), pose.z());
   }
+  // Adds the log-likelihood of `measurements` (one frame's, as Update takes them) at each of
+  // `poses` (x, y, heading) to `log_likelihood[k]`, up to a constant shared by the poses, without
+  // touching the particles; afterwards MeasurementLogLikelihood reports these measurements. The
+  // appearance confidence term is in it only with parallax_keep_confidence. For scoring chosen
+  // poses, e.g. headings at a known position over the frames of a learning scan. Throws
+  // std::invalid_argument unless there is one log-likelihood per pose.
+  void ScorePoses(std::span<const MclMeasurement> measurements,
+                  std::span<const Eigen::Vector3d> poses, std::span<double> log_likelihood);
   double EffectiveSampleSize() const;
   // A copy of the particle set (for display and tests).
   std::vector<MclParticle> Particles() const;
@@ -227,6 +235,7 @@ class MonteCarloLocalizer {
   };
   static constexpr int kTableSize = 64;
 
+  bool Prepare(std::span<const MclMeasurement> measurements);
   // log p_conf and sigma_a^2 at the particle's distance from the measurement's spot.
   void Lookup(const Prepared& m, double x, double y, double* log_conf, double* var_a) const;
   // The modes' mixture density at map heading theta, widened by var_a.

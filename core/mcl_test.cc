@@ -580,6 +580,43 @@ TEST(MclTest, ParallaxNeedsAllThreeFields) {
   EXPECT_TRUE(differs);
 }
 
+// ScorePoses gives, pose by pose, what Update's measurement gives (one frame's, or the sum of
+// two frames'), leaves the particles alone, and finds the true heading among headings at the
+// true position.
+TEST(MclTest, ScorePosesScoresWhatUpdateWouldWithoutTouchingTheParticles) {
+  ParallaxWorld world;
+  const Eigen::Vector3d truth(0.2, -0.1, 100.0 * kDeg);
+  const ParallaxWorld::Frame one(world, truth, 0.7), two(world, truth, -0.5);
+  MonteCarloLocalizer updated, scorer;
+  updated.Initialize(ParallaxRoom());
+  scorer.Initialize(ParallaxRoom());
+  ASSERT_TRUE(updated.Update(one.parallax()));
+  const std::vector<MclParticle> before = scorer.Particles();
+  std::vector<Eigen::Vector3d> poses;
+  for (const Eigen::Vector4d& pose : RandomPoses(5, 10)) poses.push_back(pose.head<3>());
+  std::vector<double> ll(poses.size(), 1.0);  // added to
+  scorer.ScorePoses(one.parallax(), poses, ll);
+  for (size_t k = 0; k < poses.size(); ++k) {
+    EXPECT_DOUBLE_EQ(ll[k], 1.0 + updated.MeasurementLogLikelihood(poses[k])) << k;
+  }
+  const std::vector<MclParticle> after = scorer.Particles();
+  ASSERT_EQ(after.size(), before.size());
+  for (size_t i = 0; i < after.size(); ++i) {
+    EXPECT_EQ(after[i].pose, before[i].pose);
+    EXPECT_EQ(after[i].weight, before[i].weight);
+  }
+  // Two frames at the true position, headings every degree: the best is the truth's.
+  std::vector<Eigen::Vector3d> headings;
+  for (int d = -180; d < 180; ++d) headings.push_back({truth.x(), truth.y(), d * kDeg});
+  std::vector<double> sum(headings.size(), 0.0);
+  scorer.ScorePoses(one.parallax(), headings, sum);
+  scorer.ScorePoses(two.parallax(), headings, sum);
+  const int best = static_cast<int>(std::max_element(sum.begin(), sum.end()) - sum.begin());
+  EXPECT_NEAR(WrapRad(headings[best].z() - truth.z()), 0.0, 2.0 * kDeg);
+  std::vector<double> wrong_size(3);
+  EXPECT_THROW(scorer.ScorePoses(one.parallax(), headings, wrong_size), std::invalid_argument);
+}
+
 TEST(MclTest, CameraInBodyStartsTheRaysAtTheCamera) {
   // A view from the camera at `camera`: the body is behind it, by the lever arm turned with the
   // heading. With camera_in_body set, a body pose scores what the camera's pose scores without.
