@@ -18,6 +18,8 @@ namespace {
 constexpr double kPi = std::numbers::pi;
 constexpr double kDeg = kPi / 180.0;
 constexpr int kNumCameraSettings = 9;  // 3 gains x 3 shutters
+// The learning scan keeps every this-many-th frame's matches for the heading fit at the spot.
+constexpr int kHeadingFitEvery = 3;
 
 using core::WrapRad;  // (-pi, pi]
 
@@ -184,7 +186,9 @@ struct Engine::Goal {
   std::string drift_summary;
   // The scan's frames against the spots learned before: a turn the odometry did not see.
   core::UnseenTurnCheck turn_check;
+  std::vector<ScanFrameMatches> heading_frames;  // for PositionEstimator::FitHeadingAt
   std::string turn_summary;
+  double turn_correction_rad = 0.0;  // the heading fit's, added to the scan's headings
   double coverage = 0.0;
   bool self_check = false;
   std::shared_ptr<const core::MatchModel> self_model;
@@ -963,15 +967,20 @@ void Engine::LearnStep(const RobotFrame& frame) {
   const core::FrameFeatures features = Features(frame, reference);
   if (!g.self_check) {
     g.learner.Add(features, reference);
-    if (options_.learning.unseen_turn_check && localizer_) {
-      for (const auto& spot : localizer_->spots()) {
-        g.turn_check.Add(
-            core::Align(features, *spot.model, options_.localization.localizer.alignment,
-                        /*keep_matrix=*/false),
-            options_.learning.unseen_turn);
-      }
-    }
     const int index = g.scan_frame_count++;
+    if (options_.learning.unseen_turn_check && localizer_) {
+      // Every kHeadingFitEvery-th frame also keeps its matches (with the correlation matrices)
+      // for the heading fit at the spot's position.
+      const bool keep = index % kHeadingFitEvery == 0;
+      ScanFrameMatches kept{reference, frame.joints, {}};
+      for (const auto& spot : localizer_->spots()) {
+        core::AlignmentResult a =
+            core::Align(features, *spot.model, options_.localization.localizer.alignment, keep);
+        g.turn_check.Add(a, options_.learning.unseen_turn);
+        if (keep) kept.matches.push_back(std::move(a));
+      }
+      if (keep) g.heading_frames.push_back(std::move(kept));
+    }
     if (options_.learning.drift_correction && index % g.keep_every == 0) {
       const size_t bytes = static_cast<size_t>(frame.image.width) * frame.image.height;
       if (g.scan_frame_bytes + bytes > options_.learning.drift_buffer_bytes &&
@@ -1018,6 +1027,12 @@ void Engine::LearnStep(const RobotFrame& frame) {
         return FinishGoal(proto::GoalInfo::ABORTED, "learning spot '" + g.name + "': " + err);
       }
     }
+    if (g.turn_correction_rad != 0.0) {
+      for (core::ScanFrame& f : g.scan_frames) {
+        f.odom_heading_rad = WrapRad(f.odom_heading_rad + g.turn_correction_rad);
+      }
+      g.ref_offset_rad = WrapRad(g.ref_offset_rad + g.turn_correction_rad);
+    }
     if (options_.learning.drift_correction && !g.scan_frames.empty()) {
       // The frames' headings are the map headings by dead reckoning (odometry + ref_offset_rad),
       // whose error at the scan's start is 0 by definition of ref_offset_rad; the scan's drift
@@ -1028,8 +1043,11 @@ void Engine::LearnStep(const RobotFrame& frame) {
       core::DriftCorrectionResult dc = core::CorrectScanDrift(
           g.scan_frames, geometry, 0.0, drift_sigma_rad_, options_.learning.drift);
       g.scan_frames = {};
-      if (dc.fitted) {
+      if (dc.fitted || g.turn_correction_rad != 0.0) {
+        // Not fitted, but turned: the kept frames at the fitted heading, without drift removed.
         g.corrected_model = std::move(dc.model);
+      }
+      if (dc.fitted) {
         g.ref_offset_rad = WrapRad(g.ref_offset_rad - dc.error_rad);
         drift_error_rad_ = WrapRad(drift_error_rad_ + dc.error_rad);
         drift_sigma_rad_ = dc.error_sigma_rad;
@@ -1100,9 +1118,36 @@ void Engine::LearnStep(const RobotFrame& frame) {
 }
 
 std::string Engine::CheckUnseenTurn(Goal& g) {
+  const std::optional<HeadingFit> fit = position_->FitHeadingAt(g.position, g.heading_frames);
+  g.heading_frames = {};
+  const std::string spots = std::to_string(localizer_->spots().size()) + " spots learned before";
+  if (fit && fit->lead >= options_.learning.unseen_turn_fit_min_lead * fit->frames) {
+    const double deg = fit->correction_rad / kDeg;
+    const std::string where = "the heading fit at (" + Fixed(g.position.x()) + ", " +
+                              Fixed(g.position.y()) + ") over " + std::to_string(fit->frames) +
+                              " frames against the " + spots;
+    if (std::abs(deg) < options_.learning.unseen_turn_fit_min_deg) {
+      g.turn_summary =
+          ", heading check: " + where + " is " + Fixed(deg, 0) + " deg from the odometry's";
+      return {};
+    }
+    if (!g.scan_frames.empty()) {
+      // The drift correction rebuilds the model from its kept frames at the fitted heading.
+      g.turn_correction_rad = fit->correction_rad;
+      g.turn_summary = ", heading corrected by " + Fixed(deg, 0) +
+                       " deg: the robot was turned since the last spot without the odometry "
+                       "seeing it (carried?), by " +
+                       where;
+      return {};
+    }
+    return "the robot was turned by about " + Fixed(deg, 0) +
+           " deg since the last spot without the odometry seeing it (carried?), by " + where +
+           ". Without learning.drift_correction no frames are kept to rebuild the model at that "
+           "heading; nothing stored. Turn the robot back, or enable the drift correction, and "
+           "learn again (learning.unseen_turn_check)";
+  }
   const core::UnseenTurnVerdict v = g.turn_check.Decide(options_.learning.unseen_turn);
-  const std::string votes = std::to_string(v.votes) + " frame matches with the " +
-                            std::to_string(localizer_->spots().size()) + " spots learned before";
+  const std::string votes = std::to_string(v.votes) + " frame matches with the " + spots;
   if (!v.turned) {
     g.turn_summary = ", heading check: " + std::to_string(v.agree_with_odometry) + " of " + votes +
                      " agree with the odometry";

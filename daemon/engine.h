@@ -64,12 +64,24 @@ struct EngineOptions {
     // Memory bound of the kept frames: when the next frame would exceed it, every second kept
     // frame is dropped and from then on only every (twice as many)-th frame is kept.
     size_t drift_buffer_bytes = 40u << 20;
-    // A turn the odometry did not see (core/unseen_turn.h): every scan frame of a spot learned
-    // after others is aligned against them; when many put the rotation 60 degrees or more from
-    // the dead-reckoned heading, the robot was carried and turned on the way, and the learn is
-    // refused with nothing stored (its model would be turned against the map).
+    // A turn the odometry did not see (the robot carried and turned on the way; its model would
+    // be turned against the map). With the MCL's sector depths (two spots or more learned
+    // before) the scan's heading is fitted at the spot's position
+    // (PositionEstimator::FitHeadingAt): a fit unseen_turn_fit_min_deg or more from the
+    // dead-reckoned heading corrects the new model by it (the drift correction's kept frames are
+    // rebuilt at the fitted heading), or refuses the learn when no frames were kept. Otherwise
+    // (core/unseen_turn.h) every scan frame is aligned against the spots learned before, and
+    // when many put the rotation 60 degrees or more from the dead-reckoned heading the learn is
+    // refused with nothing stored.
     bool unseen_turn_check = true;
     core::UnseenTurnOptions unseen_turn;
+    // The fit counts only when it leads every heading more than 15 degrees from its best by
+    // unseen_turn_fit_min_lead nats per frame (else the check above decides); it corrects at
+    // unseen_turn_fit_min_deg from the dead-reckoned heading or more. Measured (docs/daemon.md):
+    // without a turn the fits were 3-7 degrees off, with leads of 2.6-4.4 nats a frame in the
+    // living room and 0.5 in "tiny" between spots 0.6 m apart, where the fit was wrong.
+    double unseen_turn_fit_min_lead = 1.0;
+    double unseen_turn_fit_min_deg = 15.0;
   } learning;
 
   struct Localization {

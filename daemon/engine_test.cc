@@ -6,6 +6,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <atomic>
 #include <chrono>
 #include <cmath>
@@ -248,6 +249,86 @@ TEST_F(EngineTest, LearnBeforeAnyHeadingAfterARestartIsRefused) {
   const proto::GoalInfo b = RunGoal(Learn("b", 0.3, 0.0));
   EXPECT_EQ(b.state(), proto::GoalInfo::SUCCEEDED) << b.reason();
   EXPECT_EQ(SpotNames(), (std::vector<std::string>{"a", "b"}));
+}
+
+// A spot learned after the robot was carried and turned on the way, which its odometry did not
+// see, with two spots learned before (so the MCL has sector depths): the scan's heading fitted
+// at the spot's position finds the turn, and the model is rebuilt at the fitted heading, so the
+// spot's own bearing is the true heading; a spot learned without a turn is left as it was. The
+// living room with the shipped defaults (mcl, drift-corrected scans at 20 deg/s), the spots of
+// the README's demo: in "tiny", a bare 2 m box, the fit does not lead by enough to count (0.5
+// nats a frame) and the check falls back to the frames' votes.
+TEST_F(EngineTest, LearnAfterAnUnseenTurnIsCorrected) {
+  settings_ = DaemonSettings{};
+  settings_.sim.world = "living_room";
+  ASSERT_TRUE(StartEngine(false));
+  proto::StartGoalRequest calibrate;
+  calibrate.mutable_calibrate();
+  ASSERT_EQ(RunGoal(calibrate).state(), proto::GoalInfo::SUCCEEDED);
+  auto teleport = [&](double x, double y, double heading_deg) {
+    proto::Request r;
+    r.mutable_sim_teleport()->set_x_m(x);
+    r.mutable_sim_teleport()->set_y_m(y);
+    r.mutable_sim_teleport()->set_heading_deg(heading_deg);
+    ASSERT_EQ(Call(r).status().code(), proto::Status::OK);
+  };
+  // A spot's own bearing where it was learned: the median refined bearing of 40 frames that
+  // matched it, in the map frame.
+  auto own_bearing = [&](const std::string& spot) {
+    size_t next = sink_->size();
+    std::vector<double> own;
+    while (own.size() < 40) {
+      proto::Event e;
+      if (!sink_->WaitFor(
+              [&](const proto::Event& ev) {
+                if (!ev.has_bearing()) return false;
+                e = ev;
+                return true;
+              },
+              next, &next, 30s)) {
+        ADD_FAILURE() << "no bearing event within 30 s";
+        return std::nan("");
+      }
+      for (const auto& b : e.bearing().spots()) {
+        if (b.spot_name() == spot && b.matched()) own.push_back(b.refined_bearing_deg());
+      }
+    }
+    std::sort(own.begin(), own.end());  // all within a few degrees of each other
+    return own[own.size() / 2];
+  };
+  // The map frame is east's (its model's, after the drift correction): a world heading H is the
+  // map heading H + map_from_world, where east's own bearing on its spot tells map_from_world.
+  teleport(4.5, 2.2, 0.0);
+  ASSERT_EQ(RunGoal(Learn("east", 1.0, 0.0)).state(), proto::GoalInfo::SUCCEEDED);
+  const double map_from_world = own_bearing("east");
+  teleport(3.5, 3.2, 0.0);
+  ASSERT_EQ(RunGoal(Learn("north", 0.0, 1.0)).state(), proto::GoalInfo::SUCCEEDED);
+
+  // Carried to the west spot and turned by 40 degrees on the way.
+  teleport(2.5, 2.2, 40.0);
+  const proto::GoalInfo west = RunGoal(Learn("west", -1.0, 0.0));
+  ASSERT_EQ(west.state(), proto::GoalInfo::SUCCEEDED) << west.reason();
+  const auto at = west.reason().find("heading corrected by ");
+  ASSERT_NE(at, std::string::npos) << west.reason();
+  const double corrected = std::stod(west.reason().substr(at + 21));
+  EXPECT_NEAR(corrected, 40.0, 8.0) << west.reason();
+
+  // Still facing world heading 40 on the spot, west's own bearing is the true map heading (it
+  // would be 40 degrees off without the correction).
+  const double truth = 40.0 + map_from_world;
+  const double west_own = own_bearing("west");
+  EXPECT_LT(std::abs(std::remainder(west_own - truth, 360.0)), 6.0)
+      << "west's own bearing " << west_own << ", truth " << truth;
+
+  // Carried on to the south spot without a turn: the fit agrees with the odometry (the
+  // corrected heading) and nothing is corrected.
+  teleport(3.5, 1.2, 40.0);
+  const proto::GoalInfo south = RunGoal(Learn("south", 0.0, -1.0));
+  ASSERT_EQ(south.state(), proto::GoalInfo::SUCCEEDED) << south.reason();
+  EXPECT_EQ(south.reason().find("heading corrected"), std::string::npos) << south.reason();
+  EXPECT_NE(south.reason().find("heading check: the heading fit at (0.00, -1.00)"),
+            std::string::npos)
+      << south.reason();
 }
 
 }  // namespace

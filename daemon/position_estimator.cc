@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <future>
+#include <limits>
 #include <numbers>
 #include <sstream>
 
@@ -180,11 +181,7 @@ class MclPositionEstimator : public PositionEstimator {
   void Update(const core::LocalizationResult& result, const std::vector<double>& smoothed,
               const Odometry& odometry, const core::JointState& joints) override {
     multi_->Update(result, smoothed, odometry, joints);
-    if (pending_depths_.valid()) {
-      SpotDepthJob job = pending_depths_.get();
-      frames_ = std::move(job.frames);
-      depths_ = std::move(job.depths);
-    }
+    TakePendingDepths();
     if (spots_.empty() || !mcl_.initialized()) return;
     const Eigen::Vector3d odom(odometry.x, odometry.y, odometry.heading);
     if (last_odom_) mcl_.Predict(core::OdometryDelta(*last_odom_, odom));
@@ -221,6 +218,66 @@ class MclPositionEstimator : public PositionEstimator {
     }
     if (!measurements_.empty() && mcl_.Update(measurements_)) have_estimate_ = true;
     if (have_estimate_) estimate_ = mcl_.Estimate();
+  }
+
+  std::optional<HeadingFit> FitHeadingAt(const Eigen::Vector2d& position,
+                                         const std::vector<ScanFrameMatches>& frames) override {
+    TakePendingDepths();
+    if (depths_.empty() || depths_.size() != spots_.size()) return std::nullopt;
+    if (appearance_dirty_) RebuildAppearance();
+    constexpr int kCandidates = 360;  // corrections every degree
+    std::vector<double> score(kCandidates, 0.0);
+    std::vector<Eigen::Vector3d> poses(kCandidates);
+    core::MonteCarloLocalizer scorer(options_.mcl);
+    HeadingFit fit;
+    for (const ScanFrameMatches& f : frames) {
+      measurements_.clear();
+      Eigen::Vector2d camera = Eigen::Vector2d::Zero();
+      if (options_.camera_offset)
+        camera = core::CameraPositionInBody(options_.head, f.joints).head<2>();
+      for (size_t j = 0; j < f.matches.size() && j < spots_.size(); ++j) {
+        const core::AlignmentResult& a = f.matches[j];
+        if (!a.valid || a.offset_log_likelihood.size() != core::kNumSectors ||
+            a.matrix.cols() != core::kNumSectors) {
+          continue;
+        }
+        core::MclMeasurement z;
+        z.spot_position = spots_[j].position;
+        z.spot_frame_rad = frames_[j];
+        z.offset_log_likelihood = a.offset_log_likelihood;
+        if (std::isfinite(a.snr)) z.snr = a.snr;
+        z.odom_heading_rad = f.reference_rad;  // the features' reference: the "odometry" here
+        z.confidence = core::ConfidenceFromSnr(a.snr);
+        z.appearance = &appearance_[j];
+        z.sector_correlation = &a.matrix;
+        z.observed_sectors = a.observed_sectors;
+        z.depths = &depths_[j];
+        z.camera_in_body = camera;
+        measurements_.push_back(z);
+      }
+      if (measurements_.empty()) continue;
+      for (int k = 0; k < kCandidates; ++k) {
+        poses[k] = {position.x(), position.y(),
+                    f.reference_rad + (k - kCandidates / 2) * std::numbers::pi / 180.0};
+      }
+      scorer.ScorePoses(measurements_, poses, score);
+      ++fit.frames;
+    }
+    if (fit.frames == 0) return std::nullopt;
+    const int best = static_cast<int>(std::max_element(score.begin(), score.end()) - score.begin());
+    fit.correction_rad = core::WrapRad((best - kCandidates / 2) * std::numbers::pi / 180.0);
+    fit.margin = score[best] - score[kCandidates / 2];
+    // The best correction more than kSeparateDeg from it: how much the fit prefers its best
+    // to any other heading.
+    constexpr int kSeparateDeg = 15;
+    double other = -std::numeric_limits<double>::infinity();
+    for (int k = 0; k < kCandidates; ++k) {
+      const int apart =
+          std::abs((k - best + kCandidates + kCandidates / 2) % kCandidates - kCandidates / 2);
+      if (apart > kSeparateDeg) other = std::max(other, score[k]);
+    }
+    fit.lead = score[best] - other;
+    return fit;
   }
 
   std::optional<Eigen::Vector2d> Position() const override {
@@ -281,6 +338,14 @@ class MclPositionEstimator : public PositionEstimator {
     Eigen::Vector2d position;
     double self_confidence;
   };
+
+  // Installs the spot frames and depths of the last SetSpots once computed (waiting for them).
+  void TakePendingDepths() {
+    if (!pending_depths_.valid()) return;
+    SpotDepthJob job = pending_depths_.get();
+    frames_ = std::move(job.frames);
+    depths_ = std::move(job.depths);
+  }
 
   void RebuildAppearance() {
     appearance_.clear();

@@ -5,14 +5,14 @@
 // odometry ("mcl", the default) and the paper's equation (6) ("multi_spot") sit side by side and
 // are chosen by `localization.position_method` (docs/daemon.md, "Localize").
 
+#include <Eigen/Core>
 #include <map>
 #include <memory>
 #include <optional>
 #include <string>
 #include <vector>
 
-#include <Eigen/Core>
-
+#include "core/alignment.h"
 #include "core/appearance_model.h"
 #include "core/camera.h"
 #include "core/localizer.h"
@@ -34,6 +34,29 @@ struct MemorisedTarget {
   std::optional<Eigen::Vector2d> position;  // metres, map frame
   // The position per view direction (MemorizeTarget with mcl and a turn); empty otherwise.
   core::ViewTarget views;
+};
+
+// One frame of a learning scan as PositionEstimator::FitHeadingAt takes it: its alignment
+// against each spot of the last SetSpots (index = spot; with the correlation matrix), the map
+// heading its features were extracted in (the dead-reckoned one), and the head's joints.
+struct ScanFrameMatches {
+  double reference_rad = 0.0;
+  core::JointState joints;
+  std::vector<core::AlignmentResult> matches;
+};
+
+// The map heading of a learning scan at a known position, fitted over its frames.
+struct HeadingFit {
+  // The best correction to the frames' reference headings (map heading = reference +
+  // correction), radians in (-pi, pi], on a 1-degree grid.
+  double correction_rad = 0.0;
+  // Log-likelihood at the best correction minus that at 0 (nats, >= 0): how strongly the
+  // frames prefer it to the dead-reckoned heading.
+  double margin = 0.0;
+  // Log-likelihood at the best correction minus the best more than 15 degrees from it (nats,
+  // >= 0): how decisive the fit is.
+  double lead = 0.0;
+  int frames = 0;  // frames that gave a measurement
 };
 
 class PositionEstimator {
@@ -72,6 +95,15 @@ class PositionEstimator {
   // methods with an appearance model fit it (core::AppearanceModel) from these. Kept in memory
   // for this run; ignored by methods that do not use it.
   virtual void AddAppearanceSample(const std::string& spot, const core::AppearanceSample& s) {}
+  // The heading of a learning scan at `position` (map frame, metres) from its frames' matches
+  // against the spots learned before: each candidate correction's measurement log-likelihood
+  // (MCL's parallax term, from the robot at `position` with heading reference + correction)
+  // summed over the frames. Nullopt where the method has no such measurement ("multi_spot", or
+  // without sector depths: fewer than two spots).
+  virtual std::optional<HeadingFit> FitHeadingAt(const Eigen::Vector2d& position,
+                                                 const std::vector<ScanFrameMatches>& frames) {
+    return std::nullopt;
+  }
 };
 
 // The paper's method (section 2.3, equation 6): the confidence-weighted mean of the spots'
