@@ -971,7 +971,8 @@ void Engine::LearnStep(const RobotFrame& frame) {
     if (options_.learning.unseen_turn_check && localizer_) {
       // Every kHeadingFitEvery-th frame also keeps its matches (with the correlation matrices)
       // for the heading fit at the spot's position.
-      const bool keep = index % kHeadingFitEvery == 0;
+      const bool keep =
+          options_.localization.position_method != "multi_spot" && index % kHeadingFitEvery == 0;
       ScanFrameMatches kept{reference, frame.joints, {}};
       for (const auto& spot : localizer_->spots()) {
         core::AlignmentResult a =
