@@ -1121,7 +1121,8 @@ void Engine::LearnStep(const RobotFrame& frame) {
 std::string Engine::CheckUnseenTurn(Goal& g) {
   const std::optional<HeadingFit> fit = position_->FitHeadingAt(g.position, g.heading_frames);
   g.heading_frames = {};
-  const std::string spots = std::to_string(localizer_->spots().size()) + " spots learned before";
+  const size_t n = localizer_->spots().size();
+  const std::string spots = std::to_string(n) + (n == 1 ? " spot" : " spots") + " learned before";
   if (fit && fit->lead >= options_.learning.unseen_turn_fit_min_lead * fit->frames) {
     const double deg = fit->correction_rad / kDeg;
     const std::string where = "the heading fit at (" + Fixed(g.position.x()) + ", " +
