@@ -79,28 +79,38 @@ BENCHMARK(BM_MclUpdate)
     ->Args({2000, 20})
     ->Unit(benchmark::kMicrosecond);
 
-// The same with the parallax measurement: 13 observed sectors (a 57-degree view) per spot,
-// random correlations, every sector at 2.5 m; the third argument 1: read at the scale of the
-// view (the same matrix at every kParallaxScales).
-void BM_MclUpdateParallax(benchmark::State& state) {
-  MclFixture f(static_cast<int>(state.range(1)));
-  internal::SeededRandom rng(2);
+// MclFixture's measurements with the parallax measurement: 13 observed sectors (a 57-degree
+// view) per spot, random correlations, every sector at 2.5 m; `scaled`: read at the scale of
+// the view (the same matrix at every kParallaxScales).
+struct ParallaxFixture : MclFixture {
   SectorDepths depths;
-  depths.depth_m.fill(2.5);
-  depths.seen.fill(true);
-  Eigen::MatrixXf corr(13, kNumSectors);
-  for (Eigen::Index i = 0; i < corr.rows(); ++i) {
-    for (int k = 0; k < kNumSectors; ++k) corr(i, k) = static_cast<float>(0.2 + 0.1 * rng.Uniform());
+  Eigen::MatrixXf corr = Eigen::MatrixXf(13, kNumSectors);
+  std::vector<int> sectors = std::vector<int>(13);
+  std::vector<Eigen::MatrixXf> scaled;
+
+  ParallaxFixture(int spots, bool scale) : MclFixture(spots) {
+    internal::SeededRandom rng(2);
+    depths.depth_m.fill(2.5);
+    depths.seen.fill(true);
+    for (Eigen::Index i = 0; i < corr.rows(); ++i) {
+      for (int k = 0; k < kNumSectors; ++k) {
+        corr(i, k) = static_cast<float>(0.2 + 0.1 * rng.Uniform());
+      }
+    }
+    for (int i = 0; i < 13; ++i) sectors[i] = 10 + i;
+    scaled.assign(kParallaxScales.size(), corr);
+    for (MclMeasurement& m : measurements) {
+      m.sector_correlation = &corr;
+      m.observed_sectors = sectors;
+      m.depths = &depths;
+      if (scale) m.scaled_correlation = scaled;
+    }
   }
-  std::vector<int> sectors(13);
-  for (int i = 0; i < 13; ++i) sectors[i] = 10 + i;
-  const std::vector<Eigen::MatrixXf> scaled(kParallaxScales.size(), corr);
-  for (MclMeasurement& m : f.measurements) {
-    m.sector_correlation = &corr;
-    m.observed_sectors = sectors;
-    m.depths = &depths;
-    if (state.range(2)) m.scaled_correlation = scaled;
-  }
+};
+
+// One frame's update with the parallax measurement; the third argument 1: the scaled reading.
+void BM_MclUpdateParallax(benchmark::State& state) {
+  const ParallaxFixture f(static_cast<int>(state.range(1)), state.range(2) != 0);
   MclOptions o;
   o.num_particles = static_cast<int>(state.range(0));
   // Third argument 2: the scaled reading and the confidence term while the set is spread
@@ -122,6 +132,29 @@ BENCHMARK(BM_MclUpdateParallax)
     ->Args({500, 20, 0})
     ->Args({500, 20, 1})
     ->Args({500, 20, 2})
+    ->Unit(benchmark::kMicrosecond);
+
+// One learning-scan frame of the daemon's heading fit at a known position
+// (PositionEstimator::FitHeadingAt): the parallax measurement against `spots` spots scored at
+// 360 headings (first argument), one frame a call; the fit makes one call per kept frame.
+void BM_MclScorePoses(benchmark::State& state) {
+  const ParallaxFixture f(static_cast<int>(state.range(1)), false);
+  std::vector<Eigen::Vector3d> poses;
+  for (int k = 0; k < state.range(0); ++k)
+    poses.push_back({0.2, -0.3, k * 2 * std::numbers::pi / state.range(0)});
+  std::vector<double> ll(poses.size());
+  MonteCarloLocalizer mcl;
+  for (auto _ : state) {
+    std::fill(ll.begin(), ll.end(), 0.0);
+    mcl.ScorePoses(f.measurements, poses, ll);
+    benchmark::DoNotOptimize(ll.data());
+  }
+  state.SetItemsProcessed(state.iterations() * state.range(0) * state.range(1));
+}
+BENCHMARK(BM_MclScorePoses)
+    ->Args({360, 2})
+    ->Args({360, 3})
+    ->Args({360, 20})
     ->Unit(benchmark::kMicrosecond);
 
 void BM_MclPredict(benchmark::State& state) {
