@@ -149,7 +149,8 @@ class EngineTest : public ::testing::Test {
     return reply.get();
   }
 
-  // Starts a goal and waits for its result event.
+  // Starts a goal and waits for its result event (a living-room learn takes over 120 s of wall
+  // time under AddressSanitizer, about 5 s in Release).
   proto::GoalInfo RunGoal(const proto::StartGoalRequest& goal) {
     proto::Request r;
     *r.mutable_start_goal() = goal;
@@ -164,8 +165,8 @@ class EngineTest : public ::testing::Test {
           info = e.goal_result();
           return true;
         },
-        0, &next, 120s);
-    EXPECT_TRUE(done) << "no result for goal " << id << " within 120 s";
+        0, &next, 600s);
+    EXPECT_TRUE(done) << "no result for goal " << id << " within 600 s";
     return info;
   }
 
