@@ -199,22 +199,9 @@ class MclPositionEstimator : public PositionEstimator {
     for (const auto& m : result.matches) {
       if (!m.valid || m.spot < 0 || m.spot >= static_cast<int>(spots_.size())) continue;
       if (static_cast<int>(m.offset_log_likelihood.size()) != core::kNumSectors) continue;
-      core::MclMeasurement z;
-      z.spot_position = spots_[m.spot].position;
-      z.spot_frame_rad = frames_[m.spot];
-      z.offset_log_likelihood = m.offset_log_likelihood;
-      if (std::isfinite(m.snr)) z.snr = m.snr;
-      z.odom_heading_rad = odometry.heading;
-      z.confidence = m.confidence;
-      z.appearance = &appearance_[m.spot];
-      if (!depths_.empty() && m.sector_correlation.cols() == core::kNumSectors) {
-        z.sector_correlation = &m.sector_correlation;
-        z.observed_sectors = m.observed_sectors;
-        z.depths = &depths_[m.spot];
-        if (options_.parallax_scale) z.scaled_correlation = m.scaled_correlation;
-        z.camera_in_body = camera;
-      }
-      measurements_.push_back(z);
+      measurements_.push_back(Measurement(m.spot, m.offset_log_likelihood, m.snr, m.confidence,
+                                          odometry.heading, m.sector_correlation,
+                                          m.observed_sectors, m.scaled_correlation, camera));
     }
     if (!measurements_.empty() && mcl_.Update(measurements_)) have_estimate_ = true;
     if (have_estimate_) estimate_ = mcl_.Estimate();
@@ -241,19 +228,11 @@ class MclPositionEstimator : public PositionEstimator {
             a.matrix.cols() != core::kNumSectors) {
           continue;
         }
-        core::MclMeasurement z;
-        z.spot_position = spots_[j].position;
-        z.spot_frame_rad = frames_[j];
-        z.offset_log_likelihood = a.offset_log_likelihood;
-        if (std::isfinite(a.snr)) z.snr = a.snr;
-        z.odom_heading_rad = f.reference_rad;  // the features' reference: the "odometry" here
-        z.confidence = core::ConfidenceFromSnr(a.snr);
-        z.appearance = &appearance_[j];
-        z.sector_correlation = &a.matrix;
-        z.observed_sectors = a.observed_sectors;
-        z.depths = &depths_[j];
-        z.camera_in_body = camera;
-        measurements_.push_back(z);
+        // The features' reference heading stands for the odometry heading here. (A scan's
+        // alignments carry no view-scaled correlations.)
+        measurements_.push_back(Measurement(static_cast<int>(j), a.offset_log_likelihood, a.snr,
+                                            core::ConfidenceFromSnr(a.snr), f.reference_rad,
+                                            a.matrix, a.observed_sectors, {}, camera));
       }
       if (measurements_.empty()) continue;
       for (int k = 0; k < kCandidates; ++k) {
@@ -338,6 +317,33 @@ class MclPositionEstimator : public PositionEstimator {
     Eigen::Vector2d position;
     double self_confidence;
   };
+
+  // Spot `spot`'s measurement from one frame's alignment against it (the curve, its SNR and
+  // confidence, taken at odometry heading `odom_heading_rad`); with sector depths, the parallax
+  // measurement from `correlation` (and `scaled` with parallax_scale) as well.
+  core::MclMeasurement Measurement(int spot, std::span<const double> curve, double snr,
+                                   double confidence, double odom_heading_rad,
+                                   const Eigen::MatrixXf& correlation,
+                                   std::span<const int> observed_sectors,
+                                   std::span<const Eigen::MatrixXf> scaled,
+                                   const Eigen::Vector2d& camera) const {
+    core::MclMeasurement z;
+    z.spot_position = spots_[spot].position;
+    z.spot_frame_rad = frames_[spot];
+    z.offset_log_likelihood = curve;
+    if (std::isfinite(snr)) z.snr = snr;
+    z.odom_heading_rad = odom_heading_rad;
+    z.confidence = confidence;
+    z.appearance = &appearance_[spot];
+    if (!depths_.empty() && correlation.cols() == core::kNumSectors) {
+      z.sector_correlation = &correlation;
+      z.observed_sectors = observed_sectors;
+      z.depths = &depths_[spot];
+      if (options_.parallax_scale) z.scaled_correlation = scaled;
+      z.camera_in_body = camera;
+    }
+    return z;
+  }
 
   // Installs the spot frames and depths of the last SetSpots once computed (waiting for them).
   void TakePendingDepths() {
