@@ -1,6 +1,7 @@
 add_library(panoloc_core STATIC
   alignment.cc
   appearance_model.cc
+  axial_parallax.cc
   bearing_refinement.cc
   calibration_procedure.cc
   camera.cc
@@ -26,6 +27,7 @@ set_target_properties(panoloc_core PROPERTIES POSITION_INDEPENDENT_CODE ON)
 
 panoloc_test(alignment_test LIBS panoloc_core panoloc_core_testing)
 panoloc_test(appearance_model_test LIBS panoloc_core panoloc_core_testing)
+panoloc_test(axial_parallax_test LIBS panoloc_core)
 panoloc_test(bearing_refinement_test LIBS panoloc_core panoloc_core_testing)
 panoloc_test(calibration_procedure_test LIBS panoloc_core panoloc_core_testing)
 panoloc_test(camera_test LIBS panoloc_core panoloc_core_testing)
