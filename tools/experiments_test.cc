@@ -87,6 +87,33 @@ TEST(ExperimentsTest, BestBeatsOrEqualsPaperOnAQuickRotationOnTinyWorld) {
       << r["summary"].dump();
 }
 
+// Issue 5's translation goal (largest error <= 6 degrees over the child's room's 1.5 m line), on
+// the quick run's 7 positions: met by best with the axial-parallax fit (measured, seed 1: 5.79
+// degrees; the paper's method 7.89) and missed by the heading filter alone (8.13), the same
+// frames in both runs.
+TEST(ExperimentsTest, QuickTranslationInTheChildsRoomMeetsTheGoalWithTheAxialParallaxFit) {
+  ExperimentConfig c;
+  c.world = "childs_room";
+  c.quick = true;
+  c.seed = 1;
+  c.methods = {"paper", "best"};
+  const nlohmann::json fit = RunTranslation(c, nullptr);
+  c.axial_window_frames = 0;
+  const nlohmann::json filter = RunTranslation(c, nullptr);
+  EXPECT_EQ(fit["axial_window_frames"], 40);
+  EXPECT_EQ(filter["axial_window_frames"], 0);
+  ASSERT_EQ(fit["samples"].size(), filter["samples"].size());
+  EXPECT_GE(fit["samples"].size(), 14u);  // 7 positions, 2 methods
+  const double fit_max = fit["summary"]["best"]["max_abs_error_deg"];
+  const double filter_max = filter["summary"]["best"]["max_abs_error_deg"];
+  const double paper_max = fit["summary"]["paper"]["max_abs_error_deg"];
+  EXPECT_LE(fit_max, 6.0) << fit["summary"].dump();
+  EXPECT_LT(fit_max, paper_max);
+  EXPECT_GT(filter_max, 6.0) << filter["summary"].dump();
+  // The paper's method does not use the fit: the same figures in both runs.
+  EXPECT_EQ(filter["summary"]["paper"], fit["summary"]["paper"]);
+}
+
 // A quick return experiment (3 kidnappings) with method "best": the target it imprints per view
 // direction lies near the true centre, every trial reports its kidnap-recovery fields, and the
 // filter finds the robot again after most kidnappings. Measured (seed 1): target 0.03 m off;

@@ -38,6 +38,9 @@ options:
                              model; return: Monte Carlo localization (docs/eval.md)
   --look-around DEG   heading experiments: the head pans to +-DEG at each position before the
                       front-facing frames (default 90; 0: front-facing frames only)
+  --axial-window N    heading experiments, best: the heading is fitted over the last N frames
+                      with the parallax of a step along the body's axis removed (default 40,
+                      since stop 16; 0: the heading filter alone, as before)
   --out DIR           output folder (default .)
   --quick             fewer samples (smoke runs and tests)
   --no-plot           do not draw the PNG
@@ -207,6 +210,12 @@ int main(int argc, char** argv) {
       config.out_dir = value();
     } else if (a == "--look-around") {
       config.look_around_deg = ParseDouble(a, value());
+    } else if (a == "--axial-window") {
+      const double n = ParseDouble(a, value());
+      if (!(n == 0 || (n >= 3 && n <= 10000 && n == std::floor(n)))) {
+        Die("--axial-window must be 0 or a whole number of frames from 3 to 10000");
+      }
+      config.axial_window_frames = static_cast<int>(n);
     } else if (a == "--quick") {
       config.quick = true;
     } else if (a == "--no-plot") {

@@ -1,5 +1,6 @@
 #include "tools/eval/experiments.h"
 
+#include <Eigen/Dense>
 #include <algorithm>
 #include <array>
 #include <cmath>
@@ -10,15 +11,14 @@
 #include <sstream>
 #include <stdexcept>
 
-#include <Eigen/Dense>
-
 #include "core/alignment.h"
+#include "core/appearance_model.h"
+#include "core/axial_parallax.h"
 #include "core/bearing_refinement.h"
 #include "core/heading_filter.h"
-#include "core/appearance_model.h"
 #include "core/mcl.h"
-#include "core/view_target.h"
 #include "core/spot_depth.h"
+#include "core/view_target.h"
 #include "sim/image_io.h"
 #include "sim/kinematics.h"
 #include "sim/renderer.h"
@@ -123,10 +123,21 @@ class PaperOrientation : public OrientationMethod {
 // histogram filter predicted with the odometry's heading changes. The belief survives a bad
 // frame and the two peaks of a symmetric room. A kidnapping the odometry did not see shows as a
 // frame that the belief explains worse than a uniform belief would: then the filter starts over.
+// Since stop 16 (axial_window > 0) the heading is the fit over the last frames' refined bearings
+// with the parallax of a step along the body's axis removed (core::AxialParallaxFit), and the
+// filter fuses each frame's curve shifted by that parallax; the filter's estimate stands in
+// while the fit has too few frames.
 class BestOrientation : public OrientationMethod {
  public:
-  explicit BestOrientation(const core::PanoramaModel& model)
-      : model_(model, core::AlignmentOptions{}), filter_(FilterOptions()) {}
+  BestOrientation(const core::PanoramaModel& model, int axial_window)
+      : model_(model, core::AlignmentOptions{}), filter_(FilterOptions()) {
+    if (axial_window > 0) {
+      core::AxialParallaxOptions o;
+      o.window_frames = axial_window;
+      o.min_frames = std::min(o.min_frames, axial_window);
+      axial_.emplace(o);
+    }
+  }
 
   static core::HeadingFilterOptions FilterOptions() {
     core::HeadingFilterOptions o;
@@ -140,22 +151,42 @@ class BestOrientation : public OrientationMethod {
         core::Align(features, model_, core::AlignmentOptions{}, /*keep_matrix=*/false);
     if (!a.valid) return last_;
     const core::RefinedBearing rb = core::RefineBearing(a, filter_.options().bearing);
-    if (updates_ > 0 && filter_.PredictiveRatio(a.offset_log_likelihood, odom_heading_rad,
-                                                filter_.options().bearing.temperature,
-                                                a.snr) < kKidnapRatio) {
+    // The frame's parallax by the fit so far, removed from its curve: the filter's odometry
+    // heading for this frame is shifted by it.
+    const double view_az = core::ViewAzimuth(a.observed_sectors);
+    double parallax = 0.0;
+    if (axial_) {
+      const core::AxialParallaxEstimate before = axial_->Fit(odom_heading_rad);
+      if (before.valid) parallax = before.slope_rad * std::sin(view_az);
+    }
+    const double corrected_odom = odom_heading_rad - parallax;
+    if (updates_ > 0 &&
+        filter_.PredictiveRatio(a.offset_log_likelihood, corrected_odom,
+                                filter_.options().bearing.temperature, a.snr) < kKidnapRatio) {
+      // The fit's window is left alone: it is short, and in the child's room most restarts
+      // are false alarms of a belief made too sharp by biased frames (clearing the window on
+      // them made translation's first positions 1.5-5 degrees worse).
       filter_.Reset();
       ++resets_;
     }
-    if (filter_.Update(a.offset_log_likelihood, odom_heading_rad,
+    if (filter_.Update(a.offset_log_likelihood, corrected_odom,
                        filter_.options().bearing.temperature, std::nullopt, a.snr)) {
       ++updates_;
     }
     const core::HeadingEstimate h = filter_.Estimate();
     last_.valid = true;
     last_.heading_deg = core::WrapDeg(h.heading_rad / kDeg);
+    last_.sigma_deg = h.mode_sigma_rad / kDeg;
+    if (axial_ && rb.valid) {
+      axial_->Add(odom_heading_rad + rb.rotation_deg * kDeg, odom_heading_rad, view_az,
+                  rb.sigma_deg * kDeg);
+      if (const core::AxialParallaxEstimate e = axial_->Fit(odom_heading_rad); e.valid) {
+        last_.heading_deg = core::WrapDeg(e.heading_rad / kDeg);
+        last_.sigma_deg = e.sigma_rad / kDeg;
+      }
+    }
     last_.snr = a.snr;
     last_.confidence = core::ConfidenceFromSnr(a.snr);
-    last_.sigma_deg = h.mode_sigma_rad / kDeg;
     last_.frame_sigma_deg = rb.sigma_deg;
     return last_;
   }
@@ -168,14 +199,17 @@ class BestOrientation : public OrientationMethod {
   Estimate last_;
   int updates_ = 0;
   int resets_ = 0;
+  std::optional<core::AxialParallaxFit> axial_;
 };
 
 // The paper's method uses the spot as the paper learned it; "best" the drift-corrected model of
 // the same scan.
 std::unique_ptr<OrientationMethod> MakeOrientation(const std::string& method,
-                                                   const LearnedSpot& spot) {
+                                                   const LearnedSpot& spot, int axial_window) {
   if (method == "paper") return std::make_unique<PaperOrientation>(spot.model);
-  if (method == "best") return std::make_unique<BestOrientation>(spot.corrected_model);
+  if (method == "best") {
+    return std::make_unique<BestOrientation>(spot.corrected_model, axial_window);
+  }
   throw std::invalid_argument("unknown method '" + method + "'");
 }
 
@@ -291,6 +325,7 @@ json Header(const std::string& experiment, const sim::World& world, const Experi
   j["world"] = world.name;
   j["seed"] = c.seed;
   j["methods"] = c.methods;
+  if (experiment != "return") j["axial_window_frames"] = c.axial_window_frames;
   j["schema_version"] = 1;
   return j;
 }
@@ -298,7 +333,9 @@ json Header(const std::string& experiment, const sim::World& world, const Experi
 std::vector<std::unique_ptr<OrientationMethod>> MakeAll(const ExperimentConfig& c,
                                                         const LearnedSpot& spot) {
   std::vector<std::unique_ptr<OrientationMethod>> methods;
-  for (const auto& m : c.methods) methods.push_back(MakeOrientation(m, spot));
+  for (const auto& m : c.methods) {
+    methods.push_back(MakeOrientation(m, spot, c.axial_window_frames));
+  }
   return methods;
 }
 

@@ -22,6 +22,10 @@ struct ExperimentConfig {
   // Heading experiments: at each position the head pans to +-look_around_deg before the
   // front-facing frames (every method sees every frame); 0: front-facing frames only.
   double look_around_deg = 90.0;
+  // Heading experiments, best: the heading is fitted over this many last frames with the
+  // parallax of a step along the body's axis removed (core::AxialParallaxFit; since stop 16);
+  // 0: the heading filter's estimate alone, as before.
+  int axial_window_frames = 40;
   // translation
   double length_m = 0.0;                  // 0: the experiment's default for the world
   double offset_m = 0.0;                  // distance of the line from the spot
