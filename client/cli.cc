@@ -266,7 +266,9 @@ std::string FormatEvent(const proto::Event& e) {
           s << " " << FormatDeg(b.bearing_deg());
           if (b.bearing_sigma_deg() > 0) {
             s << " (refined " << FormatDeg(b.refined_bearing_deg()) << " +-"
-              << FormatDeg(b.bearing_sigma_deg()) << ")";
+              << FormatDeg(b.bearing_sigma_deg());
+            if (b.fitted_bearing_valid()) s << ", fitted " << FormatDeg(b.fitted_bearing_deg());
+            s << ")";
           }
           s << " snr " << b.snr() << " conf "
             << b.confidence() << " avg " << b.average_confidence();

@@ -132,6 +132,7 @@ std::string EngineOptions::Validate() const {
            l.position_method + "\"";
   }
   if (std::string e = l.mcl.Validate(); !e.empty()) return e;
+  if (std::string e = l.axial_parallax.Validate(); !e.empty()) return "localization." + e;
   if (std::string e = l.heading_filter_options.Validate(); !e.empty()) {
     return "localization.heading_filter " + e;
   }
@@ -598,6 +599,7 @@ proto::PoseEstimate Engine::PoseNow() const {
 }
 
 std::string Engine::ReloadSpots() {
+  axial_fits_.clear();  // a spot learned again has a new model
   auto listing = store_->ListSpots();
   if (!listing.ok()) return "cannot read the spots: " + listing.status().ToString();
   for (const auto& bad : listing->corrupt) {
@@ -1176,6 +1178,10 @@ void Engine::LocalizeStep(const RobotFrame& frame) {
   if (r.heading_rad) map_offset_rad_ = WrapRad(*r.heading_rad - frame.odometry.heading);
   proto::Event ev;
   auto* b = ev.mutable_bearing();
+  std::vector<int> seen;
+  seen.reserve(features.sectors.size());
+  for (const auto& o : features.sectors) seen.push_back(o.sector);
+  const double view_azimuth = core::ViewAzimuth(seen);
   for (auto& m : r.matches) {
     const auto& spot = localizer_->spots()[m.spot];
     if (m.valid) matched_last_frame_.push_back(spot.name);
@@ -1194,6 +1200,16 @@ void Engine::LocalizeStep(const RobotFrame& frame) {
         // odometry heading.
         sb->set_refined_bearing_deg(core::WrapDeg(rb.rotation_deg + frame.odometry.heading / kDeg));
         sb->set_bearing_sigma_deg(rb.sigma_deg);
+        core::AxialParallaxFit& fit =
+            axial_fits_.try_emplace(spot.name, options_.localization.axial_parallax).first->second;
+        fit.Add(rb.rotation_deg * kDeg + frame.odometry.heading, frame.odometry.heading,
+                view_azimuth, rb.sigma_deg * kDeg);
+        if (const core::AxialParallaxEstimate e = fit.Fit(frame.odometry.heading); e.valid) {
+          sb->set_fitted_bearing_valid(true);
+          sb->set_fitted_bearing_deg(core::WrapDeg(e.heading_rad / kDeg));
+          sb->set_fitted_bearing_std_deg(e.sigma_rad / kDeg);
+          sb->set_axial_parallax_deg(e.slope_rad / kDeg);
+        }
       }
     }
   }

@@ -6,6 +6,7 @@
 #include <cstdint>
 #include <deque>
 #include <functional>
+#include <map>
 #include <memory>
 #include <mutex>
 #include <optional>
@@ -14,6 +15,7 @@
 #include <vector>
 
 #include "core/alignment.h"
+#include "core/axial_parallax.h"
 #include "core/calibration_procedure.h"
 #include "core/color_calibration.h"
 #include "core/drift_correction.h"
@@ -123,6 +125,10 @@ struct EngineOptions {
     // weighted mean of the spots' HeadingFilter::PredictiveRatio) below this restarts the
     // filter from uniform (the value of core's heading experiments, docs/eval.md).
     double heading_kidnap_ratio = 0.1;
+    // Per spot, the heading fitted over the last frames' refined bearings with the parallax of a
+    // step along the body's axis removed (core/axial_parallax.h, docs/daemon.md "Fitted
+    // bearing"): BearingEvent.SpotBearing.fitted_bearing_*. Not in the config file.
+    core::AxialParallaxOptions axial_parallax;
   } localization;
 
   struct Goto {
@@ -310,6 +316,8 @@ class Engine : public Service {
   uint64_t heading_filter_updates_ = 0;   // since the last (re)start
   uint32_t heading_filter_restarts_ = 0;  // kidnappings detected in this run
   std::vector<core::BearingMode> frame_modes_, spot_modes_;  // scratch
+  // Per spot name: the axial-parallax fit of its refined bearings (emptied when spots reload).
+  std::map<std::string, core::AxialParallaxFit> axial_fits_;
   // The spot learned in this run that anchors odometry-based spot positions.
   struct Anchor {
     Eigen::Vector2d map_position;

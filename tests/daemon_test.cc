@@ -509,6 +509,20 @@ TEST_F(DaemonTest, FilteredHeadingFollowsTruthAndAKidnapping) {
     }
   }
   EXPECT_GT(sigmas, 45);  // both spots matched on most frames
+  // Spot a's axial-parallax fit (API 1.3) on its own spot follows the truth (measured, seed 1:
+  // 1.9 degrees off, the filter 1.1; a's model is off by its learning turn's drift).
+  auto fitted_a = [](const Frame& f) -> std::optional<double> {
+    for (const auto& b : f.bearing.spots()) {
+      if (b.spot_name() == "a" && b.matched() && b.fitted_bearing_valid()) {
+        EXPECT_GT(b.fitted_bearing_std_deg(), 0.0);
+        return b.fitted_bearing_deg();
+      }
+    }
+    return std::nullopt;
+  };
+  const std::optional<double> fit1 = fitted_a(settled.back());
+  ASSERT_TRUE(fit1.has_value());
+  EXPECT_LT(std::abs(AngleDiffDeg(*fit1, truth1)), 2.5) << "fitted " << *fit1;
   const Frame* on_a = nullptr;
   for (const auto& b : last.bearing.spots()) {
     if (b.spot_name() == "a" && b.matched()) on_a = &last;
@@ -541,6 +555,11 @@ TEST_F(DaemonTest, FilteredHeadingFollowsTruthAndAKidnapping) {
   EXPECT_LE(followed_at, 15) << "truth " << truth2 << ", filtered:" << trace.str();
   EXPECT_GT(after.back().pose.heading_filter_restarts(), restarts);
   EXPECT_LT(std::abs(AngleDiffDeg(after.back().pose.filtered_heading_deg(), truth2)), 2.0);
+  // The fit's 40-frame window holds only frames after the kidnapping by then: the truth again
+  // (measured: 1.0 degrees off), not the 120 degrees of the frames before.
+  const std::optional<double> fit2 = fitted_a(after.back());
+  ASSERT_TRUE(fit2.has_value());
+  EXPECT_LT(std::abs(AngleDiffDeg(*fit2, truth2)), 2.5) << "fitted " << *fit2;
 }
 
 // A robot carried to a new spot and turned on the way: the odometry does not see the turn, so
