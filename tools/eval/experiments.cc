@@ -151,15 +151,11 @@ class BestOrientation : public OrientationMethod {
         core::Align(features, model_, core::AlignmentOptions{}, /*keep_matrix=*/false);
     if (!a.valid) return last_;
     const core::RefinedBearing rb = core::RefineBearing(a, filter_.options().bearing);
-    // The frame's parallax by the fit so far, removed from its curve: the filter's odometry
-    // heading for this frame is shifted by it.
+    // The frame's parallax by the fit so far (the last frame's b: the slope does not depend on
+    // the odometry heading the fit is referred to), removed from its curve: the filter's
+    // odometry heading for this frame is shifted by it.
     const double view_az = core::ViewAzimuth(a.observed_sectors);
-    double parallax = 0.0;
-    if (axial_) {
-      const core::AxialParallaxEstimate before = axial_->Fit(odom_heading_rad);
-      if (before.valid) parallax = before.slope_rad * std::sin(view_az);
-    }
-    const double corrected_odom = odom_heading_rad - parallax;
+    const double corrected_odom = odom_heading_rad - axial_slope_rad_ * std::sin(view_az);
     if (updates_ > 0 &&
         filter_.PredictiveRatio(a.offset_log_likelihood, corrected_odom,
                                 filter_.options().bearing.temperature, a.snr) < kKidnapRatio) {
@@ -183,6 +179,7 @@ class BestOrientation : public OrientationMethod {
       if (const core::AxialParallaxEstimate e = axial_->Fit(odom_heading_rad); e.valid) {
         last_.heading_deg = core::WrapDeg(e.heading_rad / kDeg);
         last_.sigma_deg = e.sigma_rad / kDeg;
+        axial_slope_rad_ = e.slope_rad;
       }
     }
     last_.snr = a.snr;
@@ -200,6 +197,7 @@ class BestOrientation : public OrientationMethod {
   int updates_ = 0;
   int resets_ = 0;
   std::optional<core::AxialParallaxFit> axial_;
+  double axial_slope_rad_ = 0.0;  // b of the last valid fit
 };
 
 // The paper's method uses the spot as the paper learned it; "best" the drift-corrected model of
