@@ -549,6 +549,46 @@ TEST(MclTest, ParallaxLocalizesARobotTurningOnTheSpot) {
   EXPECT_GT(curve_only[n / 2], 2.0 * with_parallax[n / 2]);
 }
 
+// A sweeping view fits better in some directions than in others, at the true pose as
+// everywhere (in panoloc-eval's return experiment the log-likelihood at the true pose swings by
+// about 8 nats with the head's sweep of about 1 s). w_fast averages over about one sweep
+// (alpha_fast 0.03, 33 frames), so the swing is not taken for a kidnapping; at 0.1 (10 frames)
+// it followed the swing, and recovery replaced particles of a set that was right.
+TEST(MclTest, ASweepingViewIsNotTakenForAKidnapping) {
+  ParallaxWorld world;
+  const Eigen::Vector3d start(0.1, 0.1, 40.0 * kDeg);
+  auto run = [&](double alpha_fast, double* max_error_m) {
+    MclOptions o;
+    o.alpha_fast = alpha_fast;
+    MonteCarloLocalizer mcl(o);
+    mcl.InitializeAround(start, Eigen::Vector3d(0.05, 0.05, 3.0 * kDeg), ParallaxRoom());
+    Eigen::Vector3d truth = start;
+    const double odom0 = 0.5;
+    int injected = 0;
+    *max_error_m = 0.0;
+    for (int k = 0; k < 240; ++k) {
+      // The view swings +-90 degrees, 30 frames a sweep; the robot stays where it is.
+      const double heading = start.z() + 90.0 * kDeg * std::sin(2.0 * std::numbers::pi * k / 30.0);
+      mcl.Predict(Eigen::Vector3d(0.0, 0.0, WrapRad(heading - truth.z())));
+      truth.z() = heading;
+      const ParallaxWorld::Frame frame(world, truth, odom0 + heading - start.z());
+      EXPECT_TRUE(mcl.Update(frame.parallax()));
+      if (k >= 60) injected += mcl.last_injected();
+      *max_error_m = std::max(*max_error_m, PositionError(mcl.Estimate(), truth));
+    }
+    return injected;
+  };
+  double err_default = 0.0, err_fast = 0.0;
+  const int by_default = run(MclOptions{}.alpha_fast, &err_default);
+  const int fast = run(0.1, &err_fast);
+  std::cout << "over 180 frames of a sweeping view at the true pose, alpha_fast "
+            << MclOptions{}.alpha_fast << " replaced " << by_default
+            << " particles (largest position error " << err_default << " m), 0.1 " << fast << " ("
+            << err_fast << " m)\n";
+  EXPECT_LT(by_default, fast / 2);
+  EXPECT_LT(err_default, 0.25);
+}
+
 TEST(MclTest, ParallaxNeedsAllThreeFields) {
   ParallaxWorld world;
   const Eigen::Vector3d truth(0.2, 0.0, 100.0 * kDeg);

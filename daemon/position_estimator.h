@@ -122,9 +122,15 @@ struct MclEstimatorOptions {
   // term while the set is spread (parallax_confidence_above_spread_m), panoloc-eval's default
   // since stop 14, stays off: at 0.3 m the living-room demo ended 3 of seeds 1-6 SUCCESS against
   // 5 without it.
+  // The recovery's fast average keeps its rate of 0.1 (core's is 0.03 since stop 17, for
+  // panoloc-eval's return experiment): with 0.03 the living-room demo ended as well (12 of 12
+  // SUCCESS, median 0.080 m against 0.110 m, one run per seed), but in "tiny" the test suite's
+  // walk back never settled into an arrival (its estimate swung 0.01-0.08 m for 20 s) where
+  // with 0.1 it did (docs/daemon.md).
   core::MclOptions mcl = [] {
     core::MclOptions o;
     o.max_random_fraction = 0.03;
+    o.alpha_fast = 0.1;
     return o;
   }();
   // Parallax measurement (core::MclOptions, "Parallax"): with two or more spots whose learned
