@@ -116,8 +116,9 @@ TEST(ExperimentsTest, QuickTranslationInTheChildsRoomMeetsTheGoalWithTheAxialPar
 
 // A quick return experiment (3 kidnappings) with method "best": the target it imprints per view
 // direction lies near the true centre, every trial reports its kidnap-recovery fields, and the
-// filter finds the robot again after most kidnappings. Measured (seed 1): target 0.03 m off;
-// the estimate came within 0.3 m of the truth 2.9, 0.2 and 4.4 s after the three kidnappings.
+// filter finds the robot again after most kidnappings. Measured (seed 1, stop 17): target 0.06 m
+// off; the estimate came within 0.3 m of the truth 0.7, 0.5 and 1.3 s after the three
+// kidnappings (stop 16, alpha_fast 0.1: 0.03 m; 2.9, 0.2 and 4.4 s).
 TEST(ExperimentsTest, QuickReturnImprintsTheTargetNearTheCentreAndRecoversFromKidnappings) {
   ExperimentConfig c;
   c.quick = true;
@@ -125,6 +126,7 @@ TEST(ExperimentsTest, QuickReturnImprintsTheTargetNearTheCentreAndRecoversFromKi
   c.methods = {"best"};
   const nlohmann::json r = RunReturn(c, nullptr);
   ASSERT_EQ(r["experiment"], "return");
+  EXPECT_EQ(r["config"]["alpha_fast"].get<double>(), core::MclOptions{}.alpha_fast);
   const auto& target = r["config"]["target"];
   const auto& imprinted = r["best_target_estimate"];
   EXPECT_LT(std::hypot(imprinted[0].get<double>() - target[0].get<double>(),

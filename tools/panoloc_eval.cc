@@ -59,6 +59,8 @@ options:
                       return, best: the appearance confidence term joins the parallax
                       measurement while the particles' position spread is above M metres
                       (default 0.3, since stop 14; 0: never, as before)
+  --alpha-fast A      return, best: rate of the recovery's fast likelihood average (default
+                      0.03, about one head sweep, since stop 17; 0.1 before)
   --manifest CSV      panoset: a panorama set "image,x_m,y_m,yaw_deg"
   -h, --help          this text
 )";
@@ -239,6 +241,15 @@ int main(int argc, char** argv) {
     } else if (a == "--confidence-spread") {
       config.confidence_spread_m = ParseDouble(a, value());
       if (!(config.confidence_spread_m >= 0.0)) Die("--confidence-spread must be >= 0");
+    } else if (a == "--alpha-fast") {
+      config.alpha_fast = ParseDouble(a, value());
+      const double slow = panoloc::core::MclOptions{}.alpha_slow;
+      if (!(config.alpha_fast > slow && config.alpha_fast <= 1.0)) {
+        std::ostringstream m;
+        m << "--alpha-fast must be above the slow average's rate " << slow << " and at most 1, got "
+          << config.alpha_fast;
+        Die(m.str());
+      }
     } else if (a == "--manifest") {
       config.manifest = value();
     } else {

@@ -754,7 +754,8 @@ json RunReturn(const ExperimentConfig& config, const ProgressFn& progress) {
                    {"recovered_hold_frames", kRecoveredHoldFrames},
                    {"parallax_scale", config.parallax_scale},
                    {"camera_offset", config.camera_offset},
-                   {"confidence_spread_m", config.confidence_spread_m}};
+                   {"confidence_spread_m", config.confidence_spread_m},
+                   {"alpha_fast", config.alpha_fast}};
   out["samples"] = json::array();
   for (const std::string& method : config.methods) {
     const bool best = method == "best";
@@ -816,6 +817,7 @@ json RunReturn(const ExperimentConfig& config, const ProgressFn& progress) {
     core::MclOptions mo;
     mo.seed = config.seed * 2654435761u + 17;
     mo.parallax_confidence_above_spread_m = config.confidence_spread_m;
+    mo.alpha_fast = config.alpha_fast;
     core::MonteCarloLocalizer mcl(mo);
     core::MapBounds bounds{world->min_corner(), world->max_corner()};
     if (best) {

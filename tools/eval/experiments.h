@@ -5,11 +5,11 @@
 // docs/eval.md): {experiment, world, seed, methods, config, samples[], summary{method: {...}}}.
 
 #include <cstdint>
+#include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
 
-#include <nlohmann/json.hpp>
-
+#include "core/mcl.h"
 #include "tools/eval/runner.h"
 
 namespace panoloc::eval {
@@ -47,6 +47,9 @@ struct ExperimentConfig {
   // particles' position spread is above this, metres (core::MclOptions::
   // parallax_confidence_above_spread_m; 0: never, as before stop 14).
   double confidence_spread_m = 0.3;
+  // return, best: the rate of the recovery's fast likelihood average (core::MclOptions::
+  // alpha_fast; core's default since stop 17, 0.1 before: docs/results.md).
+  double alpha_fast = core::MclOptions{}.alpha_fast;
   // panoset
   std::string manifest;                   // empty: a synthetic set rendered from `world`
   std::string out_dir = ".";              // where a synthetic panorama set is written
