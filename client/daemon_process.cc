@@ -10,8 +10,26 @@
 #include <cerrno>
 #include <cstring>
 #include <filesystem>
+#include <fstream>
+#include <iterator>
 
 namespace panoloc::client {
+
+namespace {
+
+// What a file holds from byte `from` on, at most its last `max_chars`, without the trailing
+// newlines; "" when it cannot be read.
+std::string FileTail(const std::string& path, std::uintmax_t from, std::size_t max_chars) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return "";
+  in.seekg(static_cast<std::streamoff>(from));
+  std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  while (!text.empty() && (text.back() == '\n' || text.back() == '\r')) text.pop_back();
+  if (text.size() > max_chars) text = "..." + text.substr(text.size() - max_chars);
+  return text;
+}
+
+}  // namespace
 
 std::string FindDaemonBinary() {
   std::error_code ec;
@@ -32,6 +50,13 @@ Status DaemonProcess::Start(const std::string& binary, const std::vector<std::st
                             std::chrono::milliseconds timeout,
                             std::unique_ptr<DaemonProcess>* out, bool quiet,
                             const std::string& stderr_path) {
+  // Where the daemon's messages of this start begin in stderr_path (it is appended to).
+  std::uintmax_t log_start = 0;
+  if (quiet && !stderr_path.empty()) {
+    std::error_code ec;
+    log_start = std::filesystem::file_size(stderr_path, ec);
+    if (ec) log_start = 0;
+  }
   int pipe_fds[2];
   if (::pipe2(pipe_fds, O_CLOEXEC) != 0) {
     return {proto::Status::INTERNAL, std::string("pipe: ") + std::strerror(errno)};
@@ -88,9 +113,18 @@ Status DaemonProcess::Start(const std::string& binary, const std::vector<std::st
   const std::string prefix = "listening on ";
   if (!done || line.rfind(prefix, 0) != 0) {
     proc->Stop(std::chrono::milliseconds(2000));
-    return {proto::Status::UNAVAILABLE,
-            "panolocd (" + binary + ") did not come up" +
-                (line.empty() ? std::string(" (see its messages above)") : ": '" + line + "'")};
+    std::string why = line.empty() ? "" : ": '" + line + "'";
+    if (!quiet) {
+      if (line.empty()) why = " (see its messages above)";
+    } else if (stderr_path.empty()) {
+      why += " (its messages were discarded)";
+    } else if (const std::string said = FileTail(stderr_path, log_start, 2000); !said.empty()) {
+      // Its messages went to the log: say what it said (e.g. the bad configuration key).
+      why += ": " + said;
+    } else {
+      why += " (nothing in " + stderr_path + ")";
+    }
+    return {proto::Status::UNAVAILABLE, "panolocd (" + binary + ") did not come up" + why};
   }
   const std::string endpoint = line.substr(prefix.size());
   const auto colon = endpoint.rfind(':');

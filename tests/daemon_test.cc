@@ -943,6 +943,21 @@ TEST_F(DaemonTest, MemorizeWithMclTurnsOnceAndKeepsTheViewDirections) {
 
 // ---- the CLI ----
 
+// A configuration the daemon refuses: the demo's message says what the daemon said (its
+// messages go to the log file, not to the terminal), so the user sees the bad key at once.
+TEST_F(DaemonTest, DemoWithABadConfigurationKeySaysWhichKey) {
+  const std::string dir = NewDir(false);
+  const std::string path = dir + "/bad.conf";
+  std::ofstream(path) << "go_to { final_steps: 2 bogus_key: 3 }\n";
+  const RunResult r =
+      RunCommand(std::string(PANOLOC_PATH) + " demo --world tiny --daemon " + PANOLOCD_PATH +
+                 " --config " + path + " --data-dir " + dir + "/data");
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_NE(r.output.find("did not come up: panolocd: " + path), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("bogus_key"), std::string::npos) << r.output;
+  EXPECT_EQ(r.output.find("see its messages above"), std::string::npos) << r.output;
+}
+
 TEST_F(DaemonTest, CliExitCodes) {
   const std::string cli = PANOLOC_PATH;
   EXPECT_EQ(RunCommand(cli + " --help").exit_code, 0);
