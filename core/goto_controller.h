@@ -53,6 +53,10 @@ class GotoController {
   double best_distance_m() const {
     return started_ ? best_distance_ : std::numeric_limits<double>::infinity();
   }
+  // Seconds from the update that set best_distance_m() to `time_s`; 0 before the first Update.
+  double seconds_without_progress(double time_s) const {
+    return started_ ? time_s - best_time_ : 0.0;
+  }
 
  private:
   GotoOptions options_;

@@ -69,6 +69,7 @@ TEST(GotoControllerTest, RemembersTheBestDistance) {
   o.progress_min_m = 0.02;
   GotoController c(o);
   EXPECT_TRUE(std::isinf(c.best_distance_m()));
+  EXPECT_DOUBLE_EQ(c.seconds_without_progress(5.0), 0.0);
   c.Update(Eigen::Vector2d(0.5, 0), 0.0, 0.0);
   EXPECT_DOUBLE_EQ(c.best_distance_m(), 0.5);
   c.Update(Eigen::Vector2d(0.2, 0), 0.0, 0.2);
@@ -76,8 +77,12 @@ TEST(GotoControllerTest, RemembersTheBestDistance) {
   EXPECT_DOUBLE_EQ(c.best_distance_m(), 0.2);
   c.Update(Eigen::Vector2d(0.19, 0), 0.0, 0.6);
   EXPECT_DOUBLE_EQ(c.best_distance_m(), 0.2);
+  // The clock runs from the update that set the best (0.2 s), not from the last update.
+  EXPECT_DOUBLE_EQ(c.seconds_without_progress(0.6), 0.4);
+  EXPECT_DOUBLE_EQ(c.seconds_without_progress(2.2), 2.0);
   c.Reset();
   EXPECT_TRUE(std::isinf(c.best_distance_m()));
+  EXPECT_DOUBLE_EQ(c.seconds_without_progress(2.2), 0.0);
 }
 
 // The body sees the target 1 m ahead in the map (heading 90 deg there) while its odometry reads

@@ -179,6 +179,7 @@ std::string ApplyConfigText(const std::string& text, const std::string& filename
   PANOLOC_SET(g, final_look_s, eg.final_approach.look_s);
   PANOLOC_SET(g, final_tolerance_m, eg.final_approach.tolerance_m);
   PANOLOC_SET(g, final_no_progress_m, eg.final_no_progress_m);
+  PANOLOC_SET(g, final_handover_s, eg.final_handover_s);
   PANOLOC_SET(g, no_estimate_timeout_s, eg.no_estimate_timeout_s);
   PANOLOC_SET(g, progress_interval_s, eg.progress_interval_s);
   PANOLOC_SET(g, settle_s, eg.settle_s);

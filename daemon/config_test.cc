@@ -217,6 +217,7 @@ TEST(ConfigTest, TheExampleConfigParsesSetsEveryFieldAndKeepsTheDefaults) {
   EXPECT_DOUBLE_EQ(a.go_to.final_approach.look_s, b.go_to.final_approach.look_s);
   EXPECT_DOUBLE_EQ(a.go_to.final_approach.tolerance_m, b.go_to.final_approach.tolerance_m);
   EXPECT_DOUBLE_EQ(a.go_to.final_no_progress_m, b.go_to.final_no_progress_m);
+  EXPECT_DOUBLE_EQ(a.go_to.final_handover_s, b.go_to.final_handover_s);
   EXPECT_DOUBLE_EQ(a.go_to.settle_max_s, b.go_to.settle_max_s);
   EXPECT_DOUBLE_EQ(a.go_to.settle_s, b.go_to.settle_s);
   EXPECT_DOUBLE_EQ(a.idle_time_factor, b.idle_time_factor);

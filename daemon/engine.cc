@@ -148,6 +148,7 @@ std::string EngineOptions::Validate() const {
   if (!(go_to.final_approach.look_s > 0)) return "go_to.final_look_s must be > 0";
   if (!(go_to.final_approach.tolerance_m >= 0)) return "go_to.final_tolerance_m must be >= 0";
   if (!(go_to.final_no_progress_m >= 0)) return "go_to.final_no_progress_m must be >= 0";
+  if (!(go_to.final_handover_s > 0)) return "go_to.final_handover_s must be > 0";
   if (!(go_to.progress_interval_s >= 0)) return "go_to.progress_interval_s must be >= 0";
   if (!(go_to.settle_s >= 0)) return "go_to.settle_s must be >= 0";
   if (!(go_to.update_interval_s >= 0)) return "go_to.update_interval_s must be >= 0";
@@ -209,6 +210,7 @@ struct Engine::Goal {
   bool controller_started = false;  // the settle period is over
   // The final approach (mcl; go_to.final_*): looking (no step controller) or walking a step.
   bool final_phase = false;
+  std::string walk_end;  // how the walk before it ended, for the result
   int final_steps = 0;  // steps walked
   double final_look_start_s = 0.0;
   int final_looks = 0;  // frames of the current look with an estimate
@@ -1316,15 +1318,25 @@ void Engine::GotoStep(const RobotFrame& frame) {
   const core::GotoOptions& co = mcl ? options_.go_to.mcl_controller : options_.go_to.controller;
   // A walk without progress that came within final_no_progress_m of the target (its best
   // estimate, not the last: near the target the estimate swings by 0.2-0.4 m from one second to
-  // the next) hands over to the final approach, whose pooled looks decide.
-  const bool final_approach =
-      mcl && options_.go_to.final_approach.max_steps > 0 &&
-      (d.status == core::GotoStatus::kArrived ||
-       (d.status == core::GotoStatus::kNoProgress &&
-        g.controller->best_distance_m() <= options_.go_to.final_no_progress_m));
+  // the next) hands over to the final approach, whose pooled looks decide: after
+  // final_handover_s without progress, or the controller's whole window if that is shorter.
+  const bool stalled_near =
+      g.controller->best_distance_m() <= options_.go_to.final_no_progress_m &&
+      (d.status == core::GotoStatus::kNoProgress ||
+       (d.status == core::GotoStatus::kRunning &&
+        g.controller->seconds_without_progress(frame.time_s) >= options_.go_to.final_handover_s));
+  const bool final_approach = mcl && options_.go_to.final_approach.max_steps > 0 &&
+                              (d.status == core::GotoStatus::kArrived || stalled_near);
   if (final_approach) {
     robot_->SetBody({});
     g.final_phase = true;
+    const std::string at = Fixed(frame.time_s - g.start_time_s, 1) + " s";
+    g.walk_end = d.status == core::GotoStatus::kArrived
+                     ? "the walk arrived at " + at
+                     : "the walk handed over at " + at + " after " +
+                           Fixed(g.controller->seconds_without_progress(frame.time_s), 1) +
+                           " s without progress (best " + Fixed(g.controller->best_distance_m()) +
+                           " m)";
     g.final_look_start_s = frame.time_s;
     return;
   }
@@ -1427,9 +1439,10 @@ void Engine::FinalApproachStep(const RobotFrame& frame) {
       return FinishGoal(proto::GoalInfo::ABORTED,
                         "final approach did not converge: " + averaged + "; more than " +
                             Fixed(options_.go_to.final_no_progress_m) +
-                            " m (go_to.final_no_progress_m) after go_to.final_steps steps");
+                            " m (go_to.final_no_progress_m) after go_to.final_steps steps; " +
+                            g.walk_end);
     }
-    return FinishGoal(proto::GoalInfo::SUCCEEDED, "arrived: " + averaged);
+    return FinishGoal(proto::GoalInfo::SUCCEEDED, "arrived: " + averaged + "; " + g.walk_end);
   }
   g.step_goal = *pooled;
   g.step_controller = std::make_unique<core::GotoController>(

@@ -308,6 +308,36 @@ TEST_F(DaemonTest, DemoWithMcl) {
   EXPECT_LT(largest, 1.0) << out;
 }
 
+// A walk that stops making progress near the target hands over to the final approach after
+// go_to.final_handover_s, not after the controller's whole progress window: with an arrival
+// radius no estimate meets and a window as long as the timeout, the walk could otherwise only
+// end by the timeout (60 s).
+TEST_F(DaemonTest, AWalkStalledNearTheTargetHandsOverToTheFinalApproach) {
+  const std::string dir = NewDir(false);
+  std::string config = FastConfigWithMethod("mcl");
+  const std::string window = "progress_window_s: 20";
+  config.replace(config.find(window), window.size(),
+                 "progress_window_s: 60 mcl_arrival_radius_m: 0.001 final_handover_s: 2");
+  const std::string path = dir + "/handover.conf";
+  std::ofstream(path) << config;
+  const DemoRun d = RunDemo(path);
+  const std::string& out = d.run.output;
+  const auto line = out.rfind("goto centre: ");  // the goal's result, after "accepted"
+  ASSERT_NE(line, std::string::npos) << out;
+  const auto end = out.find('\n', line);
+  EXPECT_LT(out.find("final-approach steps", line), end) << out;
+  const auto handed = out.find("the walk handed over at ", line);
+  ASSERT_LT(handed, end) << out;
+  const double at_s = NumberAfter(out, "the walk handed over at ", line);
+  const double stalled_s = NumberAfter(out, " s after ", handed);
+  const double best_m = NumberAfter(out, "(best ", handed);
+  EXPECT_LT(at_s, 60.0) << out;
+  EXPECT_GE(stalled_s, 2.0) << out;
+  EXPECT_LT(stalled_s, 2.5) << out;  // the first controller update past 2 s (0.2 s apart)
+  EXPECT_LE(best_m, 0.25) << out;    // go_to.final_no_progress_m
+  EXPECT_EQ(out.find("timeout after"), std::string::npos) << out;
+}
+
 // What a user gets with no configuration: the daemon's defaults (mcl, drift-corrected learning
 // at 20 deg/s; about 20 s of wall time in "tiny"). Measured in "tiny": 0.067, 0.036 and 0.065 m
 // from the target for the fake robot's seeds 1-3 (stop 11), every scan drift-corrected from
