@@ -72,6 +72,9 @@ TEST(ConfigTest, BadValuesNameTheField) {
   s = DaemonSettings();
   err = ApplyConfigText("go_to { final_look_s: 0 }", "c.conf", &s);
   EXPECT_NE(err.find("go_to.final_look_s"), std::string::npos) << err;
+  s = DaemonSettings();
+  err = ApplyConfigText("go_to { final_handover_s: 0 }", "c.conf", &s);
+  EXPECT_NE(err.find("go_to.final_handover_s must be > 0"), std::string::npos) << err;
 }
 
 TEST(ConfigTest, ListenAddresses) {
