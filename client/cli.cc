@@ -2,6 +2,8 @@
 
 #include "client/cli.h"
 
+#include <google/protobuf/util/json_util.h>
+
 #include <algorithm>
 #include <cmath>
 #include <csignal>
@@ -13,8 +15,6 @@
 #include <iomanip>
 #include <iostream>
 #include <sstream>
-
-#include <google/protobuf/util/json_util.h>
 
 namespace panoloc::cli {
 
@@ -38,8 +38,7 @@ Args::Args(const std::vector<std::string>& argv, const std::map<std::string, int
       std::vector<std::string> vals;
       for (int k = 0; k < it->second; ++k) {
         if (i + 1 >= argv.size()) {
-          throw UsageError{"option '" + a + "' needs " + std::to_string(it->second) +
-                           " value(s)"};
+          throw UsageError{"option '" + a + "' needs " + std::to_string(it->second) + " value(s)"};
         }
         vals.push_back(argv[++i]);
       }
@@ -90,7 +89,8 @@ void ParseEndpoint(const std::string& text, std::string* host, uint16_t* port) {
     p = text.substr(close + 2);
   } else {
     const auto colon = text.rfind(':');
-    if (colon == std::string::npos) throw UsageError{"bad address '" + text + "': expected HOST:PORT"};
+    if (colon == std::string::npos)
+      throw UsageError{"bad address '" + text + "': expected HOST:PORT"};
     h = text.substr(0, colon);
     p = text.substr(colon + 1);
   }
@@ -129,7 +129,8 @@ std::unique_ptr<client::SocketClient> ConnectOrReport(const GlobalOptions& g,
 
 int Refused(const std::string& command, const client::Status& status) {
   std::cerr << "panoloc: " << command << ": " << status.ToString() << "\n";
-  if (status.code == proto::Status::UNAVAILABLE || status.code == proto::Status::DEADLINE_EXCEEDED) {
+  if (status.code == proto::Status::UNAVAILABLE ||
+      status.code == proto::Status::DEADLINE_EXCEEDED) {
     return kExitConnection;
   }
   return kExitRefused;
@@ -194,8 +195,7 @@ int WaitGoalAndReport(client::Client* c, uint64_t goal_id, const std::string& la
   const std::string state = proto::GoalInfo::State_Name(info.state());
   std::string lower = state;
   for (auto& ch : lower) ch = static_cast<char>(std::tolower(ch));
-  out << label << ": " << lower << (info.reason().empty() ? "" : ": " + info.reason())
-      << std::endl;
+  out << label << ": " << lower << (info.reason().empty() ? "" : ": " + info.reason()) << std::endl;
   return info.state() == proto::GoalInfo::SUCCEEDED ? kExitOk : kExitGoalFailed;
 }
 
@@ -222,13 +222,20 @@ std::string Json(const google::protobuf::Message& m) {
 
 const char* StateName(proto::EngineState s) {
   switch (s) {
-    case proto::ENGINE_STATE_IDLE: return "idle";
-    case proto::ENGINE_STATE_CALIBRATING: return "calibrating";
-    case proto::ENGINE_STATE_LEARNING: return "learning";
-    case proto::ENGINE_STATE_LOCALIZING: return "localizing";
-    case proto::ENGINE_STATE_GOING_TO_TARGET: return "going-to-target";
-    case proto::ENGINE_STATE_FAULT: return "fault";
-    default: return "unspecified";
+    case proto::ENGINE_STATE_IDLE:
+      return "idle";
+    case proto::ENGINE_STATE_CALIBRATING:
+      return "calibrating";
+    case proto::ENGINE_STATE_LEARNING:
+      return "learning";
+    case proto::ENGINE_STATE_LOCALIZING:
+      return "localizing";
+    case proto::ENGINE_STATE_GOING_TO_TARGET:
+      return "going-to-target";
+    case proto::ENGINE_STATE_FAULT:
+      return "fault";
+    default:
+      return "unspecified";
   }
 }
 
@@ -270,8 +277,8 @@ std::string FormatEvent(const proto::Event& e) {
             if (b.fitted_bearing_valid()) s << ", fitted " << FormatDeg(b.fitted_bearing_deg());
             s << ")";
           }
-          s << " snr " << b.snr() << " conf "
-            << b.confidence() << " avg " << b.average_confidence();
+          s << " snr " << b.snr() << " conf " << b.confidence() << " avg "
+            << b.average_confidence();
         } else {
           s << " unmatched";
         }
@@ -279,18 +286,20 @@ std::string FormatEvent(const proto::Event& e) {
       }
       break;
     }
-    case proto::Event::kPose: s << "pose: " << FormatPose(e.pose().pose()); break;
+    case proto::Event::kPose:
+      s << "pose: " << FormatPose(e.pose().pose());
+      break;
     case proto::Event::kState:
-      s << "state: " << StateName(e.state().state()) << " (was "
-        << StateName(e.state().previous()) << ")"
-        << (e.state().reason().empty() ? "" : ": " + e.state().reason());
+      s << "state: " << StateName(e.state().state()) << " (was " << StateName(e.state().previous())
+        << ")" << (e.state().reason().empty() ? "" : ": " + e.state().reason());
       break;
     case proto::Event::kGoalProgress: {
       const auto& p = e.goal_progress();
       s << "goal " << p.goal_id() << ": " << p.phase() << " "
         << static_cast<int>(100 * p.fraction() + 0.5) << "%";
       if (p.kind() == proto::GoalInfo::GO_TO) {
-        s << " distance " << p.distance_m() << " m bearing " << FormatDeg(p.bearing_to_target_deg());
+        s << " distance " << p.distance_m() << " m bearing "
+          << FormatDeg(p.bearing_to_target_deg());
       }
       break;
     }
@@ -298,7 +307,9 @@ std::string FormatEvent(const proto::Event& e) {
       s << "goal " << e.goal_result().goal_id() << " "
         << proto::GoalInfo::State_Name(e.goal_result().state()) << ": " << e.goal_result().reason();
       break;
-    default: s << "(unknown event)"; break;
+    default:
+      s << "(unknown event)";
+      break;
   }
   return s.str();
 }
@@ -326,51 +337,55 @@ bool WriteFileAtomically(const std::string& path, const std::string& bytes) {
 }
 
 void PrintSpot(std::ostream& out, const proto::SpotInfo& s) {
-  out << std::left << std::setw(20) << s.name() << std::right << std::fixed
-      << std::setprecision(2) << " at (" << s.x_m() << ", " << s.y_m()
-      << ") m, self confidence " << std::setprecision(3) << s.self_confidence() << "\n";
+  out << std::left << std::setw(20) << s.name() << std::right << std::fixed << std::setprecision(2)
+      << " at (" << s.x_m() << ", " << s.y_m() << ") m, self confidence " << std::setprecision(3)
+      << s.self_confidence() << "\n";
 }
 
 std::vector<Command> Commands() {
   std::vector<Command> cmds;
-  cmds.push_back({"status", "[--json]", "Show what the daemon is doing.", {{"json", 0}}, 0, 0,
-                  [](client::Client* c, const Args& a, const GlobalOptions&) {
-                    proto::GetStatusReply s;
-                    auto st = c->GetStatus(&s);
-                    if (!st.ok()) return Refused("status", st);
-                    if (a.has("json")) {
-                      std::cout << Json(s) << "\n";
-                      return kExitOk;
-                    }
-                    std::cout << std::fixed << std::setprecision(2)
-                              << "state:       " << StateName(s.state())
-                              << (s.state_reason().empty() ? "" : " (" + s.state_reason() + ")")
-                              << "\nrobot:       " << s.robot()
-                              << (s.realtime() ? ", real time" : "")
-                              << "\ncalibrated:  " << (s.calibrated() ? "yes" : "no")
-                              << " (camera gain " << s.camera().gain() << ", shutter "
-                              << s.camera().shutter() << ")"
-                              << "\nspots:       " << s.num_spots() << " (matching: "
-                              << s.matching_policy() << "; last frame matched "
-                              << s.matched_spots_size() << ")"
-                              << "\ntargets:     " << s.num_targets()
-                              << "\npose:        " << FormatPose(s.pose()) << " ["
-                              << s.position_method() << "]"
-                              << "\nframes:      " << s.frames() << ", robot time "
-                              << s.robot_time_s() << " s, " << std::setprecision(1)
-                              << s.frames_per_second() << " fps (" << s.time_factor()
-                              << "x real time)"
-                              << "\ngoal:        "
-                              << (s.active_goal_id() ? std::to_string(s.active_goal_id())
-                                                     : std::string("none"))
-                              << "\nsessions:    " << s.sessions() << "\ndaemon:      "
-                              << s.daemon_version() << "\n";
-                    return kExitOk;
-                  }});
-  cmds.push_back({"calibrate", "[--no-wait]",
+  cmds.push_back(
+      {"status",
+       "[--json]",
+       "Show what the daemon is doing.",
+       {{"json", 0}},
+       0,
+       0,
+       [](client::Client* c, const Args& a, const GlobalOptions&) {
+         proto::GetStatusReply s;
+         auto st = c->GetStatus(&s);
+         if (!st.ok()) return Refused("status", st);
+         if (a.has("json")) {
+           std::cout << Json(s) << "\n";
+           return kExitOk;
+         }
+         std::cout << std::fixed << std::setprecision(2) << "state:       " << StateName(s.state())
+                   << (s.state_reason().empty() ? "" : " (" + s.state_reason() + ")")
+                   << "\nrobot:       " << s.robot() << (s.realtime() ? ", real time" : "")
+                   << "\ncalibrated:  " << (s.calibrated() ? "yes" : "no") << " (camera gain "
+                   << s.camera().gain() << ", shutter " << s.camera().shutter() << ")"
+                   << "\nspots:       " << s.num_spots() << " (matching: " << s.matching_policy()
+                   << "; last frame matched " << s.matched_spots_size() << ")"
+                   << "\ntargets:     " << s.num_targets()
+                   << "\npose:        " << FormatPose(s.pose()) << " [" << s.position_method()
+                   << "]"
+                   << "\nframes:      " << s.frames() << ", robot time " << s.robot_time_s()
+                   << " s, " << std::setprecision(1) << s.frames_per_second() << " fps ("
+                   << s.time_factor() << "x real time)"
+                   << "\ngoal:        "
+                   << (s.active_goal_id() ? std::to_string(s.active_goal_id())
+                                          : std::string("none"))
+                   << "\nsessions:    " << s.sessions() << "\ndaemon:      " << s.daemon_version()
+                   << "\n";
+         return kExitOk;
+       }});
+  cmds.push_back({"calibrate",
+                  "[--no-wait]",
                   "Auto-shutter, collect pixels while turning the head, cluster colours (EM), "
                   "build and store the lookup table.",
-                  {{"no-wait", 0}}, 0, 0,
+                  {{"no-wait", 0}},
+                  0,
+                  0,
                   [](client::Client* c, const Args& a, const GlobalOptions& g) {
                     uint64_t id = 0;
                     auto s = c->StartCalibrate(&id);
@@ -381,28 +396,36 @@ std::vector<Command> Commands() {
                     }
                     return WaitGoalAndReport(c, id, "calibrate", g.timeout_s, std::cout);
                   }});
-  cmds.push_back({"learn-spot", "NAME [--at X Y] [--no-wait]",
-                  "Scan on the spot until every sector is covered and store its model. --at "
-                  "gives its position in metres (map frame); without it the position comes "
-                  "from odometry.",
-                  {{"at", 2}, {"no-wait", 0}}, 1, 1,
-                  [](client::Client* c, const Args& a, const GlobalOptions& g) {
-                    a.ExpectPositional(1, 1);
-                    std::optional<std::pair<double, double>> at;
-                    if (a.has("at")) {
-                      at = {ParseDouble(a.values("at")[0], "X"), ParseDouble(a.values("at")[1], "Y")};
-                    }
-                    uint64_t id = 0;
-                    auto s = c->StartLearnSpot(a.positional()[0], at, &id);
-                    if (!s.ok()) return Refused("learn-spot", s);
-                    if (a.has("no-wait")) {
-                      std::cout << id << "\n";
-                      return kExitOk;
-                    }
-                    return WaitGoalAndReport(c, id, "learn-spot " + a.positional()[0],
-                                             g.timeout_s, std::cout);
-                  }});
-  cmds.push_back({"spots", "[--json]", "List the learned spots.", {{"json", 0}}, 0, 0,
+  cmds.push_back(
+      {"learn-spot",
+       "NAME [--at X Y] [--no-wait]",
+       "Scan on the spot until every sector is covered and store its model. --at "
+       "gives its position in metres (map frame); without it the position comes "
+       "from odometry.",
+       {{"at", 2}, {"no-wait", 0}},
+       1,
+       1,
+       [](client::Client* c, const Args& a, const GlobalOptions& g) {
+         a.ExpectPositional(1, 1);
+         std::optional<std::pair<double, double>> at;
+         if (a.has("at")) {
+           at = {ParseDouble(a.values("at")[0], "X"), ParseDouble(a.values("at")[1], "Y")};
+         }
+         uint64_t id = 0;
+         auto s = c->StartLearnSpot(a.positional()[0], at, &id);
+         if (!s.ok()) return Refused("learn-spot", s);
+         if (a.has("no-wait")) {
+           std::cout << id << "\n";
+           return kExitOk;
+         }
+         return WaitGoalAndReport(c, id, "learn-spot " + a.positional()[0], g.timeout_s, std::cout);
+       }});
+  cmds.push_back({"spots",
+                  "[--json]",
+                  "List the learned spots.",
+                  {{"json", 0}},
+                  0,
+                  0,
                   [](client::Client* c, const Args& a, const GlobalOptions&) {
                     std::vector<proto::SpotInfo> spots;
                     auto s = c->ListSpots(&spots);
@@ -417,7 +440,12 @@ std::vector<Command> Commands() {
                     if (spots.empty() && !a.has("json")) std::cout << "no spots learned\n";
                     return kExitOk;
                   }});
-  cmds.push_back({"targets", "[--json]", "List the memorised targets.", {{"json", 0}}, 0, 0,
+  cmds.push_back({"targets",
+                  "[--json]",
+                  "List the memorised targets.",
+                  {{"json", 0}},
+                  0,
+                  0,
                   [](client::Client* c, const Args& a, const GlobalOptions&) {
                     std::vector<proto::TargetInfo> targets;
                     auto s = c->ListTargets(&targets);
@@ -429,7 +457,8 @@ std::vector<Command> Commands() {
                       }
                       std::cout << std::left << std::setw(20) << t.name() << std::right << " "
                                 << FormatPose(t.pose());
-                      if (t.num_views() > 0) std::cout << " (" << t.num_views() << " view directions)";
+                      if (t.num_views() > 0)
+                        std::cout << " (" << t.num_views() << " view directions)";
                       std::cout << "\n   confidences:";
                       for (const auto& sc : t.confidences()) {
                         std::cout << " " << sc.spot_name() << " " << std::setprecision(3)
@@ -440,8 +469,12 @@ std::vector<Command> Commands() {
                     if (targets.empty() && !a.has("json")) std::cout << "no targets memorised\n";
                     return kExitOk;
                   }});
-  cmds.push_back({"forget", "NAME [--target]",
-                  "Forget a spot (or, with --target, a target).", {{"target", 0}}, 1, 1,
+  cmds.push_back({"forget",
+                  "NAME [--target]",
+                  "Forget a spot (or, with --target, a target).",
+                  {{"target", 0}},
+                  1,
+                  1,
                   [](client::Client* c, const Args& a, const GlobalOptions&) {
                     a.ExpectPositional(1, 1);
                     auto s = a.has("target") ? c->ForgetTarget(a.positional()[0])
@@ -451,34 +484,46 @@ std::vector<Command> Commands() {
                               << a.positional()[0] << "'\n";
                     return kExitOk;
                   }});
-  cmds.push_back({"rename", "NAME NEW_NAME [--target]",
-                  "Rename a spot (or, with --target, a target).", {{"target", 0}}, 2, 2,
+  cmds.push_back({"rename",
+                  "NAME NEW_NAME [--target]",
+                  "Rename a spot (or, with --target, a target).",
+                  {{"target", 0}},
+                  2,
+                  2,
                   [](client::Client* c, const Args& a, const GlobalOptions&) {
                     a.ExpectPositional(2, 2);
                     const auto& p = a.positional();
-                    auto s = a.has("target") ? c->RenameTarget(p[0], p[1]) : c->RenameSpot(p[0], p[1]);
+                    auto s =
+                        a.has("target") ? c->RenameTarget(p[0], p[1]) : c->RenameSpot(p[0], p[1]);
                     if (!s.ok()) return Refused("rename", s);
                     std::cout << "renamed '" << p[0] << "' to '" << p[1] << "'\n";
                     return kExitOk;
                   }});
-  cmds.push_back({"memorize-target", "NAME [--overwrite]",
-                  "Memorise the spot confidences seen here (and the pose estimate) as a target.\n"
-                  "With position_method \"mcl\" the robot turns once in place to keep the estimate\n"
-                  "per view direction.",
-                  {{"overwrite", 0}}, 1, 1,
-                  [](client::Client* c, const Args& a, const GlobalOptions&) {
-                    a.ExpectPositional(1, 1);
-                    proto::TargetInfo t;
-                    auto s = c->MemorizeTarget(a.positional()[0], a.has("overwrite"), &t);
-                    if (!s.ok()) return Refused("memorize-target", s);
-                    std::cout << "memorised target '" << t.name() << "': " << FormatPose(t.pose());
-                    if (t.num_views() > 0) std::cout << " (" << t.num_views() << " view directions)";
-                    std::cout << "\n";
-                    return kExitOk;
-                  }});
-  cmds.push_back({"goto", "NAME [--no-wait]",
+  cmds.push_back(
+      {"memorize-target",
+       "NAME [--overwrite]",
+       "Memorise the spot confidences seen here (and the pose estimate) as a target.\n"
+       "With position_method \"mcl\" the robot turns once in place to keep the estimate\n"
+       "per view direction.",
+       {{"overwrite", 0}},
+       1,
+       1,
+       [](client::Client* c, const Args& a, const GlobalOptions&) {
+         a.ExpectPositional(1, 1);
+         proto::TargetInfo t;
+         auto s = c->MemorizeTarget(a.positional()[0], a.has("overwrite"), &t);
+         if (!s.ok()) return Refused("memorize-target", s);
+         std::cout << "memorised target '" << t.name() << "': " << FormatPose(t.pose());
+         if (t.num_views() > 0) std::cout << " (" << t.num_views() << " view directions)";
+         std::cout << "\n";
+         return kExitOk;
+       }});
+  cmds.push_back({"goto",
+                  "NAME [--no-wait]",
                   "Walk to a memorised target or a learned spot until arrival.",
-                  {{"no-wait", 0}}, 1, 1,
+                  {{"no-wait", 0}},
+                  1,
+                  1,
                   [](client::Client* c, const Args& a, const GlobalOptions& g) {
                     a.ExpectPositional(1, 1);
                     uint64_t id = 0;
@@ -491,7 +536,12 @@ std::vector<Command> Commands() {
                     return WaitGoalAndReport(c, id, "goto " + a.positional()[0], g.timeout_s,
                                              std::cout);
                   }});
-  cmds.push_back({"cancel", "GOAL_ID", "Cancel a running goal.", {}, 1, 1,
+  cmds.push_back({"cancel",
+                  "GOAL_ID",
+                  "Cancel a running goal.",
+                  {},
+                  1,
+                  1,
                   [](client::Client* c, const Args& a, const GlobalOptions&) {
                     a.ExpectPositional(1, 1);
                     const uint64_t id = ParseUint(a.positional()[0], "GOAL_ID");
@@ -500,8 +550,12 @@ std::vector<Command> Commands() {
                     std::cout << "cancel requested for goal " << id << "\n";
                     return kExitOk;
                   }});
-  cmds.push_back({"result", "GOAL_ID [--json]", "Show the state or result of a recent goal.",
-                  {{"json", 0}}, 1, 1,
+  cmds.push_back({"result",
+                  "GOAL_ID [--json]",
+                  "Show the state or result of a recent goal.",
+                  {{"json", 0}},
+                  1,
+                  1,
                   [](client::Client* c, const Args& a, const GlobalOptions&) {
                     a.ExpectPositional(1, 1);
                     proto::GoalInfo info;
@@ -518,43 +572,56 @@ std::vector<Command> Commands() {
                     }
                     return kExitOk;
                   }});
-  cmds.push_back({"watch", "[--json] [--count N] [--topics LIST]",
-                  "Print live events: bearing (refined +- sigma), SNR and confidence per spot, the pose "
-                  "with the filtered heading, state "
-                  "changes and goals. LIST is a comma-separated subset of "
-                  "bearing,pose,state,goals (default all). Ctrl-C stops.",
-                  {{"json", 0}, {"count", 1}, {"topics", 1}}, 0, 0,
-                  [](client::Client* c, const Args& a, const GlobalOptions&) {
-                    std::vector<proto::SubscribeRequest::Topic> topics;
-                    std::string list =
-                        a.has("topics") ? a.values("topics")[0] : "bearing,pose,state,goals";
-                    std::stringstream ss(list);
-                    for (std::string t; std::getline(ss, t, ',');) {
-                      if (t == "bearing") topics.push_back(proto::SubscribeRequest::BEARING);
-                      else if (t == "pose") topics.push_back(proto::SubscribeRequest::POSE);
-                      else if (t == "state") topics.push_back(proto::SubscribeRequest::STATE);
-                      else if (t == "goals") topics.push_back(proto::SubscribeRequest::GOALS);
-                      else throw UsageError{"unknown topic '" + t + "'"};
-                    }
-                    const uint64_t count = a.has("count") ? ParseUint(a.values("count")[0], "N") : 0;
-                    auto s = c->Subscribe(topics);
-                    if (!s.ok()) return Refused("watch", s);
-                    uint64_t n = 0;
-                    while (!g_interrupted && (count == 0 || n < count)) {
-                      proto::Event e;
-                      if (!c->NextEvent(&e, 250ms)) {
-                        if (!c->connected()) {
-                          std::cerr << "panoloc: watch: connection lost\n";
-                          return kExitConnection;
-                        }
-                        continue;
-                      }
-                      std::cout << (a.has("json") ? Json(e) : FormatEvent(e)) << std::endl;
-                      ++n;
-                    }
-                    return kExitOk;
-                  }});
-  cmds.push_back({"export", "NAME FILE", "Write a spot's model to FILE (a spot file).", {}, 2, 2,
+  cmds.push_back(
+      {"watch",
+       "[--json] [--count N] [--topics LIST]",
+       "Print live events: bearing (refined +- sigma), SNR and confidence per spot, the pose "
+       "with the filtered heading, state "
+       "changes and goals. LIST is a comma-separated subset of "
+       "bearing,pose,state,goals (default all). Ctrl-C stops.",
+       {{"json", 0}, {"count", 1}, {"topics", 1}},
+       0,
+       0,
+       [](client::Client* c, const Args& a, const GlobalOptions&) {
+         std::vector<proto::SubscribeRequest::Topic> topics;
+         std::string list = a.has("topics") ? a.values("topics")[0] : "bearing,pose,state,goals";
+         std::stringstream ss(list);
+         for (std::string t; std::getline(ss, t, ',');) {
+           if (t == "bearing")
+             topics.push_back(proto::SubscribeRequest::BEARING);
+           else if (t == "pose")
+             topics.push_back(proto::SubscribeRequest::POSE);
+           else if (t == "state")
+             topics.push_back(proto::SubscribeRequest::STATE);
+           else if (t == "goals")
+             topics.push_back(proto::SubscribeRequest::GOALS);
+           else
+             throw UsageError{"unknown topic '" + t + "'"};
+         }
+         const uint64_t count = a.has("count") ? ParseUint(a.values("count")[0], "N") : 0;
+         auto s = c->Subscribe(topics);
+         if (!s.ok()) return Refused("watch", s);
+         uint64_t n = 0;
+         while (!g_interrupted && (count == 0 || n < count)) {
+           proto::Event e;
+           if (!c->NextEvent(&e, 250ms)) {
+             if (!c->connected()) {
+               std::cerr << "panoloc: watch: connection lost\n";
+               return kExitConnection;
+             }
+             continue;
+           }
+           std::cout << (a.has("json") ? Json(e) : FormatEvent(e)) << std::endl;
+           ++n;
+         }
+         return kExitOk;
+       }});
+  cmds.push_back({"export",
+                  "NAME FILE",
+                  "Write a spot's model to FILE (a spot file).",
+                  {},
+                  2,
+                  2,
                   [](client::Client* c, const Args& a, const GlobalOptions&) {
                     a.ExpectPositional(2, 2);
                     std::string bytes;
@@ -568,9 +635,12 @@ std::vector<Command> Commands() {
                               << a.positional()[1] << " (" << bytes.size() << " bytes)\n";
                     return kExitOk;
                   }});
-  cmds.push_back({"import", "FILE [--name NAME]",
+  cmds.push_back({"import",
+                  "FILE [--name NAME]",
                   "Store the spot in FILE (from export), under its own name or NAME.",
-                  {{"name", 1}}, 1, 1,
+                  {{"name", 1}},
+                  1,
+                  1,
                   [](client::Client* c, const Args& a, const GlobalOptions&) {
                     a.ExpectPositional(1, 1);
                     std::string bytes;
@@ -585,10 +655,13 @@ std::vector<Command> Commands() {
                     PrintSpot(std::cout, info);
                     return kExitOk;
                   }});
-  cmds.push_back({"sim", "teleport X Y HEADING_DEG | pose",
+  cmds.push_back({"sim",
+                  "teleport X Y HEADING_DEG | pose",
                   "Fake robot only: move the robot without telling its odometry (the paper's "
                   "kidnapping), or print its true pose (world frame).",
-                  {}, 1, 4,
+                  {},
+                  1,
+                  4,
                   [](client::Client* c, const Args& a, const GlobalOptions&) {
                     a.ExpectPositional(1, 4);
                     const auto& p = a.positional();
@@ -637,7 +710,8 @@ void PrintMainUsage(std::ostream& out, const std::vector<Command>& cmds) {
   for (const auto& c : cmds) {
     out << "  " << std::left << std::setw(16) << c.name << " " << c.usage << "\n";
   }
-  out << "  " << std::left << std::setw(16) << "demo" << " [--connect HOST:PORT] [--world NAME] ...\n";
+  out << "  " << std::left << std::setw(16) << "demo"
+      << " [--connect HOST:PORT] [--world NAME] ...\n";
   out << kExitCodes;
 }
 
@@ -702,7 +776,8 @@ int main(int argc, char** argv) {
       std::cout << kDemoUsage << kExitCodes;
       return kExitOk;
     }
-    if (connect_given) rest.insert(rest.begin(), {"--connect", g.host + ":" + std::to_string(g.port)});
+    if (connect_given)
+      rest.insert(rest.begin(), {"--connect", g.host + ":" + std::to_string(g.port)});
     return RunDemo(rest, g);
   }
   const Command* cmd = nullptr;
@@ -714,8 +789,9 @@ int main(int argc, char** argv) {
     return kExitUsage;
   }
   if (wants_help) {
-    std::cout << "Usage: panoloc " << cmd->name << " " << cmd->usage << "\n\n" << cmd->help
-              << "\n" << kExitCodes;
+    std::cout << "Usage: panoloc " << cmd->name << " " << cmd->usage << "\n\n"
+              << cmd->help << "\n"
+              << kExitCodes;
     return kExitOk;
   }
   try {

@@ -25,7 +25,7 @@ inline constexpr int kExitGoalFailed = 4;  // a goal ended aborted or canceled
 struct GlobalOptions {
   std::string host = "127.0.0.1";
   uint16_t port = client::kDefaultPort;
-  std::string token;  // empty: client::DefaultToken()
+  std::string token;          // empty: client::DefaultToken()
   double timeout_s = 3600.0;  // waiting for a goal
 };
 
@@ -40,9 +40,7 @@ class Args {
   // `flags`: flag name (without --) -> number of values it takes.
   Args(const std::vector<std::string>& argv, const std::map<std::string, int>& flags);
   bool has(const std::string& flag) const { return values_.count(flag) > 0; }
-  const std::vector<std::string>& values(const std::string& flag) const {
-    return values_.at(flag);
-  }
+  const std::vector<std::string>& values(const std::string& flag) const { return values_.at(flag); }
   const std::vector<std::string>& positional() const { return positional_; }
   void ExpectPositional(size_t min, size_t max) const;
 

@@ -47,8 +47,8 @@ proto::Request WithBody(const std::function<void(proto::Request*)>& fill) {
 
 Status Client::GetStatus(proto::GetStatusReply* out) {
   proto::Reply reply;
-  Status s = Call(WithBody([](proto::Request* r) { r->mutable_get_status(); }), &reply,
-                  default_timeout_);
+  Status s =
+      Call(WithBody([](proto::Request* r) { r->mutable_get_status(); }), &reply, default_timeout_);
   if (s.ok() && out) *out = reply.get_status();
   return s;
 }
@@ -74,12 +74,12 @@ Status StartGoal(Client* c, const std::function<void(proto::StartGoalRequest*)>&
 }  // namespace
 
 Status Client::StartCalibrate(uint64_t* goal_id) {
-  return StartGoal(this, [](proto::StartGoalRequest* g) { g->mutable_calibrate(); }, goal_id,
-                   default_timeout_);
+  return StartGoal(
+      this, [](proto::StartGoalRequest* g) { g->mutable_calibrate(); }, goal_id, default_timeout_);
 }
 
-Status Client::StartLearnSpot(const std::string& name,
-                              std::optional<std::pair<double, double>> at, uint64_t* goal_id) {
+Status Client::StartLearnSpot(const std::string& name, std::optional<std::pair<double, double>> at,
+                              uint64_t* goal_id) {
   return StartGoal(
       this,
       [&](proto::StartGoalRequest* g) {
@@ -94,8 +94,9 @@ Status Client::StartLearnSpot(const std::string& name,
 }
 
 Status Client::StartGoto(const std::string& name, uint64_t* goal_id) {
-  return StartGoal(this, [&](proto::StartGoalRequest* g) { g->mutable_go_to()->set_name(name); },
-                   goal_id, default_timeout_);
+  return StartGoal(
+      this, [&](proto::StartGoalRequest* g) { g->mutable_go_to()->set_name(name); }, goal_id,
+      default_timeout_);
 }
 
 Status Client::CancelGoal(uint64_t goal_id) {
@@ -105,17 +106,17 @@ Status Client::CancelGoal(uint64_t goal_id) {
 
 Status Client::GetGoalResult(uint64_t goal_id, proto::GoalInfo* out) {
   proto::Reply reply;
-  Status s = Call(
-      WithBody([&](proto::Request* r) { r->mutable_get_goal_result()->set_goal_id(goal_id); }),
-      &reply, default_timeout_);
+  Status s =
+      Call(WithBody([&](proto::Request* r) { r->mutable_get_goal_result()->set_goal_id(goal_id); }),
+           &reply, default_timeout_);
   if (s.ok() && out) *out = reply.goal();
   return s;
 }
 
 Status Client::ListSpots(std::vector<proto::SpotInfo>* out) {
   proto::Reply reply;
-  Status s = Call(WithBody([](proto::Request* r) { r->mutable_list_spots(); }), &reply,
-                  default_timeout_);
+  Status s =
+      Call(WithBody([](proto::Request* r) { r->mutable_list_spots(); }), &reply, default_timeout_);
   if (s.ok() && out) out->assign(reply.spots().spots().begin(), reply.spots().spots().end());
   return s;
 }
@@ -175,8 +176,7 @@ Status Client::ExportSpot(const std::string& name, std::string* file) {
   return s;
 }
 
-Status Client::ImportSpot(const std::string& file, const std::string& name,
-                          proto::SpotInfo* out) {
+Status Client::ImportSpot(const std::string& file, const std::string& name, proto::SpotInfo* out) {
   proto::Reply reply;
   Status s = Call(WithBody([&](proto::Request* r) {
                     r->mutable_import_spot()->set_file(file);
@@ -298,9 +298,9 @@ Status Client::WaitGoal(uint64_t goal_id, Duration timeout, const ProgressFn& on
       return Status::Ok();
     }
     if (disconnected_) {
-      return Status{proto::Status::UNAVAILABLE,
-                    "connection lost while waiting for goal " + std::to_string(goal_id) + ": " +
-                        disconnected_->message};
+      return Status{proto::Status::UNAVAILABLE, "connection lost while waiting for goal " +
+                                                    std::to_string(goal_id) + ": " +
+                                                    disconnected_->message};
     }
     if (!again.progress.empty()) continue;
     if (cv_.wait_until(lock, deadline) == std::cv_status::timeout) {

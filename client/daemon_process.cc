@@ -35,9 +35,9 @@ std::string FindDaemonBinary() {
   std::error_code ec;
   const auto self = std::filesystem::read_symlink("/proc/self/exe", ec);
   if (!ec) {
-    for (const auto& candidate : {self.parent_path() / "panolocd",
-                                  self.parent_path().parent_path() / "daemon" / "panolocd",
-                                  self.parent_path().parent_path() / "bin" / "panolocd"}) {
+    for (const auto& candidate :
+         {self.parent_path() / "panolocd", self.parent_path().parent_path() / "daemon" / "panolocd",
+          self.parent_path().parent_path() / "bin" / "panolocd"}) {
       if (std::filesystem::is_regular_file(candidate, ec)) return candidate.string();
     }
   }
@@ -47,9 +47,8 @@ std::string FindDaemonBinary() {
 DaemonProcess::~DaemonProcess() { Stop(); }
 
 Status DaemonProcess::Start(const std::string& binary, const std::vector<std::string>& args,
-                            std::chrono::milliseconds timeout,
-                            std::unique_ptr<DaemonProcess>* out, bool quiet,
-                            const std::string& stderr_path) {
+                            std::chrono::milliseconds timeout, std::unique_ptr<DaemonProcess>* out,
+                            bool quiet, const std::string& stderr_path) {
   // Where the daemon's messages of this start begin in stderr_path (it is appended to).
   std::uintmax_t log_start = 0;
   if (quiet && !stderr_path.empty()) {

@@ -51,8 +51,14 @@ int RunDemo(const std::vector<std::string>& argv, const GlobalOptions& g) {
   std::optional<double> spacing;
   std::optional<std::array<double, 3>> kidnap;
   try {
-    Args a(argv, {{"connect", 1}, {"world", 1}, {"config", 1}, {"daemon", 1}, {"data-dir", 1},
-                  {"spacing", 1}, {"kidnap", 3}, {"keep", 0}});
+    Args a(argv, {{"connect", 1},
+                  {"world", 1},
+                  {"config", 1},
+                  {"daemon", 1},
+                  {"data-dir", 1},
+                  {"spacing", 1},
+                  {"kidnap", 3},
+                  {"keep", 0}});
     a.ExpectPositional(0, 0);
     if (a.has("connect")) {
       ParseEndpoint(a.values("connect")[0], &host, &port);
@@ -65,7 +71,8 @@ int RunDemo(const std::vector<std::string>& argv, const GlobalOptions& g) {
     if (a.has("spacing")) spacing = ParseDouble(a.values("spacing")[0], "--spacing");
     if (a.has("kidnap")) {
       const auto& k = a.values("kidnap");
-      kidnap = {ParseDouble(k[0], "DX"), ParseDouble(k[1], "DY"), ParseDouble(k[2], "DHEADING_DEG")};
+      kidnap = {ParseDouble(k[0], "DX"), ParseDouble(k[1], "DY"),
+                ParseDouble(k[2], "DHEADING_DEG")};
     }
     keep = a.has("keep");
     if (spacing && !(*spacing > 0)) throw UsageError{"--spacing must be > 0"};
@@ -101,11 +108,11 @@ int RunDemo(const std::vector<std::string>& argv, const GlobalOptions& g) {
       }
     }
     if (daemon_path.empty()) daemon_path = client::FindDaemonBinary();
-    std::vector<std::string> args = {"--data-dir", data_dir, "--listen", "127.0.0.1:0",
-                                     "--robot", "sim:" + world};
+    std::vector<std::string> args = {"--data-dir",  data_dir,  "--listen",
+                                     "127.0.0.1:0", "--robot", "sim:" + world};
     if (!config.empty()) args.insert(args.end(), {"--config", config});
-    out << "demo: starting " << daemon_path << " (world '" << world << "', data " << data_dir
-        << ")" << std::endl;
+    out << "demo: starting " << daemon_path << " (world '" << world << "', data " << data_dir << ")"
+        << std::endl;
     const std::string log = data_dir + "/panolocd.log";
     client::Status s = client::DaemonProcess::Start(daemon_path, args, std::chrono::seconds(30),
                                                     &daemon, /*quiet=*/true, log);
@@ -148,8 +155,7 @@ int RunDemo(const std::vector<std::string>& argv, const GlobalOptions& g) {
     return c->SimTeleport(w.x, w.y, now.heading_deg());
   };
   out << "demo: robot starts at (" << start.x_m() << ", " << start.y_m() << ") heading "
-      << FormatDeg(start.heading_deg()) << " in the world; map frame = its start pose"
-      << std::endl;
+      << FormatDeg(start.heading_deg()) << " in the world; map frame = its start pose" << std::endl;
 
   proto::GetStatusReply before;
   if (auto s = c->GetStatus(&before); !s.ok()) return cleanup(Refused("demo: status", s));
@@ -174,8 +180,8 @@ int RunDemo(const std::vector<std::string>& argv, const GlobalOptions& g) {
       {"east", {d, 0}}, {"north", {0, d}}, {"west", {-d, 0}}, {"south", {0, -d}}};
   phase(2, "learn four spots");
   for (const auto& [name, p] : spots) {
-    out << "demo: carrying the robot to spot '" << name << "' at (" << p.x << ", " << p.y
-        << ")" << std::endl;
+    out << "demo: carrying the robot to spot '" << name << "' at (" << p.x << ", " << p.y << ")"
+        << std::endl;
     if (auto s = carry_to(p); !s.ok()) return cleanup(Refused("demo: sim teleport", s));
     uint64_t id = 0;
     if (auto s = c->StartLearnSpot(name, std::make_pair(p.x, p.y), &id); !s.ok()) {
@@ -209,7 +215,8 @@ int RunDemo(const std::vector<std::string>& argv, const GlobalOptions& g) {
   out << "demo: kidnapping the robot to (" << (*kidnap)[0] << ", " << (*kidnap)[1]
       << "), turned by " << FormatDeg((*kidnap)[2]) << " ("
       << std::hypot((*kidnap)[0], (*kidnap)[1]) << " m from the target)" << std::endl;
-  if (auto s = c->SimTeleport(kw.x, kw.y, kh); !s.ok()) return cleanup(Refused("demo: sim teleport", s));
+  if (auto s = c->SimTeleport(kw.x, kw.y, kh); !s.ok())
+    return cleanup(Refused("demo: sim teleport", s));
   // 5. Walk back.
   phase(5, "walk back to the target");
   int goto_result = kExitOk;

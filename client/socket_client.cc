@@ -1,11 +1,10 @@
 #include <sys/socket.h>
 
-#include <thread>
-
 #include <boost/asio/connect.hpp>
 #include <boost/asio/io_context.hpp>
 #include <boost/asio/ip/tcp.hpp>
 #include <boost/asio/write.hpp>
+#include <thread>
 
 #include "client/client.h"
 #include "proto/framing.h"
@@ -53,8 +52,8 @@ Status SocketClient::Connect(const ConnectOptions& options, std::unique_ptr<Sock
   if (connect_ec) {
     error_code ignored;
     impl->socket.close(ignored);
-    return {proto::Status::UNAVAILABLE, "cannot connect to panolocd at " + where + ": " +
-                                            connect_ec.message()};
+    return {proto::Status::UNAVAILABLE,
+            "cannot connect to panolocd at " + where + ": " + connect_ec.message()};
   }
   impl->socket.set_option(tcp::no_delay(true), ec);
   impl->connected = true;
@@ -176,9 +175,8 @@ Status SocketClient::Call(proto::Request request, proto::Reply* reply, Duration 
     }
   }
   std::unique_lock<std::mutex> lock(impl_->mutex);
-  const bool got = impl_->cv.wait_for(lock, timeout, [&] {
-    return impl_->pending[id].done || impl_->closed.has_value();
-  });
+  const bool got = impl_->cv.wait_for(
+      lock, timeout, [&] { return impl_->pending[id].done || impl_->closed.has_value(); });
   Impl::Pending p = std::move(impl_->pending[id]);
   impl_->pending.erase(id);
   if (!p.done) {

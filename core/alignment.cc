@@ -12,10 +12,9 @@ std::string AlignmentOptions::Validate() const {
   std::ostringstream err;
   if (!(log_floor_probability > 0 && log_floor_probability < 1)) {
     err << "alignment.log_floor_probability must be in (0, 1), got " << log_floor_probability;
-  } else if (noise_min_separation_sectors < 1 ||
-             noise_min_separation_sectors > kNumSectors / 2) {
-    err << "alignment.noise_min_separation_sectors must be in [1, " << kNumSectors / 2
-        << "], got " << noise_min_separation_sectors;
+  } else if (noise_min_separation_sectors < 1 || noise_min_separation_sectors > kNumSectors / 2) {
+    err << "alignment.noise_min_separation_sectors must be in [1, " << kNumSectors / 2 << "], got "
+        << noise_min_separation_sectors;
   }
   return err.str();
 }

@@ -1,11 +1,10 @@
 #ifndef PANOLOC_CORE_ALIGNMENT_H_
 #define PANOLOC_CORE_ALIGNMENT_H_
 
+#include <Eigen/Core>
 #include <span>
 #include <string>
 #include <vector>
-
-#include <Eigen/Core>
 
 #include "core/panorama_model.h"
 #include "core/sector_features.h"
@@ -44,9 +43,9 @@ class MatchModel {
 };
 
 struct AlignmentResult {
-  bool valid = false;              // false when the frame had no sectors
-  int offset_sectors = 0;          // delta of equation (4), in [0, 80)
-  double rotation_deg = 0.0;       // equation (4), in (-180, 180]: frame's reference -> spot's
+  bool valid = false;         // false when the frame had no sectors
+  int offset_sectors = 0;     // delta of equation (4), in [0, 80)
+  double rotation_deg = 0.0;  // equation (4), in (-180, 180]: frame's reference -> spot's
   int noise_offset_sectors = 0;
   double path_correlation = 0.0;   // sum of corr along the best path
   double noise_correlation = 0.0;  // sum of corr along the noise path

@@ -1,9 +1,9 @@
 #include "core/alignment.h"
 
+#include <gtest/gtest.h>
+
 #include <cmath>
 #include <numbers>
-
-#include <gtest/gtest.h>
 
 #include "core/panorama_model.h"
 #include "core/testing/synthetic_panorama.h"

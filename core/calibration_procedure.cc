@@ -28,8 +28,7 @@ std::string CalibrationOptions::Validate() const {
   return err.str();
 }
 
-CalibrationProcedure::CalibrationProcedure(const CalibrationOptions& options)
-    : options_(options) {}
+CalibrationProcedure::CalibrationProcedure(const CalibrationOptions& options) : options_(options) {}
 
 CalibrationCommand CalibrationProcedure::Start() {
   setting_ = 0;

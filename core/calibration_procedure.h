@@ -1,11 +1,10 @@
 #ifndef PANOLOC_CORE_CALIBRATION_PROCEDURE_H_
 #define PANOLOC_CORE_CALIBRATION_PROCEDURE_H_
 
+#include <Eigen/Core>
 #include <optional>
 #include <string>
 #include <vector>
-
-#include <Eigen/Core>
 
 #include "core/color_calibration.h"
 #include "core/image.h"
@@ -15,21 +14,21 @@ namespace panoloc::core {
 // Options of the calibration phase (paper section 2): auto-shutter over the camera settings,
 // then pixels collected while the head sweeps, then EM and the lookup table.
 struct CalibrationOptions {
-  int num_settings = 9;          // ERS-7: 3 gains x 3 shutter speeds, index = gain * 3 + shutter
-  int settle_frames = 2;         // frames dropped after a setting change
-  int sweep_frames = 120;        // frames collected while the head sweeps
+  int num_settings = 9;    // ERS-7: 3 gains x 3 shutter speeds, index = gain * 3 + shutter
+  int settle_frames = 2;   // frames dropped after a setting change
+  int sweep_frames = 120;  // frames collected while the head sweeps
   double sweep_pan_limit_deg = 80.0;
-  int pixel_stride = 97;         // every n-th pixel of a frame is a sample
+  int pixel_stride = 97;  // every n-th pixel of a frame is a sample
   AutoShutterOptions auto_shutter;
   ColorClusteringOptions clustering;
   std::string Validate() const;
 };
 
 struct CalibrationCommand {
-  int camera_setting = 4;       // the setting the robot should use now
+  int camera_setting = 4;  // the setting the robot should use now
   double head_pan_target_rad = 0.0;
   bool done = false;
-  double progress = 0.0;        // [0, 1]
+  double progress = 0.0;  // [0, 1]
 };
 
 struct CalibrationResult {

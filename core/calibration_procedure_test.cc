@@ -1,10 +1,10 @@
 #include "core/calibration_procedure.h"
 
+#include <gtest/gtest.h>
+
 #include <algorithm>
 #include <numbers>
 #include <set>
-
-#include <gtest/gtest.h>
 
 #include "core/horizon.h"
 #include "core/testing/synthetic_panorama.h"

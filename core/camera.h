@@ -1,10 +1,9 @@
 #ifndef PANOLOC_CORE_CAMERA_H_
 #define PANOLOC_CORE_CAMERA_H_
 
-#include <string>
-
 #include <Eigen/Core>
 #include <Eigen/Geometry>
+#include <string>
 
 namespace panoloc::core {
 

@@ -1,9 +1,9 @@
 #include "core/camera.h"
 
+#include <gtest/gtest.h>
+
 #include <cmath>
 #include <numbers>
-
-#include <gtest/gtest.h>
 
 #include "core/horizon.h"
 

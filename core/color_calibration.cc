@@ -1,5 +1,6 @@
 #include "core/color_calibration.h"
 
+#include <Eigen/Cholesky>
 #include <algorithm>
 #include <array>
 #include <cmath>
@@ -9,8 +10,6 @@
 #include <sstream>
 #include <stdexcept>
 #include <utility>
-
-#include <Eigen/Cholesky>
 
 namespace panoloc::core {
 namespace {

@@ -1,12 +1,11 @@
 #ifndef PANOLOC_CORE_COLOR_CALIBRATION_H_
 #define PANOLOC_CORE_COLOR_CALIBRATION_H_
 
+#include <Eigen/Core>
 #include <cstdint>
 #include <random>
 #include <string>
 #include <vector>
-
-#include <Eigen/Core>
 
 #include "core/image.h"
 
@@ -16,11 +15,11 @@ namespace panoloc::core {
 struct ColorClusteringOptions {
   int num_classes = 10;
   int max_iterations = 100;
-  double tolerance = 1e-5;          // stop when the mean log-likelihood per sample changes less
-                                    // (the floor makes EM not strictly monotone)
-  double covariance_floor = 4.0;    // added to each covariance diagonal (8-bit units squared)
-  int max_samples = 20000;          // pixels used; more are subsampled deterministically
-  uint32_t seed = 1;                // k-means++ seeding
+  double tolerance = 1e-5;        // stop when the mean log-likelihood per sample changes less
+                                  // (the floor makes EM not strictly monotone)
+  double covariance_floor = 4.0;  // added to each covariance diagonal (8-bit units squared)
+  int max_samples = 20000;        // pixels used; more are subsampled deterministically
+  uint32_t seed = 1;              // k-means++ seeding
   std::string Validate() const;
 };
 

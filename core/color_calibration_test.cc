@@ -1,5 +1,8 @@
 #include "core/color_calibration.h"
 
+#include <gtest/gtest.h>
+
+#include <Eigen/Core>
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
@@ -9,9 +12,6 @@
 #include <stdexcept>
 #include <string>
 #include <vector>
-
-#include <gtest/gtest.h>
-#include <Eigen/Core>
 
 #include "core/image.h"
 

@@ -30,10 +30,14 @@ std::string GotoOptions::Validate() const {
 
 const char* GotoStatusName(GotoStatus status) {
   switch (status) {
-    case GotoStatus::kRunning: return "running";
-    case GotoStatus::kArrived: return "arrived";
-    case GotoStatus::kNoProgress: return "no progress";
-    case GotoStatus::kTimeout: return "timeout";
+    case GotoStatus::kRunning:
+      return "running";
+    case GotoStatus::kArrived:
+      return "arrived";
+    case GotoStatus::kNoProgress:
+      return "no progress";
+    case GotoStatus::kTimeout:
+      return "timeout";
   }
   return "unknown";
 }
@@ -76,13 +80,12 @@ GotoDecision GotoController::Update(const Eigen::Vector2d& displacement, double 
     return d;
   }
   if (d.distance_m < options_.arrival_radius_m) return d;  // inside: stand still and confirm
-  d.command.turn_rate_rad_s = std::clamp(options_.heading_gain * bearing,
-                                         -options_.max_turn_rate_rad_s,
-                                         options_.max_turn_rate_rad_s);
+  d.command.turn_rate_rad_s = std::clamp(
+      options_.heading_gain * bearing, -options_.max_turn_rate_rad_s, options_.max_turn_rate_rad_s);
   if (std::abs(bearing) < options_.turn_in_place_deg * std::numbers::pi / 180.0) {
-    d.command.forward_m_s = std::min(options_.max_forward_speed_m_s,
-                                     options_.distance_gain * d.distance_m) *
-                            std::cos(bearing);
+    d.command.forward_m_s =
+        std::min(options_.max_forward_speed_m_s, options_.distance_gain * d.distance_m) *
+        std::cos(bearing);
   }
   return d;
 }

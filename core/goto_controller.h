@@ -16,9 +16,9 @@ struct GotoOptions {
   int arrival_updates = 5;
   double max_forward_speed_m_s = 0.2;
   double max_turn_rate_rad_s = 1.0;
-  double heading_gain = 1.5;           // turn rate per radian of heading error
-  double distance_gain = 0.8;          // forward speed per metre of distance
-  double turn_in_place_deg = 50.0;     // no forward motion while the heading error is larger
+  double heading_gain = 1.5;        // turn rate per radian of heading error
+  double distance_gain = 0.8;       // forward speed per metre of distance
+  double turn_in_place_deg = 50.0;  // no forward motion while the heading error is larger
   double progress_min_m = 0.05;
   double progress_window_s = 30.0;
   double timeout_s = 180.0;

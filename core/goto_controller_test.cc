@@ -1,9 +1,9 @@
 #include "core/goto_controller.h"
 
+#include <gtest/gtest.h>
+
 #include <cmath>
 #include <numbers>
-
-#include <gtest/gtest.h>
 
 namespace panoloc::core {
 namespace {

@@ -125,8 +125,7 @@ bool HeadingFilter::Update(std::span<const double> offset_log_likelihood, double
   return UpdateWithModes(modes_, odom_heading_rad, outlier_weight);
 }
 
-double HeadingFilter::ModesLikelihood(std::span<const BearingMode> modes,
-                                      double odom_heading_rad) {
+double HeadingFilter::ModesLikelihood(std::span<const BearingMode> modes, double odom_heading_rad) {
   const int n = options_.num_bins;
   const double half_bin = 0.5 * bin_width_;
   std::fill(scratch_.begin(), scratch_.end(), 0.0);

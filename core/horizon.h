@@ -1,9 +1,8 @@
 #ifndef PANOLOC_CORE_HORIZON_H_
 #define PANOLOC_CORE_HORIZON_H_
 
-#include <optional>
-
 #include <Eigen/Core>
+#include <optional>
 
 #include "core/camera.h"
 
@@ -16,7 +15,8 @@ class ViewGeometry {
  public:
   // `camera_to_world` rotates camera coordinates into the reference frame.
   // `rolling_shutter_yaw_per_row` is the extra yaw (radians, CCW) of each image row relative to
-  // the centre row, caused by the head panning while the rows are read out (0 for a global shutter).
+  // the centre row, caused by the head panning while the rows are read out (0 for a global
+  // shutter).
   ViewGeometry(const CameraIntrinsics& intrinsics, const Eigen::Matrix3d& camera_to_world,
                double rolling_shutter_yaw_per_row = 0.0);
 

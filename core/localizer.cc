@@ -34,7 +34,8 @@ Localizer::Localizer(const LocalizerOptions& options, std::vector<LocalizerSpot>
       multi_spot_(options.multi_spot,
                   [&] {
                     std::vector<LearnedSpot> s;
-                    for (const auto& spot : spots_) s.push_back({spot.position, spot.self_confidence});
+                    for (const auto& spot : spots_)
+                      s.push_back({spot.position, spot.self_confidence});
                     return s;
                   }()),
       offsets_rad_(spots_.size()) {}

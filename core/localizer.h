@@ -1,12 +1,11 @@
 #ifndef PANOLOC_CORE_LOCALIZER_H_
 #define PANOLOC_CORE_LOCALIZER_H_
 
+#include <Eigen/Core>
 #include <memory>
 #include <optional>
 #include <string>
 #include <vector>
-
-#include <Eigen/Core>
 
 #include "core/alignment.h"
 #include "core/multi_spot.h"
@@ -46,11 +45,11 @@ struct LocalizerSpot {
 struct SpotMatch {
   int spot = -1;
   bool valid = false;
-  double heading_deg = 0.0;   // robot heading in the spot's frame, (-180, 180]
-  double offset_deg = 0.0;    // odometry frame -> spot frame rotation, equation (4)
-  double snr = 0.0;           // equation (5)
-  double confidence = 0.0;    // this frame's confidence from the SNR
-  double smoothed_confidence = 0.0;  // the spot's sliding average after this frame
+  double heading_deg = 0.0;                   // robot heading in the spot's frame, (-180, 180]
+  double offset_deg = 0.0;                    // odometry frame -> spot frame rotation, equation (4)
+  double snr = 0.0;                           // equation (5)
+  double confidence = 0.0;                    // this frame's confidence from the SNR
+  double smoothed_confidence = 0.0;           // the spot's sliding average after this frame
   std::vector<double> offset_log_likelihood;  // the alignment cost curve (80 values)
   // With LocalizerOptions::keep_sector_correlation: AlignmentResult::matrix and
   // observed_sectors; empty otherwise.
@@ -62,7 +61,7 @@ struct SpotMatch {
 };
 
 struct LocalizationResult {
-  std::vector<SpotMatch> matches;         // the spots matched this frame
+  std::vector<SpotMatch> matches;           // the spots matched this frame
   std::optional<Eigen::Vector2d> position;  // equation (6), map frame
   std::optional<double> heading_rad;        // map frame, confidence-weighted over spots
   double confidence = 0.0;                  // the largest smoothed spot confidence

@@ -1,9 +1,9 @@
 #include "core/localizer.h"
 
+#include <gtest/gtest.h>
+
 #include <cmath>
 #include <numbers>
-
-#include <gtest/gtest.h>
 
 #include "core/testing/synthetic_panorama.h"
 

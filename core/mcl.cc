@@ -313,10 +313,10 @@ bool MonteCarloLocalizer::Prepare(std::span<const MclMeasurement> measurements) 
       const double s = model.BearingSigmaDeg(d) * kDegToRad;
       llc[kTableSize + k] = s * s;
     }
-    const bool parallax = z.sector_correlation != nullptr && z.depths != nullptr &&
-                          z.sector_correlation->cols() == kNumSectors &&
-                          z.sector_correlation->rows() ==
-                              static_cast<Eigen::Index>(z.observed_sectors.size());
+    const bool parallax =
+        z.sector_correlation != nullptr && z.depths != nullptr &&
+        z.sector_correlation->cols() == kNumSectors &&
+        z.sector_correlation->rows() == static_cast<Eigen::Index>(z.observed_sectors.size());
     if (parallax) {
       p.depths = z.depths;
       p.frame_rad = WrapRad(z.spot_frame_rad);
@@ -373,7 +373,8 @@ bool MonteCarloLocalizer::Prepare(std::span<const MclMeasurement> measurements) 
           }
         }
         // The sector's centre relative to the body.
-        const double c = (z.observed_sectors[i] + 0.5) * (kTwoPi / kNumSectors) - z.odom_heading_rad;
+        const double c =
+            (z.observed_sectors[i] + 0.5) * (kTwoPi / kNumSectors) - z.odom_heading_rad;
         cos_az_.push_back(std::cos(c));
         sin_az_.push_back(std::sin(c));
       }
@@ -445,8 +446,7 @@ bool MonteCarloLocalizer::Update(std::span<const MclMeasurement> measurements) {
   w_slow_ += std::max(options_.alpha_slow, inv) * (w_avg - w_slow_);
   w_fast_ += std::max(options_.alpha_fast, inv) * (w_avg - w_fast_);
   const double p_random =
-      w_slow_ > 0.0 ? std::clamp(1.0 - w_fast_ / w_slow_, 0.0, options_.max_random_fraction)
-                    : 0.0;
+      w_slow_ > 0.0 ? std::clamp(1.0 - w_fast_ / w_slow_, 0.0, options_.max_random_fraction) : 0.0;
   const int num_random = std::min(n, static_cast<int>(p_random * n + rng_.Uniform()));
 
   // 4. Resample or replace.

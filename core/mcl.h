@@ -60,11 +60,11 @@ struct MclOptions {
   MotionNoiseModel motion_noise = MotionNoiseModel::kLinear;
   // Defaults for kLinear: 0.07 rad of heading per sqrt(rad) turned, 0.045 rad per sqrt(m) and
   // 0.1 m per sqrt(m) walked: about twice the sim's odometry noise.
-  double alpha1 = 0.005;               // rotation noise from rotation, >= 0
-  double alpha2 = 0.002;               // rotation noise from translation, >= 0
-  double alpha3 = 0.01;                // translation noise from translation, >= 0
-  double alpha4 = 0.001;               // translation noise from rotation, >= 0
-  double alpha_slow = 0.001;           // (0, 1), < alpha_fast
+  double alpha1 = 0.005;      // rotation noise from rotation, >= 0
+  double alpha2 = 0.002;      // rotation noise from translation, >= 0
+  double alpha3 = 0.01;       // translation noise from translation, >= 0
+  double alpha4 = 0.001;      // translation noise from rotation, >= 0
+  double alpha_slow = 0.001;  // (0, 1), < alpha_fast
   // (0, 1]. 0.03 averages w_fast over about 33 frames, one sweep of a head panning at 300 deg/s:
   // a sweeping view fits better in some directions than in others, at the true pose too (by
   // about 8 nats at panoloc-eval's return experiment), and with 0.1 (until stop 16) w_fast
@@ -95,13 +95,13 @@ struct MclOptions {
   //   sum_k max(l_k(psi_k) - max_b l_k(b), -parallax_clip) / parallax_temperature,
   // l_k(b) = log Corr of sector k with learned sector b (equation 3 as a sum, interpolated
   // between sectors); a learned sector the spot never saw (SectorDepths::seen) is neutral: it
-  // scores the mean of the row's seen sectors. It replaces the heading term; at the spot itself the predicted psi_k are
-  // the alignment's diagonal, away from it they bend with the parallax of near scene points,
-  // which is what tells positions apart.
-  // With every frame weighted; the frames of a sweeping head are far from independent, and 40
-  // made the filter settle confidently on wrong poses in panoloc-eval's return experiment.
-  double parallax_temperature = 100.0;  // nats per unit log-likelihood, > 0
-  double parallax_clip = 80.0;         // nats, > 0
+  // scores the mean of the row's seen sectors. It replaces the heading term; at the spot itself the
+  // predicted psi_k are the alignment's diagonal, away from it they bend with the parallax of near
+  // scene points, which is what tells positions apart. With every frame weighted; the frames of a
+  // sweeping head are far from independent, and 40 made the filter settle confidently on wrong
+  // poses in panoloc-eval's return experiment.
+  double parallax_temperature = 100.0;    // nats per unit log-likelihood, > 0
+  double parallax_clip = 80.0;            // nats, > 0
   bool parallax_keep_confidence = false;  // also multiply by the appearance confidence term
   // ... or only while the particles' position spread (sqrt of the mean of the x and y variances
   // before the update) is above this, metres (0: never). The confidence term tells places apart

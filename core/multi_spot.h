@@ -1,11 +1,10 @@
 #ifndef PANOLOC_CORE_MULTI_SPOT_H_
 #define PANOLOC_CORE_MULTI_SPOT_H_
 
+#include <Eigen/Core>
 #include <optional>
 #include <string>
 #include <vector>
-
-#include <Eigen/Core>
 
 namespace panoloc::core {
 

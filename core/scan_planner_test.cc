@@ -1,9 +1,9 @@
 #include "core/scan_planner.h"
 
+#include <gtest/gtest.h>
+
 #include <cmath>
 #include <numbers>
-
-#include <gtest/gtest.h>
 
 namespace panoloc::core {
 namespace {

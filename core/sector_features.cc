@@ -94,8 +94,8 @@ FrameFeatures Extract(ClassAt class_at, const ViewGeometry& geometry,
 
   // Horizon points cover the image: project the corners onto the horizon direction.
   double s_min = 1e18, s_max = -1e18;
-  for (const Eigen::Vector2d& corner :
-       {Eigen::Vector2d(0, 0), Eigen::Vector2d(w, 0), Eigen::Vector2d(0, h), Eigen::Vector2d(w, h)}) {
+  for (const Eigen::Vector2d& corner : {Eigen::Vector2d(0, 0), Eigen::Vector2d(w, 0),
+                                        Eigen::Vector2d(0, h), Eigen::Vector2d(w, h)}) {
     const double s = (corner - horizon->point).dot(horizon->direction);
     s_min = std::min(s_min, s);
     s_max = std::max(s_max, s);

@@ -1,9 +1,9 @@
 #include "core/sector_features.h"
 
+#include <gtest/gtest.h>
+
 #include <cmath>
 #include <numbers>
-
-#include <gtest/gtest.h>
 
 namespace panoloc::core {
 namespace {
@@ -138,8 +138,8 @@ TEST(SectorFeaturesTest, HorizonAboveTheImageGivesNoSectors) {
   JointState j;
   j.head_tilt = -40 * kDeg;  // horizon 322 px above the centre row
   std::vector<uint8_t> classes(cam.width * cam.height, 1);
-  const FrameFeatures f = ExtractSectorFeatures(classes, ViewGeometry::FromJoints(cam, j, 0.0),
-                                                SectorFeatureOptions{});
+  const FrameFeatures f =
+      ExtractSectorFeatures(classes, ViewGeometry::FromJoints(cam, j, 0.0), SectorFeatureOptions{});
   EXPECT_TRUE(f.sectors.empty());
 }
 

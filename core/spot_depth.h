@@ -28,11 +28,11 @@ namespace panoloc::core {
 // by no other spot) keeps no depth of its own: it gets the median depth of the sectors that do,
 // or default_depth_m when none do.
 struct SpotDepthOptions {
-  double min_depth_m = 0.3;       // > 0
-  double max_depth_m = 12.0;      // > min_depth_m
-  int num_depths = 48;            // >= 2
-  double min_margin = 2.0;        // nats, >= 0
-  double default_depth_m = 2.5;   // in [min_depth_m, max_depth_m]
+  double min_depth_m = 0.3;             // > 0
+  double max_depth_m = 12.0;            // > min_depth_m
+  int num_depths = 48;                  // >= 2
+  double min_margin = 2.0;              // nats, >= 0
+  double default_depth_m = 2.5;         // in [min_depth_m, max_depth_m]
   double log_floor_probability = 1e-3;  // as AlignmentOptions
   // The measured depths are then replaced by the median of the measured ones among the
   // median_window sectors centred on each (odd; 1: no smoothing).

@@ -42,8 +42,8 @@ std::optional<Eigen::Vector2d> ViewTarget::At(const Eigen::Vector3d& pose,
 }
 
 int ViewTarget::NumUsableBins() const {
-  return static_cast<int>(
-      std::count_if(bins_.begin(), bins_.end(), [](const Bin& b) { return b.count >= kMinSamples; }));
+  return static_cast<int>(std::count_if(bins_.begin(), bins_.end(),
+                                        [](const Bin& b) { return b.count >= kMinSamples; }));
 }
 
 bool ViewTarget::SetBins(const std::array<Bin, kNumBins>& bins) {

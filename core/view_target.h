@@ -9,10 +9,9 @@
 // Remembering the estimate per view direction at the target, and comparing the estimate on the
 // way back with the one remembered for the view the robot has now, cancels that swing.
 
+#include <Eigen/Core>
 #include <array>
 #include <optional>
-
-#include <Eigen/Core>
 
 #include "core/camera.h"
 

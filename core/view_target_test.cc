@@ -45,8 +45,8 @@ TEST(ViewTargetTest, BinIsTheViewDirectionAndTheSweepDirection) {
 TEST(ViewTargetTest, GivesBackTheEstimateOfTheSameViewAndTheMeanElsewhere) {
   ViewTarget t;
   for (int i = 0; i < 10; ++i) {
-    t.Add({0.2, 0.0, 0.0}, Head(0, 1));                    // looking east
-    t.Add({-0.2, 0.0, std::numbers::pi}, Head(0, 1));      // looking west
+    t.Add({0.2, 0.0, 0.0}, Head(0, 1));                // looking east
+    t.Add({-0.2, 0.0, std::numbers::pi}, Head(0, 1));  // looking west
   }
   ASSERT_TRUE(t.Mean().has_value());
   EXPECT_NEAR(t.Mean()->x(), 0.0, 1e-12);

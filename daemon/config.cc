@@ -1,11 +1,11 @@
 #include "daemon/config.h"
 
-#include <fstream>
-#include <sstream>
-
-#include <boost/asio/ip/address.hpp>
 #include <google/protobuf/io/tokenizer.h>
 #include <google/protobuf/text_format.h>
+
+#include <boost/asio/ip/address.hpp>
+#include <fstream>
+#include <sstream>
 
 #include "proto/config.pb.h"
 
@@ -18,8 +18,8 @@ class Collector : public google::protobuf::io::ErrorCollector {
   explicit Collector(std::string filename) : filename_(std::move(filename)) {}
   void AddError(int line, int column, const std::string& message) override {
     if (!text_.empty()) text_ += "\n";
-    text_ += filename_ + ":" + std::to_string(line + 1) + ":" + std::to_string(column + 1) +
-             ": " + message;
+    text_ += filename_ + ":" + std::to_string(line + 1) + ":" + std::to_string(column + 1) + ": " +
+             message;
   }
   void AddWarning(int line, int column, const std::string& message) override {
     AddError(line, column, "warning: " + message);

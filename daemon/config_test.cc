@@ -1,12 +1,11 @@
 #include "daemon/config.h"
 
+#include <google/protobuf/descriptor.h>
+#include <google/protobuf/text_format.h>
 #include <gtest/gtest.h>
 
 #include <fstream>
 #include <sstream>
-
-#include <google/protobuf/descriptor.h>
-#include <google/protobuf/text_format.h>
 
 #include "proto/config.pb.h"
 
@@ -209,7 +208,8 @@ TEST(ConfigTest, TheExampleConfigParsesSetsEveryFieldAndKeepsTheDefaults) {
   EXPECT_DOUBLE_EQ(a.localization.mcl.mcl.max_random_fraction,
                    b.localization.mcl.mcl.max_random_fraction);
   EXPECT_EQ(a.localization.mcl.refine_spot_frames, b.localization.mcl.refine_spot_frames);
-  EXPECT_DOUBLE_EQ(a.localization.memorize_turn_rate_deg_s, b.localization.memorize_turn_rate_deg_s);
+  EXPECT_DOUBLE_EQ(a.localization.memorize_turn_rate_deg_s,
+                   b.localization.memorize_turn_rate_deg_s);
   EXPECT_DOUBLE_EQ(a.go_to.controller.arrival_radius_m, b.go_to.controller.arrival_radius_m);
   EXPECT_DOUBLE_EQ(a.go_to.controller.progress_min_m, b.go_to.controller.progress_min_m);
   EXPECT_DOUBLE_EQ(a.go_to.mcl_controller.arrival_radius_m,

@@ -66,22 +66,33 @@ proto::TargetInfo ToTargetInfo(const storage::Target& target) {
 
 const char* StateName(proto::EngineState s) {
   switch (s) {
-    case proto::ENGINE_STATE_IDLE: return "idle";
-    case proto::ENGINE_STATE_CALIBRATING: return "calibrating";
-    case proto::ENGINE_STATE_LEARNING: return "learning";
-    case proto::ENGINE_STATE_LOCALIZING: return "localizing";
-    case proto::ENGINE_STATE_GOING_TO_TARGET: return "going to target";
-    case proto::ENGINE_STATE_FAULT: return "fault";
-    default: return "unspecified";
+    case proto::ENGINE_STATE_IDLE:
+      return "idle";
+    case proto::ENGINE_STATE_CALIBRATING:
+      return "calibrating";
+    case proto::ENGINE_STATE_LEARNING:
+      return "learning";
+    case proto::ENGINE_STATE_LOCALIZING:
+      return "localizing";
+    case proto::ENGINE_STATE_GOING_TO_TARGET:
+      return "going to target";
+    case proto::ENGINE_STATE_FAULT:
+      return "fault";
+    default:
+      return "unspecified";
   }
 }
 
 const char* KindName(proto::GoalInfo::Kind kind) {
   switch (kind) {
-    case proto::GoalInfo::CALIBRATE: return "calibrate";
-    case proto::GoalInfo::LEARN_SPOT: return "learn spot";
-    case proto::GoalInfo::GO_TO: return "go to";
-    default: return "goal";
+    case proto::GoalInfo::CALIBRATE:
+      return "calibrate";
+    case proto::GoalInfo::LEARN_SPOT:
+      return "learn spot";
+    case proto::GoalInfo::GO_TO:
+      return "go to";
+    default:
+      return "goal";
   }
 }
 
@@ -142,7 +153,8 @@ std::string EngineOptions::Validate() const {
   if (std::string e = go_to.controller.Validate(); !e.empty()) return "go_to." + e;
   if (std::string e = go_to.mcl_controller.Validate(); !e.empty()) return "go_to.mcl " + e;
   if (!(go_to.mcl_settle_std_m > 0)) return "go_to.mcl_settle_std_m must be > 0";
-  if (!(go_to.settle_max_s >= go_to.settle_s)) return "go_to.settle_max_s must be >= go_to.settle_s";
+  if (!(go_to.settle_max_s >= go_to.settle_s))
+    return "go_to.settle_max_s must be >= go_to.settle_s";
   if (!(go_to.no_estimate_timeout_s > 0)) return "go_to.no_estimate_timeout_s must be > 0";
   if (go_to.final_approach.max_steps < 0) return "go_to.final_steps must be >= 0";
   if (!(go_to.final_approach.look_s > 0)) return "go_to.final_look_s must be > 0";
@@ -211,9 +223,9 @@ struct Engine::Goal {
   // The final approach (mcl; go_to.final_*): looking (no step controller) or walking a step.
   bool final_phase = false;
   std::string walk_end;  // how the walk before it ended, for the result
-  int final_steps = 0;  // steps walked
+  int final_steps = 0;   // steps walked
   double final_look_start_s = 0.0;
-  int final_looks = 0;  // frames of the current look with an estimate
+  int final_looks = 0;                     // frames of the current look with an estimate
   core::FinalApproachTarget final_target;  // every look's estimates, pooled (odometry frame)
   Eigen::Vector2d step_goal = Eigen::Vector2d::Zero();  // odometry frame
   std::unique_ptr<core::GotoController> step_controller;
@@ -396,7 +408,8 @@ void Engine::ProcessFrame(RobotFrame& frame) {
     const auto now = std::chrono::steady_clock::now();
     if (rate_samples_.empty() || now - rate_samples_.back().wall > std::chrono::milliseconds(250)) {
       rate_samples_.push_back({now, frames_, frame.time_s});
-      while (rate_samples_.size() > 2 && now - rate_samples_.front().wall > std::chrono::seconds(3)) {
+      while (rate_samples_.size() > 2 &&
+             now - rate_samples_.front().wall > std::chrono::seconds(3)) {
         rate_samples_.pop_front();
       }
     }
@@ -435,26 +448,42 @@ void Engine::ProcessFrame(RobotFrame& frame) {
 void Engine::Execute(Command& c) {
   const auto& r = c.request;
   switch (r.body_case()) {
-    case proto::Request::kGetStatus: return DoGetStatus(c);
-    case proto::Request::kStartGoal: return DoStartGoal(c);
-    case proto::Request::kCancelGoal: return DoCancelGoal(c);
-    case proto::Request::kGetGoalResult: return DoGetGoalResult(c);
-    case proto::Request::kListSpots: return DoListSpots(c);
-    case proto::Request::kRenameSpot: return DoRenameSpot(c);
-    case proto::Request::kForgetSpot: return DoForgetSpot(c);
-    case proto::Request::kListTargets: return DoListTargets(c);
-    case proto::Request::kRenameTarget: return DoRenameTarget(c);
-    case proto::Request::kForgetTarget: return DoForgetTarget(c);
-    case proto::Request::kMemorizeTarget: return DoMemorizeTarget(c);
-    case proto::Request::kExportSpot: return DoExportSpot(c);
-    case proto::Request::kImportSpot: return DoImportSpot(c);
-    case proto::Request::kSimTeleport: return DoSimTeleport(c);
-    case proto::Request::kSimTruePose: return DoSimTruePose(c);
-    case proto::Request::kClearFault: return DoClearFault(c);
+    case proto::Request::kGetStatus:
+      return DoGetStatus(c);
+    case proto::Request::kStartGoal:
+      return DoStartGoal(c);
+    case proto::Request::kCancelGoal:
+      return DoCancelGoal(c);
+    case proto::Request::kGetGoalResult:
+      return DoGetGoalResult(c);
+    case proto::Request::kListSpots:
+      return DoListSpots(c);
+    case proto::Request::kRenameSpot:
+      return DoRenameSpot(c);
+    case proto::Request::kForgetSpot:
+      return DoForgetSpot(c);
+    case proto::Request::kListTargets:
+      return DoListTargets(c);
+    case proto::Request::kRenameTarget:
+      return DoRenameTarget(c);
+    case proto::Request::kForgetTarget:
+      return DoForgetTarget(c);
+    case proto::Request::kMemorizeTarget:
+      return DoMemorizeTarget(c);
+    case proto::Request::kExportSpot:
+      return DoExportSpot(c);
+    case proto::Request::kImportSpot:
+      return DoImportSpot(c);
+    case proto::Request::kSimTeleport:
+      return DoSimTeleport(c);
+    case proto::Request::kSimTruePose:
+      return DoSimTruePose(c);
+    case proto::Request::kClearFault:
+      return DoClearFault(c);
     default:
-      c.reply(MakeReply(r.id(), proto::Status::UNIMPLEMENTED,
-                        "request type " + std::to_string(r.body_case()) +
-                            " is not handled by the engine"));
+      c.reply(MakeReply(
+          r.id(), proto::Status::UNIMPLEMENTED,
+          "request type " + std::to_string(r.body_case()) + " is not handled by the engine"));
   }
 }
 
@@ -465,9 +494,12 @@ proto::EngineState Engine::RestingState() const {
   if (!fault_reason_.empty()) return proto::ENGINE_STATE_FAULT;
   if (goal_) {
     switch (goal_->kind) {
-      case proto::GoalInfo::CALIBRATE: return proto::ENGINE_STATE_CALIBRATING;
-      case proto::GoalInfo::LEARN_SPOT: return proto::ENGINE_STATE_LEARNING;
-      default: return proto::ENGINE_STATE_GOING_TO_TARGET;
+      case proto::GoalInfo::CALIBRATE:
+        return proto::ENGINE_STATE_CALIBRATING;
+      case proto::GoalInfo::LEARN_SPOT:
+        return proto::ENGINE_STATE_LEARNING;
+      default:
+        return proto::ENGINE_STATE_GOING_TO_TARGET;
     }
   }
   if (calibration_ && localizer_) return proto::ENGINE_STATE_LOCALIZING;
@@ -478,7 +510,9 @@ void Engine::UpdateRestingState() {
   const auto s = RestingState();
   std::string reason;
   switch (s) {
-    case proto::ENGINE_STATE_FAULT: reason = fault_reason_; break;
+    case proto::ENGINE_STATE_FAULT:
+      reason = fault_reason_;
+      break;
     case proto::ENGINE_STATE_CALIBRATING:
     case proto::ENGINE_STATE_LEARNING:
     case proto::ENGINE_STATE_GOING_TO_TARGET:
@@ -534,9 +568,8 @@ void Engine::Publish(proto::Event event, uint64_t owner) {
 }
 
 core::FrameFeatures Engine::Features(const RobotFrame& frame, double reference_heading_rad) const {
-  const auto geometry = core::ViewGeometry::FromJoints(intrinsics_, frame.joints,
-                                                       reference_heading_rad,
-                                                       robot_->readout_time_s());
+  const auto geometry = core::ViewGeometry::FromJoints(
+      intrinsics_, frame.joints, reference_heading_rad, robot_->readout_time_s());
   return core::ExtractSectorFeatures(frame.image, calibration_->table, geometry,
                                      options_.localization.features);
 }
@@ -579,7 +612,8 @@ proto::PoseEstimate Engine::PoseNow() const {
     return pose;
   }
   if (have_frame_) {
-    pose.set_heading_deg(core::WrapDeg((last_frame_.odometry.heading + MapFromOdomOffset()) / kDeg));
+    pose.set_heading_deg(
+        core::WrapDeg((last_frame_.odometry.heading + MapFromOdomOffset()) / kDeg));
   }
   pose.set_heading_valid(map_offset_rad_.has_value());
   if (last_localization_) {
@@ -605,8 +639,8 @@ std::string Engine::ReloadSpots() {
   auto listing = store_->ListSpots();
   if (!listing.ok()) return "cannot read the spots: " + listing.status().ToString();
   for (const auto& bad : listing->corrupt) {
-    std::cerr << "panolocd: warning: spot '" << bad.name << "' is unreadable and skipped: "
-              << bad.status.ToString() << "\n";
+    std::cerr << "panolocd: warning: spot '" << bad.name
+              << "' is unreadable and skipped: " << bad.status.ToString() << "\n";
   }
   spots_ = std::move(listing->spots);
   RebuildLocalizer();
@@ -626,7 +660,8 @@ void Engine::RebuildLocalizer() {
     ls.name = s.name;
     ls.position = s.learned.position;
     ls.self_confidence = s.learned.self_confidence;
-    ls.model = std::make_shared<core::MatchModel>(s.model, options_.localization.localizer.alignment);
+    ls.model =
+        std::make_shared<core::MatchModel>(s.model, options_.localization.localizer.alignment);
     ls.panorama = std::make_shared<core::PanoramaModel>(s.model);
     spots.push_back(std::move(ls));
   }
@@ -730,9 +765,9 @@ void Engine::DoStartGoal(Command& c) {
   const uint64_t rid = c.request.id();
   const auto& req = c.request.start_goal();
   if (state_ == proto::ENGINE_STATE_FAULT) {
-    return c.reply(MakeReply(rid, proto::Status::FAILED_PRECONDITION,
-                             "the engine is in fault (" + fault_reason_ +
-                                 "); send ClearFault first"));
+    return c.reply(
+        MakeReply(rid, proto::Status::FAILED_PRECONDITION,
+                  "the engine is in fault (" + fault_reason_ + "); send ClearFault first"));
   }
   if (goal_) {
     return c.reply(MakeReply(rid, proto::Status::FAILED_PRECONDITION,
@@ -761,9 +796,9 @@ void Engine::DoStartGoal(Command& c) {
       }
       for (const auto& s : spots_) {
         if (s.name == l.name()) {
-          return c.reply(MakeReply(rid, proto::Status::ALREADY_EXISTS,
-                                   "a spot named '" + l.name() +
-                                       "' exists; forget or rename it first"));
+          return c.reply(
+              MakeReply(rid, proto::Status::ALREADY_EXISTS,
+                        "a spot named '" + l.name() + "' exists; forget or rename it first"));
         }
       }
       const Odometry odom = have_frame_ ? last_frame_.odometry : Odometry{};
@@ -775,8 +810,7 @@ void Engine::DoStartGoal(Command& c) {
         g->position = {l.position().x_m(), l.position().y_m()};
       } else if (anchor_) {
         const Eigen::Vector2d d(odom.x - anchor_->odometry.x, odom.y - anchor_->odometry.y);
-        g->position = anchor_->map_position +
-                      Eigen::Rotation2Dd(anchor_->map_offset_rad) * d;
+        g->position = anchor_->map_position + Eigen::Rotation2Dd(anchor_->map_offset_rad) * d;
       } else if (spots_.empty()) {
         g->position = Eigen::Vector2d::Zero();
       } else if (auto p = position_->Position()) {
@@ -826,9 +860,9 @@ void Engine::DoStartGoal(Command& c) {
         bool shared = false;
         for (const auto& s : spots_) shared |= g->target.confidences.count(s.name) > 0;
         if (!shared && !g->target.position) {
-          return c.reply(MakeReply(rid, proto::Status::FAILED_PRECONDITION,
-                                   "target '" + name +
-                                       "' was memorised with spots that no longer exist"));
+          return c.reply(
+              MakeReply(rid, proto::Status::FAILED_PRECONDITION,
+                        "target '" + name + "' was memorised with spots that no longer exist"));
         }
       } else if (target.status().code != storage::StatusCode::kNotFound) {
         return c.reply(StorageError(rid, target.status()));
@@ -841,8 +875,8 @@ void Engine::DoStartGoal(Command& c) {
           }
         }
         if (!found) {
-          return c.reply(MakeReply(rid, proto::Status::NOT_FOUND,
-                                   "no target or spot named '" + name + "'"));
+          return c.reply(
+              MakeReply(rid, proto::Status::NOT_FOUND, "no target or spot named '" + name + "'"));
         }
       }
       if (!calibration_ || !localizer_) {
@@ -856,8 +890,9 @@ void Engine::DoStartGoal(Command& c) {
       break;
     }
     default:
-      return c.reply(MakeReply(rid, proto::Status::INVALID_ARGUMENT,
-                               "StartGoal without a goal (or of a kind this daemon does not know)"));
+      return c.reply(
+          MakeReply(rid, proto::Status::INVALID_ARGUMENT,
+                    "StartGoal without a goal (or of a kind this daemon does not know)"));
   }
   g->id = next_goal_id_++;
   g->owner = c.session;
@@ -889,8 +924,8 @@ void Engine::DoCancelGoal(Command& c) {
   const uint64_t id = c.request.cancel_goal().goal_id();
   proto::GoalInfo* info = FindGoal(id);
   if (!info) {
-    return c.reply(MakeReply(rid, proto::Status::NOT_FOUND,
-                             "no recent goal with id " + std::to_string(id)));
+    return c.reply(
+        MakeReply(rid, proto::Status::NOT_FOUND, "no recent goal with id " + std::to_string(id)));
   }
   if (!goal_ || goal_->id != id) {
     return c.reply(MakeReply(rid, proto::Status::FAILED_PRECONDITION,
@@ -1001,8 +1036,8 @@ void Engine::LearnStep(const RobotFrame& frame) {
         g.keep_every *= 2;
       }
       if (index % g.keep_every == 0) {
-        g.scan_frames.push_back({calibration_->table.Segment(frame.image), frame.joints,
-                                 reference, g.learner.body_turned_rad()});
+        g.scan_frames.push_back({calibration_->table.Segment(frame.image), frame.joints, reference,
+                                 g.learner.body_turned_rad()});
         g.scan_frame_bytes += bytes;
       }
     }
@@ -1297,7 +1332,8 @@ void Engine::GotoStep(const RobotFrame& frame) {
     robot_->SetBody({});
     if (frame.time_s - g.last_estimate_s > options_.go_to.no_estimate_timeout_s) {
       return FinishGoal(proto::GoalInfo::ABORTED,
-                        "no position estimate for " + Fixed(options_.go_to.no_estimate_timeout_s, 1) +
+                        "no position estimate for " +
+                            Fixed(options_.go_to.no_estimate_timeout_s, 1) +
                             " s (go_to.no_estimate_timeout_s)");
     }
     return;
@@ -1353,9 +1389,9 @@ void Engine::GotoStep(const RobotFrame& frame) {
                             " m) did not shrink by " + Fixed(co.progress_min_m) + " m within " +
                             Fixed(co.progress_window_s, 0) + " s");
     case core::GotoStatus::kTimeout:
-      return FinishGoal(proto::GoalInfo::ABORTED,
-                        "timeout after " + Fixed(co.timeout_s, 0) +
-                            " s, estimated distance " + Fixed(d.distance_m) + " m");
+      return FinishGoal(proto::GoalInfo::ABORTED, "timeout after " + Fixed(co.timeout_s, 0) +
+                                                      " s, estimated distance " +
+                                                      Fixed(d.distance_m) + " m");
     case core::GotoStatus::kRunning:
       break;
   }
@@ -1517,19 +1553,19 @@ void Engine::DoMemorizeTarget(Command& c) {
     return c.reply(MakeReply(rid, proto::Status::INVALID_ARGUMENT, s.message));
   }
   if (state_ != proto::ENGINE_STATE_LOCALIZING || memorize_) {
-    return c.reply(MakeReply(rid, proto::Status::FAILED_PRECONDITION,
-                             std::string("memorize target needs the localizing state; the engine "
-                                         "is ") +
-                                 (memorize_ ? "memorizing another target" : StateName(state_)) +
-                                 (state_ == proto::ENGINE_STATE_IDLE ? " (" + state_reason_ + ")"
-                                                                     : "")));
+    return c.reply(
+        MakeReply(rid, proto::Status::FAILED_PRECONDITION,
+                  std::string("memorize target needs the localizing state; the engine "
+                              "is ") +
+                      (memorize_ ? "memorizing another target" : StateName(state_)) +
+                      (state_ == proto::ENGINE_STATE_IDLE ? " (" + state_reason_ + ")" : "")));
   }
   if (!req.overwrite()) {
     auto existing = store_->GetTarget(req.name());
     if (existing.ok()) {
-      return c.reply(MakeReply(rid, proto::Status::ALREADY_EXISTS,
-                               "a target named '" + req.name() +
-                                   "' exists; forget it or memorize with overwrite"));
+      return c.reply(MakeReply(
+          rid, proto::Status::ALREADY_EXISTS,
+          "a target named '" + req.name() + "' exists; forget it or memorize with overwrite"));
     }
   }
   auto m = std::make_unique<Memorize>();
@@ -1659,7 +1695,8 @@ void Engine::DoRenameTarget(Command& c) {
     return c.reply(StorageError(rid, s));
   }
   proto::Reply reply = OkReply(rid);
-  if (auto t = store_->GetTarget(req.new_name()); t.ok()) *reply.mutable_target() = ToTargetInfo(*t);
+  if (auto t = store_->GetTarget(req.new_name()); t.ok())
+    *reply.mutable_target() = ToTargetInfo(*t);
   c.reply(std::move(reply));
 }
 
@@ -1721,9 +1758,9 @@ void Engine::DoSimTruePose(Command& c) {
   const uint64_t rid = c.request.id();
   SimulatorControl* sim = robot_->simulator();
   if (!sim) {
-    return c.reply(MakeReply(rid, proto::Status::FAILED_PRECONDITION,
-                             "the true pose is known only for the fake robot; this is " +
-                                 robot_->Describe()));
+    return c.reply(
+        MakeReply(rid, proto::Status::FAILED_PRECONDITION,
+                  "the true pose is known only for the fake robot; this is " + robot_->Describe()));
   }
   const TruePose p = sim->GetTruePose();
   proto::Reply reply = OkReply(rid);
@@ -1737,8 +1774,9 @@ void Engine::DoSimTruePose(Command& c) {
 
 void Engine::DoClearFault(Command& c) {
   if (state_ != proto::ENGINE_STATE_FAULT) {
-    return c.reply(MakeReply(c.request.id(), proto::Status::FAILED_PRECONDITION,
-                             std::string("not in fault (the engine is ") + StateName(state_) + ")"));
+    return c.reply(
+        MakeReply(c.request.id(), proto::Status::FAILED_PRECONDITION,
+                  std::string("not in fault (the engine is ") + StateName(state_) + ")"));
   }
   fault_reason_.clear();
   UpdateRestingState();

@@ -157,9 +157,10 @@ struct EngineOptions {
     double settle_max_s = 10.0;
     // With "mcl", the final approach (core::FinalApproachOptions, as panoloc-eval's best): once
     // the controller arrives, or stops making progress after its best distance came within
-    // final_no_progress_m of the target. Every look is pooled (core::FinalApproachTarget). The config's final_steps, final_look_s and final_tolerance_m are its max_steps
-    // (0: no final approach), look_s and tolerance_m. After the last step an average beyond
-    // final_no_progress_m aborts the goal ("did not converge") instead of calling it arrived.
+    // final_no_progress_m of the target. Every look is pooled (core::FinalApproachTarget). The
+    // config's final_steps, final_look_s and final_tolerance_m are its max_steps (0: no final
+    // approach), look_s and tolerance_m. After the last step an average beyond final_no_progress_m
+    // aborts the goal ("did not converge") instead of calling it arrived.
     core::FinalApproachOptions final_approach;
     double final_no_progress_m = 0.25;
     // ... and a walk whose best distance came within final_no_progress_m hands over to the
@@ -319,8 +320,8 @@ class Engine : public Service {
   // The heading filter (map frame) and its bookkeeping.
   std::optional<core::HeadingFilter> heading_filter_;
   std::optional<double> heading_filter_last_odom_;
-  uint64_t heading_filter_updates_ = 0;   // since the last (re)start
-  uint32_t heading_filter_restarts_ = 0;  // kidnappings detected in this run
+  uint64_t heading_filter_updates_ = 0;                      // since the last (re)start
+  uint32_t heading_filter_restarts_ = 0;                     // kidnappings detected in this run
   std::vector<core::BearingMode> frame_modes_, spot_modes_;  // scratch
   // Per spot name: the axial-parallax fit of its refined bearings (emptied when spots reload).
   std::map<std::string, core::AxialParallaxFit> axial_fits_;

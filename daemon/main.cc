@@ -1,14 +1,13 @@
 // panolocd: the panoloc daemon (docs/daemon.md).
 
-#include <csignal>
-#include <cstdio>
-#include <iostream>
-#include <optional>
-
 #include <boost/asio/io_context.hpp>
 #include <boost/asio/signal_set.hpp>
 #include <boost/asio/steady_timer.hpp>
 #include <boost/program_options.hpp>
+#include <csignal>
+#include <cstdio>
+#include <iostream>
+#include <optional>
 
 #include "daemon/config.h"
 #include "daemon/engine.h"
@@ -51,24 +50,23 @@ std::string FormatEndpoint(const std::string& address, uint16_t port) {
 
 int main(int argc, char** argv) {
   po::options_description opts("Options");
-  opts.add_options()
-      ("help,h", "show this help and exit")
-      ("version", "print the version and exit")
-      ("data-dir", po::value<std::string>(),
-       "where models, colour table, targets and the token live (default $PANOLOC_DATA_DIR, "
-       "else ~/.local/share/panoloc)")
-      ("listen", po::value<std::string>(),
-       "ADDR:PORT to listen on (default 127.0.0.1:7878; port 0 picks a free port). A "
-       "non-loopback address requires clients to send the token")
-      ("robot", po::value<std::string>(),
-       "robot backend: sim or sim:WORLD, a built-in world or a world file (default "
-       "sim:living_room)")
-      ("realtime", "pace the fake robot to real time (default: as fast as possible while a goal "
-                   "runs, real time while only localizing)")
-      ("require-token", "refuse clients without the token even on loopback")
-      ("config", po::value<std::string>(),
-       "configuration file, protobuf text format (proto/config.proto); flags override it")
-      ("seed", po::value<uint32_t>(), "seed of the fake robot's noise");
+  opts.add_options()("help,h", "show this help and exit")("version", "print the version and exit")(
+      "data-dir", po::value<std::string>(),
+      "where models, colour table, targets and the token live (default $PANOLOC_DATA_DIR, "
+      "else ~/.local/share/panoloc)")(
+      "listen", po::value<std::string>(),
+      "ADDR:PORT to listen on (default 127.0.0.1:7878; port 0 picks a free port). A "
+      "non-loopback address requires clients to send the token")(
+      "robot", po::value<std::string>(),
+      "robot backend: sim or sim:WORLD, a built-in world or a world file (default "
+      "sim:living_room)")(
+      "realtime",
+      "pace the fake robot to real time (default: as fast as possible while a goal "
+      "runs, real time while only localizing)")(
+      "require-token", "refuse clients without the token even on loopback")(
+      "config", po::value<std::string>(),
+      "configuration file, protobuf text format (proto/config.proto); flags override it")(
+      "seed", po::value<uint32_t>(), "seed of the fake robot's noise");
   po::options_description hidden;
   hidden.add_options()("command", po::value<std::vector<std::string>>(), "command");
   po::options_description all;
@@ -84,9 +82,10 @@ int main(int argc, char** argv) {
     return Usage(e.what());
   }
   if (vm.count("help")) {
-    std::cout << kUsage << opts << "\nOutput: one line 'listening on ADDR:PORT' on stdout once "
-                                    "ready.\nExit codes: 0 ok, 1 usage or configuration error, "
-                                    "2 startup failure.\n";
+    std::cout << kUsage << opts
+              << "\nOutput: one line 'listening on ADDR:PORT' on stdout once "
+                 "ready.\nExit codes: 0 ok, 1 usage or configuration error, "
+                 "2 startup failure.\n";
     return kExitOk;
   }
   if (vm.count("version")) {
@@ -96,8 +95,8 @@ int main(int argc, char** argv) {
   }
 
   daemon::DaemonSettings settings;
-  settings.data_dir = vm.count("data-dir") ? vm["data-dir"].as<std::string>()
-                                           : daemon::DefaultDataDir();
+  settings.data_dir =
+      vm.count("data-dir") ? vm["data-dir"].as<std::string>() : daemon::DefaultDataDir();
   std::vector<std::string> commands;
   if (vm.count("command")) commands = vm["command"].as<std::vector<std::string>>();
   if (!commands.empty()) {
@@ -185,9 +184,9 @@ int main(int argc, char** argv) {
 
   std::cout << "listening on " << FormatEndpoint(server.bound_address(), server.port())
             << std::endl;
-  std::cerr << "panolocd " << daemon::kDaemonVersion << ": robot " << settings.robot
-            << ", data " << settings.data_dir
-            << (settings.server.require_token ? ", token required" : "") << "\n";
+  std::cerr << "panolocd " << daemon::kDaemonVersion << ": robot " << settings.robot << ", data "
+            << settings.data_dir << (settings.server.require_token ? ", token required" : "")
+            << "\n";
   io.run();
   engine.Stop();
   return kExitOk;

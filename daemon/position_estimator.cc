@@ -18,8 +18,7 @@ namespace {
 
 class MultiSpotPositionEstimator : public PositionEstimator {
  public:
-  explicit MultiSpotPositionEstimator(const core::MultiSpotOptions& options)
-      : options_(options) {}
+  explicit MultiSpotPositionEstimator(const core::MultiSpotOptions& options) : options_(options) {}
 
   const char* method() const override { return "multi_spot"; }
 

@@ -4,12 +4,12 @@
 
 #include "daemon/position_estimator.h"
 
+#include <gtest/gtest.h>
+
 #include <cmath>
 #include <iostream>
 #include <memory>
 #include <numbers>
-
-#include <gtest/gtest.h>
 
 #include "core/alignment.h"
 #include "core/localizer.h"

@@ -1,14 +1,13 @@
 #include "daemon/server.h"
 
 #include <algorithm>
-#include <deque>
-#include <iostream>
-#include <sstream>
-
 #include <boost/asio/ip/address.hpp>
 #include <boost/asio/post.hpp>
 #include <boost/asio/steady_timer.hpp>
 #include <boost/asio/write.hpp>
+#include <deque>
+#include <iostream>
+#include <sstream>
 
 namespace panoloc::daemon {
 
@@ -28,12 +27,17 @@ bool TokenEquals(const std::string& a, const std::string& b) {
 
 proto::SubscribeRequest::Topic TopicOf(const proto::Event& event) {
   switch (event.body_case()) {
-    case proto::Event::kBearing: return proto::SubscribeRequest::BEARING;
-    case proto::Event::kPose: return proto::SubscribeRequest::POSE;
-    case proto::Event::kState: return proto::SubscribeRequest::STATE;
+    case proto::Event::kBearing:
+      return proto::SubscribeRequest::BEARING;
+    case proto::Event::kPose:
+      return proto::SubscribeRequest::POSE;
+    case proto::Event::kState:
+      return proto::SubscribeRequest::STATE;
     case proto::Event::kGoalProgress:
-    case proto::Event::kGoalResult: return proto::SubscribeRequest::GOALS;
-    case proto::Event::BODY_NOT_SET: break;
+    case proto::Event::kGoalResult:
+      return proto::SubscribeRequest::GOALS;
+    case proto::Event::BODY_NOT_SET:
+      break;
   }
   return proto::SubscribeRequest::TOPIC_UNSPECIFIED;
 }
@@ -91,9 +95,9 @@ class Session : public std::enable_shared_from_this<Session> {
     timer_.expires_after(server_->options_.handshake_timeout);
     timer_.async_wait([self](const error_code& ec) {
       if (ec || self->handshaken_ || self->closed_) return;
-      self->SendReply(MakeReply(0, proto::Status::UNAUTHENTICATED,
-                                "no Hello within the handshake timeout"),
-                      /*close_after=*/true);
+      self->SendReply(
+          MakeReply(0, proto::Status::UNAUTHENTICATED, "no Hello within the handshake timeout"),
+          /*close_after=*/true);
     });
     DoRead();
   }

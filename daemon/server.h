@@ -2,6 +2,8 @@
 #define PANOLOC_DAEMON_SERVER_H_
 
 #include <atomic>
+#include <boost/asio/io_context.hpp>
+#include <boost/asio/ip/tcp.hpp>
 #include <chrono>
 #include <cstdint>
 #include <map>
@@ -9,25 +11,22 @@
 #include <mutex>
 #include <string>
 
-#include <boost/asio/io_context.hpp>
-#include <boost/asio/ip/tcp.hpp>
-
-#include "proto/framing.h"
 #include "daemon/service.h"
 #include "proto/api.pb.h"
+#include "proto/framing.h"
 
 namespace panoloc::daemon {
 
 // Limits of the TCP server (docs/protocol.md, "Limits").
 struct ServerOptions {
   std::string address = "127.0.0.1";  // numeric address or host name to bind
-  uint16_t port = 7878;                // 0: an ephemeral port (see Server::port())
-  std::string token;                   // the daemon's token; checked whenever a client sends one
-  bool require_token = false;          // refuse a Hello without the right token
+  uint16_t port = 7878;               // 0: an ephemeral port (see Server::port())
+  std::string token;                  // the daemon's token; checked whenever a client sends one
+  bool require_token = false;         // refuse a Hello without the right token
   size_t max_frame_bytes = wire::kMaxFrameBytes;
-  size_t max_queued_events = 256;      // per session; beyond, the oldest droppable event goes
-  size_t max_queued_replies = 1024;    // per session; beyond, the session is closed
-  size_t max_in_flight = 64;           // requests per session awaiting a reply
+  size_t max_queued_events = 256;    // per session; beyond, the oldest droppable event goes
+  size_t max_queued_replies = 1024;  // per session; beyond, the session is closed
+  size_t max_in_flight = 64;         // requests per session awaiting a reply
   size_t max_sessions = 32;
   std::chrono::milliseconds handshake_timeout{10000};
   // Empty when valid, otherwise a message naming the field.

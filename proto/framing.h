@@ -5,11 +5,11 @@
 // base-128 varint length followed by that many bytes of a serialized proto::Envelope. One codec
 // for both ends: the daemon's server and the client library (both depend on proto/).
 
+#include <google/protobuf/message_lite.h>
+
 #include <cstddef>
 #include <cstdint>
 #include <string>
-
-#include <google/protobuf/message_lite.h>
 
 namespace panoloc::wire {
 

@@ -7,8 +7,8 @@
 namespace panoloc::wire {
 namespace {
 
-std::vector<std::string> FeedAll(FrameDecoder* decoder, const std::string& bytes,
-                                 size_t chunk, FrameDecoder::Result* last) {
+std::vector<std::string> FeedAll(FrameDecoder* decoder, const std::string& bytes, size_t chunk,
+                                 FrameDecoder::Result* last) {
   std::vector<std::string> frames;
   size_t pos = 0;
   *last = FrameDecoder::Result::kNeedMore;
@@ -17,8 +17,8 @@ std::vector<std::string> FeedAll(FrameDecoder* decoder, const std::string& bytes
     size_t off = 0;
     while (off < n) {
       size_t used = 0;
-      *last = decoder->Feed(reinterpret_cast<const uint8_t*>(bytes.data() + pos + off), n - off,
-                            &used);
+      *last =
+          decoder->Feed(reinterpret_cast<const uint8_t*>(bytes.data() + pos + off), n - off, &used);
       off += used;
       if (*last == FrameDecoder::Result::kFrame) {
         frames.push_back(decoder->payload());

@@ -1,13 +1,13 @@
 // The built-in worlds load, and give the method what it needs: many colour transitions along
 // vertical lines in the band 0..25 degrees above the horizon, different in every direction.
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <string>
 #include <vector>
-
-#include <gmock/gmock.h>
-#include <gtest/gtest.h>
 
 #include "sim/kinematics.h"
 #include "sim/renderer.h"
@@ -69,8 +69,8 @@ TEST(BuiltinWorldsTest, ExperimentLinesAreWalkable) {
     const auto a = world->FindPose("line_start"), b = world->FindPose("line_end");
     ASSERT_TRUE(a.has_value() && b.has_value());
     for (double t = 0; t <= 1.0; t += 0.01) {
-      const Eigen::Vector2d p = Eigen::Vector2d(a->x_m, a->y_m) * (1 - t) +
-                                Eigen::Vector2d(b->x_m, b->y_m) * t;
+      const Eigen::Vector2d p =
+          Eigen::Vector2d(a->x_m, a->y_m) * (1 - t) + Eigen::Vector2d(b->x_m, b->y_m) * t;
       EXPECT_FALSE(world->Collides(p, 0.15, 0.3)) << p.transpose();
     }
   }
@@ -164,8 +164,8 @@ TEST(BuiltinWorldsTest, RichAndDistinctAboveTheHorizonInEveryDirection) {
         for (size_t c = 0; c < views[i].signature.size(); ++c) {
           d += std::abs(views[i].signature[c] - views[j].signature[c]);
         }
-        EXPECT_GT(d / views[i].signature.size(), 4.0) << "headings " << i * 22.5 << " and "
-                                                      << j * 22.5;
+        EXPECT_GT(d / views[i].signature.size(), 4.0)
+            << "headings " << i * 22.5 << " and " << j * 22.5;
       }
     }
   }

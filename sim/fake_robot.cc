@@ -196,9 +196,9 @@ struct FakeRobot::Impl {
     const double ds_odo = (blocked && !options.odometry_counts_blocked_steps) ? 0.0 : ds;
     const double ds_noisy =
         ds_odo + options.odom_forward_noise * std::sqrt(std::abs(ds_odo)) * odom_rng.Normal();
-    const double dth_noisy = dtheta +
-                             options.odom_turn_noise * std::sqrt(std::abs(dtheta)) * odom_rng.Normal() +
-                             options.odom_drift_noise * std::sqrt(std::abs(ds_odo)) * odom_rng.Normal();
+    const double dth_noisy =
+        dtheta + options.odom_turn_noise * std::sqrt(std::abs(dtheta)) * odom_rng.Normal() +
+        options.odom_drift_noise * std::sqrt(std::abs(ds_odo)) * odom_rng.Normal();
     const double omid = odom.heading + 0.5 * dth_noisy;
     odom.x += ds_noisy * std::cos(omid);
     odom.y += ds_noisy * std::sin(omid);

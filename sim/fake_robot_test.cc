@@ -1,11 +1,11 @@
 #include "sim/fake_robot.h"
 
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
 #include <cmath>
 #include <stdexcept>
 #include <vector>
-
-#include <gmock/gmock.h>
-#include <gtest/gtest.h>
 
 #include "sim/kinematics.h"
 #include "sim/world.h"
@@ -159,7 +159,7 @@ TEST(FakeRobotTest, LowFurnitureStopsTheRobotButTableTopsDoNot) {
   EXPECT_GT(robot.true_pose().x, 3.75 - 0.15 - 0.011);
   FakeRobot under(TestWorld(), QuietOptions(), {2.5, 1, 0});
   under.SetWalk(0.3, 0.0);
-  Walk(under, 150);  // under the table at x = 3.6..4.4
+  Walk(under, 150);                                   // under the table at x = 3.6..4.4
   EXPECT_NEAR(under.true_pose().x, 2.5 + 1.5, 1e-6);  // 5 s at 0.3 m/s, unhindered
   EXPECT_FALSE(under.last_step_blocked());
 }
@@ -236,10 +236,10 @@ TEST(FakeRobotTest, GaitBobbingIsReportedInTheJoints) {
     max_roll = std::max(max_roll, std::abs(f.joints.body_roll));
     // The camera pose agrees with the reported joints (up to the body's lift).
     const Pose2 p = robot.true_pose();
-    const CameraPose from_joints = CameraPoseInWorld(RobotGeometry(), p.x, p.y, p.heading,
-                                                     f.joints);
-    EXPECT_TRUE(robot.camera_pose().world_from_camera.isApprox(from_joints.world_from_camera,
-                                                              1e-12));
+    const CameraPose from_joints =
+        CameraPoseInWorld(RobotGeometry(), p.x, p.y, p.heading, f.joints);
+    EXPECT_TRUE(
+        robot.camera_pose().world_from_camera.isApprox(from_joints.world_from_camera, 1e-12));
     EXPECT_NEAR((robot.camera_pose().position - from_joints.position).norm(), 0.0, 0.0041);
   }
   EXPECT_GT(max_pitch, 1.0 * kDeg);

@@ -1,13 +1,13 @@
 #include "sim/image_io.h"
 
+#include <jpeglib.h>
+#include <png.h>
+
 #include <cerrno>
 #include <csetjmp>
 #include <cstdio>
 #include <cstring>
 #include <memory>
-
-#include <jpeglib.h>
-#include <png.h>
 
 namespace panoloc::sim {
 namespace {

@@ -67,8 +67,8 @@ CameraPose CameraPoseInWorld(const RobotGeometry& g, double x, double y, double 
   const Eigen::Matrix3d head = RotZ(j.head_pan) * RotY(-j.head_tilt);
   // Chain of translations, each in the frame of its joint.
   const Eigen::Vector3d in_body =
-      trunk * (g.neck_pivot + neck * (Eigen::Vector3d(0, 0, g.neck_length_m) +
-                                      head * g.camera_in_head));
+      trunk *
+      (g.neck_pivot + neck * (Eigen::Vector3d(0, 0, g.neck_length_m) + head * g.camera_in_head));
   const Eigen::Matrix3d yaw = RotZ(heading);
   CameraPose pose;
   pose.position = Eigen::Vector3d(x, y, body_lift_m) + yaw * in_body;

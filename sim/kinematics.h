@@ -6,9 +6,8 @@
 // tests can check one against the other; the rotations follow the conventions of core/camera.h:
 //   R_body_cam = Rx(roll) * Ry(pitch) * Ry(-neck_tilt) * Rz(pan) * Ry(-head_tilt) * R_axes.
 
-#include <string>
-
 #include <Eigen/Core>
+#include <string>
 
 #include "core/camera.h"
 
@@ -19,9 +18,9 @@ namespace panoloc::sim {
 // neck_pivot + (0, 0, neck_length) + camera_in_head: (0.135, 0, 0.25) by default.
 struct RobotGeometry {
   Eigen::Vector3d neck_pivot{0.065, 0.0, 0.17};    // the tilt1 axis, in the body frame
-  double neck_length_m = 0.08;                       // tilt1 to the pan / tilt2 axes, along the neck
+  double neck_length_m = 0.08;                     // tilt1 to the pan / tilt2 axes, along the neck
   Eigen::Vector3d camera_in_head{0.07, 0.0, 0.0};  // camera centre from tilt2, head frame
-  double body_radius_m = 0.15;  // collision circle around the body origin
+  double body_radius_m = 0.15;                     // collision circle around the body origin
   double body_height_m = 0.30;  // furniture whose bottom is below this stops the robot
 
   std::string Validate() const;  // empty when valid, else names the bad field

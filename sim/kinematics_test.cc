@@ -1,8 +1,8 @@
 #include "sim/kinematics.h"
 
-#include <cmath>
-
 #include <gtest/gtest.h>
+
+#include <cmath>
 
 #include "core/camera.h"
 #include "core/horizon.h"
@@ -93,8 +93,8 @@ TEST(KinematicsTest, RotationMatchesCoreCameraToBody) {
     const core::JointState j = RandomJoints(rng);
     EXPECT_TRUE(BodyFromCamera(j).isApprox(core::CameraToBody(j), 1e-12)) << "sample " << i;
     const CameraPose pose = CameraPoseInWorld(RobotGeometry(), 0, 0, 0.3, j);
-    EXPECT_TRUE(pose.world_from_camera.isApprox(core::YawRotation(0.3) * core::CameraToBody(j),
-                                                1e-12));
+    EXPECT_TRUE(
+        pose.world_from_camera.isApprox(core::YawRotation(0.3) * core::CameraToBody(j), 1e-12));
   }
 }
 
@@ -124,8 +124,8 @@ TEST(KinematicsTest, FarPointsAtCameraHeightLieOnCoresHorizon) {
     const auto horizon = geometry.ComputeHorizon();
     ASSERT_TRUE(horizon.has_value());
     for (int a = -40; a <= 40; a += 10) {
-      const double az = std::atan2(pose.world_from_camera(1, 2), pose.world_from_camera(0, 2)) +
-                        a * kDeg;
+      const double az =
+          std::atan2(pose.world_from_camera(1, 2), pose.world_from_camera(0, 2)) + a * kDeg;
       const Eigen::Vector3d far =
           pose.position + 1e6 * Eigen::Vector3d(std::cos(az), std::sin(az), 0.0);
       Eigen::Vector2d px;

@@ -1,15 +1,15 @@
 // Panorama backdrops: a synthetic equirectangular PNG written with libpng, a CSV manifest, and
 // perspective views rendered from it.
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+#include <png.h>
+#include <unistd.h>
+
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <string>
-
-#include <gmock/gmock.h>
-#include <gtest/gtest.h>
-#include <png.h>
-#include <unistd.h>
 
 #include "sim/fake_robot.h"
 #include "sim/kinematics.h"
@@ -51,7 +51,8 @@ void WriteEquirectangular(const std::string& path, bool inverted) {
   for (int y = 0; y < kHeight; ++y) {
     for (int x = 0; x < kWidth; ++x) {
       SectorColor(x / (kWidth / 8), inverted, &row[x * 3]);
-      if (y == kHeight / 2 - 1 || y == kHeight / 2) row[x * 3] = row[x * 3 + 1] = row[x * 3 + 2] = 0;
+      if (y == kHeight / 2 - 1 || y == kHeight / 2)
+        row[x * 3] = row[x * 3 + 1] = row[x * 3 + 2] = 0;
     }
     png_write_row(png, row.data());
   }
@@ -136,8 +137,7 @@ TEST_F(PanoramaTest, TheHorizonOfThePhotoIsTheCamerasHorizon) {
   core::JointState joints;
   joints.head_tilt = 10 * kDeg;
   RgbImage img;
-  renderer.RenderRgb(CameraPoseInWorld(RobotGeometry(), 0, 0, 0.3, joints), RenderSettings(),
-                     &img);
+  renderer.RenderRgb(CameraPoseInWorld(RobotGeometry(), 0, 0, 0.3, joints), RenderSettings(), &img);
   const double f = 0.5 * k.width / std::tan(0.5 * k.horizontal_fov_deg * kDeg);
   const int expected = static_cast<int>(std::lround(k.Cy() + f * std::tan(10 * kDeg)));
   int darkest = -1, best = 1000;
@@ -186,7 +186,8 @@ TEST_F(PanoramaTest, BadManifestsNameTheLineAndColumn) {
     LoadWorldFile(Path("capture.textproto"));
     FAIL();
   } catch (const WorldError& e) {
-    EXPECT_THAT(e.what(), HasSubstr("capture.textproto:2:13: panorama.capture[0].image: cannot load image"));
+    EXPECT_THAT(e.what(),
+                HasSubstr("capture.textproto:2:13: panorama.capture[0].image: cannot load image"));
   }
 }
 
@@ -200,9 +201,8 @@ TEST_F(PanoramaTest, TheFakeRobotLooksAroundInAPanorama) {
   EXPECT_FALSE(robot.last_step_blocked());
   const core::YCbCr c = frame.image.At(frame.image.width / 2, frame.image.height / 2 - 20);
   const auto rgb = Expected(4, false);
-  const core::YCbCr want = core::RgbToYCbCr(static_cast<uint8_t>(rgb[0]),
-                                            static_cast<uint8_t>(rgb[1]),
-                                            static_cast<uint8_t>(rgb[2]));
+  const core::YCbCr want = core::RgbToYCbCr(
+      static_cast<uint8_t>(rgb[0]), static_cast<uint8_t>(rgb[1]), static_cast<uint8_t>(rgb[2]));
   EXPECT_NEAR(c.y, want.y, 2);
   EXPECT_NEAR(c.cb, want.cb, 2);
   EXPECT_NEAR(c.cr, want.cr, 2);

@@ -73,8 +73,8 @@ RgbImage Downsample(const RgbImage& src, int k) {
       int acc[3] = {0, 0, 0};
       for (int dy = 0; dy < k; ++dy) {
         for (int dx = 0; dx < k; ++dx) {
-          const uint8_t* p = src.Pixel(std::min(x * k + dx, src.width - 1),
-                                       std::min(y * k + dy, src.height - 1));
+          const uint8_t* p =
+              src.Pixel(std::min(x * k + dx, src.width - 1), std::min(y * k + dy, src.height - 1));
           for (int c = 0; c < 3; ++c) acc[c] += p[c];
         }
       }
@@ -92,7 +92,7 @@ struct Renderer::Scratch {
 
   // Per frame, in the local frame (camera at the origin, rotated by -ref_yaw).
   struct Entry {
-    float s;   // horizontal distance along the bin's central ray
+    float s;  // horizontal distance along the bin's central ray
     int face;
   };
   struct Interval {
@@ -321,7 +321,8 @@ void Renderer::ShadeRoom(const CameraPose& pose, const RenderSettings& settings)
   };
   std::vector<Open> open;
   for (int i = 0; i < nbins; ++i) {
-    auto begin = sc.entries.begin() + sc.bin_start[i], end = sc.entries.begin() + sc.bin_start[i + 1];
+    auto begin = sc.entries.begin() + sc.bin_start[i],
+         end = sc.entries.begin() + sc.bin_start[i + 1];
     std::sort(begin, end, [](const Scratch::Entry& x, const Scratch::Entry& y) {
       return x.s < y.s || (x.s == y.s && x.face < y.face);
     });

@@ -26,8 +26,8 @@ namespace panoloc::sim {
 
 // The camera model applied after the scene's colours.
 struct RenderSettings {
-  double exposure = 1.0;   // multiplier on the scene's colours (gain x shutter), > 0
-  double noise_std = 0.0;  // Gaussian sensor noise on Y, Cb and Cr, 8-bit units
+  double exposure = 1.0;    // multiplier on the scene's colours (gain x shutter), > 0
+  double noise_std = 0.0;   // Gaussian sensor noise on Y, Cb and Cr, 8-bit units
   uint64_t noise_seed = 0;  // the same seed gives the same noise
   // Rolling shutter: extra yaw (radians, CCW) of each image row relative to the centre row,
   // per row (head_pan_rate * readout_time / height, as core::ViewGeometry takes it).

@@ -1,10 +1,10 @@
 #include "sim/renderer.h"
 
+#include <gtest/gtest.h>
+
 #include <cmath>
 #include <sstream>
 #include <string>
-
-#include <gtest/gtest.h>
 
 #include "core/horizon.h"
 #include "sim/kinematics.h"
@@ -99,9 +99,9 @@ TEST(RendererTest, AVerticalStripeAppearsWhereTheGeometrySays) {
 }
 
 TEST(RendererTest, StripesOnAnObliqueWallArePerspectiveCorrect) {
-  auto world = ParseWorldText(TestRoom(Decal(0.79, 0, 0.02, 1, "#ffffff") + " " +
-                                       Decal(2.49, 0, 0.02, 1, "#ffffff")),
-                              "oblique");
+  auto world = ParseWorldText(
+      TestRoom(Decal(0.79, 0, 0.02, 1, "#ffffff") + " " + Decal(2.49, 0, 0.02, 1, "#ffffff")),
+      "oblique");
   const core::CameraIntrinsics k;
   Renderer renderer(world, k);
   // Looking 20 degrees left of the wall's normal: the wall recedes to the left.
@@ -125,8 +125,8 @@ TEST(RendererTest, AHorizontalLineAtCameraHeightIsOnThePredictedRow) {
   joints.head_tilt = 10 * kDeg;
   const CameraPose pose = CameraPoseInWorld(RobotGeometry(), 2.0, 2.0, 0.0, joints);
   const double z = pose.position.z();  // 0.25 + 0.07 sin(10 deg)
-  auto world = ParseWorldText(TestRoom(Decal(0, z - 0.004, 4, 0.008, "#000000"), "", "#c8c8c8"),
-                              "line");
+  auto world =
+      ParseWorldText(TestRoom(Decal(0, z - 0.004, 4, 0.008, "#000000"), "", "#c8c8c8"), "line");
   Renderer renderer(world, k);
   RgbImage img;
   renderer.RenderRgb(pose, RenderSettings(), &img);
@@ -157,9 +157,11 @@ TEST(RendererTest, RenderedHorizonMatchesCoresHorizon) {
       "  outline { x_m: 4 y_m: 4 } outline { x_m: 0 y_m: 4 }\n"
       "  wall_height_m: 1.0\n"
       "  lighting { wall_shading: 0 }\n"
-      "  default_wall { paint { color { hex: \"#c8c8c8\" } } " + band + " }\n"
-      "  floor { paint { color { hex: \"#c8c8c8\" } } }\n"
-      "}\n",
+      "  default_wall { paint { color { hex: \"#c8c8c8\" } } " +
+          band +
+          " }\n"
+          "  floor { paint { color { hex: \"#c8c8c8\" } } }\n"
+          "}\n",
       "horizon");
   Renderer renderer(world, k);
   RgbImage img;
@@ -177,8 +179,9 @@ TEST(RendererTest, RenderedHorizonMatchesCoresHorizon) {
 
 TEST(RendererTest, FurnitureHidesTheWallBehindIt) {
   auto world = ParseWorldText(
-      TestRoom("", "  furniture { box { x_m: 3 y_m: 2 size_x_m: 0.4 size_y_m: 0.4 } height_m: 0.6\n"
-                   "              side { paint { color { hex: \"#0000ff\" } } } }\n",
+      TestRoom("",
+               "  furniture { box { x_m: 3 y_m: 2 size_x_m: 0.4 size_y_m: 0.4 } height_m: 0.6\n"
+               "              side { paint { color { hex: \"#0000ff\" } } } }\n",
                "#ff0000"),
       "occlusion");
   const core::CameraIntrinsics k;
@@ -243,8 +246,8 @@ TEST(RendererTest, FloorBelowAndCeilingAbove) {
   // Straight down and straight up still render (the nadir and zenith are in view).
   CameraPose pose;
   pose.position = {2, 2, 0.25};
-  pose.world_from_camera = RotY(M_PI / 2) * CameraPoseInWorld(RobotGeometry(), 0, 0, 0, {})
-                                                .world_from_camera;
+  pose.world_from_camera =
+      RotY(M_PI / 2) * CameraPoseInWorld(RobotGeometry(), 0, 0, 0, {}).world_from_camera;
   renderer.RenderRgb(pose, RenderSettings(), &img);
   EXPECT_EQ(img.Pixel(k.width / 2, k.height / 2)[1], 200);
 }

@@ -1,5 +1,8 @@
 #include "sim/world.h"
 
+#include <google/protobuf/io/tokenizer.h>
+#include <google/protobuf/text_format.h>
+
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
@@ -10,9 +13,6 @@
 #include <set>
 #include <sstream>
 #include <tuple>
-
-#include <google/protobuf/io/tokenizer.h>
-#include <google/protobuf/text_format.h>
 
 #include "proto/world.pb.h"
 #include "sim/internal/builtin_worlds.h"
@@ -59,8 +59,7 @@ std::string PolygonProblem(const std::vector<Eigen::Vector2d>& p) {
   const size_t n = p.size();
   for (size_t i = 0; i < n; ++i) {
     if ((p[i] - p[(i + 1) % n]).norm() < 1e-9) {
-      return "points " + std::to_string(i) + " and " + std::to_string((i + 1) % n) +
-             " coincide";
+      return "points " + std::to_string(i) + " and " + std::to_string((i + 1) % n) + " coincide";
     }
     for (size_t j = i + 1; j < n; ++j) {
       if (j == i || (j + 1) % n == i || (i + 1) % n == j) continue;
@@ -132,8 +131,7 @@ class Collector : public google::protobuf::io::ErrorCollector {
 // A field's place in the file and its path from the root ("room.furniture[2].box").
 class Loc {
  public:
-  Loc(const std::string* file, const TextFormat::ParseInfoTree* tree)
-      : file_(file), tree_(tree) {}
+  Loc(const std::string* file, const TextFormat::ParseInfoTree* tree) : file_(file), tree_(tree) {}
 
   // The field `name` of `msg` (this location's message); `index` for repeated fields.
   Loc Field(const Message& msg, const char* name, int index = -1) const {
@@ -213,15 +211,35 @@ std::string Num(double v) {
 // Validation
 
 const std::set<std::string>& NonNegativeFields() {
-  static const std::set<std::string> names = {
-      "width_m",        "height_m",         "size_x_m",        "size_y_m",
-      "tile_size_m",    "grout_width_m",    "plank_width_m",   "plank_length_m",
-      "frame_width_m",  "shelf_spacing_m",  "board_thickness_m", "book_width_min_m",
-      "book_width_max_m", "blotch_size_m",  "wall_height_m",   "z_min_m",
-      "texel_size_m",   "noise",            "blotch",          "grain",
-      "width_jitter",   "fill",             "book_height_min", "horizon_fraction",
-      "curtain_fraction", "level",          "wall_shading",    "ceiling_level",
-      "underside_level"};
+  static const std::set<std::string> names = {"width_m",
+                                              "height_m",
+                                              "size_x_m",
+                                              "size_y_m",
+                                              "tile_size_m",
+                                              "grout_width_m",
+                                              "plank_width_m",
+                                              "plank_length_m",
+                                              "frame_width_m",
+                                              "shelf_spacing_m",
+                                              "board_thickness_m",
+                                              "book_width_min_m",
+                                              "book_width_max_m",
+                                              "blotch_size_m",
+                                              "wall_height_m",
+                                              "z_min_m",
+                                              "texel_size_m",
+                                              "noise",
+                                              "blotch",
+                                              "grain",
+                                              "width_jitter",
+                                              "fill",
+                                              "book_height_min",
+                                              "horizon_fraction",
+                                              "curtain_fraction",
+                                              "level",
+                                              "wall_shading",
+                                              "ceiling_level",
+                                              "underside_level"};
   return names;
 }
 
@@ -320,10 +338,8 @@ void CheckSurface(const proto::Surface& s, const Loc& loc, internal::ImageCache&
     }
     case proto::Surface::kWindow: {
       const Loc l = loc.Field(s, "window");
-      CheckFraction(s.window(), "horizon_fraction", s.window().horizon_fraction(), 1.0, l,
-                    errors);
-      CheckFraction(s.window(), "curtain_fraction", s.window().curtain_fraction(), 0.5, l,
-                    errors);
+      CheckFraction(s.window(), "horizon_fraction", s.window().horizon_fraction(), 1.0, l, errors);
+      CheckFraction(s.window(), "curtain_fraction", s.window().curtain_fraction(), 0.5, l, errors);
       break;
     }
     case proto::Surface::kTiles:
@@ -367,9 +383,7 @@ std::vector<Eigen::Vector2d> Points(
   return out;
 }
 
-int NumSides(const proto::Furniture& f) {
-  return f.has_box() ? 4 : f.polygon().point_size();
-}
+int NumSides(const proto::Furniture& f) { return f.has_box() ? 4 : f.polygon().point_size(); }
 
 void CheckFurniture(const proto::Furniture& f, const Loc& loc, double wall_height,
                     internal::ImageCache& images, Errors& errors) {
@@ -485,9 +499,9 @@ void Validate(const proto::World& w, const Loc& root, internal::ImageCache& imag
   CheckNumbers(w, root, errors);
   CheckColors(w, root, errors);
   if (w.format_version() > kFormatVersion) {
-    errors.Add(root.Field(w, "format_version"),
-               "version " + Num(w.format_version()) + " is newer than this reader (" +
-                   Num(kFormatVersion) + ")");
+    errors.Add(root.Field(w, "format_version"), "version " + Num(w.format_version()) +
+                                                    " is newer than this reader (" +
+                                                    Num(kFormatVersion) + ")");
   }
   if (w.texel_size_m() != 0 && (w.texel_size_m() < 0.002 || w.texel_size_m() > 0.1)) {
     errors.Add(root.Field(w, "texel_size_m"),
@@ -538,8 +552,7 @@ void Validate(const proto::World& w, const Loc& root, internal::ImageCache& imag
         errors.Add(gl, "needs at least one instance");
       }
       for (int i = 0; i < group.furniture_size(); ++i) {
-        CheckFurniture(group.furniture(i), gl.Field(group, "furniture", i), height, images,
-                       errors);
+        CheckFurniture(group.furniture(i), gl.Field(group, "furniture", i), height, images, errors);
       }
     }
     if (room.lighting().wall_shading() > 1.0) {
@@ -661,9 +674,9 @@ class Builder {
         p.t = Eigen::Vector2d(group.instance(k).x_m(), group.instance(k).y_m());
         p.yaw = group.instance(k).yaw_deg() * kDegToRad;
         for (int i = 0; i < group.furniture_size(); ++i) {
-          AddFurniture(group.furniture(i), p,
-                       "room.group[" + std::to_string(g) + "].furniture[" + std::to_string(i) +
-                           "]");
+          AddFurniture(
+              group.furniture(i), p,
+              "room.group[" + std::to_string(g) + "].furniture[" + std::to_string(i) + "]");
         }
       }
     }
@@ -752,17 +765,17 @@ class Builder {
       face.z_max = solid.z_max;
       face.solid = solid_index;
       auto it = sides.find(static_cast<uint32_t>(i));
-      face.texture = AddTexture(it != sides.end() ? *it->second : side_default,
-                                (face.b - face.a).norm(), height, texel_, 0, 0,
-                                what + ".side " + std::to_string(i));
+      face.texture =
+          AddTexture(it != sides.end() ? *it->second : side_default, (face.b - face.a).norm(),
+                     height, texel_, 0, 0, what + ".side " + std::to_string(i));
       face.shade = VerticalShade(face);
       w.faces.push_back(face);
     }
     const proto::Surface& top = f.has_top() ? f.top() : side_default;
     const proto::Surface& bottom = f.has_bottom() ? f.bottom() : top;
     if (solid.z_max < w.wall_height_m - 1e-9) {
-      solid.top_texture = AddTexture(top, cap_size.x(), cap_size.y(), texel_, cap_u_off,
-                                     cap_v_off, what + ".top");
+      solid.top_texture =
+          AddTexture(top, cap_size.x(), cap_size.y(), texel_, cap_u_off, cap_v_off, what + ".top");
     }
     if (solid.z_min > 1e-9) {
       solid.bottom_texture = AddTexture(bottom, cap_size.x(), cap_size.y(), texel_, cap_u_off,
@@ -791,8 +804,8 @@ void AddCaptures(World& w, const std::vector<ManifestRow>& rows, internal::Image
     std::string error;
     auto image = images.Get(row.image, &error);
     if (!image) {
-      errors.AddRaw(manifest + ":" + std::to_string(row.line) + ": image: cannot load image: " +
-                    error);
+      errors.AddRaw(manifest + ":" + std::to_string(row.line) +
+                    ": image: cannot load image: " + error);
       continue;
     }
     PanoramaCapture c;
@@ -855,14 +868,15 @@ Texture::Texture(RgbImage base, double texel_size_m) : texel_size_m_(texel_size_
         const uint8_t* c = src.Pixel(x0, y1);
         const uint8_t* d = src.Pixel(x1, y1);
         uint8_t* o = dst.Pixel(x, y);
-        for (int k = 0; k < 3; ++k) o[k] = static_cast<uint8_t>((a[k] + b[k] + c[k] + d[k] + 2) / 4);
+        for (int k = 0; k < 3; ++k)
+          o[k] = static_cast<uint8_t>((a[k] + b[k] + c[k] + d[k] + 2) / 4);
       }
     }
     levels_.push_back(std::move(dst));
   }
   for (const auto& l : levels_) {
-    info_.push_back({static_cast<float>(l.width / w_m),
-                     static_cast<float>(l.height / h_m), l.width - 1, l.height - 1});
+    info_.push_back({static_cast<float>(l.width / w_m), static_cast<float>(l.height / h_m),
+                     l.width - 1, l.height - 1});
   }
   inv_texel_size_ = static_cast<float>(1.0 / texel_size_m);
 }

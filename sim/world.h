@@ -5,14 +5,13 @@
 // ceiling, or a panorama backdrop of 360-degree photos. Loaded from protobuf text format
 // (proto/world.proto, docs/worlds.md); immutable once loaded and safe to share between threads.
 
+#include <Eigen/Core>
 #include <cstdint>
 #include <memory>
 #include <optional>
 #include <stdexcept>
 #include <string>
 #include <vector>
-
-#include <Eigen/Core>
 
 #include "sim/image_io.h"
 
@@ -70,8 +69,8 @@ struct Face {
   Eigen::Vector2d b = Eigen::Vector2d::Zero();
   double z_min = 0.0;
   double z_max = 0.0;
-  int texture = -1;  // index into World::textures
-  int solid = -1;    // index into World::solids; -1 for a wall
+  int texture = -1;    // index into World::textures
+  int solid = -1;      // index into World::solids; -1 for a wall
   float shade = 1.0f;  // lighting multiplier
 };
 
@@ -98,7 +97,7 @@ struct PanoramaCapture {
   std::string image_path;
   double x_m = 0.0;
   double y_m = 0.0;
-  double yaw_rad = 0.0;  // world heading of the centre column, CCW
+  double yaw_rad = 0.0;                   // world heading of the centre column, CCW
   std::shared_ptr<const RgbImage> image;  // row 0 at the top
 };
 
@@ -122,11 +121,11 @@ class World {
   // Room worlds.
   std::vector<Eigen::Vector2d> outline;  // counter-clockwise, world metres
   double wall_height_m = 2.5;
-  std::vector<Face> faces;      // walls first, then furniture sides
-  int num_walls = 0;            // faces[0 .. num_walls) are walls
+  std::vector<Face> faces;  // walls first, then furniture sides
+  int num_walls = 0;        // faces[0 .. num_walls) are walls
   std::vector<Solid> solids;
   std::vector<Texture> textures;
-  int floor_texture = -1;       // texture coordinates: world (x, y) - floor_origin
+  int floor_texture = -1;  // texture coordinates: world (x, y) - floor_origin
   int ceiling_texture = -1;
   Eigen::Vector2d floor_origin = Eigen::Vector2d::Zero();
   float floor_shade = 1.0f;

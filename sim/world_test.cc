@@ -1,11 +1,11 @@
 #include "sim/world.h"
 
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
 #include <filesystem>
 #include <fstream>
 #include <string>
-
-#include <gmock/gmock.h>
-#include <gtest/gtest.h>
 
 #include "sim/image_io.h"
 
@@ -16,14 +16,14 @@ using ::testing::HasSubstr;
 
 // A 4 x 3 m room; `extra` is inserted into the room block.
 std::string Room(const std::string& extra = "") {
-  return "name: \"test\"\n"                                  // line 1
-         "room {\n"                                          // line 2
-         "  outline { x_m: 0 y_m: 0 }\n"                     // line 3
-         "  outline { x_m: 4 y_m: 0 }\n"                     // line 4
-         "  outline { x_m: 4 y_m: 3 }\n"                     // line 5
-         "  outline { x_m: 0 y_m: 3 }\n"                     // line 6
-         "  wall_height_m: 2.0\n" +                          // line 7
-         extra +                                             // line 8...
+  return "name: \"test\"\n"               // line 1
+         "room {\n"                       // line 2
+         "  outline { x_m: 0 y_m: 0 }\n"  // line 3
+         "  outline { x_m: 4 y_m: 0 }\n"  // line 4
+         "  outline { x_m: 4 y_m: 3 }\n"  // line 5
+         "  outline { x_m: 0 y_m: 3 }\n"  // line 6
+         "  wall_height_m: 2.0\n" +       // line 7
+         extra +                          // line 8...
          "}\n";
 }
 
@@ -104,7 +104,7 @@ TEST(WorldTest, WrongTypeNamesTheField) {
 
 TEST(WorldTest, NegativeSizeNamesLineAndFieldPath) {
   const std::string error =
-      ErrorOf(Room("  furniture {\n"                                        // line 8
+      ErrorOf(Room("  furniture {\n"                                         // line 8
                    "    box { x_m: 1 y_m: 1 size_x_m: -0.5 size_y_m: 1 }\n"  // line 9
                    "    height_m: 0.5\n"
                    "  }\n"));
@@ -139,8 +139,8 @@ TEST(WorldTest, SelfIntersectingOutlineIsAnError) {
 }
 
 TEST(WorldTest, MissingImageFileIsAnErrorNamingTheField) {
-  const std::string error = ErrorOf(
-      Room("  wall { index: 2 surface { image { path: \"no_such_poster.png\" } } }\n"));
+  const std::string error =
+      ErrorOf(Room("  wall { index: 2 surface { image { path: \"no_such_poster.png\" } } }\n"));
   EXPECT_THAT(error, HasSubstr("bad.textproto:8:"));
   EXPECT_THAT(error, HasSubstr("room.wall[0].surface.image.path"));
   EXPECT_THAT(error, HasSubstr("no_such_poster.png"));

@@ -483,15 +483,14 @@ Status FromProto(const proto::StoredTarget& stored, Target* out) {
     // Checked before narrowing to int; CheckTargetFields checks the rest.
     const std::string field = prefix + ".views[" + std::to_string(i) + "]";
     if (pv.bin() >= static_cast<uint32_t>(kTargetViewBins)) {
-      return InvalidArgumentError(field + ".bin is " + std::to_string(pv.bin()) +
-                                  "; expected 0.." + std::to_string(kTargetViewBins - 1));
+      return InvalidArgumentError(field + ".bin is " + std::to_string(pv.bin()) + "; expected 0.." +
+                                  std::to_string(kTargetViewBins - 1));
     }
     if (pv.count() > static_cast<uint32_t>(std::numeric_limits<int>::max())) {
       return InvalidArgumentError(field + ".count is " + std::to_string(pv.count()) +
                                   "; too large");
     }
-    views.push_back(
-        {static_cast<int>(pv.bin()), pv.x_m(), pv.y_m(), static_cast<int>(pv.count())});
+    views.push_back({static_cast<int>(pv.bin()), pv.x_m(), pv.y_m(), static_cast<int>(pv.count())});
   }
   views = SortedViews(std::move(views));
   if (Status s = CheckTargetFields(stored.name(), confidences, pose, views, prefix); !s.ok()) {

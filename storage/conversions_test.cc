@@ -284,7 +284,8 @@ TEST(TargetConversionTest, RejectsBadViews) {
   ASSERT_FALSE(good.views.empty());
   Target t = good;
   t.views.push_back(t.views.front());
-  EXPECT_THAT(Validate(t).message, HasSubstr("lists bin " + std::to_string(t.views[0].bin) + " twice"));
+  EXPECT_THAT(Validate(t).message,
+              HasSubstr("lists bin " + std::to_string(t.views[0].bin) + " twice"));
   t = good;
   t.views[0].bin = kTargetViewBins;
   EXPECT_THAT(Validate(t).message, HasSubstr(".bin is 24; expected 0..23"));

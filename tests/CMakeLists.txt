@@ -8,3 +8,12 @@ if(TARGET panolocd AND TARGET panoloc)
     PANOLOCD_PATH="$<TARGET_FILE:panolocd>" PANOLOC_PATH="$<TARGET_FILE:panoloc>")
   add_dependencies(daemon_test panolocd panoloc)
 endif()
+
+# Checks of the source tree itself: formatting and the layering of core/.
+if(PANOLOC_BUILD_TESTS)
+  add_test(NAME check_format
+           COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/tree/check_format.sh ${PROJECT_SOURCE_DIR})
+  add_test(NAME check_core_includes
+           COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/tree/check_core_includes.sh ${PROJECT_SOURCE_DIR})
+  set_tests_properties(check_format check_core_includes PROPERTIES LABELS tree TIMEOUT 120)
+endif()

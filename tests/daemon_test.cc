@@ -146,8 +146,8 @@ class DaemonTest : public ::testing::Test {
       config = dir + "/extra.conf";
       std::ofstream(config) << text;
     }
-    std::vector<std::string> args = {"--data-dir", dir, "--listen", "127.0.0.1:0",
-                                     "--robot", "sim:tiny", "--config", config};
+    std::vector<std::string> args = {"--data-dir", dir,        "--listen", "127.0.0.1:0",
+                                     "--robot",    "sim:tiny", "--config", config};
     args.insert(args.end(), extra.begin(), extra.end());
     return DaemonProcess::Start(PANOLOCD_PATH, args, 30s, out, /*quiet=*/true,
                                 dir + "/panolocd.log");
@@ -168,7 +168,8 @@ class DaemonTest : public ::testing::Test {
     const std::string dir = MakeTempDir("case");
     dirs_.push_back(dir);
     if (from_template) {
-      fs::copy(*template_dir_, dir, fs::copy_options::recursive | fs::copy_options::overwrite_existing);
+      fs::copy(*template_dir_, dir,
+               fs::copy_options::recursive | fs::copy_options::overwrite_existing);
     }
     return dir;
   }
@@ -245,8 +246,8 @@ DemoRun RunDemo(const std::string& config, const std::string& extra_args = "") {
   const std::string& out = d.run.output;
   d.distance = NumberAfter(out, "true distance from the target: ");
   d.kidnapped = NumberAfter(out, "(kidnapped ", out.find("true distance from the target: "));
-  for (const char* phase : {"phase 1/6: calibrate", "phase 2/6", "phase 3/6", "phase 4/6",
-                            "phase 5/6", "phase 6/6"}) {
+  for (const char* phase :
+       {"phase 1/6: calibrate", "phase 2/6", "phase 3/6", "phase 4/6", "phase 5/6", "phase 6/6"}) {
     EXPECT_NE(out.find(phase), std::string::npos) << phase << "\n" << out;
   }
   EXPECT_NE(out.find("calibrate: succeeded"), std::string::npos) << out;
@@ -520,7 +521,7 @@ TEST_F(DaemonTest, FilteredHeadingFollowsTruthAndAKidnapping) {
   ASSERT_TRUE(last.pose.filtered_heading_valid());
   const double err1 = AngleDiffDeg(last.pose.filtered_heading_deg(), truth1);
   EXPECT_LT(std::abs(err1), 2.0) << "filtered " << last.pose.filtered_heading_deg() << " truth "
-                                  << truth1;
+                                 << truth1;
   EXPECT_GT(last.pose.filtered_heading_std_deg(), 0.0);
   EXPECT_LT(last.pose.filtered_heading_std_deg(), 5.0);
   // The paper's method keeps its own heading fields.
@@ -672,8 +673,8 @@ TEST_F(DaemonTest, HeadingFilterSwitchedOff) {
   ASSERT_TRUE(c->Subscribe({proto::SubscribeRequest::BEARING, proto::SubscribeRequest::POSE}).ok());
   proto::Event e;
   ASSERT_TRUE(c->WaitForEvent(
-      [](const proto::Event& ev) { return ev.has_pose() && ev.pose().pose().heading_valid(); },
-      30s, &e));
+      [](const proto::Event& ev) { return ev.has_pose() && ev.pose().pose().heading_valid(); }, 30s,
+      &e));
   EXPECT_FALSE(e.pose().pose().filtered_heading_valid());
   EXPECT_EQ(e.pose().pose().heading_filter_restarts(), 0u);
   ASSERT_TRUE(c->WaitForEvent(
@@ -712,7 +713,8 @@ TEST_F(DaemonTest, RequestRefusalsHaveClearCodes) {
   EXPECT_EQ(c->StartGoto("", &id).code, proto::Status::INVALID_ARGUMENT);
   EXPECT_EQ(c->StartLearnSpot("a", std::nullopt, &id).code, proto::Status::ALREADY_EXISTS);
   EXPECT_EQ(c->StartLearnSpot("", std::nullopt, &id).code, proto::Status::INVALID_ARGUMENT);
-  EXPECT_EQ(c->StartLearnSpot("bad\nname", std::nullopt, &id).code, proto::Status::INVALID_ARGUMENT);
+  EXPECT_EQ(c->StartLearnSpot("bad\nname", std::nullopt, &id).code,
+            proto::Status::INVALID_ARGUMENT);
   EXPECT_EQ(c->CancelGoal(12345).code, proto::Status::NOT_FOUND);
   EXPECT_EQ(c->GetGoalResult(12345, nullptr).code, proto::Status::NOT_FOUND);
   EXPECT_EQ(c->ForgetSpot("nope").code, proto::Status::NOT_FOUND);
@@ -842,8 +844,9 @@ TEST_F(DaemonTest, TwoClientsAtOnce) {
   SocketClient* watcher = Connect(d);
   SocketClient* driver = Connect(d);
   ASSERT_TRUE(watcher && driver);
-  ASSERT_TRUE(watcher->Subscribe({proto::SubscribeRequest::STATE, proto::SubscribeRequest::GOALS,
-                                  proto::SubscribeRequest::BEARING})
+  ASSERT_TRUE(watcher
+                  ->Subscribe({proto::SubscribeRequest::STATE, proto::SubscribeRequest::GOALS,
+                               proto::SubscribeRequest::BEARING})
                   .ok());
   proto::GetStatusReply st;
   ASSERT_TRUE(watcher->GetStatus(&st).ok());
@@ -867,7 +870,8 @@ TEST_F(DaemonTest, TwoClientsAtOnce) {
   ASSERT_TRUE(watcher->WaitForEvent(
       [](const proto::Event& e) { return IsState(e, proto::ENGINE_STATE_LOCALIZING); }, 30s));
   proto::Event e;
-  ASSERT_TRUE(watcher->WaitForEvent([](const proto::Event& ev) { return ev.has_bearing(); }, 30s, &e));
+  ASSERT_TRUE(
+      watcher->WaitForEvent([](const proto::Event& ev) { return ev.has_bearing(); }, 30s, &e));
   EXPECT_EQ(e.bearing().spots_size(), 3);  // every spot matched every frame
 }
 
@@ -882,7 +886,9 @@ TEST_F(DaemonTest, GotoSpotMemorizedTargetExportImportRename) {
   ASSERT_TRUE(c->StartGoto("b", &id).ok());
   int progress = 0;
   proto::GoalInfo info;
-  ASSERT_TRUE(c->WaitGoal(id, 120s, [&](const proto::GoalProgress&) { ++progress; }, &info).ok());
+  ASSERT_TRUE(c->WaitGoal(
+                   id, 120s, [&](const proto::GoalProgress&) { ++progress; }, &info)
+                  .ok());
   EXPECT_TRUE(info.state() == proto::GoalInfo::SUCCEEDED ||
               info.state() == proto::GoalInfo::ABORTED)
       << info.reason();
@@ -1023,21 +1029,15 @@ TEST_F(DaemonTest, DaemonRejectsBadFlagsAndConfig) {
   EXPECT_EQ(RunCommand(daemon + " --listen nonsense").exit_code, 1);
   EXPECT_EQ(RunCommand(daemon + " --robot marsrover").exit_code, 1);
   const std::string dir = NewDir(false);
-  {
-    std::ofstream(dir + "/bad.conf") << "learning { min_views_per_sektor: 3 }\n";
-  }
+  { std::ofstream(dir + "/bad.conf") << "learning { min_views_per_sektor: 3 }\n"; }
   RunResult r = RunCommand(daemon + " --data-dir " + dir + " --config " + dir + "/bad.conf");
   EXPECT_EQ(r.exit_code, 1);
   EXPECT_NE(r.output.find("min_views_per_sektor"), std::string::npos) << r.output;
-  {
-    std::ofstream(dir + "/bad2.conf") << "go_to { arrival_radius_m: -1 }\n";
-  }
+  { std::ofstream(dir + "/bad2.conf") << "go_to { arrival_radius_m: -1 }\n"; }
   r = RunCommand(daemon + " --data-dir " + dir + " --config " + dir + "/bad2.conf");
   EXPECT_EQ(r.exit_code, 1);
   EXPECT_NE(r.output.find("arrival_radius_m"), std::string::npos) << r.output;
-  {
-    std::ofstream(dir + "/bad3.conf") << "localization { position_method: \"kalman\" }\n";
-  }
+  { std::ofstream(dir + "/bad3.conf") << "localization { position_method: \"kalman\" }\n"; }
   r = RunCommand(daemon + " --data-dir " + dir + " --config " + dir + "/bad3.conf");
   EXPECT_EQ(r.exit_code, 1);
   EXPECT_NE(r.output.find("localization.position_method"), std::string::npos) << r.output;

@@ -7,18 +7,17 @@
 #include <sys/socket.h>
 #include <sys/time.h>
 
-#include <chrono>
-#include <optional>
-#include <string>
-
 #include <boost/asio/connect.hpp>
 #include <boost/asio/io_context.hpp>
 #include <boost/asio/ip/tcp.hpp>
 #include <boost/asio/read.hpp>
 #include <boost/asio/write.hpp>
+#include <chrono>
+#include <optional>
+#include <string>
 
-#include "proto/framing.h"
 #include "proto/api.pb.h"
+#include "proto/framing.h"
 
 namespace panoloc::testing {
 

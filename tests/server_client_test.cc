@@ -2,16 +2,16 @@
 // with a scripted Service in place of the engine: framing, handshake, every refusal path,
 // subscriptions, goal event routing and slow clients.
 
+#include <gtest/gtest.h>
+
 #include <atomic>
+#include <boost/asio/io_context.hpp>
 #include <future>
 #include <thread>
 
-#include <boost/asio/io_context.hpp>
-#include <gtest/gtest.h>
-
 #include "client/client.h"
-#include "proto/framing.h"
 #include "daemon/server.h"
+#include "proto/framing.h"
 #include "tests/raw_connection.h"
 
 namespace panoloc {
@@ -24,8 +24,7 @@ using client::SocketClient;
 // UNIMPLEMENTED. Thread-safe.
 class FakeService : public daemon::Service {
  public:
-  void Handle(uint64_t session_id, const proto::Request& request,
-              daemon::ReplyFn reply) override {
+  void Handle(uint64_t session_id, const proto::Request& request, daemon::ReplyFn reply) override {
     if (request.has_get_status()) {
       proto::Reply r = daemon::OkReply(request.id());
       r.mutable_get_status()->set_state(proto::ENGINE_STATE_IDLE);
@@ -250,8 +249,7 @@ TEST_F(ServerClientTest, UnknownRequestTypeIsUnimplementedAndNamesTheField) {
   ASSERT_TRUE(reply);
   EXPECT_EQ(reply->id(), 5u);
   EXPECT_EQ(reply->status().code(), proto::Status::UNIMPLEMENTED);
-  EXPECT_NE(reply->status().message().find("999"), std::string::npos)
-      << reply->status().message();
+  EXPECT_NE(reply->status().message().find("999"), std::string::npos) << reply->status().message();
 }
 
 TEST_F(ServerClientTest, UnknownSubscriptionTopicIsInvalidArgument) {
@@ -286,9 +284,9 @@ TEST_F(ServerClientTest, EventsGoToSubscribersOnlyAndGoalEventsToTheOwner) {
   EXPECT_DOUBLE_EQ(ev.bearing().spots(0).bearing_deg(), 12.5);
   std::vector<double> fractions;
   proto::GoalInfo info;
-  ASSERT_TRUE(b->WaitGoal(goal, 5s,
-                          [&](const proto::GoalProgress& p) { fractions.push_back(p.fraction()); },
-                          &info)
+  ASSERT_TRUE(b->WaitGoal(
+                   goal, 5s,
+                   [&](const proto::GoalProgress& p) { fractions.push_back(p.fraction()); }, &info)
                   .ok());
   EXPECT_EQ(info.state(), proto::GoalInfo::SUCCEEDED);
   ASSERT_EQ(fractions.size(), 1u);
@@ -314,7 +312,8 @@ TEST_F(ServerClientTest, SlowClientSkipsEventsWithoutUnboundedQueue) {
   ASSERT_TRUE(raw.ReadReply());
   constexpr int kEvents = 20000;
   proto::Event big = BearingEvent(1.0);
-  for (int i = 0; i < 40; ++i) big.mutable_bearing()->add_spots()->set_spot_name(std::string(64, 'x'));
+  for (int i = 0; i < 40; ++i)
+    big.mutable_bearing()->add_spots()->set_spot_name(std::string(64, 'x'));
   for (int i = 0; i < kEvents; ++i) server_->Publish(big, 0);
   proto::Event state;
   state.mutable_state()->set_state(proto::ENGINE_STATE_LOCALIZING);

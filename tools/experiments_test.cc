@@ -1,11 +1,11 @@
 #include "tools/eval/experiments.h"
 
+#include <gtest/gtest.h>
+
 #include <cmath>
 #include <stdexcept>
 #include <string>
 #include <vector>
-
-#include <gtest/gtest.h>
 
 namespace panoloc::eval {
 namespace {

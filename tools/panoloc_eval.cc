@@ -1,4 +1,6 @@
 // panoloc-eval: the paper's section 3 experiments on the fake robot, reproducible.
+#include <unistd.h>
+
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
@@ -6,7 +8,6 @@
 #include <iostream>
 #include <sstream>
 #include <string>
-#include <unistd.h>
 
 #include "tools/eval/experiments.h"
 
@@ -281,18 +282,23 @@ int main(int argc, char** argv) {
     Die(e.what());
   }
   std::filesystem::create_directories(config.out_dir);
-  const std::string json_path = (std::filesystem::path(config.out_dir) / (experiment + ".json")).string();
+  const std::string json_path =
+      (std::filesystem::path(config.out_dir) / (experiment + ".json")).string();
   std::ofstream(json_path) << result.dump(1) << "\n";
   std::printf("wrote %s\n", json_path.c_str());
   PrintSummary(result);
   if (plot) {
     const std::string script = PlotScript(argv[0]);
-    const std::string png = (std::filesystem::path(config.out_dir) / (experiment + ".png")).string();
+    const std::string png =
+        (std::filesystem::path(config.out_dir) / (experiment + ".png")).string();
     const char* python = access("/usr/bin/python3", X_OK) == 0 ? "/usr/bin/python3" : "python3";
     if (script.empty()) {
-      std::fprintf(stderr, "panoloc-eval: plot_eval.py not found next to the binary or in ../share/panoloc; no figure\n");
+      std::fprintf(stderr,
+                   "panoloc-eval: plot_eval.py not found next to the binary or in "
+                   "../share/panoloc; no figure\n");
     } else {
-      const std::string cmd = std::string(python) + " '" + script + "' '" + json_path + "' '" + png + "'";
+      const std::string cmd =
+          std::string(python) + " '" + script + "' '" + json_path + "' '" + png + "'";
       if (std::system(cmd.c_str()) != 0) {
         std::fprintf(stderr, "panoloc-eval: plotting failed (is python3-matplotlib installed?)\n");
         return 3;

@@ -58,8 +58,7 @@ int main(int argc, char** argv) {
   const GaussianMixture mixture = FitGaussianMixture(samples, clustering);
   const ColorTable table(mixture);
   std::printf("calibrated: %zu pixels, %d classes, EM %d iterations, log-likelihood %.3f\n",
-              samples.size(), table.num_classes(), mixture.iterations,
-              mixture.mean_log_likelihood);
+              samples.size(), table.num_classes(), mixture.iterations, mixture.mean_log_likelihood);
 
   // 2. Learning: the body turns on the spot while the head sweeps.
   const SectorFeatureOptions fo;
@@ -70,7 +69,8 @@ int main(int argc, char** argv) {
       JointState j;
       j.head_pan = pan * kDeg;
       const ViewGeometry g = ViewGeometry::FromJoints(cam, j, heading * kDeg);
-      model.Add(ExtractSectorFeatures(scene.RenderImage(g, 0.0, noise, frame_seed++), table, g, fo));
+      model.Add(
+          ExtractSectorFeatures(scene.RenderImage(g, 0.0, noise, frame_seed++), table, g, fo));
       ++frames;
     }
   }
@@ -85,8 +85,8 @@ int main(int argc, char** argv) {
   double worst = 0;
   for (double truth : {0.0, 13.5, 45.0, 90.0, 137.0, 180.0, -100.0, -31.5}) {
     const ViewGeometry g = ViewGeometry::FromJoints(cam, JointState{}, 0.0);
-    const FrameFeatures f =
-        ExtractSectorFeatures(scene.RenderImage(g, truth * kDeg, noise, frame_seed++), table, g, fo);
+    const FrameFeatures f = ExtractSectorFeatures(
+        scene.RenderImage(g, truth * kDeg, noise, frame_seed++), table, g, fo);
     const AlignmentResult r = Align(f, match, ao, false);
     const double err = WrapDeg(r.rotation_deg - truth);
     worst = std::max(worst, std::abs(err));

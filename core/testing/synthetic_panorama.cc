@@ -43,8 +43,8 @@ SyntheticPanorama::SyntheticPanorama(uint32_t seed, int num_classes, double colu
 int SyntheticPanorama::ClassAt(double azimuth_rad, double elevation_rad) const {
   double a = std::fmod(azimuth_rad, 2 * std::numbers::pi);
   if (a < 0) a += 2 * std::numbers::pi;
-  const int col = std::min(static_cast<int>(a / column_width_rad_),
-                           static_cast<int>(columns_.size()) - 1);
+  const int col =
+      std::min(static_cast<int>(a / column_width_rad_), static_cast<int>(columns_.size()) - 1);
   const auto& bands = columns_[col];
   auto it = std::lower_bound(bands.begin(), bands.end(), elevation_rad,
                              [](const Band& b, double e) { return b.top_rad < e; });
@@ -58,8 +58,8 @@ std::vector<uint8_t> SyntheticPanorama::RenderClasses(const ViewGeometry& geomet
   for (int v = 0; v < cam.height; ++v) {
     for (int u = 0; u < cam.width; ++u) {
       const Eigen::Vector3d r = geometry.Ray(u + 0.5, v + 0.5);
-      out[static_cast<size_t>(v) * cam.width + u] = static_cast<uint8_t>(
-          ClassAt(std::atan2(r.y(), r.x()) + scene_yaw_rad, std::asin(std::clamp(r.z(), -1.0, 1.0))));
+      out[static_cast<size_t>(v) * cam.width + u] = static_cast<uint8_t>(ClassAt(
+          std::atan2(r.y(), r.x()) + scene_yaw_rad, std::asin(std::clamp(r.z(), -1.0, 1.0))));
     }
   }
   return out;
@@ -67,8 +67,8 @@ std::vector<uint8_t> SyntheticPanorama::RenderClasses(const ViewGeometry& geomet
 
 const std::vector<YCbCr>& SyntheticPanorama::Palette() {
   static const std::vector<YCbCr> palette = {
-      {30, 128, 128},  {225, 128, 128}, {120, 60, 200},  {120, 200, 60},  {150, 40, 110},
-      {80, 200, 200},  {170, 170, 40},  {60, 90, 70},    {200, 90, 170},  {110, 128, 128}};
+      {30, 128, 128}, {225, 128, 128}, {120, 60, 200}, {120, 200, 60}, {150, 40, 110},
+      {80, 200, 200}, {170, 170, 40},  {60, 90, 70},   {200, 90, 170}, {110, 128, 128}};
   return palette;
 }
 

@@ -61,7 +61,8 @@ class Rng {
 
 // A value in [0, 1) from integer lattice coordinates and a seed.
 inline double LatticeValue(int64_t i, int64_t j, uint64_t seed) {
-  const uint64_t h = HashCombine(HashCombine(seed, static_cast<uint64_t>(i)), static_cast<uint64_t>(j));
+  const uint64_t h =
+      HashCombine(HashCombine(seed, static_cast<uint64_t>(i)), static_cast<uint64_t>(j));
   return static_cast<double>(h >> 11) * 0x1.0p-53;
 }
 

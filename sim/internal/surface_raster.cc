@@ -141,8 +141,7 @@ class StripesPattern : public Pattern {
 
 class PaintingPattern : public Pattern {
  public:
-  PaintingPattern(const proto::PaintingTexture& p, double w, double h, double texel,
-                  uint64_t seed)
+  PaintingPattern(const proto::PaintingTexture& p, double w, double h, double texel, uint64_t seed)
       : w_(w), h_(h), texel_(texel), seed_(seed) {
     palette_ = Palette(p.palette(), {0xd62828, 0xf77f00, 0xfcbf49, 0x2a9d8f, 0x264653, 0x6a4c93,
                                      0x1982c4, 0x8ac926, 0xff595e, 0x111111});
@@ -180,8 +179,8 @@ class PaintingPattern : public Pattern {
           const double x = rng.Uniform(0.05, 0.95) * w;
           const double th = rng.Uniform(0.15, 0.3) * h;
           const double base = rng.Uniform(0.02, 0.15) * h;
-          shapes_.push_back({Shape::kRect, x - 0.01 * w, base, x + 0.01 * w, base + th,
-                             Hex(0x5a3a22)});
+          shapes_.push_back(
+              {Shape::kRect, x - 0.01 * w, base, x + 0.01 * w, base + th, Hex(0x5a3a22)});
           shapes_.push_back({Shape::kDisc, x, base + th, 0.06 * std::min(w, h) * 1.5, 0, pick()});
         }
         break;
@@ -261,9 +260,9 @@ class BookshelfPattern : public Pattern {
     back_color_ = ColOr(b.has_back_color(), b.back_color(), Hex(0x3d2b1f));
     spacing_ = Or(b.shelf_spacing_m(), 0.35);
     board_ = Or(b.board_thickness_m(), 0.025);
-    const auto colors = Palette(b.book_colors(), {0x8c2f39, 0x1d3557, 0x2a6041, 0xe9c46a,
-                                                  0x6d597a, 0xf4f1de, 0x264653, 0xbc6c25,
-                                                  0x111111, 0xa8dadc});
+    const auto colors =
+        Palette(b.book_colors(), {0x8c2f39, 0x1d3557, 0x2a6041, 0xe9c46a, 0x6d597a, 0xf4f1de,
+                                  0x264653, 0xbc6c25, 0x111111, 0xa8dadc});
     const double wmin = Or(b.book_width_min_m(), 0.02);
     const double wmax = std::max(wmin, Or(b.book_width_max_m(), 0.06));
     const double hmin = b.book_height_min() > 0 ? std::min(b.book_height_min(), 1.0) : 0.55;
@@ -363,8 +362,8 @@ class DoorPattern : public Pattern {
         const int i = static_cast<int>(std::floor(y / (ph + margin)));
         const double yi = y - i * (ph + margin);
         if (i >= 0 && i < panels_ && yi < ph) {
-          const bool edge = yi < 0.015 || yi > ph - 0.015 || x < margin + 0.015 ||
-                            x > lw - margin - 0.015;
+          const bool edge =
+              yi < 0.015 || yi > ph - 0.015 || x < margin + 0.015 || x > lw - margin - 0.015;
           c = Scale(leaf_, edge ? 0.7 : 0.92);
         }
       }
@@ -475,8 +474,8 @@ class PlanksPattern : public Pattern {
     const auto i = static_cast<int64_t>(std::floor(uu / length_));
     if (PosMod(v, width_) < 0.003 || PosMod(uu, length_) < 0.004) return gap_;
     const auto n = static_cast<uint64_t>(colors_.size());
-    const uint64_t h = HashCombine(HashCombine(seed_, static_cast<uint64_t>(i)),
-                                   static_cast<uint64_t>(j));
+    const uint64_t h =
+        HashCombine(HashCombine(seed_, static_cast<uint64_t>(i)), static_cast<uint64_t>(j));
     Rgb c = Scale(colors_[h % n], 0.92 + 0.16 * ((h >> 20) & 0xff) / 255.0);
     const double g = (ValueNoise(uu / 0.3, v / 0.01, seed_ ^ 0x9a1) - 0.5) * 2.0 * grain_;
     for (float& x : c) x += static_cast<float>(g);
@@ -683,8 +682,8 @@ RgbImage RasterizeSurface(const proto::Surface& surface, double width_m, double 
   const uint64_t seed = surface.seed();
   // The base pattern fills the raster with its coordinates shifted by the offset; decals are
   // placed in the same shifted coordinates.
-  Draw(canvas, surface, -u_offset_m, -v_offset_m, width_m + u_offset_m, height_m + v_offset_m,
-       seed, false, images);
+  Draw(canvas, surface, -u_offset_m, -v_offset_m, width_m + u_offset_m, height_m + v_offset_m, seed,
+       false, images);
   RgbImage out(canvas.w, canvas.h);
   for (size_t i = 0; i < canvas.px.size(); ++i) {
     out.data[i] = static_cast<uint8_t>(std::clamp(std::lround(canvas.px[i]), 0L, 255L));

@@ -67,9 +67,7 @@ std::shared_ptr<const sim::World> LoadWorld(const std::string& name_or_path,
   return sim::BuiltinWorld(name);
 }
 
-Eigen::Vector2d RoomCentre(const sim::World& w) {
-  return 0.5 * (w.min_corner() + w.max_corner());
-}
+Eigen::Vector2d RoomCentre(const sim::World& w) { return 0.5 * (w.min_corner() + w.max_corner()); }
 
 sim::Pose2 SpotPose(const sim::World& w) {
   for (const char* n : {"spot", "centre", "center", "start"}) {
@@ -99,10 +97,10 @@ class OrientationMethod {
 class PaperOrientation : public OrientationMethod {
  public:
   explicit PaperOrientation(const core::PanoramaModel& model)
-      : localizer_(core::LocalizerOptions{},
-                   {{"spot", Eigen::Vector2d::Zero(), 1.0,
-                     std::make_shared<core::MatchModel>(model, core::AlignmentOptions{}),
-                     nullptr}}) {}
+      : localizer_(
+            core::LocalizerOptions{},
+            {{"spot", Eigen::Vector2d::Zero(), 1.0,
+              std::make_shared<core::MatchModel>(model, core::AlignmentOptions{}), nullptr}}) {}
   Estimate Update(const core::FrameFeatures& features, double odom_heading_rad) override {
     const core::LocalizationResult r = localizer_.Update(features, odom_heading_rad);
     Estimate e;
@@ -246,7 +244,8 @@ json SummariseErrors(const json& samples, const std::string& method) {
   json out;
   out["samples"] = abs_err.size();
   out["invalid"] = invalid;
-  out["max_abs_error_deg"] = abs_err.empty() ? 0.0 : *std::max_element(abs_err.begin(), abs_err.end());
+  out["max_abs_error_deg"] =
+      abs_err.empty() ? 0.0 : *std::max_element(abs_err.begin(), abs_err.end());
   out["median_abs_error_deg"] = Median(abs_err);
   out["min_error_deg"] = min_err;
   out["max_error_deg"] = max_err;
@@ -269,15 +268,15 @@ Setup CalibrateAndLearn(std::shared_ptr<const sim::World> world, const Experimen
   const core::CalibrationResult cal = s.runner->Calibrate();
   if (progress) {
     progress("calibrated: camera setting " + std::to_string(cal.camera_setting) + ", " +
-             std::to_string(cal.samples) + " pixels, EM " +
-             std::to_string(cal.mixture.iterations) + " iterations");
+             std::to_string(cal.samples) + " pixels, EM " + std::to_string(cal.mixture.iterations) +
+             " iterations");
   }
   s.spot_frame_heading = s.runner->OdometryFrameHeading();
   s.spot = s.runner->LearnSpot();
   if (progress) {
     std::ostringstream m;
-    m << "learned spot at (" << pose.x << ", " << pose.y << "): " << s.spot.frames
-      << " frames, " << s.spot.seconds << " s simulated" << (s.spot.complete ? "" : " (incomplete)")
+    m << "learned spot at (" << pose.x << ", " << pose.y << "): " << s.spot.frames << " frames, "
+      << s.spot.seconds << " s simulated" << (s.spot.complete ? "" : " (incomplete)")
       << "; odometry heading error estimated " << s.spot.odometry_error_rad / kDeg << " +- "
       << s.spot.odometry_error_sigma_rad / kDeg << " deg from " << s.spot.corrections
       << " frames (truth, for scoring only: "
@@ -294,15 +293,16 @@ Setup CalibrateAndLearn(std::shared_ptr<const sim::World> world, const Experimen
 // aligns each frame on its own, so its estimate is that of the last, front-facing frame, as in
 // the paper's experiments.
 std::vector<Estimate> Observe(Runner& runner, sim::Pose2 pose,
-                              std::vector<std::unique_ptr<OrientationMethod>>& methods,
-                              int frames, double look_around_deg) {
+                              std::vector<std::unique_ptr<OrientationMethod>>& methods, int frames,
+                              double look_around_deg) {
   runner.robot().Teleport(pose);
   runner.Hold(0.0, 0.0, 3);
   std::vector<Estimate> out(methods.size());
   auto feed = [&] {
     const sim::SimFrame& f = runner.Step();
     const core::FrameFeatures feats = runner.Features(f);
-    for (size_t m = 0; m < methods.size(); ++m) out[m] = methods[m]->Update(feats, f.odometry.heading);
+    for (size_t m = 0; m < methods.size(); ++m)
+      out[m] = methods[m]->Update(feats, f.odometry.heading);
   };
   if (look_around_deg > 0) {
     for (const double target : {look_around_deg, -look_around_deg, 0.0}) {
@@ -403,7 +403,8 @@ json RunTranslation(const ExperimentConfig& config, const ProgressFn& progress) 
   const sim::Pose2 spot = SpotPose(*world);
   // The line: the world's line_start -> line_end poses when it has them (the paper's lines),
   // otherwise along x through the spot, offset sideways by --offset; --length overrides.
-  Eigen::Vector2d a(spot.x - 0.75, spot.y + config.offset_m), b(spot.x + 0.75, spot.y + config.offset_m);
+  Eigen::Vector2d a(spot.x - 0.75, spot.y + config.offset_m),
+      b(spot.x + 0.75, spot.y + config.offset_m);
   double heading = spot.heading;
   const auto ls = world->FindPose("line_start");
   const auto le = world->FindPose("line_end");
@@ -422,8 +423,11 @@ json RunTranslation(const ExperimentConfig& config, const ProgressFn& progress) 
   Setup s = CalibrateAndLearn(world, config, spot, progress);
   auto methods = MakeAll(config, s.spot);
   json out = Header("translation", *world, config);
-  out["config"] = {{"line_start", {a.x(), a.y()}}, {"line_end", {b.x(), b.y()}},
-                   {"length_m", length}, {"heading_deg", heading / kDeg}, {"step_m", config.step_m}};
+  out["config"] = {{"line_start", {a.x(), a.y()}},
+                   {"line_end", {b.x(), b.y()}},
+                   {"length_m", length},
+                   {"heading_deg", heading / kDeg},
+                   {"step_m", config.step_m}};
   out["samples"] = json::array();
   const Eigen::Vector2d spot_xy(spot.x, spot.y);
   const double spot_along = (spot_xy - a).dot(dir);
@@ -648,10 +652,10 @@ void CalibrationWalk(Runner& runner, const std::vector<Eigen::Vector2d>& spots,
             for (size_t j = 0; j < spots.size(); ++j) {
               const core::AlignmentResult& a = meas.alignments[j];
               if (!a.valid) continue;
-              const core::RefinedBearing rb = core::RefineBearing(a, core::BearingRefinementOptions{});
+              const core::RefinedBearing rb =
+                  core::RefineBearing(a, core::BearingRefinementOptions{});
               const double heading = f.odometry.heading + rb.rotation_deg * kDeg;
-              cal[j].samples.push_back({(p.head<2>() - spots[j]).norm(),
-                                        MatchQuality(a),
+              cal[j].samples.push_back({(p.head<2>() - spots[j]).norm(), MatchQuality(a),
                                         std::abs(core::WrapDeg((heading - p.z()) / kDeg))});
             }
           }
@@ -667,8 +671,10 @@ void CalibrationWalk(Runner& runner, const std::vector<Eigen::Vector2d>& spots,
         {{"spot", j},
          {"samples", p.num_samples},
          {"confidence", {p.confidence[0], p.confidence[1], p.confidence[2]}},
-         {"confidence_spread", {p.confidence_spread[0], p.confidence_spread[1], p.confidence_spread[2]}},
-         {"bearing_sigma_deg", {p.bearing_sigma_deg[0], p.bearing_sigma_deg[1], p.bearing_sigma_deg[2]}},
+         {"confidence_spread",
+          {p.confidence_spread[0], p.confidence_spread[1], p.confidence_spread[2]}},
+         {"bearing_sigma_deg",
+          {p.bearing_sigma_deg[0], p.bearing_sigma_deg[1], p.bearing_sigma_deg[2]}},
          {"distance_range_m", {p.min_distance_m, p.max_distance_m}}});
     if (progress) {
       std::ostringstream m;
@@ -714,8 +720,10 @@ json ScoreDepths(const sim::World& w, const std::vector<Eigen::Vector2d>& spots,
       const double truth = TrueDepth(w, spots[j], az, 0.35);
       if (truth > 0.0) err.push_back(std::abs(std::log(depths[j].depth_m[k] / truth)));
     }
-    out.push_back({{"spot", j}, {"measured_sectors", depths[j].num_measured},
-                   {"median_abs_log_ratio", Median(err)}, {"p90_abs_log_ratio", Percentile(err, 90)}});
+    out.push_back({{"spot", j},
+                   {"measured_sectors", depths[j].num_measured},
+                   {"median_abs_log_ratio", Median(err)},
+                   {"p90_abs_log_ratio", Percentile(err, 90)}});
     if (progress) {
       std::ostringstream m;
       m << "depth: spot " << j << " " << depths[j].num_measured << "/80 sectors measured, "
@@ -727,7 +735,8 @@ json ScoreDepths(const sim::World& w, const std::vector<Eigen::Vector2d>& spots,
 }
 
 json Quantiles(std::vector<double> v) {
-  return {{"median", Median(v)}, {"p95", Percentile(v, 95)},
+  return {{"median", Median(v)},
+          {"p95", Percentile(v, 95)},
           {"max", v.empty() ? 0.0 : *std::max_element(v.begin(), v.end())}};
 }
 
@@ -1044,15 +1053,17 @@ json RunReturn(const ExperimentConfig& config, const ProgressFn& progress) {
     double mx = 0, my = 0;
     for (size_t i = 0; i < xs.size(); ++i) mx += xs[i] / xs.size(), my += ys[i] / ys.size();
     double var = 0;
-    for (size_t i = 0; i < xs.size(); ++i) var += (std::pow(xs[i] - mx, 2) + std::pow(ys[i] - my, 2)) / xs.size();
-    out["summary"][m] = {{"trials", dist.size()},
-                         {"arrived", arrived},
-                         {"median_final_distance_m", Median(dist)},
-                         {"p95_final_distance_m", Percentile(dist, 95)},
-                         {"max_final_distance_m", dist.empty() ? 0.0 : *std::max_element(dist.begin(), dist.end())},
-                         {"mean_final", {mx, my}},
-                         {"bias_m", std::hypot(mx - c.x, my - c.y)},
-                         {"spread_rms_m", std::sqrt(var)}};
+    for (size_t i = 0; i < xs.size(); ++i)
+      var += (std::pow(xs[i] - mx, 2) + std::pow(ys[i] - my, 2)) / xs.size();
+    out["summary"][m] = {
+        {"trials", dist.size()},
+        {"arrived", arrived},
+        {"median_final_distance_m", Median(dist)},
+        {"p95_final_distance_m", Percentile(dist, 95)},
+        {"max_final_distance_m", dist.empty() ? 0.0 : *std::max_element(dist.begin(), dist.end())},
+        {"mean_final", {mx, my}},
+        {"bias_m", std::hypot(mx - c.x, my - c.y)},
+        {"spread_rms_m", std::sqrt(var)}};
     if (kidnaps > 0) {
       // Kidnap recovery; recovery_s over the trials that recovered.
       out["summary"][m]["kidnap"] = {{"kidnappings", kidnaps},
@@ -1064,8 +1075,8 @@ json RunReturn(const ExperimentConfig& config, const ProgressFn& progress) {
   }
   out["paper"] = {{"note", "not as accurate as traditional approaches; drift to the upper right"}};
   // Issue 5; recovery: every kidnapping back within 0.3 m in 10 s.
-  out["goals"] = {{"median_final_distance_m", 0.10}, {"p95_final_distance_m", 0.25},
-                  {"max_recovery_s", 10.0}};
+  out["goals"] = {
+      {"median_final_distance_m", 0.10}, {"p95_final_distance_m", 0.25}, {"max_recovery_s", 10.0}};
   return out;
 }
 
@@ -1089,8 +1100,7 @@ bool RenderEquirectangular(std::shared_ptr<const sim::World> world, double x, do
   for (int ti = -2; ti <= 2; ++ti) {
     for (int yi = 0; yi < 12; ++yi) {
       View v;
-      v.world_from_camera =
-          sim::RotZ(yi * 30.0 * kDeg) * sim::RotY(-ti * 30.0 * kDeg) * axes;
+      v.world_from_camera = sim::RotZ(yi * 30.0 * kDeg) * sim::RotY(-ti * 30.0 * kDeg) * axes;
       sim::CameraPose pose;
       pose.position = Eigen::Vector3d(x, y, z);
       pose.world_from_camera = v.world_from_camera;
@@ -1105,7 +1115,8 @@ bool RenderEquirectangular(std::shared_ptr<const sim::World> world, double x, do
     for (int col = 0; col < width; ++col) {
       // Centre column at yaw; columns to the right are clockwise (decreasing azimuth).
       const double az = yaw_rad - ((col + 0.5) / width - 0.5) * 2 * std::numbers::pi;
-      const Eigen::Vector3d dir(std::cos(el) * std::cos(az), std::cos(el) * std::sin(az), std::sin(el));
+      const Eigen::Vector3d dir(std::cos(el) * std::cos(az), std::cos(el) * std::sin(az),
+                                std::sin(el));
       const View* best = nullptr;
       double best_dot = -2;
       for (const View& v : views) {
@@ -1133,8 +1144,9 @@ json RunPanoset(const ExperimentConfig& config, const ProgressFn& progress) {
     std::filesystem::create_directories(dir);
     std::ofstream csv(dir / "manifest.csv");
     csv << "image,x_m,y_m,yaw_deg\n";
-    const std::vector<Eigen::Vector2d> points = {c, c + Eigen::Vector2d(0.5, 0), c + Eigen::Vector2d(0, 0.5),
-                                                 c + Eigen::Vector2d(-1.0, 0), c + Eigen::Vector2d(0, -1.0)};
+    const std::vector<Eigen::Vector2d> points = {
+        c, c + Eigen::Vector2d(0.5, 0), c + Eigen::Vector2d(0, 0.5), c + Eigen::Vector2d(-1.0, 0),
+        c + Eigen::Vector2d(0, -1.0)};
     for (size_t i = 0; i < points.size(); ++i) {
       const std::string name = "capture" + std::to_string(i) + ".png";
       std::string err;
@@ -1172,7 +1184,8 @@ json RunPanoset(const ExperimentConfig& config, const ProgressFn& progress) {
         out["samples"].push_back(j);
       }
     }
-    if (progress) progress("capture " + std::to_string(ci + 1) + "/" + std::to_string(world->captures.size()));
+    if (progress)
+      progress("capture " + std::to_string(ci + 1) + "/" + std::to_string(world->captures.size()));
   }
   for (const auto& m : config.methods) out["summary"][m] = SummariseErrors(out["samples"], m);
   return out;

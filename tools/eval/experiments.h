@@ -15,10 +15,10 @@
 namespace panoloc::eval {
 
 struct ExperimentConfig {
-  std::string world;                      // built-in name or a world file; empty: the default
+  std::string world;  // built-in name or a world file; empty: the default
   uint32_t seed = 1;
   std::vector<std::string> methods = {"paper"};
-  bool quick = false;                     // fewer samples, for tests and smoke runs
+  bool quick = false;  // fewer samples, for tests and smoke runs
   // Heading experiments: at each position the head pans to +-look_around_deg before the
   // front-facing frames (every method sees every frame); 0: front-facing frames only.
   double look_around_deg = 90.0;
@@ -27,8 +27,8 @@ struct ExperimentConfig {
   // 0: the heading filter's estimate alone, as before.
   int axial_window_frames = 40;
   // translation
-  double length_m = 0.0;                  // 0: the experiment's default for the world
-  double offset_m = 0.0;                  // distance of the line from the spot
+  double length_m = 0.0;  // 0: the experiment's default for the world
+  double offset_m = 0.0;  // distance of the line from the spot
   double step_m = 0.1;
   // grid
   double grid_step_m = 0.3;
@@ -51,8 +51,8 @@ struct ExperimentConfig {
   // alpha_fast; core's default since stop 17, 0.1 before: docs/results.md).
   double alpha_fast = core::MclOptions{}.alpha_fast;
   // panoset
-  std::string manifest;                   // empty: a synthetic set rendered from `world`
-  std::string out_dir = ".";              // where a synthetic panorama set is written
+  std::string manifest;       // empty: a synthetic set rendered from `world`
+  std::string out_dir = ".";  // where a synthetic panorama set is written
   RunnerOptions runner;
 };
 

@@ -45,11 +45,12 @@ core::FrameFeatures Runner::Features(const sim::SimFrame& frame) const {
   return Features(frame, frame.odometry.heading);
 }
 
-core::FrameFeatures Runner::Features(const sim::SimFrame& frame, double reference_heading_rad) const {
+core::FrameFeatures Runner::Features(const sim::SimFrame& frame,
+                                     double reference_heading_rad) const {
   if (table_.empty()) throw std::logic_error("Features() before Calibrate()");
   const core::ViewGeometry g =
-      core::ViewGeometry::FromJoints(options_.robot.intrinsics, frame.joints,
-                                     reference_heading_rad, options_.robot.readout_time_s);
+      core::ViewGeometry::FromJoints(options_.robot.intrinsics, frame.joints, reference_heading_rad,
+                                     options_.robot.readout_time_s);
   return core::ExtractSectorFeatures(frame.image, table_, g, options_.features);
 }
 
@@ -67,7 +68,8 @@ LearnedSpot Runner::LearnSpot() {
     const sim::SimFrame& f = Step();
     learner.Add(Features(f), f.odometry.heading);
     if (drift_options_) {
-      kept.push_back({table_.Segment(f.image), f.joints, f.odometry.heading, learner.body_turned_rad()});
+      kept.push_back(
+          {table_.Segment(f.image), f.joints, f.odometry.heading, learner.body_turned_rad()});
     }
     cmd = planner.Next(learner.model().seen(), f.joints.head_pan, learner.body_turned_rad(),
                        f.time_s - t0);
@@ -103,8 +105,7 @@ const sim::SimFrame& Runner::Hold(double pan_rad, double tilt_rad, int frames) {
 }
 
 double Runner::OdometryFrameHeading() const {
-  return std::remainder(robot_->true_pose().heading - last_.odometry.heading,
-                        2 * std::numbers::pi);
+  return std::remainder(robot_->true_pose().heading - last_.odometry.heading, 2 * std::numbers::pi);
 }
 
 void Runner::SweepHead(int* direction) {

@@ -36,11 +36,11 @@ struct LearnedSpot {
   core::PanoramaModel corrected_model;
   double odometry_error_rad = 0.0;  // estimated odometry heading error at the end (odom - true)
   double odometry_error_sigma_rad = 0.0;
-  int corrections = 0;              // loop-closure frames used
+  int corrections = 0;  // loop-closure frames used
   int frames = 0;
-  double seconds = 0.0;       // simulated
+  double seconds = 0.0;  // simulated
   bool complete = false;
-  sim::Pose2 true_pose;       // where the robot stood (world frame)
+  sim::Pose2 true_pose;  // where the robot stood (world frame)
 };
 
 class Runner {
