@@ -13,8 +13,12 @@ option(PANOLOC_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSaniti
 option(PANOLOC_SANITIZE_THREAD "Build with ThreadSanitizer (not with PANOLOC_SANITIZE)" OFF)
 option(PANOLOC_BUILD_TESTS "Build the unit and integration tests" ON)
 option(PANOLOC_BUILD_BENCHMARKS "Build the Google Benchmark programs" ON)
+option(PANOLOC_WERROR "Treat compiler warnings as errors (CI builds)" OFF)
 
 add_compile_options(-Wall -Wextra -Wno-unused-parameter)
+if(PANOLOC_WERROR)
+  add_compile_options(-Werror)
+endif()
 if(PANOLOC_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
   add_link_options(-fsanitize=address,undefined)

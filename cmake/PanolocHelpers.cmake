@@ -12,6 +12,10 @@ function(panoloc_test name)
   if(NOT ARG_TIMEOUT)
     set(ARG_TIMEOUT 300)
   endif()
+  # Sanitized code runs several times slower; the limit is there to catch a hang.
+  if(PANOLOC_SANITIZE OR PANOLOC_SANITIZE_THREAD)
+    math(EXPR ARG_TIMEOUT "${ARG_TIMEOUT} * 3")
+  endif()
   set_tests_properties(${name} PROPERTIES TIMEOUT ${ARG_TIMEOUT}
                        LABELS "${ARG_LABELS}")
 endfunction()
