@@ -11,15 +11,23 @@ target_include_directories(panoloc_daemon_net PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(panoloc_daemon_net PUBLIC panoloc_proto Boost::headers Threads::Threads)
 
 
+# The robot link's codec (proto/link.proto), shared by the daemon and the robot-side programs.
+find_package(JPEG REQUIRED)
+add_library(panoloc_link STATIC link_codec.cc)
+target_include_directories(panoloc_link PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(panoloc_link PUBLIC panoloc_proto panoloc_core PRIVATE JPEG::JPEG)
+
 # The engine, its robot backends and configuration.
 add_library(panoloc_daemon STATIC
   config.cc
   engine.cc
   position_estimator.cc
   sim_robot.cc
+  link_robot.cc
+  recorder.cc
 )
 target_link_libraries(panoloc_daemon PUBLIC panoloc_daemon_net panoloc_core panoloc_storage
-                      panoloc_sim)
+                      panoloc_sim panoloc_link)
 
 add_executable(panolocd main.cc)
 target_link_libraries(panolocd PRIVATE panoloc_daemon Boost::program_options)
@@ -32,6 +40,13 @@ endif()
 
 panoloc_test(position_estimator_test LIBS panoloc_daemon panoloc_core_testing)
 panoloc_test(engine_test LIBS panoloc_daemon)
+panoloc_test(link_robot_test LIBS panoloc_daemon TIMEOUT 60)
 
 # Install rules for the programs, the systemd unit and the example configuration.
 include(${PROJECT_SOURCE_DIR}/deploy/install.cmake)
+
+# The robot link's cost per frame (encode, decode, a lockstep round trip over loopback).
+if(PANOLOC_BUILD_BENCHMARKS)
+  add_executable(panoloc_link_benchmark link_benchmark.cc)
+  target_link_libraries(panoloc_link_benchmark PRIVATE panoloc_daemon benchmark::benchmark)
+endif()

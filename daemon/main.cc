@@ -11,6 +11,8 @@
 
 #include "daemon/config.h"
 #include "daemon/engine.h"
+#include "daemon/link_robot.h"
+#include "daemon/recorder.h"
 #include "daemon/server.h"
 #include "daemon/token.h"
 #include "storage/model_store.h"
@@ -59,11 +61,18 @@ int main(int argc, char** argv) {
       "non-loopback address requires clients to send the token")(
       "robot", po::value<std::string>(),
       "robot backend: sim or sim:WORLD, a built-in world or a world file (default "
-      "sim:living_room)")(
+      "sim:living_room); link:ADDR:PORT[,width=W,height=H,hfov_deg=F,timeout_s=T] listens "
+      "there for a robot-side process speaking the robot link; replay:FILE plays a recording "
+      "back open loop (docs/robots.md)")(
       "realtime",
       "pace the fake robot to real time (default: as fast as possible while a goal "
       "runs, real time while only localizing)")(
       "require-token", "refuse clients without the token even on loopback")(
+      "record", po::value<std::string>(),
+      "record every frame, joint state, odometry and command into FILE (MCAP with protobuf "
+      "schemas; replay with --robot replay:FILE; docs/robots.md)")(
+      "record-jpeg-quality", po::value<int>(),
+      "store recorded frames as JPEG of this quality 1..100 (default: lossless YCbCr 4:4:4)")(
       "config", po::value<std::string>(),
       "configuration file, protobuf text format (proto/config.proto); flags override it")(
       "seed", po::value<uint32_t>(), "seed of the fake robot's noise");
@@ -129,7 +138,13 @@ int main(int argc, char** argv) {
   if (vm.count("realtime")) settings.engine.realtime = true;
   if (vm.count("require-token")) settings.server.require_token = true;
   if (vm.count("seed")) settings.sim.seed = vm["seed"].as<uint32_t>();
-  if (auto e = daemon::ParseRobotSpec(settings.robot, &settings.sim); !e.empty()) return Usage(e);
+  const bool external_robot = daemon::IsExternalRobotSpec(settings.robot);
+  if (!external_robot) {
+    if (auto e = daemon::ParseRobotSpec(settings.robot, &settings.sim); !e.empty()) return Usage(e);
+  } else if (settings.robot.rfind("link:", 0) == 0) {
+    daemon::LinkRobotOptions link;
+    if (auto e = daemon::ParseLinkRobotSpec(settings.robot, &link); !e.empty()) return Usage(e);
+  }
   if (!daemon::IsLoopbackAddress(settings.server.address)) settings.server.require_token = true;
 
   // Data directory, token, store.
@@ -146,7 +161,15 @@ int main(int argc, char** argv) {
               << store.status().ToString() << "\n";
     return kExitStartup;
   }
-  auto robot = daemon::MakeSimRobot(settings.sim, &error);
+  auto robot = external_robot
+                   ? daemon::MakeExternalRobot(settings.robot, settings.server.token, &error)
+                   : daemon::MakeSimRobot(settings.sim, &error);
+  if (robot && vm.count("record")) {
+    daemon::RecordOptions record;
+    record.path = vm["record"].as<std::string>();
+    if (vm.count("record-jpeg-quality")) record.jpeg_quality = vm["record-jpeg-quality"].as<int>();
+    robot = daemon::MakeRecordingRobot(std::move(robot), record, &error);
+  }
   if (!robot) {
     std::cerr << "panolocd: " << error << "\n";
     return kExitStartup;
