@@ -1,5 +1,9 @@
 // `panoloc demo`: the whole story of the paper on the fake robot, end to end through the API.
 
+#include <fcntl.h>
+#include <signal.h>
+#include <spawn.h>
+#include <sys/wait.h>
 #include <unistd.h>
 
 #include <cmath>
@@ -32,7 +36,9 @@ const char* const kDemoUsage =
     "  --daemon PATH    the panolocd binary (default: next to panoloc)\n"
     "  --data-dir DIR   data directory for the daemon it starts (default: a new temporary one,\n"
     "                   removed afterwards unless --keep)\n"
-    "  --keep           keep the temporary data directory (it holds panolocd.log)\n";
+    "  --keep           keep the temporary data directory (it holds panolocd.log)\n"
+    "  --robot-link     run the fake robot as a separate process (panoloc-simbot, next to\n"
+    "                   panolocd) that the daemon reaches over the robot link\n";
 
 namespace {
 
@@ -42,12 +48,44 @@ struct Point {
   double x, y;
 };
 
+// The fake robot in its own process (--robot-link): started after the daemon, stopped first.
+class SimbotProcess {
+ public:
+  ~SimbotProcess() { Stop(); }
+  bool Start(const std::string& binary, const std::vector<std::string>& args,
+             const std::string& log) {
+    std::vector<std::string> all = {binary};
+    all.insert(all.end(), args.begin(), args.end());
+    std::vector<char*> c_args;
+    for (auto& a : all) c_args.push_back(a.data());
+    c_args.push_back(nullptr);
+    posix_spawn_file_actions_t actions;
+    posix_spawn_file_actions_init(&actions);
+    posix_spawn_file_actions_addopen(&actions, 1, "/dev/null", O_WRONLY, 0);
+    posix_spawn_file_actions_addopen(&actions, 2, log.c_str(), O_WRONLY | O_CREAT | O_APPEND, 0644);
+    const int rc = posix_spawn(&pid_, binary.c_str(), &actions, nullptr, c_args.data(), environ);
+    posix_spawn_file_actions_destroy(&actions);
+    if (rc != 0) pid_ = -1;
+    return rc == 0;
+  }
+  void Stop() {
+    if (pid_ <= 0) return;
+    ::kill(pid_, SIGTERM);
+    int status = 0;
+    ::waitpid(pid_, &status, 0);
+    pid_ = -1;
+  }
+
+ private:
+  pid_t pid_ = -1;
+};
+
 }  // namespace
 
 int RunDemo(const std::vector<std::string>& argv, const GlobalOptions& g) {
   std::string host = g.host, world = "living_room", config, daemon_path, data_dir;
   uint16_t port = g.port;
-  bool connect = false, keep = false;
+  bool connect = false, keep = false, robot_link = false;
   std::optional<double> spacing;
   std::optional<std::array<double, 3>> kidnap;
   try {
@@ -58,7 +96,8 @@ int RunDemo(const std::vector<std::string>& argv, const GlobalOptions& g) {
                   {"data-dir", 1},
                   {"spacing", 1},
                   {"kidnap", 3},
-                  {"keep", 0}});
+                  {"keep", 0},
+                  {"robot-link", 0}});
     a.ExpectPositional(0, 0);
     if (a.has("connect")) {
       ParseEndpoint(a.values("connect")[0], &host, &port);
@@ -75,6 +114,8 @@ int RunDemo(const std::vector<std::string>& argv, const GlobalOptions& g) {
                 ParseDouble(k[2], "DHEADING_DEG")};
     }
     keep = a.has("keep");
+    robot_link = a.has("robot-link");
+    if (robot_link && connect) throw UsageError{"--robot-link starts its own daemon: no --connect"};
     if (spacing && !(*spacing > 0)) throw UsageError{"--spacing must be > 0"};
   } catch (const UsageError& e) {
     std::cerr << "panoloc demo: " << e.message << "\n" << kDemoUsage;
@@ -110,6 +151,8 @@ int RunDemo(const std::vector<std::string>& argv, const GlobalOptions& g) {
     if (daemon_path.empty()) daemon_path = client::FindDaemonBinary();
     std::vector<std::string> args = {"--data-dir",  data_dir,  "--listen",
                                      "127.0.0.1:0", "--robot", "sim:" + world};
+    // Over the link the daemon picks a free port for the robot, and reports it in the status.
+    if (robot_link) args.back() = "link:127.0.0.1:0";
     if (!config.empty()) args.insert(args.end(), {"--config", config});
     out << "demo: starting " << daemon_path << " (world '" << world << "', data " << data_dir << ")"
         << std::endl;
@@ -124,7 +167,9 @@ int RunDemo(const std::vector<std::string>& argv, const GlobalOptions& g) {
     port = daemon->port();
     out << "demo: panolocd listens on " << host << ":" << port << std::endl;
   }
+  SimbotProcess simbot;
   auto cleanup = [&](int code) {
+    simbot.Stop();
     if (daemon) daemon->Stop();
     if (made_temp && !keep) {
       std::error_code ec;
@@ -138,6 +183,35 @@ int RunDemo(const std::vector<std::string>& argv, const GlobalOptions& g) {
   auto c = ConnectOrReport(g, host, port, g.token);
   if (!c) return cleanup(kExitConnection);
   c->set_default_timeout(std::chrono::seconds(60));
+  if (robot_link) {
+    proto::GetStatusReply status;
+    if (auto s = c->GetStatus(&status); !s.ok()) return cleanup(Refused("demo: status", s));
+    // "link:127.0.0.1:PORT (waiting for a robot)"
+    const std::string& robot = status.robot();
+    const auto colon = robot.rfind(':', robot.find(' '));
+    const std::string link_port = robot.substr(colon + 1, robot.find(' ') - colon - 1);
+    const std::string simbot_path =
+        (std::filesystem::path(daemon_path).parent_path() / "panoloc-simbot").string();
+    const std::string log = data_dir + "/simbot.log";
+    out << "demo: starting " << simbot_path << " (world '" << world
+        << "') on the robot link at 127.0.0.1:" << link_port << std::endl;
+    if (!simbot.Start(simbot_path, {world, "--connect", "127.0.0.1:" + link_port}, log)) {
+      std::cerr << "panoloc demo: cannot start " << simbot_path << "\n";
+      return cleanup(kExitConnection);
+    }
+    // Until the robot's hello the daemon does not know it is a simulator.
+    for (int i = 0;; ++i) {
+      if (auto s = c->GetStatus(&status); !s.ok()) return cleanup(Refused("demo: status", s));
+      if (status.robot().find("(robot '") != std::string::npos) break;
+      if (i == 600) {
+        std::cerr << "panoloc demo: the fake robot did not connect within 30 s (log: " << log
+                  << ")\n";
+        return cleanup(kExitConnection);
+      }
+      ::usleep(50 * 1000);
+    }
+    out << "demo: robot " << status.robot() << std::endl;
+  }
 
   proto::SimPose start;
   if (auto s = c->SimTruePose(&start); !s.ok()) return cleanup(Refused("demo: sim pose", s));

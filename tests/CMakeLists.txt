@@ -17,3 +17,11 @@ if(PANOLOC_BUILD_TESTS)
            COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/tree/check_core_includes.sh ${PROJECT_SOURCE_DIR})
   set_tests_properties(check_format check_core_includes PROPERTIES LABELS tree TIMEOUT 120)
 endif()
+
+# The robot link end to end: panolocd --robot link:... with panoloc-simbot in another process.
+if(TARGET panolocd AND TARGET panoloc AND TARGET panoloc-simbot)
+  panoloc_test(link_test LIBS panoloc_client TIMEOUT 400 LABELS integration)
+  target_compile_definitions(link_test PRIVATE PANOLOCD_PATH="$<TARGET_FILE:panolocd>"
+    PANOLOC_PATH="$<TARGET_FILE:panoloc>" SIMBOT_PATH="$<TARGET_FILE:panoloc-simbot>")
+  add_dependencies(link_test panolocd panoloc panoloc-simbot)
+endif()

@@ -11,3 +11,11 @@ if(TARGET panoloc_sim)
   configure_file(plot_eval.py ${CMAKE_CURRENT_BINARY_DIR}/plot_eval.py COPYONLY)
   panoloc_test(experiments_test LIBS panoloc_eval_lib)
 endif()
+
+# The fake robot as a separate process on the robot link (docs/robots.md).
+if(TARGET panoloc_daemon)
+  find_package(Boost 1.74 REQUIRED COMPONENTS program_options)
+  add_executable(panoloc-simbot simbot.cc)
+  target_link_libraries(panoloc-simbot PRIVATE panoloc_daemon Boost::program_options)
+  set_target_properties(panoloc-simbot PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bin)
+endif()
