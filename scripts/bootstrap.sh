@@ -13,6 +13,7 @@ PACKAGES=(
   libpng-dev libjpeg-dev
   nlohmann-json3-dev
   python3 python3-matplotlib
+  python3-opencv python3-protobuf
 )
 
 missing=()

@@ -25,3 +25,6 @@ if(TARGET panolocd AND TARGET panoloc AND TARGET panoloc-simbot)
     PANOLOC_PATH="$<TARGET_FILE:panoloc>" SIMBOT_PATH="$<TARGET_FILE:panoloc-simbot>")
   add_dependencies(link_test panolocd panoloc panoloc-simbot)
 endif()
+
+# The reference robot bridge (bridge/, Python) and its test against the real panolocd.
+add_subdirectory(${PROJECT_SOURCE_DIR}/bridge ${PROJECT_BINARY_DIR}/bridge)
