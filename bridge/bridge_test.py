@@ -2,7 +2,8 @@
 """The reference bridge against the real panolocd, on the synthetic room (no camera in CI),
 streaming JPEG: the daemon accepts its hello and frames, `panoloc status` shows it, calibrate
 and a learn run on its frames (the learn's turn reaching the motor driver), and the daemon
-reports bearings to the learned spot.
+reports bearings to the learned spot; the bridge stopped and started again, a fault names the
+lost link and `panoloc clear-fault` returns the daemon to work.
 
 Usage: bridge_test.py PANOLOCD PANOLOC PROTO_PY_DIR
 Waits are on output lines and CLI replies with timeouts, never sleeps.
@@ -65,9 +66,9 @@ def main():
         assert rc == 0, out
         link = re.search(r"robot:\s+link:(\S+) \(waiting for a robot\)", out)
         assert link, out
-        bot = subprocess.Popen(["/usr/bin/python3", bridge, "--connect", link.group(1), "--synthetic",
-                                "--format", "jpeg", "--name", "turntable", "--proto-dir", proto_dir,
-                                "--once"], stderr=subprocess.PIPE, text=True)
+        bot_args = ["/usr/bin/python3", bridge, "--connect", link.group(1), "--synthetic", "--format", "jpeg",
+                    "--name", "turntable", "--proto-dir", proto_dir, "--once"]
+        bot = subprocess.Popen(bot_args, stderr=subprocess.PIPE, text=True)
         bot_lines = []
         wait_for_line(bot, bot.stderr, r"connected to panolocd", 30, bot_lines)
         rc, out = run("status")
@@ -88,6 +89,18 @@ def main():
         rest = bot.stderr.read()
         bot_lines.append(rest)
         assert re.search(r"body 0\.000 m/s -?[1-9]", "".join(bot_lines)), "".join(bot_lines)
+        bot.wait(10)
+        # The bridge gone: a fault naming the lost link. Back: `panoloc clear-fault` recovers.
+        bot = subprocess.Popen(bot_args, stderr=subprocess.PIPE, text=True)
+        wait_for_line(bot, bot.stderr, r"connected to panolocd", 30, bot_lines)
+        rc, out = run("status")
+        assert rc == 0 and re.search(r"state:\s+fault \(robot failed: robot link lost: robot 'turntable'", out), out
+        rc, out = run("clear-fault")
+        assert rc == 0 and "fault cleared" in out, out
+        rc, out = run("watch", "--topics", "bearing", "--count", "3")
+        assert rc == 0 and re.search(r"bearing: a -?\d+\.\d deg", out), out
+        rc, out = run("status")
+        assert rc == 0 and "state:       fault" not in out, out
         print("bridge_test: ok (%d frames)" % frames)
         return 0
     finally:

@@ -550,6 +550,20 @@ std::vector<Command> Commands() {
                     std::cout << "cancel requested for goal " << id << "\n";
                     return kExitOk;
                   }});
+  cmds.push_back({"clear-fault",
+                  "",
+                  "Leave the fault state (after the robot is back, e.g. reconnected to the "
+                  "robot link) and return to work.",
+                  {},
+                  0,
+                  0,
+                  [](client::Client* c, const Args& a, const GlobalOptions&) {
+                    a.ExpectPositional(0, 0);
+                    auto s = c->ClearFault();
+                    if (!s.ok()) return Refused("clear-fault", s);
+                    std::cout << "fault cleared\n";
+                    return kExitOk;
+                  }});
   cmds.push_back({"result",
                   "GOAL_ID [--json]",
                   "Show the state or result of a recent goal.",
