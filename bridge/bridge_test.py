@@ -42,8 +42,23 @@ def wait_for_line(proc, stream, pattern, timeout_s, seen):
     raise AssertionError("no line matching %r within %s s; got:\n%s" % (pattern, timeout_s, "".join(seen)))
 
 
+def check_serial_pan_driver():
+    """The pan-servo driver on a pseudo-terminal: turning becomes "pan <degrees>" lines."""
+    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+    import webcam_bridge
+    master, slave = os.openpty()
+    driver = webcam_bridge.SerialPanDriver(lambda text: None, os.ttyname(slave), 115200)
+    driver.set_body(0.0, 1.0)  # 1 rad/s
+    driver.step(0.5)
+    line = os.read(master, 100).decode()
+    assert line == "pan 28.6\n", repr(line)
+    _, (x, y, heading) = driver.state()
+    assert (x, y) == (0.0, 0.0) and abs(heading - 0.5) < 1e-12, (x, y, heading)
+
+
 def main():
     panolocd, panoloc, proto_dir = sys.argv[1:4]
+    check_serial_pan_driver()
     bridge = os.path.join(os.path.dirname(os.path.abspath(__file__)), "webcam_bridge.py")
     tmp = tempfile.mkdtemp(prefix="panoloc-bridge-test-")
     config = os.path.join(tmp, "fast.conf")

@@ -132,8 +132,10 @@ class SerialPanDriver(StubDriver):
         attrs = termios.tcgetattr(self.fd)
         speed = getattr(termios, "B%d" % baud)
         attrs[4] = attrs[5] = speed
+        attrs[0] = 0  # iflag: raw input
+        attrs[1] = 0  # oflag: bytes go out as written (no \n -> \r\n)
         attrs[2] |= termios.CLOCAL | termios.CREAD
-        attrs[3] = 0  # raw
+        attrs[3] = 0  # lflag: no echo, no line editing
         termios.tcsetattr(self.fd, termios.TCSANOW, attrs)
         self.sent = None
 
