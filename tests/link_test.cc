@@ -325,6 +325,19 @@ TEST_F(LinkTest, StalledCameraAndMalformedFrameAreFaultsWithTheReason) {
   EXPECT_EQ(status.state(), proto::ENGINE_STATE_FAULT);
 }
 
+// A robot that streams JPEG at its own rate, like a camera: the daemon takes the newest frame
+// each time and calibrates on them.
+TEST_F(LinkTest, StreamingJpegRobotCalibrates) {
+  const std::string link = StartDaemon();
+  ASSERT_FALSE(link.empty());
+  auto bot = StartSimbot(link, {"--free-run", "--format", "jpeg"}, "stream.out");
+  uint64_t id = 0;
+  const proto::GoalInfo info = RunGoal(client_->StartCalibrate(&id), id);
+  EXPECT_EQ(info.state(), proto::GoalInfo::SUCCEEDED) << info.reason();
+  EXPECT_NE(ReadFile(dir_ + "/panolocd.log").find("(416x320 JPEG, every 0.0333333 s, simulated)"),
+            std::string::npos);
+}
+
 // A robot whose camera is not the daemon's is refused with the reason and the option to use.
 TEST_F(LinkTest, HelloWithAnotherCameraIsRefusedNamingTheOption) {
   const std::string link = StartDaemon(",width=640,height=480,hfov_deg=60");
