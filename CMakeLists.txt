@@ -50,6 +50,24 @@ endif()
 # PANOLOC_MODULES limits the build to some of them (e.g. "core;tools" while hacking on core).
 set(PANOLOC_MODULES "core;proto;storage;sim;daemon;client;tools;tests" CACHE STRING
     "Modules to build, in dependency order")
+# What a module needs from the others (a module listed without them stops the configure, naming
+# the missing one). A module not named here needs none.
+set(PANOLOC_MODULE_NEEDS_storage core proto)
+set(PANOLOC_MODULE_NEEDS_sim core proto)
+set(PANOLOC_MODULE_NEEDS_daemon core proto storage sim)
+set(PANOLOC_MODULE_NEEDS_client proto)
+set(PANOLOC_MODULE_NEEDS_tools core)
+foreach(module ${PANOLOC_MODULES})
+  if(NOT IS_DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR}/${module})
+    message(WARNING "PANOLOC_MODULES: there is no folder '${module}'; it is skipped")
+  endif()
+  foreach(need ${PANOLOC_MODULE_NEEDS_${module}})
+    if(NOT need IN_LIST PANOLOC_MODULES)
+      message(FATAL_ERROR "PANOLOC_MODULES: module '${module}' needs '${need}', which is not "
+                          "in the list (${PANOLOC_MODULES})")
+    endif()
+  endforeach()
+endforeach()
 foreach(module ${PANOLOC_MODULES})
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${module}/CMakeLists.txt)
     add_subdirectory(${module})

@@ -1,8 +1,11 @@
 # Tests across modules: the daemon's server with the real client over loopback, and the real
 # panolocd binary with the fake robot driven by the real client and CLI.
-panoloc_test(server_client_test LIBS panoloc_daemon_net panoloc_client TIMEOUT 60)
+# Each needs its modules in PANOLOC_MODULES.
+if(TARGET panoloc_daemon_net AND TARGET panoloc_client)
+  panoloc_test(server_client_test LIBS panoloc_daemon_net panoloc_client TIMEOUT 60)
+endif()
 
-if(TARGET panolocd AND TARGET panoloc)
+if(PANOLOC_BUILD_TESTS AND TARGET panolocd AND TARGET panoloc)
   panoloc_test(daemon_test LIBS panoloc_client TIMEOUT 300 LABELS integration)
   target_compile_definitions(daemon_test PRIVATE
     PANOLOCD_PATH="$<TARGET_FILE:panolocd>" PANOLOC_PATH="$<TARGET_FILE:panoloc>")
@@ -19,7 +22,7 @@ if(PANOLOC_BUILD_TESTS)
 endif()
 
 # The robot link end to end: panolocd --robot link:... with panoloc-simbot in another process.
-if(TARGET panolocd AND TARGET panoloc AND TARGET panoloc-simbot)
+if(PANOLOC_BUILD_TESTS AND TARGET panolocd AND TARGET panoloc AND TARGET panoloc-simbot)
   panoloc_test(link_test LIBS panoloc_client TIMEOUT 400 LABELS integration)
   target_compile_definitions(link_test PRIVATE PANOLOCD_PATH="$<TARGET_FILE:panolocd>"
     PANOLOC_PATH="$<TARGET_FILE:panoloc>" SIMBOT_PATH="$<TARGET_FILE:panoloc-simbot>")
@@ -28,3 +31,6 @@ endif()
 
 # The reference robot bridge (bridge/, Python) and its test against the real panolocd.
 add_subdirectory(${PROJECT_SOURCE_DIR}/bridge ${PROJECT_BINARY_DIR}/bridge)
+
+# Configure options, install rules, the Debian package and systemd notification (deploy/).
+include(${PROJECT_SOURCE_DIR}/deploy/tests.cmake)
