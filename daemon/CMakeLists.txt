@@ -25,6 +25,7 @@ add_library(panoloc_daemon STATIC
   sim_robot.cc
   link_robot.cc
   recorder.cc
+  systemd_notify.cc
 )
 target_link_libraries(panoloc_daemon PUBLIC panoloc_daemon_net panoloc_core panoloc_storage
                       panoloc_sim panoloc_link)
@@ -41,6 +42,11 @@ endif()
 panoloc_test(position_estimator_test LIBS panoloc_daemon panoloc_core_testing)
 panoloc_test(engine_test LIBS panoloc_daemon)
 panoloc_test(link_robot_test LIBS panoloc_daemon TIMEOUT 60)
+panoloc_test(systemd_notify_test LIBS panoloc_daemon)
+if(TARGET systemd_notify_test)  # it also runs the real panolocd
+  target_compile_definitions(systemd_notify_test PRIVATE PANOLOCD_PATH="$<TARGET_FILE:panolocd>")
+  add_dependencies(systemd_notify_test panolocd)
+endif()
 
 # Install rules for the programs, the systemd unit and the example configuration.
 include(${PROJECT_SOURCE_DIR}/deploy/install.cmake)

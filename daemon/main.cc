@@ -14,6 +14,7 @@
 #include "daemon/link_robot.h"
 #include "daemon/recorder.h"
 #include "daemon/server.h"
+#include "daemon/systemd_notify.h"
 #include "daemon/token.h"
 #include "storage/model_store.h"
 
@@ -189,11 +190,14 @@ int main(int argc, char** argv) {
     return kExitStartup;
   }
 
+  // systemd (Type=notify): READY=1, STATUS=, WATCHDOG=1 while the engine answers, STOPPING=1.
+  daemon::SystemdNotifier notifier(io, &engine);
   boost::asio::signal_set signals(io, SIGINT, SIGTERM);
   boost::asio::steady_timer flush_timer(io);
   signals.async_wait([&](const boost::system::error_code& ec, int signo) {
     if (ec) return;
     std::cerr << "panolocd: signal " << signo << ", shutting down\n";
+    notifier.Stopping();
     // Abort the running goal and answer what is queued, then give the io thread a moment to
     // deliver those last results before the sessions close.
     engine.Stop();
@@ -210,6 +214,7 @@ int main(int argc, char** argv) {
   std::cerr << "panolocd " << daemon::kDaemonVersion << ": robot " << settings.robot << ", data "
             << settings.data_dir << (settings.server.require_token ? ", token required" : "")
             << "\n";
+  notifier.Ready("listening on " + FormatEndpoint(server.bound_address(), server.port()));
   io.run();
   engine.Stop();
   return kExitOk;
