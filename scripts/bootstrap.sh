@@ -14,6 +14,9 @@ PACKAGES=(
   nlohmann-json3-dev
   python3 python3-matplotlib
   python3-opencv python3-protobuf
+  # scripts/package.sh (cpack -G DEB runs dpkg-shlibdeps and file) and its test (useradd,
+  # deb-systemd-helper)
+  dpkg-dev file passwd init-system-helpers
 )
 
 missing=()
