@@ -61,7 +61,7 @@ echo "cross-arm64: configuring $BUILD_DIR (core, proto, storage; tests and bench
 cmake -S . -B "$BUILD_DIR" -G Ninja -DCMAKE_BUILD_TYPE=Release -DPANOLOC_WERROR=ON \
   -DCMAKE_TOOLCHAIN_FILE="$PWD/cmake/toolchains/aarch64-linux-gnu.cmake" \
   "-DPANOLOC_MODULES=core;proto;storage" "${launcher[@]}"
-if ! grep -q '^CMAKE_CROSSCOMPILING_EMULATOR\|PANOLOC_QEMU_AARCH64:FILEPATH=/' "$BUILD_DIR/CMakeCache.txt"; then
+if ! grep -q '^PANOLOC_QEMU_AARCH64:FILEPATH=/' "$BUILD_DIR/CMakeCache.txt"; then
   echo "cross-arm64: qemu-aarch64 not found (install qemu-user-static)" >&2
   exit 1
 fi
@@ -71,7 +71,9 @@ built=$(date +%s)
 file "$BUILD_DIR/core/panoloc_core_benchmark" 2>/dev/null || true
 
 echo "cross-arm64: running the tests under qemu-aarch64"
-run ctest --test-dir "$BUILD_DIR" --output-on-failure -j "$JOBS"
+# The benchmarks run even when a test fails; the exit status says it at the end.
+tests_rc=0
+run ctest --test-dir "$BUILD_DIR" --output-on-failure -j "$JOBS" || tests_rc=$?
 tested=$(date +%s)
 
 qemu=$(sed -n 's/^PANOLOC_QEMU_AARCH64:FILEPATH=//p' "$BUILD_DIR/CMakeCache.txt")
@@ -80,5 +82,8 @@ for b in panoloc_core_benchmark panoloc_filters_benchmark; do
   run "$qemu" "$BUILD_DIR/core/$b" --benchmark_min_time=0.01
 done
 done_at=$(date +%s)
-echo "cross-arm64: ok: build $((built - start)) s, tests $((tested - built)) s," \
+result=ok
+if [ $tests_rc -ne 0 ]; then result="TESTS FAILED (ctest exit status $tests_rc)"; fi
+echo "cross-arm64: $result: build $((built - start)) s, tests $((tested - built)) s," \
      "benchmarks $((done_at - tested)) s (-j$JOBS)"
+exit $tests_rc
