@@ -36,10 +36,11 @@ class MatchModel {
   float LogCorrelation(const SectorSignature& sig, int sector) const;
   // The same for all 80 learned sectors at once; `out` has room for kNumSectors floats.
   void LogCorrelationAll(const SectorSignature& sig, float* out) const;
-  bool empty() const { return log_p_.empty(); }
+  bool empty() const { return base_.empty(); }
 
  private:
-  std::vector<float> log_p_;
+  std::vector<float> base_;   // per learned sector: the sum of every pair's bin-0 log p
+  std::vector<float> delta_;  // [pair][bin][sector]: log p(bin) - log p(bin 0)
 };
 
 struct AlignmentResult {

@@ -585,9 +585,27 @@ std::vector<uint8_t> ColorTable::Segment(const YCbCrImage& image) const {
                                 std::to_string(image.width) + " x " + std::to_string(image.height));
   }
   const size_t pixels = image.data.size() / 3;
+  // Classify's index per channel from a table, four pixels an iteration: about a third of the
+  // instructions of shifting each channel by a run-time amount.
+  const int s = 8 - bits_;
+  std::array<uint32_t, 256> ty, tcb, tcr;
+  for (uint32_t v = 0; v < 256; ++v) {
+    ty[v] = (v >> s) << (2 * bits_);
+    tcb[v] = (v >> s) << bits_;
+    tcr[v] = v >> s;
+  }
   std::vector<uint8_t> classes(pixels);
   const uint8_t* p = image.data.data();
-  for (size_t i = 0; i < pixels; ++i, p += 3) classes[i] = Classify(p[0], p[1], p[2]);
+  const uint8_t* table = table_.data();
+  uint8_t* out = classes.data();
+  size_t i = 0;
+  for (; i + 4 <= pixels; i += 4, p += 12) {
+    out[i] = table[ty[p[0]] | tcb[p[1]] | tcr[p[2]]];
+    out[i + 1] = table[ty[p[3]] | tcb[p[4]] | tcr[p[5]]];
+    out[i + 2] = table[ty[p[6]] | tcb[p[7]] | tcr[p[8]]];
+    out[i + 3] = table[ty[p[9]] | tcb[p[10]] | tcr[p[11]]];
+  }
+  for (; i < pixels; ++i, p += 3) out[i] = table[ty[p[0]] | tcb[p[1]] | tcr[p[2]]];
   return classes;
 }
 

@@ -3,14 +3,22 @@
 #include <benchmark/benchmark.h>
 
 #include <map>
+#include <memory>
 #include <numbers>
+#include <string>
 
 #include "core/alignment.h"
+#include "core/appearance_model.h"
+#include "core/bearing_refinement.h"
 #include "core/color_calibration.h"
 #include "core/drift_correction.h"
+#include "core/heading_filter.h"
+#include "core/localizer.h"
+#include "core/mcl.h"
 #include "core/panorama_model.h"
 #include "core/sector_features.h"
 #include "core/spot_depth.h"
+#include "core/testing/stage_main.h"
 #include "core/testing/synthetic_panorama.h"
 #include "core/testing/textured_room.h"
 
@@ -204,7 +212,198 @@ void BM_CorrectScanDrift(benchmark::State& state) {
 }
 BENCHMARK(BM_CorrectScanDrift)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond);
 
+// The daemon's default localization of one frame (panolocd with position_method mcl,
+// daemon/position_estimator.cc and Engine::LocalizeStep), rebuilt from core so that it is
+// measured here: the frame's sectors aligned against every spot (with the correlation matrix),
+// MCL's prediction and update with the parallax measurement (two or more spots; one spot: the
+// bearing curve), each spot's refined bearing and the heading filter's step. Spots in the
+// textured test room (1: at the origin; 4: about 1.2 m apart; 20: a 5 x 4 grid 0.5 m apart),
+// their true sector depths; the robot walks a circle of 0.6 m radius, 57-degree view, one of 36
+// frames a call.
+struct DaemonFixture {
+  testing::TexturedRoom room = testing::TexturedRoom::Irregular();
+  std::vector<std::shared_ptr<const PanoramaModel>> panoramas;
+  std::vector<SectorDepths> depths;
+  std::vector<AppearanceModel> appearance;
+  std::vector<Eigen::Vector2d> at;
+  std::unique_ptr<Localizer> localizer;
+  MonteCarloLocalizer mcl{[] {
+    MclOptions o;  // the daemon's MclEstimatorOptions::mcl
+    o.max_random_fraction = 0.03;
+    o.alpha_fast = 0.1;
+    return o;
+  }()};
+  HeadingFilter heading;
+  std::vector<FrameFeatures> frames;
+  std::vector<Eigen::Vector3d> odometry;
+  std::vector<MclMeasurement> measurements;
+  std::vector<BearingMode> spot_modes, frame_modes;
+  size_t next = 0;
+
+  explicit DaemonFixture(int n) {
+    if (n == 1) at = {{0.0, 0.0}};
+    if (n == 4) at = {{-0.6, -0.5}, {0.7, -0.4}, {0.5, 0.7}, {-0.5, 0.6}};
+    if (n == 20) {
+      for (int j = 0; j < n; ++j) at.emplace_back(-1.0 + 0.5 * (j % 5), -0.75 + 0.5 * (j / 5));
+    }
+    AppearanceParams p;  // the daemon's ScaledDefaultAppearance at self confidence 0.5
+    p.confidence = Eigen::Vector3d(0.5, 0.0, -0.1);
+    p.confidence_spread = Eigen::Vector3d(0.15, 0.0, 0.0);
+    p.bearing_sigma_deg = Eigen::Vector3d(2.0, 0.0, 30.0);
+    std::vector<LocalizerSpot> spots;
+    for (size_t j = 0; j < at.size(); ++j) {
+      auto model = std::make_shared<PanoramaModel>(room.LearnSpot(at[j], 0.0));
+      panoramas.push_back(model);
+      LocalizerSpot s;
+      s.name = "spot" + std::to_string(j);
+      s.position = at[j];
+      s.self_confidence = 0.5;
+      s.model = std::make_shared<MatchModel>(*model, AlignmentOptions{});
+      s.panorama = model;
+      spots.push_back(s);
+      appearance.emplace_back(p);
+      if (at.size() >= 2) {
+        SectorDepths d;
+        for (int k = 0; k < kNumSectors; ++k) {
+          d.depth_m[k] = room.SectorDepth(at[j], 0.0, k);
+          d.seen[k] = d.measured[k] = true;
+        }
+        d.num_measured = kNumSectors;
+        depths.push_back(d);
+      }
+    }
+    LocalizerOptions lo;
+    lo.keep_sector_correlation = true;
+    localizer = std::make_unique<Localizer>(lo, spots);
+    MapBounds b;
+    b.min = b.max = at.front();
+    for (const auto& q : at) b.min = b.min.cwiseMin(q), b.max = b.max.cwiseMax(q);
+    b.min -= Eigen::Vector2d::Constant(0.5);
+    b.max += Eigen::Vector2d::Constant(0.5);
+    mcl.Initialize(b);
+    constexpr int kFrames = 36;
+    for (int i = 0; i < kFrames; ++i) {
+      const double a = 2.0 * std::numbers::pi * i / kFrames;
+      const Eigen::Vector3d pose(0.6 * std::cos(a), 0.1 + 0.6 * std::sin(a),
+                                 a + 0.5 * std::numbers::pi);
+      // The odometry frame is the map frame turned by 0.3 rad.
+      odometry.emplace_back(pose.x(), pose.y(), pose.z() + 0.3);
+      frames.push_back(room.View(pose, pose.z() + 0.3, 57.0 * kDeg));
+    }
+  }
+
+  void Step() {
+    const size_t i = next;
+    const size_t prev = (i + frames.size() - 1) % frames.size();
+    next = (next + 1) % frames.size();
+    const double odom_heading = odometry[i].z();
+    const LocalizationResult r = localizer->Update(frames[i], odom_heading);
+    mcl.Predict(OdometryDelta(odometry[prev], odometry[i]));
+    measurements.clear();
+    for (const SpotMatch& m : r.matches) {
+      if (!m.valid) continue;
+      MclMeasurement z;
+      z.spot_position = at[m.spot];
+      z.offset_log_likelihood = m.offset_log_likelihood;
+      z.snr = m.snr;
+      z.odom_heading_rad = odom_heading;
+      z.confidence = m.confidence;
+      z.appearance = &appearance[m.spot];
+      if (!depths.empty()) {
+        z.sector_correlation = &m.sector_correlation;
+        z.observed_sectors = m.observed_sectors;
+        z.depths = &depths[m.spot];
+      }
+      measurements.push_back(z);
+    }
+    if (!measurements.empty()) mcl.Update(measurements);
+    benchmark::DoNotOptimize(mcl.Estimate());
+    // Engine::LocalizeStep's refined bearings and Engine::HeadingFilterStep.
+    const BearingRefinementOptions& bearing = heading.options().bearing;
+    double total = 0.0;
+    for (const SpotMatch& m : r.matches) {
+      if (!m.valid) continue;
+      benchmark::DoNotOptimize(RefineBearing(m.offset_log_likelihood, m.snr, bearing));
+      if (m.confidence > 0) total += m.confidence;
+    }
+    heading.Predict(WrapRad(odom_heading - odometry[prev].z()));
+    if (!(total > 0)) return;
+    frame_modes.clear();
+    double ratio = 0.0;
+    for (const SpotMatch& m : r.matches) {
+      if (!m.valid || !(m.confidence > 0)) continue;
+      const double w = m.confidence / total;
+      ratio += w * heading.PredictiveRatio(m.offset_log_likelihood, odom_heading,
+                                           bearing.temperature, m.snr);
+      BearingModes(m.offset_log_likelihood, m.snr, bearing, &spot_modes);
+      for (BearingMode mode : spot_modes) {
+        mode.weight *= w;
+        frame_modes.push_back(mode);
+      }
+    }
+    benchmark::DoNotOptimize(ratio);
+    heading.UpdateWithModes(frame_modes, odom_heading);
+  }
+};
+
+DaemonFixture& Daemon(int n) {
+  static std::map<int, DaemonFixture*> fixtures;
+  auto it = fixtures.find(n);
+  if (it == fixtures.end()) it = fixtures.emplace(n, new DaemonFixture(n)).first;
+  return *it->second;
+}
+
+void BM_DaemonLocalization(benchmark::State& state) {
+  DaemonFixture& f = Daemon(static_cast<int>(state.range(0)));
+  for (auto _ : state) f.Step();
+}
+BENCHMARK(BM_DaemonLocalization)->Arg(1)->Arg(4)->Arg(20)->Unit(benchmark::kMicrosecond);
+
+// The daemon's whole frame: image to sectors (colour segmentation and sector features of the
+// 416 x 320 synthetic frame), then the localization above.
+void DaemonFrame(int n) {
+  Fixture& f = GetFixture();
+  benchmark::DoNotOptimize(ExtractSectorFeatures(f.frame, f.table, f.geometry, f.features));
+  Daemon(n).Step();
+}
+
+void BM_DaemonFrame(benchmark::State& state) {
+  for (auto _ : state) DaemonFrame(static_cast<int>(state.range(0)));
+}
+BENCHMARK(BM_DaemonFrame)->Arg(1)->Arg(4)->Arg(20)->Unit(benchmark::kMicrosecond);
+
+// The same stages for instruction counts (core/testing/stage_main.h).
+#define PANOLOC_STAGE(name, body) \
+  const panoloc::core::testing::StageRegistration stage_##name(#name, [] { body; })
+PANOLOC_STAGE(segment, benchmark::DoNotOptimize(GetFixture().table.Segment(GetFixture().frame)));
+PANOLOC_STAGE(sector_features, {
+  Fixture& f = GetFixture();
+  benchmark::DoNotOptimize(ExtractSectorFeatures(f.frame, f.table, f.geometry, f.features));
+});
+PANOLOC_STAGE(match_one, {
+  Fixture& f = GetFixture();
+  static const FrameFeatures feats =
+      ExtractSectorFeatures(f.frame, f.table, f.geometry, f.features);
+  benchmark::DoNotOptimize(Align(feats, f.models[0], f.align, /*keep_matrix=*/false));
+});
+void PaperFrame(int n) {
+  Fixture& f = GetFixture();
+  const FrameFeatures feats = ExtractSectorFeatures(f.frame, f.table, f.geometry, f.features);
+  for (int i = 0; i < n; ++i) {
+    benchmark::DoNotOptimize(Align(feats, f.models[i], f.align, /*keep_matrix=*/false));
+  }
+}
+PANOLOC_STAGE(paper_frame_1, PaperFrame(1));
+PANOLOC_STAGE(paper_frame_4, PaperFrame(4));
+PANOLOC_STAGE(paper_frame_20, PaperFrame(20));
+PANOLOC_STAGE(daemon_localization_1, Daemon(1).Step());
+PANOLOC_STAGE(daemon_localization_4, Daemon(4).Step());
+PANOLOC_STAGE(daemon_localization_20, Daemon(20).Step());
+PANOLOC_STAGE(daemon_frame_1, DaemonFrame(1));
+PANOLOC_STAGE(daemon_frame_4, DaemonFrame(4));
+PANOLOC_STAGE(daemon_frame_20, DaemonFrame(20));
+
 }  // namespace
 }  // namespace panoloc::core
 
-BENCHMARK_MAIN();
+int main(int argc, char** argv) { return panoloc::core::testing::StageMain(argc, argv); }

@@ -3,7 +3,9 @@
 #include <benchmark/benchmark.h>
 
 #include <cmath>
+#include <map>
 #include <numbers>
+#include <utility>
 #include <vector>
 
 #include "core/appearance_model.h"
@@ -13,6 +15,7 @@
 #include "core/mcl.h"
 #include "core/sector_features.h"
 #include "core/spot_depth.h"
+#include "core/testing/stage_main.h"
 
 namespace panoloc::core {
 namespace {
@@ -189,7 +192,34 @@ void BM_BearingModes(benchmark::State& state) {
 }
 BENCHMARK(BM_BearingModes);
 
+// MCL's update with the parallax measurement (500 particles, 4 / 20 spots) and the heading
+// filter's step, for instruction counts (core/testing/stage_main.h).
+void MclParallaxStage(int spots) {
+  static std::map<int, std::pair<ParallaxFixture*, MonteCarloLocalizer*>> states;
+  auto it = states.find(spots);
+  if (it == states.end()) {
+    auto* mcl = new MonteCarloLocalizer(MclOptions{});
+    mcl->Initialize(Room());
+    it = states.emplace(spots, std::make_pair(new ParallaxFixture(spots, false), mcl)).first;
+  }
+  it->second.second->Predict(Eigen::Vector3d(0.0, 0.0, 0.0));
+  benchmark::DoNotOptimize(it->second.second->Update(it->second.first->measurements));
+}
+const testing::StageRegistration stage_mcl_parallax_4("mcl_update_parallax_4",
+                                                      [] { MclParallaxStage(4); });
+const testing::StageRegistration stage_mcl_parallax_20("mcl_update_parallax_20",
+                                                       [] { MclParallaxStage(20); });
+const testing::StageRegistration stage_heading_filter("heading_filter", [] {
+  static HeadingFilter* f = new HeadingFilter();
+  static std::vector<double>* curve = [] {
+    internal::SeededRandom rng(2);
+    return new std::vector<double>(Curve(123.0, &rng));
+  }();
+  f->Predict(0.6 * kDeg);
+  benchmark::DoNotOptimize(f->Update(*curve, 0.0, 10.0));
+});
+
 }  // namespace
 }  // namespace panoloc::core
 
-BENCHMARK_MAIN();
+int main(int argc, char** argv) { return panoloc::core::testing::StageMain(argc, argv); }

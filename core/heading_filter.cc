@@ -132,11 +132,25 @@ double HeadingFilter::ModesLikelihood(std::span<const BearingMode> modes, double
   for (const BearingMode& m : modes) {
     const double mean = odom_heading_rad + m.rotation_rad;
     const double s = std::max(m.sigma_rad, 1e-6);
-    // Bins beyond 8 sigma get nothing; with a wide mode that is the whole circle.
+    // Bins beyond 8 sigma get nothing; with a wide mode that is the whole circle. A bin's
+    // lower edge is its predecessor's upper one (unless the wrap lies between them), so each
+    // edge's Phi is computed once.
+    double prev_delta = 0.0, prev_upper = 0.0;
+    bool have_prev = false;
     for (int b = 0; b < n; ++b) {
       const double delta = WrapRad(b * bin_width_ - mean);
-      if (std::abs(delta) > 8.0 * s + half_bin) continue;
-      scratch_[b] += m.weight * (Phi((delta + half_bin) / s) - Phi((delta - half_bin) / s));
+      if (std::abs(delta) > 8.0 * s + half_bin) {
+        have_prev = false;
+        continue;
+      }
+      const double upper = Phi((delta + half_bin) / s);
+      const double lower = have_prev && std::abs(delta - prev_delta - bin_width_) < 1e-9
+                               ? prev_upper
+                               : Phi((delta - half_bin) / s);
+      scratch_[b] += m.weight * (upper - lower);
+      prev_delta = delta;
+      prev_upper = upper;
+      have_prev = true;
     }
   }
   double total = 0.0;

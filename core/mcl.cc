@@ -2,11 +2,20 @@
 
 #include <Eigen/Cholesky>
 #include <algorithm>
+#include <array>
 #include <cmath>
+#include <cstdint>
+#include <cstring>
 #include <limits>
 #include <numbers>
 #include <sstream>
 #include <stdexcept>
+
+#if defined(__SSE__)
+#include <xmmintrin.h>
+#elif defined(__ARM_NEON) && defined(__aarch64__)
+#include <arm_neon.h>
+#endif
 
 namespace panoloc::core {
 namespace {
@@ -15,6 +24,9 @@ constexpr double kPi = std::numbers::pi;
 constexpr double kTwoPi = 2.0 * std::numbers::pi;
 constexpr double kDegToRad = std::numbers::pi / 180.0;
 constexpr int kNumScales = static_cast<int>(kParallaxScales.size());
+// Zeros after each float table of the four-lane parallax evaluation: a masked index reads
+// within it.
+constexpr int kLanePadding = 128 + 2 - (kNumSectors + 1);
 const double kInvSqrtTwoPi = 1.0 / std::sqrt(2.0 * std::numbers::pi);
 
 // Wraps into [-pi, pi) without fmod (the argument is within a few turns).
@@ -32,6 +44,17 @@ inline double FastAtan2(double y, double x) {
   if (ay > ax) r = 0.5 * kPi - r;
   if (x < 0.0) r = kPi - r;
   return y < 0.0 ? -r : r;
+}
+
+// Sector coordinates: v = (map azimuth - the spot's frame) / sector width - 0.5, in [0, 80),
+// sector k's centre at v = k; DepthAt's and the parallax rows' interpolation variable.
+constexpr double kSectorsPerRad = kNumSectors / (2.0 * std::numbers::pi);
+
+// Into [0, kNumSectors) from [-kNumSectors, 2 kNumSectors).
+inline double WrapSectors(double v) {
+  if (v < 0.0) v += kNumSectors;
+  if (v >= kNumSectors) v -= kNumSectors;
+  return v;
 }
 
 // AMCL's measure of a turn for the noise: walking backwards is a small turn, not a half turn.
@@ -211,32 +234,43 @@ inline double MonteCarloLocalizer::HeadingDensity(const Prepared& m, double var_
   return kInvSqrtTwoPi * p;
 }
 
+// The particle's measurement through one spot's parallax rows. Per observed sector k the ray
+// from the camera (displacement d from the spot) along u = (cos alpha, sin alpha), alpha = theta
+// + c_k, meets the spot's depth r(psi) at t with |d + t u| = r: t = -b + sqrt(r^2 - c^2), b = u.d
+// and c = u x d, so that the scene point's azimuth from the spot is psi = alpha + atan2(c, b + t)
+// (exactly: the point's components along u and across it are b + t and c). Two fixed-point
+// steps from psi = alpha, as the reference formulation: t floored at 0.05 m, t = r where the
+// ray misses the circle. `tv` is theta in sector units in [-40, 40).
 inline double MonteCarloLocalizer::ParallaxLogLikelihood(const Prepared& m, double x, double y,
-                                                         double theta) const {
-  constexpr double kSectorRad = kTwoPi / kNumSectors;
-  const double ct = std::cos(theta), st = std::sin(theta);
-  // The camera's position relative to the spot.
+                                                         double ct, double st, double tv) const {
+  // The camera's position relative to the spot, and in the body frame.
   const double dx = x + ct * m.cam_x - st * m.cam_y - m.sx;
   const double dy = y + st * m.cam_x + ct * m.cam_y - m.sy;
-  const double dd = dx * dx + dy * dy;
+  const double bx = ct * dx + st * dy;
+  const double by = ct * dy - st * dx;
+  const double* depth = &depth_tables_[m.depth_table];
+  auto depth_at = [depth](double v) {
+    const int k = static_cast<int>(v);
+    const double f = v - k;
+    return depth[k] + f * (depth[k + 1] - depth[k]);
+  };
   double sum = 0.0;
   for (int k = m.row_begin; k < m.row_end; ++k) {
-    // Ray direction alpha = theta + c_k.
-    const double ux = ct * cos_az_[k] - st * sin_az_[k];
-    const double uy = st * cos_az_[k] + ct * sin_az_[k];
-    const double b = ux * dx + uy * dy;
-    double psi = FastAtan2(uy, ux);
+    const double ca = cos_az_[k], sa = sin_az_[k];
+    const double b = ca * bx + sa * by;
+    const double c = ca * by - sa * bx;
+    const double c2 = c * c;
+    const double v0 = WrapSectors(tv + row_offset_[k]);
+    double v = v0;
     double r = 0.0, t = 0.0;  // the scene point's distance from the spot and from the particle
     for (int it = 0; it < 2; ++it) {
-      r = DepthAt(*m.depths, psi - m.frame_rad);
-      const double disc = b * b - dd + r * r;
-      t = disc > 0.0 ? std::max(-b + std::sqrt(disc), 0.05) : r;
-      psi = FastAtan2(dy + t * uy, dx + t * ux);
+      r = depth_at(v);
+      const double disc = r * r - c2;
+      t = disc > 0.0 ? std::max(std::sqrt(disc) - b, 0.05) : r;
+      v = WrapSectors(v0 + FastAtan2(c, b + t) * kSectorsPerRad);
     }
-    double u = FastWrap(psi - m.frame_rad) / kSectorRad - 0.5;
-    if (u < 0.0) u += kNumSectors;
-    const int i = std::min(static_cast<int>(u), kNumSectors - 1);
-    const double f = u - i;
+    const int i = std::min(static_cast<int>(v), kNumSectors - 1);
+    const double f = v - i;
     if (!m.scaled) {
       const float* row = &rows_[static_cast<size_t>(k) * (kNumSectors + 1)];
       sum += row[i] + f * (row[i + 1] - row[i]);
@@ -255,21 +289,130 @@ inline double MonteCarloLocalizer::ParallaxLogLikelihood(const Prepared& m, doub
   return sum;
 }
 
-inline double MonteCarloLocalizer::LogLikelihood(const Prepared& m, double x, double y,
-                                                 double theta) const {
-  double log_conf, var_a;
-  Lookup(m, x, y, &log_conf, &var_a);
-  if (m.depths != nullptr) {
-    return (use_confidence_ ? log_conf : 0.0) + ParallaxLogLikelihood(m, x, y, theta);
+namespace {
+
+// Four floats or ints in one register (GCC / Clang vector types: SSE on x86, NEON on ARM, scalar
+// code elsewhere).
+using F4 = float __attribute__((vector_size(16)));
+using I4 = int32_t __attribute__((vector_size(16)));
+
+inline F4 Splat(float v) { return F4{v, v, v, v}; }
+inline F4 Sqrt4(F4 v) {
+#if defined(__SSE__)
+  return _mm_sqrt_ps(v);
+#elif defined(__ARM_NEON) && defined(__aarch64__)
+  return vsqrtq_f32(v);
+#else
+  return F4{std::sqrt(v[0]), std::sqrt(v[1]), std::sqrt(v[2]), std::sqrt(v[3])};
+#endif
+}
+inline F4 Abs4(F4 v) { return reinterpret_cast<F4>(reinterpret_cast<I4>(v) & 0x7fffffff); }
+inline F4 Min4(F4 a, F4 b) { return a < b ? a : b; }
+inline F4 Max4(F4 a, F4 b) { return a > b ? a : b; }
+
+// FastAtan2, lane by lane.
+inline F4 FastAtan2x4(F4 y, F4 x) {
+  const F4 ax = Abs4(x), ay = Abs4(y);
+  const F4 a = Min4(ax, ay) / Max4(Max4(ax, ay), Splat(1e-30f));
+  const F4 s = a * a;
+  F4 r = ((-0.0464964749f * s + 0.15931422f) * s - 0.327622764f) * s * a + a;
+  const F4 zero = Splat(0.0f);
+  r = ay > ax ? Splat(static_cast<float>(0.5 * kPi)) - r : r;
+  r = x < zero ? Splat(static_cast<float>(kPi)) - r : r;
+  return y < zero ? -r : r;
+}
+
+}  // namespace
+
+// The same, for a measurement read at one scale, four sectors at a time in float; the table
+// look-ups one lane at a time.
+inline double MonteCarloLocalizer::ParallaxLogLikelihood4(const Prepared& m, double x, double y,
+                                                          double ct, double st, double tv) const {
+  const double dx = x + ct * m.cam_x - st * m.cam_y - m.sx;
+  const double dy = y + st * m.cam_x + ct * m.cam_y - m.sy;
+  const F4 bx = Splat(static_cast<float>(ct * dx + st * dy));
+  const F4 by = Splat(static_cast<float>(ct * dy - st * dx));
+  const F4 tvv = Splat(static_cast<float>(tv));
+  const F4 n = Splat(static_cast<float>(kNumSectors));
+  const float* depth = &lane_depths_[m.lane_depth];
+  const F4 zero = Splat(0.0f);
+  auto wrap = [&](F4 v) {  // [-80, 160) into [0, 80)
+    v += reinterpret_cast<F4>(reinterpret_cast<I4>(v < zero) & reinterpret_cast<I4>(n));
+    return v - reinterpret_cast<F4>(reinterpret_cast<I4>(v >= n) & reinterpret_cast<I4>(n));
+  };
+  // Index and fraction of v in [0, kNumSectors). The index is masked to [0, 128) (a NaN's
+  // conversion reads 0): the tables have room to index 128.
+  auto split = [](F4 v, I4* i, F4* f) {
+    const I4 k = __builtin_convertvector(v, I4) & 127;
+    *i = k;
+    *f = v - __builtin_convertvector(k, F4);
+  };
+  auto depth_at = [&](F4 v) {
+    I4 i;
+    F4 f;
+    split(v, &i, &f);
+    const F4 d0{depth[i[0]], depth[i[1]], depth[i[2]], depth[i[3]]};
+    const F4 d1{depth[i[0] + 1], depth[i[1] + 1], depth[i[2] + 1], depth[i[3] + 1]};
+    return d0 + f * (d1 - d0);
+  };
+  F4 sum = Splat(0.0f);
+  for (int k = m.lane_begin; k < m.lane_end; k += 4) {
+    F4 ca, sa, off;
+    std::memcpy(&ca, &lane_cos_[k], sizeof(F4));
+    std::memcpy(&sa, &lane_sin_[k], sizeof(F4));
+    std::memcpy(&off, &lane_offset_[k], sizeof(F4));
+    const F4 b = ca * bx + sa * by;
+    const F4 c = ca * by - sa * bx;
+    const F4 c2 = c * c;
+    const F4 v0 = wrap(tvv + off);
+    F4 v = v0;
+    for (int it = 0; it < 2; ++it) {
+      const F4 r = depth_at(v);
+      const F4 disc = r * r - c2;
+      const F4 t = disc > zero ? Max4(Sqrt4(Max4(disc, zero)) - b, Splat(0.05f)) : r;
+      v = wrap(v0 + FastAtan2x4(c, b + t) * static_cast<float>(kSectorsPerRad));
+    }
+    I4 i;
+    F4 f;
+    split(v, &i, &f);
+    constexpr int kRow = kNumSectors + 1;
+    const float* row = &lane_rows_[static_cast<size_t>(k) * kRow];
+    const F4 r0{row[i[0]], row[kRow + i[1]], row[2 * kRow + i[2]], row[3 * kRow + i[3]]};
+    const F4 r1{row[i[0] + 1], row[kRow + i[1] + 1], row[2 * kRow + i[2] + 1],
+                row[3 * kRow + i[3] + 1]};
+    sum += r0 + f * (r1 - r0);
   }
+  return static_cast<double>(sum[0]) + sum[1] + sum[2] + sum[3];
+}
+
+inline double MonteCarloLocalizer::LogLikelihood(const Prepared& m, double x, double y,
+                                                 double theta, double ct, double st,
+                                                 double tv) const {
+  double log_conf, var_a;
+  if (m.depths != nullptr) {
+    double ll = m.scaled ? ParallaxLogLikelihood(m, x, y, ct, st, tv)
+                         : ParallaxLogLikelihood4(m, x, y, ct, st, tv);
+    if (use_confidence_) {
+      Lookup(m, x, y, &log_conf, &var_a);
+      ll += log_conf;
+    }
+    return ll;
+  }
+  Lookup(m, x, y, &log_conf, &var_a);
   const double eps = options_.heading_outlier_weight;
   const double p_heading = (1.0 - eps) * HeadingDensity(m, var_a, theta) + eps / kTwoPi;
   return log_conf + std::log(p_heading);
 }
 
 double MonteCarloLocalizer::TotalLogLikelihood(double x, double y, double theta) const {
+  const double ct = std::cos(theta), st = std::sin(theta);
+  double tv = theta * kSectorsPerRad;
+  if (!(tv >= -0.5 * kNumSectors && tv < 0.5 * kNumSectors)) {
+    tv -= kNumSectors * std::floor(tv / kNumSectors + 0.5);
+    if (!(tv >= -0.5 * kNumSectors && tv < 0.5 * kNumSectors)) tv = 0.0;  // rounding, NaN
+  }
   double ll = 0.0;
-  for (const Prepared& m : prepared_) ll += LogLikelihood(m, x, y, theta);
+  for (const Prepared& m : prepared_) ll += LogLikelihood(m, x, y, theta, ct, st, tv);
   return ll;
 }
 
@@ -283,6 +426,13 @@ bool MonteCarloLocalizer::Prepare(std::span<const MclMeasurement> measurements) 
   scaled_rows_.clear();
   cos_az_.clear();
   sin_az_.clear();
+  row_offset_.clear();
+  depth_tables_.clear();
+  lane_cos_.clear();
+  lane_sin_.clear();
+  lane_offset_.clear();
+  lane_rows_.clear();
+  lane_depths_.clear();
   best_measurement_ = -1;
   for (const MclMeasurement& z : measurements) {
     BearingModes(z.offset_log_likelihood, z.snr, options_.bearing, &bearing_modes_);
@@ -320,6 +470,10 @@ bool MonteCarloLocalizer::Prepare(std::span<const MclMeasurement> measurements) 
     if (parallax) {
       p.depths = z.depths;
       p.frame_rad = WrapRad(z.spot_frame_rad);
+      // The depths, wrapped: kNumSectors + 1 values.
+      p.depth_table = static_cast<int>(depth_tables_.size());
+      depth_tables_.insert(depth_tables_.end(), z.depths->depth_m.begin(), z.depths->depth_m.end());
+      depth_tables_.push_back(z.depths->depth_m[0]);
       if (z.camera_in_body.allFinite()) {
         p.cam_x = z.camera_in_body.x();
         p.cam_y = z.camera_in_body.y();
@@ -333,11 +487,16 @@ bool MonteCarloLocalizer::Prepare(std::span<const MclMeasurement> measurements) 
       }
       // Row i of `corr` as log Corr relative to `best`, clipped, scaled, unseen sectors neutral,
       // wrapped (kNumSectors + 1 values at dst).
-      auto fill_row = [&](const Eigen::MatrixXf& corr, Eigen::Index i, float best, float* dst) {
+      // Row i of `corr` as log Corr relative to `best`, clipped, scaled, unseen sectors neutral,
+      // wrapped (kNumSectors + 1 values at dst).
+      std::array<float, kNumSectors> log_corr;
+      auto log_row = [&](const Eigen::MatrixXf& corr, Eigen::Index i) {
         for (int b = 0; b < kNumSectors; ++b) {
-          const float v = kNumPairs * std::log(std::max(corr(i, b), 1e-30f));
-          dst[b] = std::max(v - best, clip) * scale;
+          log_corr[b] = kNumPairs * std::log(std::max(corr(i, b), 1e-30f));
         }
+      };
+      auto fill_row = [&](float best, float* dst) {
+        for (int b = 0; b < kNumSectors; ++b) dst[b] = std::max(log_corr[b] - best, clip) * scale;
         double mean = 0.0;
         int seen = 0;
         for (int b = 0; b < kNumSectors; ++b) {
@@ -352,33 +511,61 @@ bool MonteCarloLocalizer::Prepare(std::span<const MclMeasurement> measurements) 
       };
       for (Eigen::Index i = 0; i < z.sector_correlation->rows(); ++i) {
         // Relative to the row's best seen sector at the frame's own scale.
+        log_row(*z.sector_correlation, i);
         float best = -std::numeric_limits<float>::infinity();
         for (int b = 0; b < kNumSectors; ++b) {
-          if (z.depths->seen[b]) {
-            best = std::max(best,
-                            kNumPairs * std::log(std::max((*z.sector_correlation)(i, b), 1e-30f)));
-          }
+          if (z.depths->seen[b]) best = std::max(best, log_corr[b]);
         }
         if (!std::isfinite(best)) best = 0.0f;
         const size_t base = rows_.size();
         rows_.resize(base + kNumSectors + 1);
-        fill_row(*z.sector_correlation, i, best, &rows_[base]);
+        fill_row(best, &rows_[base]);
         if (p.scaled) {
           // This row's index is cos_az_.size(), pushed below.
           const size_t sbase = cos_az_.size() * kNumScales * (kNumSectors + 1);
           scaled_rows_.resize(sbase + kNumScales * (kNumSectors + 1));
           for (int q = 0; q < kNumScales; ++q) {
-            fill_row(z.scaled_correlation[q], i, best,
-                     &scaled_rows_[sbase + q * (kNumSectors + 1)]);
+            log_row(z.scaled_correlation[q], i);
+            fill_row(best, &scaled_rows_[sbase + q * (kNumSectors + 1)]);
           }
         }
-        // The sector's centre relative to the body.
+        // The sector's centre relative to the body, and its start in sector units relative to
+        // the spot's frame (added to the particle's heading).
         const double c =
             (z.observed_sectors[i] + 0.5) * (kTwoPi / kNumSectors) - z.odom_heading_rad;
         cos_az_.push_back(std::cos(c));
         sin_az_.push_back(std::sin(c));
+        double off = (c - p.frame_rad) * kSectorsPerRad - 0.5;
+        off -= kNumSectors * std::floor(off / kNumSectors);
+        if (!(off >= 0.0 && off < kNumSectors)) off = 0.0;  // rounding at the top
+        row_offset_.push_back(off);
       }
       p.row_end = static_cast<int>(cos_az_.size());
+      if (!p.scaled) {
+        // The same rows in float, four at a time (padded with rows of zeros, which add 0).
+        p.lane_begin = static_cast<int>(lane_cos_.size());
+        for (int k = p.row_begin; k < p.row_end; ++k) {
+          lane_cos_.push_back(static_cast<float>(cos_az_[k]));
+          lane_sin_.push_back(static_cast<float>(sin_az_[k]));
+          lane_offset_.push_back(static_cast<float>(row_offset_[k]));
+        }
+        if (!lane_rows_.empty()) lane_rows_.resize(lane_rows_.size() - kLanePadding);
+        lane_rows_.insert(lane_rows_.end(), rows_.begin() + p.row_begin * (kNumSectors + 1),
+                          rows_.begin() + p.row_end * (kNumSectors + 1));
+        while (lane_cos_.size() % 4 != 0) {
+          lane_cos_.push_back(1.0f);
+          lane_sin_.push_back(0.0f);
+          lane_offset_.push_back(0.0f);
+          lane_rows_.resize(lane_rows_.size() + kNumSectors + 1, 0.0f);
+        }
+        lane_rows_.resize(lane_rows_.size() + kLanePadding, 0.0f);  // room to index 128
+        p.lane_end = static_cast<int>(lane_cos_.size());
+        p.lane_depth = static_cast<int>(lane_depths_.size());
+        for (int k = 0; k <= kNumSectors; ++k) {
+          lane_depths_.push_back(static_cast<float>(depth_tables_[p.depth_table + k]));
+        }
+        lane_depths_.resize(lane_depths_.size() + kLanePadding, 0.0f);
+      }
     }
     if (best_measurement_ < 0 || z.confidence > prepared_[best_measurement_].confidence) {
       best_measurement_ = static_cast<int>(prepared_.size());

@@ -237,6 +237,9 @@ class MonteCarloLocalizer {
     double frame_rad = 0.0;
     double cam_x = 0.0, cam_y = 0.0;  // MclMeasurement::camera_in_body
     const SectorDepths* depths = nullptr;
+    int depth_table = 0;  // offset of the wrapped depths in depth_tables_
+    // Unscaled parallax rows packed four at a time: [lane_begin, lane_end) in lane_*.
+    int lane_begin = 0, lane_end = 0, lane_depth = 0;
   };
   static constexpr int kTableSize = 64;
 
@@ -245,8 +248,13 @@ class MonteCarloLocalizer {
   void Lookup(const Prepared& m, double x, double y, double* log_conf, double* var_a) const;
   // The modes' mixture density at map heading theta, widened by var_a.
   double HeadingDensity(const Prepared& m, double var_a, double theta) const;
-  double LogLikelihood(const Prepared& m, double x, double y, double theta) const;
-  double ParallaxLogLikelihood(const Prepared& m, double x, double y, double theta) const;
+  // ct, st: cos and sin of theta; tv: theta in sectors, wrapped into [-40, 40).
+  double LogLikelihood(const Prepared& m, double x, double y, double theta, double ct, double st,
+                       double tv) const;
+  double ParallaxLogLikelihood(const Prepared& m, double x, double y, double ct, double st,
+                               double tv) const;
+  double ParallaxLogLikelihood4(const Prepared& m, double x, double y, double ct, double st,
+                                double tv) const;
   double TotalLogLikelihood(double x, double y, double theta) const;
   // Draws a recovery particle; returns the uniform heading density over the proposal's.
   double DrawRandomParticle(double* x, double* y, double* theta);
@@ -272,6 +280,11 @@ class MonteCarloLocalizer {
   // Per parallax row of a scaled measurement: kParallaxScales.size() rows as rows_ (else unused).
   std::vector<float> scaled_rows_;
   std::vector<double> cos_az_, sin_az_;  // per parallax row: the relative azimuth c_k
+  // Per parallax row: (c_k - spot frame) in sector units - 0.5, in [0, kNumSectors).
+  std::vector<double> row_offset_;
+  std::vector<double> depth_tables_;  // per parallax measurement: kNumSectors + 1 depths
+  // The unscaled measurements' rows in float, padded to whole groups of four (Prepared::lane_*).
+  std::vector<float> lane_cos_, lane_sin_, lane_offset_, lane_rows_, lane_depths_;
   int best_measurement_ = -1;
   double w_slow_ = 0.0, w_fast_ = 0.0;
   int num_averaged_ = 0;

@@ -810,6 +810,169 @@ TEST(MclTest, ScaledParallaxReadsEachSectorAtTheScaleOfItsView) {
   EXPECT_LT(d_nearer, d_plain - 1.0);
 }
 
+// The parallax measurement in its direct formulation, kept as the reference that the filter's
+// faster evaluation must reproduce: every sector's ray direction from a polynomial atan2, the
+// scene point's azimuth from the spot by atan2 after each of the two fixed-point steps, the
+// depths through DepthAt, and the rows of log Corr built per measurement.
+namespace reference {
+
+constexpr double kPi = std::numbers::pi;
+constexpr double kTwoPi = 2.0 * std::numbers::pi;
+
+double FastWrap(double a) { return a - kTwoPi * std::floor((a + kPi) / kTwoPi); }
+
+double FastAtan2(double y, double x) {
+  const double ax = std::abs(x), ay = std::abs(y);
+  const double mx = std::max(ax, ay);
+  if (mx == 0.0) return 0.0;
+  const double a = std::min(ax, ay) / mx;
+  const double s = a * a;
+  double r = ((-0.0464964749 * s + 0.15931422) * s - 0.327622764) * s * a + a;
+  if (ay > ax) r = 0.5 * kPi - r;
+  if (x < 0.0) r = kPi - r;
+  return y < 0.0 ? -r : r;
+}
+
+// Row i of `corr` as MclOptions describes it (kNumSectors + 1 values, wrapped).
+std::vector<float> Row(const MclMeasurement& z, const Eigen::MatrixXf& corr, Eigen::Index i,
+                       const MclOptions& o) {
+  float best = -std::numeric_limits<float>::infinity();
+  for (int b = 0; b < kNumSectors; ++b) {
+    if (z.depths->seen[b]) {
+      best = std::max(best, kNumPairs * std::log(std::max((*z.sector_correlation)(i, b), 1e-30f)));
+    }
+  }
+  if (!std::isfinite(best)) best = 0.0f;
+  std::vector<float> dst(kNumSectors + 1);
+  const float scale = static_cast<float>(1.0 / o.parallax_temperature);
+  const float clip = static_cast<float>(-o.parallax_clip);
+  for (int b = 0; b < kNumSectors; ++b) {
+    const float v = kNumPairs * std::log(std::max(corr(i, b), 1e-30f));
+    dst[b] = std::max(v - best, clip) * scale;
+  }
+  double mean = 0.0;
+  int seen = 0;
+  for (int b = 0; b < kNumSectors; ++b) {
+    if (z.depths->seen[b]) mean += dst[b], ++seen;
+  }
+  if (seen > 0 && seen < kNumSectors) {
+    for (int b = 0; b < kNumSectors; ++b) {
+      if (!z.depths->seen[b]) dst[b] = static_cast<float>(mean / seen);
+    }
+  }
+  dst[kNumSectors] = dst[0];
+  return dst;
+}
+
+// The parallax term of one measurement at pose (x, y, theta), without the confidence term.
+double ParallaxLogLikelihood(const MclMeasurement& z, const MclOptions& o, double x, double y,
+                             double theta) {
+  constexpr double kSectorRad = kTwoPi / kNumSectors;
+  const double frame = WrapRad(z.spot_frame_rad);
+  const bool scaled = z.scaled_correlation.size() == kParallaxScales.size();
+  const double ct = std::cos(theta), st = std::sin(theta);
+  const double cam_x = z.camera_in_body.x(), cam_y = z.camera_in_body.y();
+  const double dx = x + ct * cam_x - st * cam_y - z.spot_position.x();
+  const double dy = y + st * cam_x + ct * cam_y - z.spot_position.y();
+  const double dd = dx * dx + dy * dy;
+  double sum = 0.0;
+  for (Eigen::Index k = 0; k < z.sector_correlation->rows(); ++k) {
+    const double c = (z.observed_sectors[k] + 0.5) * kSectorRad - z.odom_heading_rad;
+    const double ux = ct * std::cos(c) - st * std::sin(c);
+    const double uy = st * std::cos(c) + ct * std::sin(c);
+    const double b = ux * dx + uy * dy;
+    double psi = FastAtan2(uy, ux);
+    double r = 0.0, t = 0.0;
+    for (int it = 0; it < 2; ++it) {
+      r = DepthAt(*z.depths, psi - frame);
+      const double disc = b * b - dd + r * r;
+      t = disc > 0.0 ? std::max(-b + std::sqrt(disc), 0.05) : r;
+      psi = FastAtan2(dy + t * uy, dx + t * ux);
+    }
+    double u = FastWrap(psi - frame) / kSectorRad - 0.5;
+    if (u < 0.0) u += kNumSectors;
+    const int i = std::min(static_cast<int>(u), kNumSectors - 1);
+    const double f = u - i;
+    if (!scaled) {
+      const std::vector<float> row = Row(z, *z.sector_correlation, k, o);
+      sum += row[i] + f * (row[i + 1] - row[i]);
+      continue;
+    }
+    const int num_scales = static_cast<int>(kParallaxScales.size());
+    const double q = std::clamp(2.0 * std::log2(r / t) + 2.0, 0.0, num_scales - 1.000001);
+    const int qi = static_cast<int>(q);
+    const double qf = q - qi;
+    const std::vector<float> lo = Row(z, z.scaled_correlation[qi], k, o);
+    const std::vector<float> hi = Row(z, z.scaled_correlation[qi + 1], k, o);
+    const double vlo = lo[i] + f * (lo[i + 1] - lo[i]);
+    const double vhi = hi[i] + f * (hi[i + 1] - hi[i]);
+    sum += vlo + qf * (vhi - vlo);
+  }
+  return sum;
+}
+
+}  // namespace reference
+
+// The filter's parallax log-likelihood against the reference formulation on fixed inputs: spot
+// frames as learned and rotated, the rays from the body and from a camera ahead of it, the
+// plain and the view-scaled reading, poses among the spots with headings beyond +-pi too. The
+// two differ by the polynomial atan2's error (2.1e-4 rad, 0.003 sectors) where the reference
+// takes the ray's own direction through it.
+TEST(MclTest, ParallaxLikelihoodMatchesTheReferenceFormulation) {
+  const MclOptions options;
+  double worst = 0.0;
+  int compared = 0;
+  for (const bool rotated : {false, true}) {
+    ParallaxWorldOptions wo;
+    wo.rotated_spot_frames = rotated;
+    const ParallaxWorld world(wo);
+    const std::vector<Eigen::Vector4d> truths = RandomPoses(rotated ? 11 : 12, 3);
+    for (const Eigen::Vector4d& truth : truths) {
+      const ParallaxWorld::Frame frame(world, truth.head<3>(), truth.w());
+      for (const int variant : {0, 1, 2}) {
+        std::vector<MclMeasurement> z = frame.parallax();
+        ASSERT_FALSE(z.empty());
+        std::vector<std::vector<Eigen::MatrixXf>> scaled(z.size());
+        for (size_t j = 0; j < z.size(); ++j) {
+          if (variant == 1) z[j].camera_in_body = Eigen::Vector2d(0.135, -0.04);
+          if (variant == 2) {
+            // Each scale's matrix a different power of the frame's, so the scales differ.
+            for (size_t q = 0; q < kParallaxScales.size(); ++q) {
+              scaled[j].push_back(z[j].sector_correlation->array().pow(0.6f + 0.2f * q).matrix());
+            }
+            z[j].scaled_correlation = scaled[j];
+          }
+        }
+        std::vector<Eigen::Vector3d> poses;
+        for (const Eigen::Vector4d& p : RandomPoses(100 + compared, 60)) {
+          poses.push_back(p.head<3>());
+        }
+        poses.push_back(truth.head<3>());
+        poses.push_back({0.1, 0.2, 7.0});    // headings beyond +-pi
+        poses.push_back({-0.3, 0.4, -9.5});  //
+        poses.push_back({0.7, -0.4, 0.3});   // on a spot
+        MonteCarloLocalizer scorer(options);
+        std::vector<double> ll(poses.size(), 0.0);
+        scorer.ScorePoses(z, poses, ll);
+        for (size_t k = 0; k < poses.size(); ++k) {
+          double expected = 0.0;
+          for (const MclMeasurement& m : z) {
+            expected += reference::ParallaxLogLikelihood(m, options, poses[k].x(), poses[k].y(),
+                                                         poses[k].z());
+          }
+          // Per sector term (each in [-0.8, 0]): within 1e-3 on average.
+          const double terms = static_cast<double>(z.size() * frame.observed_sectors());
+          EXPECT_NEAR(ll[k], expected, 1e-3 * terms)
+              << "rotated " << rotated << " variant " << variant << " pose " << k;
+          worst = std::max(worst, std::abs(ll[k] - expected) / terms);
+          ++compared;
+        }
+      }
+    }
+  }
+  std::cout << compared << " poses; the largest difference per sector term: " << worst << "\n";
+}
+
 TEST(MclTest, OptionsNameTheBadField) {
   MclOptions o;
   EXPECT_EQ(o.Validate(), "");

@@ -1,7 +1,9 @@
 #include "core/sector_features.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
+#include <cstdint>
 #include <numbers>
 #include <sstream>
 #include <stdexcept>
@@ -125,10 +127,18 @@ FrameFeatures Extract(ClassAt class_at, const ViewGeometry& geometry,
     SectorAccumulator& a = acc[sector];
     ++a.scanlines;
     int prev = -1;
-    for (int k = 0; k < n; ++k) {
-      const Eigen::Vector2d q = origin + (t0 + (k + 0.5) * step) * horizon->up;
-      const int x = static_cast<int>(q.x());
-      const int y = static_cast<int>(q.y());
+    // The samples origin + (t0 + (k + 0.5) step) up in 32.32 fixed point: within 1e-7 px of
+    // the exact positions over a scan-line (non-negative inside the image, so the shift
+    // truncates as the cast of the exact position would).
+    constexpr double kOne = 4294967296.0;
+    const Eigen::Vector2d q0 = origin + (t0 + 0.5 * step) * horizon->up;
+    int64_t fx = static_cast<int64_t>(std::floor(q0.x() * kOne));
+    int64_t fy = static_cast<int64_t>(std::floor(q0.y() * kOne));
+    const int64_t dfx = std::llround(step * horizon->up.x() * kOne);
+    const int64_t dfy = std::llround(step * horizon->up.y() * kOne);
+    for (int k = 0; k < n; ++k, fx += dfx, fy += dfy) {
+      const int x = static_cast<int>(fx >> 32);
+      const int y = static_cast<int>(fy >> 32);
       const int c = class_at(x, y);
       if (c >= kNumClasses) {
         prev = -1;
@@ -208,10 +218,19 @@ FrameFeatures ExtractSectorFeatures(const YCbCrImage& image, const ColorTable& t
   }
   const int w = image.width;
   const uint8_t* d = image.data.data();
+  // ColorTable::Classify's index per channel from a table.
+  const int bits = table.bits_per_channel(), shift = 8 - bits;
+  std::array<uint32_t, 3 * 256> channel;
+  for (uint32_t v = 0; v < 256; ++v) {
+    channel[v] = (v >> shift) << (2 * bits);
+    channel[256 + v] = (v >> shift) << bits;
+    channel[512 + v] = v >> shift;
+  }
+  const uint8_t* classes = table.table().data();
   return Extract(
       [&](int x, int y) {
         const uint8_t* p = d + (static_cast<size_t>(y) * w + x) * 3;
-        return table.Classify(p[0], p[1], p[2]);
+        return classes[channel[p[0]] | channel[256 + p[1]] | channel[512 + p[2]]];
       },
       geometry, options);
 }

@@ -2,7 +2,10 @@
 #include <benchmark/benchmark.h>
 
 #include <cmath>
+#include <memory>
+#include <string>
 
+#include "core/testing/stage_main.h"
 #include "sim/fake_robot.h"
 #include "sim/kinematics.h"
 #include "sim/renderer.h"
@@ -52,7 +55,37 @@ BENCHMARK_CAPTURE(RenderFrame, office, "office")->Unit(benchmark::kMillisecond);
 BENCHMARK_CAPTURE(RenderFrame, robocup_field, "robocup_field")->Unit(benchmark::kMillisecond);
 BENCHMARK(FakeRobotStep)->Unit(benchmark::kMillisecond);
 
+// One frame as RenderFrame renders it, for instruction counts (core/testing/stage_main.h).
+struct RenderStage {
+  std::shared_ptr<const World> world;
+  Renderer renderer;
+  CameraPose pose;
+  core::YCbCrImage image;
+  int i = 0;
+  explicit RenderStage(const char* name)
+      : world(BuiltinWorld(name)), renderer(world, core::CameraIntrinsics()) {}
+  void Step() {
+    const auto start = world->FindPose("start");
+    RenderSettings settings;
+    settings.noise_std = 2.0;
+    settings.noise_seed = static_cast<uint64_t>(i);
+    pose =
+        CameraPoseInWorld(RobotGeometry(), start->x_m, start->y_m, 0.1 * i++, core::JointState{});
+    renderer.Render(pose, settings, &image);
+    benchmark::DoNotOptimize(image.data.data());
+  }
+};
+
+const core::testing::StageRegistration stage_render_living_room("render_living_room", [] {
+  static RenderStage* s = new RenderStage("living_room");
+  s->Step();
+});
+const core::testing::StageRegistration stage_render_robocup_field("render_robocup_field", [] {
+  static RenderStage* s = new RenderStage("robocup_field");
+  s->Step();
+});
+
 }  // namespace
 }  // namespace panoloc::sim
 
-BENCHMARK_MAIN();
+int main(int argc, char** argv) { return panoloc::core::testing::StageMain(argc, argv); }
