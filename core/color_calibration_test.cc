@@ -11,6 +11,7 @@
 #include <set>
 #include <stdexcept>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "core/image.h"
@@ -378,6 +379,27 @@ TEST(FitGaussianMixtureTest, ClassifyPicksHighestPosteriorIncludingWeights) {
 // Colour table.
 
 double CellCentre(int c, int bits) { return (c << (8 - bits)) + (1 << (8 - bits)) / 2; }
+
+// Segment's per-channel tables give what Classify gives, pixel by pixel, at every table
+// resolution and for image sizes that are not a multiple of four pixels.
+TEST(ColorTableTest, SegmentClassifiesEveryPixelAsClassify) {
+  std::mt19937 rng(7);
+  for (int bits = 1; bits <= 8; ++bits) {
+    std::vector<uint8_t> cells(size_t{1} << (3 * bits));
+    for (auto& c : cells) c = static_cast<uint8_t>(rng() % 10);
+    const ColorTable table(bits, 10, cells);
+    for (const auto& [w, h] : {std::pair{7, 3}, std::pair{416, 320}}) {
+      YCbCrImage image(w, h);
+      for (auto& v : image.data) v = static_cast<uint8_t>(rng());
+      const std::vector<uint8_t> classes = table.Segment(image);
+      ASSERT_EQ(classes.size(), static_cast<size_t>(w) * h);
+      for (size_t i = 0; i < classes.size(); ++i) {
+        const uint8_t* p = &image.data[3 * i];
+        ASSERT_EQ(classes[i], table.Classify(p[0], p[1], p[2])) << bits << " bits, pixel " << i;
+      }
+    }
+  }
+}
 
 TEST(ColorTableTest, EveryCellMapsToNearestMeanForEqualIsotropicClasses) {
   // Equal weights and equal isotropic covariances: the highest posterior is the nearest mean.

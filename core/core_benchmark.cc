@@ -50,10 +50,12 @@ struct Fixture {
   ViewGeometry geometry = ViewGeometry::FromJoints(cam, JointState{}, 0.0);
   std::vector<MatchModel> models;
 
-  Fixture() {
-    frame = scene.RenderImage(geometry, 0.7, 3.0, 1);
-    // Learn one model on the scene; the other "spots" are models of other scenes.
-    for (uint32_t seed = 42; seed < 62; ++seed) {
+  Fixture() { frame = scene.RenderImage(geometry, 0.7, 3.0, 1); }
+
+  // Spot i's match model, learned on first use (so that a stage without models does not pay for
+  // them under callgrind): spot 0 on the frame's scene, the others on other scenes.
+  const MatchModel& Model(int i) {
+    for (uint32_t seed = 42 + static_cast<uint32_t>(models.size()); seed <= 42u + i; ++seed) {
       testing::SyntheticPanorama s(seed);
       PanoramaModel m;
       CameraIntrinsics small = cam;
@@ -68,6 +70,7 @@ struct Fixture {
       }
       models.emplace_back(m, align);
     }
+    return models[i];
   }
 };
 
@@ -94,7 +97,7 @@ void BM_MatchOneModel(benchmark::State& state) {
   Fixture& f = GetFixture();
   const FrameFeatures feats = ExtractSectorFeatures(f.frame, f.table, f.geometry, f.features);
   for (auto _ : state) {
-    benchmark::DoNotOptimize(Align(feats, f.models[0], f.align, /*keep_matrix=*/false));
+    benchmark::DoNotOptimize(Align(feats, f.Model(0), f.align, /*keep_matrix=*/false));
   }
 }
 BENCHMARK(BM_MatchOneModel)->Unit(benchmark::kMicrosecond);
@@ -113,7 +116,7 @@ void BM_FrameAgainstSpots(benchmark::State& state) {
   for (auto _ : state) {
     const FrameFeatures feats = ExtractSectorFeatures(f.frame, f.table, f.geometry, f.features);
     for (int i = 0; i < n; ++i) {
-      benchmark::DoNotOptimize(Align(feats, f.models[i], f.align, /*keep_matrix=*/false));
+      benchmark::DoNotOptimize(Align(feats, f.Model(i), f.align, /*keep_matrix=*/false));
     }
   }
 }
@@ -129,7 +132,7 @@ void BM_ScaledCorrelations(benchmark::State& state) {
     const std::vector<SectorSignature> sigs =
         RescaledSignatures(feats, kParallaxScales, f.features);
     for (int i = 0; i < n; ++i) {
-      benchmark::DoNotOptimize(ScaledCorrelations(sigs, kParallaxScales.size(), f.models[i]));
+      benchmark::DoNotOptimize(ScaledCorrelations(sigs, kParallaxScales.size(), f.Model(i)));
     }
   }
 }
@@ -384,13 +387,13 @@ PANOLOC_STAGE(match_one, {
   Fixture& f = GetFixture();
   static const FrameFeatures feats =
       ExtractSectorFeatures(f.frame, f.table, f.geometry, f.features);
-  benchmark::DoNotOptimize(Align(feats, f.models[0], f.align, /*keep_matrix=*/false));
+  benchmark::DoNotOptimize(Align(feats, f.Model(0), f.align, /*keep_matrix=*/false));
 });
 void PaperFrame(int n) {
   Fixture& f = GetFixture();
   const FrameFeatures feats = ExtractSectorFeatures(f.frame, f.table, f.geometry, f.features);
   for (int i = 0; i < n; ++i) {
-    benchmark::DoNotOptimize(Align(feats, f.models[i], f.align, /*keep_matrix=*/false));
+    benchmark::DoNotOptimize(Align(feats, f.Model(i), f.align, /*keep_matrix=*/false));
   }
 }
 PANOLOC_STAGE(paper_frame_1, PaperFrame(1));
