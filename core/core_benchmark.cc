@@ -409,4 +409,15 @@ PANOLOC_STAGE(daemon_frame_20, DaemonFrame(20));
 }  // namespace
 }  // namespace panoloc::core
 
-int main(int argc, char** argv) { return panoloc::core::testing::StageMain(argc, argv); }
+// Google Benchmark's main, for StageMain.
+int BenchmarkMain(int argc, char** argv) {
+  benchmark::Initialize(&argc, argv);
+  if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;
+  benchmark::RunSpecifiedBenchmarks();
+  benchmark::Shutdown();
+  return 0;
+}
+
+int main(int argc, char** argv) {
+  return panoloc::core::testing::StageMain(argc, argv, BenchmarkMain);
+}

@@ -222,4 +222,15 @@ const testing::StageRegistration stage_heading_filter("heading_filter", [] {
 }  // namespace
 }  // namespace panoloc::core
 
-int main(int argc, char** argv) { return panoloc::core::testing::StageMain(argc, argv); }
+// Google Benchmark's main, for StageMain.
+int BenchmarkMain(int argc, char** argv) {
+  benchmark::Initialize(&argc, argv);
+  if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;
+  benchmark::RunSpecifiedBenchmarks();
+  benchmark::Shutdown();
+  return 0;
+}
+
+int main(int argc, char** argv) {
+  return panoloc::core::testing::StageMain(argc, argv, BenchmarkMain);
+}

@@ -11,12 +11,6 @@
 #include <sstream>
 #include <stdexcept>
 
-#if defined(__SSE__)
-#include <xmmintrin.h>
-#elif defined(__ARM_NEON) && defined(__aarch64__)
-#include <arm_neon.h>
-#endif
-
 namespace panoloc::core {
 namespace {
 
@@ -299,9 +293,7 @@ using I4 = int32_t __attribute__((vector_size(16)));
 inline F4 Splat(float v) { return F4{v, v, v, v}; }
 inline F4 Sqrt4(F4 v) {
 #if defined(__SSE__)
-  return _mm_sqrt_ps(v);
-#elif defined(__ARM_NEON) && defined(__aarch64__)
-  return vsqrtq_f32(v);
+  return __builtin_ia32_sqrtps(v);  // one instruction (GCC and Clang)
 #else
   return F4{std::sqrt(v[0]), std::sqrt(v[1]), std::sqrt(v[2]), std::sqrt(v[3])};
 #endif

@@ -88,4 +88,15 @@ const core::testing::StageRegistration stage_render_robocup_field("render_robocu
 }  // namespace
 }  // namespace panoloc::sim
 
-int main(int argc, char** argv) { return panoloc::core::testing::StageMain(argc, argv); }
+// Google Benchmark's main, for StageMain.
+int BenchmarkMain(int argc, char** argv) {
+  benchmark::Initialize(&argc, argv);
+  if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;
+  benchmark::RunSpecifiedBenchmarks();
+  benchmark::Shutdown();
+  return 0;
+}
+
+int main(int argc, char** argv) {
+  return panoloc::core::testing::StageMain(argc, argv, BenchmarkMain);
+}

@@ -8,10 +8,9 @@
 //       PROGRAM --stage=NAME --stage_iterations=N
 //
 // counts only the N measured calls (after one unmeasured warm-up call that builds the fixtures);
-// instructions per call = callgrind's total / N. Without --stage the program is an ordinary
-// Google Benchmark program; --list_stages prints the stages' names.
-
-#include <benchmark/benchmark.h>
+// instructions per call = callgrind's total / N. Without --stage, StageMain returns
+// `benchmark_main(argc, argv)` (the program's Google Benchmark main: core may not include
+// benchmark's header); --list_stages prints the stages' names.
 
 #include <cstdio>
 #include <cstdlib>
@@ -37,7 +36,7 @@ struct StageRegistration {
   for (int i = 0; i < n; ++i) stage();
 }
 
-inline int StageMain(int argc, char** argv) {
+inline int StageMain(int argc, char** argv, int (*benchmark_main)(int, char**)) {
   std::string stage;
   int iterations = 10;
   bool list = false;
@@ -66,11 +65,7 @@ inline int StageMain(int argc, char** argv) {
     std::printf("stage %s: %d measured calls\n", stage.c_str(), iterations);
     return 0;
   }
-  benchmark::Initialize(&argc, argv);
-  if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;
-  benchmark::RunSpecifiedBenchmarks();
-  benchmark::Shutdown();
-  return 0;
+  return benchmark_main(argc, argv);
 }
 
 }  // namespace panoloc::core::testing
