@@ -46,7 +46,7 @@ if(PANOLOC_BUILD_BENCHMARKS)
   find_package(benchmark REQUIRED)
 endif()
 
-# Modules, in dependency order (ARCHITECTURE.md). A folder joins the build when it has content.
+# Modules, in dependency order (docs/architecture.md). A folder joins the build when it has content.
 # PANOLOC_MODULES limits the build to some of them (e.g. "core;tools" while hacking on core).
 set(PANOLOC_MODULES "core;proto;storage;sim;daemon;client;tools;tests" CACHE STRING
     "Modules to build, in dependency order")

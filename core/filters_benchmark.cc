@@ -1,4 +1,4 @@
-// Google Benchmark timings of the filters beyond the paper (issue 5): the Monte Carlo update
+// Google Benchmark timings of the filters beyond the paper: the Monte Carlo update
 // with every spot every frame, its prediction, and the heading filter.
 #include <benchmark/benchmark.h>
 
@@ -117,7 +117,7 @@ void BM_MclUpdateParallax(benchmark::State& state) {
   MclOptions o;
   o.num_particles = static_cast<int>(state.range(0));
   // Third argument 2: the scaled reading and the confidence term while the set is spread
-  // (panoloc-eval's best since stop 14; the set over the whole room stays spread, so the term
+  // (panoloc-eval's best; the set over the whole room stays spread, so the term
   // is added on every update: the worst case).
   if (state.range(2) == 2) o.parallax_confidence_above_spread_m = 0.3;
   MonteCarloLocalizer mcl(o);

@@ -67,7 +67,7 @@ struct MclOptions {
   double alpha_slow = 0.001;  // (0, 1), < alpha_fast
   // (0, 1]. 0.03 averages w_fast over about 33 frames, one sweep of a head panning at 300 deg/s:
   // a sweeping view fits better in some directions than in others, at the true pose too (by
-  // about 8 nats at panoloc-eval's return experiment), and with 0.1 (until stop 16) w_fast
+  // about 8 nats at panoloc-eval's return experiment), and with 0.1 (10 frames) w_fast
   // followed that swing, so recovery replaced particles of a set that was right in the poorer
   // half of every sweep and the estimate jumped between places that fitted one view.
   double alpha_fast = 0.03;

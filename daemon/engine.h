@@ -167,7 +167,7 @@ struct EngineOptions {
     // final approach after this many robot seconds without progress (mcl_controller's
     // progress_min_m), not the controller's progress_window_s: near the target the estimate
     // swings by 0.1-0.3 m and the walk chased it for the whole window (living room, seeds 1-12:
-    // the go-to took a median 54 s with 30 s, 30 s with 8 s; docs/daemon.md, stop 18).
+    // the go-to took a median 54 s with 30 s, 30 s with 8 s; docs/daemon.md, "Final approach").
     double final_handover_s = 8.0;
     // Abort when no position estimate was available for this long (robot seconds).
     double no_estimate_timeout_s = 10.0;

@@ -119,16 +119,16 @@ struct MclEstimatorOptions {
   // between the spots of a small room the parallax measurement fits the true pose worse than
   // at the spots, and unlimited recovery then replaced 150-370 of the 500 particles on every
   // frame, which made the estimate jump by 1-2 m while walking (docs/daemon.md). The confidence
-  // term while the set is spread (parallax_confidence_above_spread_m), panoloc-eval's default
-  // since stop 14, stays off: at 0.3 m the living-room demo ended 3 of seeds 1-6 SUCCESS against
+  // term while the set is spread (parallax_confidence_above_spread_m), panoloc-eval's
+  // default there, stays off: at 0.3 m the living-room demo ended 3 of seeds 1-6 SUCCESS against
   // 5 without it.
-  // The recovery's fast average keeps its rate of 0.1 (core's is 0.03 since stop 17, for
+  // The recovery's fast average keeps its rate of 0.1 (core's is 0.03, tuned for
   // panoloc-eval's return experiment): with 0.03 the living-room demo ended as well (12 of 12
   // SUCCESS, median 0.080 m against 0.110 m, one run per seed), but in "tiny" the test suite's
   // walk back never settled into an arrival (its estimate swung 0.01-0.08 m for 20 s) where
   // with 0.1 it did. That is the walk's arrival rule with a noisy estimate (0.1 took 27 s
   // there too), and the tests' "tiny" walk back ends nearer with 0.1 (median 0.041 m against
-  // 0.070 m, seeds 1-6): neither rate is better on the evidence (docs/daemon.md, stop 18).
+  // 0.070 m, seeds 1-6): neither rate is better on the evidence (docs/daemon.md, "alpha_fast").
   core::MclOptions mcl = [] {
     core::MclOptions o;
     o.max_random_fraction = 0.03;

@@ -1,7 +1,7 @@
 #ifndef PANOLOC_DAEMON_ROBOT_H_
 #define PANOLOC_DAEMON_ROBOT_H_
 
-// The robot seam (ARCHITECTURE.md, "Seams"): what the engine needs from a robot, and nothing
+// The robot seam (docs/architecture.md, "Seams"): what the engine needs from a robot, and nothing
 // about which robot it is. Backends: SimRobot (the fake robot of sim/), later real ones.
 
 #include <memory>

@@ -1,4 +1,4 @@
-# The simulated world and the fake robot (ARCHITECTURE.md): world files, rendering, kinematics,
+# The simulated world and the fake robot (docs/architecture.md): world files, rendering, kinematics,
 # walking with odometry noise.
 find_package(PNG REQUIRED)
 find_package(JPEG REQUIRED)

@@ -12,12 +12,17 @@ if(PANOLOC_BUILD_TESTS AND TARGET panolocd AND TARGET panoloc)
   add_dependencies(daemon_test panolocd panoloc)
 endif()
 
-# Checks of the source tree itself: formatting and the layering of core/.
+# Checks of the source tree itself: formatting, the layering of core/, no development history.
 if(PANOLOC_BUILD_TESTS)
   add_test(NAME check_format
            COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/tree/check_format.sh ${PROJECT_SOURCE_DIR})
   add_test(NAME check_core_includes
            COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/tree/check_core_includes.sh ${PROJECT_SOURCE_DIR})
+  add_test(NAME check_history
+           COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/tree/check_history.sh ${PROJECT_SOURCE_DIR})
+  add_test(NAME check_history_test
+           COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/tree/check_history_test.sh ${PROJECT_SOURCE_DIR})
+  set_tests_properties(check_history check_history_test PROPERTIES LABELS tree TIMEOUT 120)
   set_tests_properties(check_format check_core_includes PROPERTIES LABELS tree TIMEOUT 120)
 endif()
 

@@ -265,11 +265,11 @@ DemoRun RunDemo(const std::string& config, const std::string& extra_args = "") {
   return d;
 }
 
-// Monte Carlo localization (selected by the configuration; experimental): the filter finds the
+// Monte Carlo localization (the default, selected here by the configuration): the filter finds the
 // kidnapped robot again and walks it to the target memorised per view direction. Measured in
 // "tiny" with this configuration (kidnapped 0.36 m): final true distance 0.015, 0.057 and 0.051
-// m for the fake robot's seeds 1-3 with the final approach (stop 10; 0.033, 0.094, 0.101 m
-// without it, 0.28-0.39 m before stop 9); the bound leaves margin and still fails when the
+// m for the fake robot's seeds 1-3 with the final approach (0.033, 0.094, 0.101 m without
+// it); the bound leaves margin and still fails when the
 // filter gets lost (it then ends a metre or more away, or aborts).
 TEST_F(DaemonTest, DemoWithMcl) {
   const std::string dir = NewDir(false);
@@ -341,7 +341,7 @@ TEST_F(DaemonTest, AWalkStalledNearTheTargetHandsOverToTheFinalApproach) {
 
 // What a user gets with no configuration: the daemon's defaults (mcl, drift-corrected learning
 // at 20 deg/s; about 20 s of wall time in "tiny"). Measured in "tiny": 0.067, 0.036 and 0.065 m
-// from the target for the fake robot's seeds 1-3 (stop 11), every scan drift-corrected from
+// from the target for the fake robot's seeds 1-3, every scan drift-corrected from
 // 11-17 loop-closure frames.
 TEST_F(DaemonTest, DemoWithTheShippedDefaults) {
   const std::string dir = NewDir(false);

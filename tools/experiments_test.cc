@@ -87,7 +87,7 @@ TEST(ExperimentsTest, BestBeatsOrEqualsPaperOnAQuickRotationOnTinyWorld) {
       << r["summary"].dump();
 }
 
-// Issue 5's translation goal (largest error <= 6 degrees over the child's room's 1.5 m line), on
+// Best's translation goal (largest error <= 6 degrees over the child's room's 1.5 m line), on
 // the quick run's 7 positions: met by best with the axial-parallax fit (measured, seed 1: 5.79
 // degrees; the paper's method 7.89) and missed by the heading filter alone (8.13), the same
 // frames in both runs.
@@ -116,9 +116,9 @@ TEST(ExperimentsTest, QuickTranslationInTheChildsRoomMeetsTheGoalWithTheAxialPar
 
 // A quick return experiment (3 kidnappings) with method "best": the target it imprints per view
 // direction lies near the true centre, every trial reports its kidnap-recovery fields, and the
-// filter finds the robot again after most kidnappings. Measured (seed 1, stop 17): target 0.06 m
+// filter finds the robot again after most kidnappings. Measured (seed 1): target 0.06 m
 // off; the estimate came within 0.3 m of the truth 0.7, 0.5 and 1.3 s after the three
-// kidnappings (stop 16, alpha_fast 0.1: 0.03 m; 2.9, 0.2 and 4.4 s).
+// kidnappings (with alpha_fast 0.1: 0.03 m; 2.9, 0.2 and 4.4 s).
 TEST(ExperimentsTest, QuickReturnImprintsTheTargetNearTheCentreAndRecoversFromKidnappings) {
   ExperimentConfig c;
   c.quick = true;

@@ -41,7 +41,7 @@ options:
                       front-facing frames (default 90; 0: front-facing frames only)
   --axial-window N    heading experiments, best: the heading is fitted over the last N frames
                       with the parallax of a step along the body's axis removed (default 40,
-                      since stop 16; 0: the heading filter alone, as before)
+                      0: the heading filter alone)
   --out DIR           output folder (default .)
   --quick             fewer samples (smoke runs and tests)
   --no-plot           do not draw the PNG
@@ -50,18 +50,18 @@ options:
   --step M            translation: spacing of the positions (default 0.1)
   --grid-step M       grid: spacing (default 0.3)
   --trials N          return: number of kidnappings (default 50)
-  --no-parallax-scale return, best: read each sector as seen; by default (since stop 13)
+  --no-parallax-scale return, best: read each sector as seen; by default
                       each is read at the scale of its view (docs/results.md, "Return to a
                       target")
   --no-camera-offset  return, best: the parallax measurement's rays start at the body's
-                      turning axis; by default (since stop 13) they start at the camera,
+                      turning axis; by default they start at the camera,
                       placed from the head's joints
   --confidence-spread M
                       return, best: the appearance confidence term joins the parallax
                       measurement while the particles' position spread is above M metres
-                      (default 0.3, since stop 14; 0: never, as before)
+                      (default 0.3; 0: never)
   --alpha-fast A      return, best: rate of the recovery's fast likelihood average (default
-                      0.03, about one head sweep, since stop 17; 0.1 before)
+                      0.03, about one head sweep)
   --manifest CSV      panoset: a panorama set "image,x_m,y_m,yaw_deg"
   -h, --help          this text
 )";
@@ -140,7 +140,7 @@ void PrintSummary(const json& r) {
   }
   if (r.contains("paper")) std::printf("paper: %s\n", r["paper"].dump().c_str());
   if (r.contains("goals")) {
-    // Issue 5's goals against every method's figure.
+    // Best's goals against every method's figure.
     for (auto& [g, limit] : r["goals"].items()) {
       std::printf("goal %s <= %s:", g.c_str(), Fmt(limit, 2).c_str());
       for (auto& [m, s] : r["summary"].items()) {
@@ -233,7 +233,7 @@ int main(int argc, char** argv) {
       config.grid_step_m = ParseDouble(a, value());
     } else if (a == "--trials") {
       config.trials = static_cast<int>(ParseDouble(a, value()));
-    } else if (a == "--parallax-scale") {  // the default; kept for stop 12's commands
+    } else if (a == "--parallax-scale") {  // the default, accepted for explicitness
       config.parallax_scale = true;
     } else if (a == "--no-parallax-scale") {
       config.parallax_scale = false;

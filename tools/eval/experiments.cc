@@ -121,7 +121,7 @@ class PaperOrientation : public OrientationMethod {
 // histogram filter predicted with the odometry's heading changes. The belief survives a bad
 // frame and the two peaks of a symmetric room. A kidnapping the odometry did not see shows as a
 // frame that the belief explains worse than a uniform belief would: then the filter starts over.
-// Since stop 16 (axial_window > 0) the heading is the fit over the last frames' refined bearings
+// With axial_window > 0 the heading is the fit over the last frames' refined bearings
 // with the parallax of a step along the body's axis removed (core::AxialParallaxFit), and the
 // filter fuses each frame's curve shifted by that parallax; the filter's estimate stands in
 // while the fit has too few frames.
@@ -393,7 +393,7 @@ json RunRotation(const ExperimentConfig& config, const ProgressFn& progress) {
   }
   for (const auto& m : config.methods) out["summary"][m] = SummariseErrors(out["samples"], m);
   out["paper"] = {{"max_abs_error_deg", 4.5}};
-  if (world->name == "living_room") out["goals"] = {{"max_abs_error_deg", 1.5}};  // issue 5
+  if (world->name == "living_room") out["goals"] = {{"max_abs_error_deg", 1.5}};  // best's target
   return out;
 }
 
@@ -457,7 +457,7 @@ json RunTranslation(const ExperimentConfig& config, const ProgressFn& progress) 
   out["paper"] = world->name == "office"
                      ? json{{"note", "error stays low 4 m away: repeating desks"}}
                      : json{{"max_error_deg", 12.1}, {"min_error_deg", -8.6}};
-  if (world->name == "childs_room") out["goals"] = {{"max_abs_error_deg", 6.0}};  // issue 5
+  if (world->name == "childs_room") out["goals"] = {{"max_abs_error_deg", 6.0}};  // best's target
   return out;
 }
 
@@ -1074,7 +1074,7 @@ json RunReturn(const ExperimentConfig& config, const ProgressFn& progress) {
     }
   }
   out["paper"] = {{"note", "not as accurate as traditional approaches; drift to the upper right"}};
-  // Issue 5; recovery: every kidnapping back within 0.3 m in 10 s.
+  // Best's targets; recovery: every kidnapping back within 0.3 m in 10 s.
   out["goals"] = {
       {"median_final_distance_m", 0.10}, {"p95_final_distance_m", 0.25}, {"max_recovery_s", 10.0}};
   return out;

@@ -23,8 +23,8 @@ struct ExperimentConfig {
   // front-facing frames (every method sees every frame); 0: front-facing frames only.
   double look_around_deg = 90.0;
   // Heading experiments, best: the heading is fitted over this many last frames with the
-  // parallax of a step along the body's axis removed (core::AxialParallaxFit; since stop 16);
-  // 0: the heading filter's estimate alone, as before.
+  // parallax of a step along the body's axis removed (core::AxialParallaxFit);
+  // 0: the heading filter's estimate alone.
   int axial_window_frames = 40;
   // translation
   double length_m = 0.0;  // 0: the experiment's default for the world
@@ -37,18 +37,18 @@ struct ExperimentConfig {
   double spot_distance_m = 1.0;
   double kidnap_radius_m = 1.5;
   // return, best: the parallax measurement reads each sector at the scale of its view
-  // (core::MclMeasurement::scaled_correlation); on by default since stop 13, with the camera
+  // (core::MclMeasurement::scaled_correlation); on by default, with the camera
   // offset below (docs/results.md).
   bool parallax_scale = true;
   // return, best: the parallax measurement's rays start at the camera, from the frame's joints
-  // (core::MclMeasurement::camera_in_body); false: at the body's turning axis (before stop 13).
+  // (core::MclMeasurement::camera_in_body); false: at the body's turning axis.
   bool camera_offset = true;
   // return, best: the appearance confidence term joins the parallax measurement while the
   // particles' position spread is above this, metres (core::MclOptions::
-  // parallax_confidence_above_spread_m; 0: never, as before stop 14).
+  // parallax_confidence_above_spread_m; 0: never).
   double confidence_spread_m = 0.3;
   // return, best: the rate of the recovery's fast likelihood average (core::MclOptions::
-  // alpha_fast; core's default since stop 17, 0.1 before: docs/results.md).
+  // alpha_fast; core's default: docs/results.md).
   double alpha_fast = core::MclOptions{}.alpha_fast;
   // panoset
   std::string manifest;       // empty: a synthetic set rendered from `world`
