@@ -128,7 +128,7 @@ struct MclEstimatorOptions {
   // walk back never settled into an arrival (its estimate swung 0.01-0.08 m for 20 s) where
   // with 0.1 it did. That is the walk's arrival rule with a noisy estimate (0.1 took 27 s
   // there too), and the tests' "tiny" walk back ends nearer with 0.1 (median 0.041 m against
-  // 0.070 m, seeds 1-6): neither rate is better on the evidence (docs/daemon.md, "alpha_fast").
+  // 0.070 m, seeds 1-6): neither rate is better on the evidence (docs/experiments-log.md).
   core::MclOptions mcl = [] {
     core::MclOptions o;
     o.max_random_fraction = 0.03;

@@ -3,7 +3,8 @@
 # product's own words alone ("stop the body", "STOPPING=1", "Stop()", "stops 0.3 m away").
 # Usage: check_history_test.sh SOURCE_DIR
 set -euo pipefail
-check="$1/tests/tree/check_history.sh"
+check="$(cd "$1" && pwd)/tests/tree/check_history.sh"
+[ -f "$check" ] || { echo "check_history_test: $check not found" >&2; exit 1; }
 dir=$(mktemp -d)
 trap 'rm -rf "$dir"' EXIT
 cd "$dir"
