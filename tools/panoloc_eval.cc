@@ -40,7 +40,7 @@ options:
   --look-around DEG   heading experiments: the head pans to +-DEG at each position before the
                       front-facing frames (default 90; 0: front-facing frames only)
   --axial-window N    heading experiments, best: the heading is fitted over the last N frames
-                      with the parallax of a step along the body's axis removed (default 40,
+                      with the parallax of a step along the body's axis removed (default 40;
                       0: the heading filter alone)
   --out DIR           output folder (default .)
   --quick             fewer samples (smoke runs and tests)
@@ -51,8 +51,7 @@ options:
   --grid-step M       grid: spacing (default 0.3)
   --trials N          return: number of kidnappings (default 50)
   --no-parallax-scale return, best: read each sector as seen; by default
-                      each is read at the scale of its view (docs/results.md, "Return to a
-                      target")
+                      each is read at the scale of its view (docs/eval.md, "Methods")
   --no-camera-offset  return, best: the parallax measurement's rays start at the body's
                       turning axis; by default they start at the camera,
                       placed from the head's joints
