@@ -16,6 +16,7 @@ launcher=()
 if command -v ccache >/dev/null; then
   # Paths relative to the checkout, so another clone of the same sources hits the same cache.
   export CCACHE_BASEDIR=${CCACHE_BASEDIR:-$PWD}
+  export CCACHE_NOHASHDIR=${CCACHE_NOHASHDIR:-1}
   launcher=(-DCMAKE_CXX_COMPILER_LAUNCHER=ccache)
 fi
 
