@@ -342,6 +342,7 @@ class Session : public std::enable_shared_from_this<Session> {
     hr->set_daemon_version(kDaemonVersion);
     hr->set_session_id(id_);
     hr->set_max_frame_bytes(static_cast<uint32_t>(server_->options_.max_frame_bytes));
+    FillDaemonInstance(hr);
     SendReply(reply);
   }
 

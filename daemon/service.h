@@ -11,7 +11,7 @@ namespace panoloc::daemon {
 
 // API version this daemon speaks (docs/protocol.md, "Versions").
 inline constexpr uint32_t kApiMajor = 1;
-inline constexpr uint32_t kApiMinor = 3;
+inline constexpr uint32_t kApiMinor = 4;
 inline constexpr const char* kDaemonVersion = "0.1.0";
 
 // Called exactly once with the reply to one request, from any thread.
@@ -41,6 +41,12 @@ class EventSink {
 proto::Reply MakeReply(uint64_t id, proto::Status::Code code, std::string message = {});
 inline proto::Reply OkReply(uint64_t id) { return MakeReply(id, proto::Status::OK); }
 const char* StatusCodeName(proto::Status::Code code);
+
+// This daemon run's identity: a random id and the start time (HelloReply fields 6 and 7), fixed
+// when the program starts.
+const std::string& DaemonInstanceId();
+int64_t DaemonStartTimeUs();
+void FillDaemonInstance(proto::HelloReply* hello);
 
 }  // namespace panoloc::daemon
 
