@@ -17,6 +17,8 @@ PACKAGES=(
   # scripts/package.sh (cpack -G DEB runs dpkg-shlibdeps and file) and its test (useradd,
   # deb-systemd-helper)
   dpkg-dev file passwd init-system-helpers
+  # the web page test (headless)
+  chromium
 )
 
 missing=()
