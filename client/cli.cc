@@ -2,19 +2,22 @@
 
 #include "client/cli.h"
 
-#include <google/protobuf/util/json_util.h>
-
 #include <algorithm>
+#include <cerrno>
 #include <cmath>
 #include <csignal>
 #include <cstdio>
 #include <cstdlib>
+#include <cstring>
+#include <ctime>
 #include <filesystem>
 #include <fstream>
 #include <functional>
 #include <iomanip>
 #include <iostream>
 #include <sstream>
+
+#include "client/json.h"
 
 namespace panoloc::cli {
 
@@ -127,17 +130,46 @@ std::unique_ptr<client::SocketClient> ConnectOrReport(const GlobalOptions& g,
   return c;
 }
 
-int Refused(const std::string& command, const client::Status& status) {
-  std::cerr << "panoloc: " << command << ": " << status.ToString() << "\n";
-  if (status.code == proto::Status::UNAVAILABLE ||
-      status.code == proto::Status::DEADLINE_EXCEEDED) {
-    return kExitConnection;
+namespace {
+// The daemon's messages speak of the API; a few phrases read better in the CLI's own words.
+std::string InCliWords(std::string message) {
+  const std::pair<const char*, const char*> phrases[] = {
+      {"memorize with overwrite",
+       "memorize it again with `panoloc memorize-target NAME --overwrite`"},
+  };
+  for (const auto& [api, cli] : phrases) {
+    for (auto at = message.find(api); at != std::string::npos; at = message.find(api, at)) {
+      message.replace(at, std::strlen(api), cli);
+      at += std::strlen(cli);
+    }
   }
+  return message;
+}
+}  // namespace
+
+int ExitCodeForGoal(proto::GoalInfo::State state) {
+  switch (state) {
+    case proto::GoalInfo::ABORTED:
+      return kExitAborted;
+    case proto::GoalInfo::CANCELED:
+      return kExitCanceled;
+    default:
+      return kExitOk;
+  }
+}
+
+int Refused(const std::string& command, const client::Status& status, const std::string& hint) {
+  client::Status shown = status;
+  shown.message = InCliWords(status.message);
+  std::cerr << "panoloc: " << command << ": " << shown.ToString() << "\n";
+  if (!hint.empty()) std::cerr << "panoloc: " << hint << "\n";
+  if (status.code == proto::Status::UNAVAILABLE) return kExitConnection;
+  if (status.code == proto::Status::DEADLINE_EXCEEDED) return kExitTimeout;
   return kExitRefused;
 }
 
 int WaitGoalAndReport(client::Client* c, uint64_t goal_id, const std::string& label,
-                      double timeout_s, std::ostream& out, proto::GoalInfo* result) {
+                      double timeout_s, std::ostream& out, proto::GoalInfo* result, bool json) {
   out << label << ": goal " << goal_id << " accepted" << std::endl;
   std::string last_phase;
   double last_fraction = -1.0;
@@ -178,7 +210,11 @@ int WaitGoalAndReport(client::Client* c, uint64_t goal_id, const std::string& la
       client::Status s = c->CancelGoal(goal_id);
       if (!s.ok()) out << label << ": cancel: " << s.ToString() << std::endl;
     }
-    client::Status s = c->WaitGoal(goal_id, 250ms, on_progress, &info);
+    const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(
+        deadline - std::chrono::steady_clock::now());
+    client::Status s = c->WaitGoal(
+        goal_id, std::clamp(left, std::chrono::milliseconds(1), std::chrono::milliseconds(250)),
+        on_progress, &info);
     if (s.ok()) break;
     if (s.code != proto::Status::DEADLINE_EXCEEDED) {
       std::cerr << "panoloc: " << label << ": " << s.ToString() << "\n";
@@ -186,9 +222,9 @@ int WaitGoalAndReport(client::Client* c, uint64_t goal_id, const std::string& la
     }
     if (std::chrono::steady_clock::now() > deadline) {
       std::cerr << "panoloc: " << label << ": goal " << goal_id << " did not finish within "
-                << timeout_s << " s (it keeps running; `panoloc cancel " << goal_id
-                << "` stops it)\n";
-      return kExitConnection;
+                << timeout_s << " s (--timeout; it keeps running: `panoloc wait " << goal_id
+                << "` waits again, `panoloc cancel " << goal_id << "` stops it)\n";
+      return kExitTimeout;
     }
   }
   if (result) *result = info;
@@ -196,7 +232,8 @@ int WaitGoalAndReport(client::Client* c, uint64_t goal_id, const std::string& la
   std::string lower = state;
   for (auto& ch : lower) ch = static_cast<char>(std::tolower(ch));
   out << label << ": " << lower << (info.reason().empty() ? "" : ": " + info.reason()) << std::endl;
-  return info.state() == proto::GoalInfo::SUCCEEDED ? kExitOk : kExitGoalFailed;
+  if (json) std::cout << client::ToJsonText(info) << std::endl;
+  return ExitCodeForGoal(info.state());
 }
 
 namespace {
@@ -211,13 +248,81 @@ struct Command {
   std::function<int(client::Client*, const Args&, const GlobalOptions&)> run;
 };
 
-std::string Json(const google::protobuf::Message& m) {
-  std::string out;
-  google::protobuf::util::JsonPrintOptions o;
-  o.preserve_proto_field_names = true;
-  o.always_print_primitive_fields = true;
-  (void)google::protobuf::util::MessageToJsonString(m, &out, o);
-  return out;
+std::string Json(const google::protobuf::Message& m) { return client::ToJsonText(m); }
+
+// A list of messages as one JSON array ("[]" when empty).
+template <typename T>
+std::string JsonList(const std::vector<T>& items) {
+  nlohmann::json list = nlohmann::json::array();
+  for (const auto& item : items) list.push_back(client::ToJson(item));
+  return list.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace);
+}
+
+std::string FormatTimeUs(int64_t us) {
+  const std::time_t t = static_cast<std::time_t>(us / 1000000);
+  std::tm tm{};
+  gmtime_r(&t, &tm);
+  char buf[64];
+  std::strftime(buf, sizeof(buf), "%Y-%m-%d %H:%M:%S UTC", &tm);
+  return buf;
+}
+
+// What the handshake says about the daemon run, for messages about goals of earlier runs.
+std::string DescribeRun(const client::Client* c) {
+  const auto* sc = dynamic_cast<const client::SocketClient*>(c);
+  if (!sc || sc->hello().daemon_instance_id().empty()) return "";
+  return "this daemon run (instance " + sc->hello().daemon_instance_id() + ") started " +
+         FormatTimeUs(sc->hello().daemon_start_time_us());
+}
+
+// For --instance ID: exits 7 when the daemon is another run than the one that gave out the id.
+std::optional<int> CheckInstance(const client::Client* c, const Args& a, uint64_t goal_id,
+                                 const std::string& command) {
+  if (!a.has("instance")) return std::nullopt;
+  const auto* sc = dynamic_cast<const client::SocketClient*>(c);
+  const std::string now = sc ? sc->hello().daemon_instance_id() : "";
+  if (now == a.values("instance")[0]) return std::nullopt;
+  std::cerr << "panoloc: " << command << ": the daemon restarted since goal " << goal_id
+            << " was started (by instance " << a.values("instance")[0] << "); " << DescribeRun(c)
+            << ", and that goal is gone\n";
+  return kExitRestarted;
+}
+
+// Goal started with --no-wait: its id, for a script (the instance tells a restart apart).
+int PrintStarted(const client::Client* c, uint64_t id, bool json) {
+  if (!json) {
+    std::cout << id << "\n";
+    return kExitOk;
+  }
+  const auto* sc = dynamic_cast<const client::SocketClient*>(c);
+  nlohmann::json j = {{"goal_id", id}};
+  if (sc) {
+    j["daemon_instance_id"] = sc->hello().daemon_instance_id();
+    j["daemon_start_time_us"] = sc->hello().daemon_start_time_us();
+  }
+  std::cout << j.dump() << "\n";
+  return kExitOk;
+}
+
+// Reads a whole file; on failure `*error` says why, with the errno text.
+bool ReadFileOrSay(const std::string& path, std::string* out, std::string* error) {
+  FILE* f = std::fopen(path.c_str(), "rb");
+  if (!f) {
+    *error = "cannot read " + path + ": " + std::strerror(errno);
+    return false;
+  }
+  out->clear();
+  char buf[65536];
+  size_t n;
+  while ((n = std::fread(buf, 1, sizeof(buf), f)) > 0) out->append(buf, n);
+  const bool failed = std::ferror(f);
+  const int err = errno;
+  std::fclose(f);
+  if (failed) {
+    *error = "cannot read " + path + ": " + std::strerror(err);
+    return false;
+  }
+  return true;
 }
 
 const char* StateName(proto::EngineState s) {
@@ -314,26 +419,54 @@ std::string FormatEvent(const proto::Event& e) {
   return s.str();
 }
 
-bool ReadFile(const std::string& path, std::string* out) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) return false;
-  std::ostringstream s;
-  s << in.rdbuf();
-  *out = s.str();
-  return true;
-}
-
-bool WriteFileAtomically(const std::string& path, const std::string& bytes) {
+// Writes through a temporary file next to `path`; on failure `*error` names the file and why.
+bool WriteFileAtomically(const std::string& path, const std::string& bytes, std::string* error) {
   const std::string tmp = path + ".tmp";
-  {
-    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-    if (!out) return false;
-    out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
-    if (!out) return false;
+  FILE* f = std::fopen(tmp.c_str(), "wb");
+  if (!f) {
+    *error = "cannot write " + path + ": " + std::strerror(errno);
+    return false;
+  }
+  const bool written = std::fwrite(bytes.data(), 1, bytes.size(), f) == bytes.size();
+  const int err = errno;
+  if (std::fclose(f) != 0 || !written) {
+    *error = "cannot write " + path + ": " + std::strerror(written ? errno : err);
+    std::remove(tmp.c_str());
+    return false;
   }
   std::error_code ec;
   std::filesystem::rename(tmp, path, ec);
-  return !ec;
+  if (ec) {
+    *error = "cannot write " + path + ": " + ec.message();
+    std::remove(tmp.c_str());
+    return false;
+  }
+  return true;
+}
+
+// When a spot request found no spot of that name but a target of that name exists (or the
+// other way round), a hint at --target.
+std::string TargetHint(client::Client* c, const std::string& name, const std::string& command,
+                       bool asked_for_target, const client::Status& status) {
+  if (status.code != proto::Status::NOT_FOUND) return "";
+  if (!asked_for_target) {
+    std::vector<proto::TargetInfo> targets;
+    if (!c->ListTargets(&targets).ok()) return "";
+    for (const auto& t : targets) {
+      if (t.name() == name) {
+        return "'" + name + "' is a target, not a spot: `panoloc " + command + " --target`";
+      }
+    }
+  } else {
+    std::vector<proto::SpotInfo> spots;
+    if (!c->ListSpots(&spots).ok()) return "";
+    for (const auto& sp : spots) {
+      if (sp.name() == name) {
+        return "'" + name + "' is a spot, not a target: leave out --target";
+      }
+    }
+  }
+  return "";
 }
 
 void PrintSpot(std::ostream& out, const proto::SpotInfo& s) {
@@ -380,29 +513,30 @@ std::vector<Command> Commands() {
          return kExitOk;
        }});
   cmds.push_back({"calibrate",
-                  "[--no-wait]",
+                  "[--no-wait] [--json]",
                   "Auto-shutter, collect pixels while turning the head, cluster colours (EM), "
-                  "build and store the lookup table.",
-                  {{"no-wait", 0}},
+                  "build and store the lookup table. --no-wait prints the goal id (with --json: "
+                  "the id and the daemon instance) and returns; --json prints the result as "
+                  "JSON (progress goes to stderr).",
+                  {{"no-wait", 0}, {"json", 0}},
                   0,
                   0,
                   [](client::Client* c, const Args& a, const GlobalOptions& g) {
                     uint64_t id = 0;
                     auto s = c->StartCalibrate(&id);
                     if (!s.ok()) return Refused("calibrate", s);
-                    if (a.has("no-wait")) {
-                      std::cout << id << "\n";
-                      return kExitOk;
-                    }
-                    return WaitGoalAndReport(c, id, "calibrate", g.timeout_s, std::cout);
+                    if (a.has("no-wait")) return PrintStarted(c, id, a.has("json"));
+                    return WaitGoalAndReport(c, id, "calibrate", g.timeout_s,
+                                             a.has("json") ? std::cerr : std::cout, nullptr,
+                                             a.has("json"));
                   }});
   cmds.push_back(
       {"learn-spot",
-       "NAME [--at X Y] [--no-wait]",
+       "NAME [--at X Y] [--no-wait] [--json]",
        "Scan on the spot until every sector is covered and store its model. --at "
        "gives its position in metres (map frame); without it the position comes "
-       "from odometry.",
-       {{"at", 2}, {"no-wait", 0}},
+       "from odometry. --no-wait and --json as for calibrate.",
+       {{"at", 2}, {"no-wait", 0}, {"json", 0}},
        1,
        1,
        [](client::Client* c, const Args& a, const GlobalOptions& g) {
@@ -414,15 +548,13 @@ std::vector<Command> Commands() {
          uint64_t id = 0;
          auto s = c->StartLearnSpot(a.positional()[0], at, &id);
          if (!s.ok()) return Refused("learn-spot", s);
-         if (a.has("no-wait")) {
-           std::cout << id << "\n";
-           return kExitOk;
-         }
-         return WaitGoalAndReport(c, id, "learn-spot " + a.positional()[0], g.timeout_s, std::cout);
+         if (a.has("no-wait")) return PrintStarted(c, id, a.has("json"));
+         return WaitGoalAndReport(c, id, "learn-spot " + a.positional()[0], g.timeout_s,
+                                  a.has("json") ? std::cerr : std::cout, nullptr, a.has("json"));
        }});
   cmds.push_back({"spots",
                   "[--json]",
-                  "List the learned spots.",
+                  "List the learned spots (--json: one JSON array, [] when empty).",
                   {{"json", 0}},
                   0,
                   0,
@@ -430,19 +562,17 @@ std::vector<Command> Commands() {
                     std::vector<proto::SpotInfo> spots;
                     auto s = c->ListSpots(&spots);
                     if (!s.ok()) return Refused("spots", s);
-                    for (const auto& sp : spots) {
-                      if (a.has("json")) {
-                        std::cout << Json(sp) << "\n";
-                      } else {
-                        PrintSpot(std::cout, sp);
-                      }
+                    if (a.has("json")) {
+                      std::cout << JsonList(spots) << "\n";
+                      return kExitOk;
                     }
-                    if (spots.empty() && !a.has("json")) std::cout << "no spots learned\n";
+                    for (const auto& sp : spots) PrintSpot(std::cout, sp);
+                    if (spots.empty()) std::cout << "no spots learned\n";
                     return kExitOk;
                   }});
   cmds.push_back({"targets",
                   "[--json]",
-                  "List the memorised targets.",
+                  "List the memorised targets (--json: one JSON array, [] when empty).",
                   {{"json", 0}},
                   0,
                   0,
@@ -450,11 +580,11 @@ std::vector<Command> Commands() {
                     std::vector<proto::TargetInfo> targets;
                     auto s = c->ListTargets(&targets);
                     if (!s.ok()) return Refused("targets", s);
+                    if (a.has("json")) {
+                      std::cout << JsonList(targets) << "\n";
+                      return kExitOk;
+                    }
                     for (const auto& t : targets) {
-                      if (a.has("json")) {
-                        std::cout << Json(t) << "\n";
-                        continue;
-                      }
                       std::cout << std::left << std::setw(20) << t.name() << std::right << " "
                                 << FormatPose(t.pose());
                       if (t.num_views() > 0)
@@ -466,7 +596,7 @@ std::vector<Command> Commands() {
                       }
                       std::cout << "\n";
                     }
-                    if (targets.empty() && !a.has("json")) std::cout << "no targets memorised\n";
+                    if (targets.empty()) std::cout << "no targets memorised\n";
                     return kExitOk;
                   }});
   cmds.push_back({"forget",
@@ -477,35 +607,41 @@ std::vector<Command> Commands() {
                   1,
                   [](client::Client* c, const Args& a, const GlobalOptions&) {
                     a.ExpectPositional(1, 1);
-                    auto s = a.has("target") ? c->ForgetTarget(a.positional()[0])
-                                             : c->ForgetSpot(a.positional()[0]);
-                    if (!s.ok()) return Refused("forget", s);
+                    const std::string& name = a.positional()[0];
+                    auto s = a.has("target") ? c->ForgetTarget(name) : c->ForgetSpot(name);
+                    if (!s.ok()) {
+                      return Refused("forget", s,
+                                     TargetHint(c, name, "forget " + name, a.has("target"), s));
+                    }
                     std::cout << "forgot " << (a.has("target") ? "target" : "spot") << " '"
                               << a.positional()[0] << "'\n";
                     return kExitOk;
                   }});
-  cmds.push_back({"rename",
-                  "NAME NEW_NAME [--target]",
-                  "Rename a spot (or, with --target, a target).",
-                  {{"target", 0}},
-                  2,
-                  2,
-                  [](client::Client* c, const Args& a, const GlobalOptions&) {
-                    a.ExpectPositional(2, 2);
-                    const auto& p = a.positional();
-                    auto s =
-                        a.has("target") ? c->RenameTarget(p[0], p[1]) : c->RenameSpot(p[0], p[1]);
-                    if (!s.ok()) return Refused("rename", s);
-                    std::cout << "renamed '" << p[0] << "' to '" << p[1] << "'\n";
-                    return kExitOk;
-                  }});
+  cmds.push_back(
+      {"rename",
+       "NAME NEW_NAME [--target]",
+       "Rename a spot (or, with --target, a target).",
+       {{"target", 0}},
+       2,
+       2,
+       [](client::Client* c, const Args& a, const GlobalOptions&) {
+         a.ExpectPositional(2, 2);
+         const auto& p = a.positional();
+         auto s = a.has("target") ? c->RenameTarget(p[0], p[1]) : c->RenameSpot(p[0], p[1]);
+         if (!s.ok()) {
+           return Refused("rename", s,
+                          TargetHint(c, p[0], "rename " + p[0] + " " + p[1], a.has("target"), s));
+         }
+         std::cout << "renamed '" << p[0] << "' to '" << p[1] << "'\n";
+         return kExitOk;
+       }});
   cmds.push_back(
       {"memorize-target",
-       "NAME [--overwrite]",
+       "NAME [--overwrite] [--json]",
        "Memorise the spot confidences seen here (and the pose estimate) as a target.\n"
        "With position_method \"mcl\" the robot turns once in place to keep the estimate\n"
-       "per view direction.",
-       {{"overwrite", 0}},
+       "per view direction. --overwrite replaces a target of that name.",
+       {{"overwrite", 0}, {"json", 0}},
        1,
        1,
        [](client::Client* c, const Args& a, const GlobalOptions&) {
@@ -513,15 +649,20 @@ std::vector<Command> Commands() {
          proto::TargetInfo t;
          auto s = c->MemorizeTarget(a.positional()[0], a.has("overwrite"), &t);
          if (!s.ok()) return Refused("memorize-target", s);
+         if (a.has("json")) {
+           std::cout << Json(t) << "\n";
+           return kExitOk;
+         }
          std::cout << "memorised target '" << t.name() << "': " << FormatPose(t.pose());
          if (t.num_views() > 0) std::cout << " (" << t.num_views() << " view directions)";
          std::cout << "\n";
          return kExitOk;
        }});
   cmds.push_back({"goto",
-                  "NAME [--no-wait]",
-                  "Walk to a memorised target or a learned spot until arrival.",
-                  {{"no-wait", 0}},
+                  "NAME [--no-wait] [--json]",
+                  "Walk to a memorised target or a learned spot until arrival. --no-wait and "
+                  "--json as for calibrate.",
+                  {{"no-wait", 0}, {"json", 0}},
                   1,
                   1,
                   [](client::Client* c, const Args& a, const GlobalOptions& g) {
@@ -529,12 +670,10 @@ std::vector<Command> Commands() {
                     uint64_t id = 0;
                     auto s = c->StartGoto(a.positional()[0], &id);
                     if (!s.ok()) return Refused("goto", s);
-                    if (a.has("no-wait")) {
-                      std::cout << id << "\n";
-                      return kExitOk;
-                    }
+                    if (a.has("no-wait")) return PrintStarted(c, id, a.has("json"));
                     return WaitGoalAndReport(c, id, "goto " + a.positional()[0], g.timeout_s,
-                                             std::cout);
+                                             a.has("json") ? std::cerr : std::cout, nullptr,
+                                             a.has("json"));
                   }});
   cmds.push_back({"cancel",
                   "GOAL_ID",
@@ -550,6 +689,74 @@ std::vector<Command> Commands() {
                     std::cout << "cancel requested for goal " << id << "\n";
                     return kExitOk;
                   }});
+  cmds.push_back(
+      {"result",
+       "GOAL_ID [--json] [--instance ID]",
+       "Show the state or result of one of the daemon's last 64 goals. The exit code is the "
+       "goal's: 0 succeeded or still running, 4 aborted, 5 canceled. --instance ID (from "
+       "`--no-wait --json`) exits 7 when the daemon has restarted since.",
+       {{"json", 0}, {"instance", 1}},
+       1,
+       1,
+       [](client::Client* c, const Args& a, const GlobalOptions&) {
+         a.ExpectPositional(1, 1);
+         const uint64_t id = ParseUint(a.positional()[0], "GOAL_ID");
+         if (auto r = CheckInstance(c, a, id, "result")) return *r;
+         proto::GoalInfo info;
+         auto s = c->GetGoalResult(id, &info);
+         if (s.code == proto::Status::NOT_FOUND) {
+           const std::string run = DescribeRun(c);
+           return Refused("result", s,
+                          run.empty() ? "" : run + "; a goal of an earlier run is gone");
+         }
+         if (!s.ok()) return Refused("result", s);
+         if (a.has("json")) {
+           std::cout << Json(info) << "\n";
+         } else {
+           std::cout << "goal " << info.goal_id() << " (" << proto::GoalInfo::Kind_Name(info.kind())
+                     << (info.name().empty() ? "" : " '" + info.name() + "'")
+                     << "): " << proto::GoalInfo::State_Name(info.state())
+                     << (info.reason().empty() ? "" : ": " + info.reason()) << "\n";
+         }
+         return ExitCodeForGoal(info.state());
+       }});
+  cmds.push_back(
+      {"wait",
+       "GOAL_ID [--json] [--instance ID]",
+       "Wait for a goal (e.g. one started with --no-wait) to finish, printing its progress; "
+       "exit code and --json as for calibrate, --instance as for result. Ctrl-C cancels it.",
+       {{"json", 0}, {"instance", 1}},
+       1,
+       1,
+       [](client::Client* c, const Args& a, const GlobalOptions& g) {
+         a.ExpectPositional(1, 1);
+         const uint64_t id = ParseUint(a.positional()[0], "GOAL_ID");
+         if (auto r = CheckInstance(c, a, id, "wait")) return *r;
+         // Subscribe first: then either the goal has finished when asked, or its result
+         // event comes.
+         auto s = c->Subscribe({proto::SubscribeRequest::GOALS});
+         if (!s.ok()) return Refused("wait", s);
+         proto::GoalInfo info;
+         s = c->GetGoalResult(id, &info);
+         if (s.code == proto::Status::NOT_FOUND) {
+           const std::string run = DescribeRun(c);
+           return Refused("wait", s, run.empty() ? "" : run + "; a goal of an earlier run is gone");
+         }
+         if (!s.ok()) return Refused("wait", s);
+         std::ostream& out = a.has("json") ? std::cerr : std::cout;
+         const std::string label = "goal " + std::to_string(id);
+         if (info.state() == proto::GoalInfo::SUCCEEDED ||
+             info.state() == proto::GoalInfo::CANCELED ||
+             info.state() == proto::GoalInfo::ABORTED) {
+           std::string lower = proto::GoalInfo::State_Name(info.state());
+           for (auto& ch : lower) ch = static_cast<char>(std::tolower(ch));
+           out << label << ": " << lower << (info.reason().empty() ? "" : ": " + info.reason())
+               << std::endl;
+           if (a.has("json")) std::cout << Json(info) << std::endl;
+           return ExitCodeForGoal(info.state());
+         }
+         return WaitGoalAndReport(c, id, label, g.timeout_s, out, nullptr, a.has("json"));
+       }});
   cmds.push_back({"clear-fault",
                   "",
                   "Leave the fault state (after the robot is back, e.g. reconnected to the "
@@ -557,33 +764,10 @@ std::vector<Command> Commands() {
                   {},
                   0,
                   0,
-                  [](client::Client* c, const Args& a, const GlobalOptions&) {
-                    a.ExpectPositional(0, 0);
+                  [](client::Client* c, const Args&, const GlobalOptions&) {
                     auto s = c->ClearFault();
                     if (!s.ok()) return Refused("clear-fault", s);
                     std::cout << "fault cleared\n";
-                    return kExitOk;
-                  }});
-  cmds.push_back({"result",
-                  "GOAL_ID [--json]",
-                  "Show the state or result of a recent goal.",
-                  {{"json", 0}},
-                  1,
-                  1,
-                  [](client::Client* c, const Args& a, const GlobalOptions&) {
-                    a.ExpectPositional(1, 1);
-                    proto::GoalInfo info;
-                    auto s = c->GetGoalResult(ParseUint(a.positional()[0], "GOAL_ID"), &info);
-                    if (!s.ok()) return Refused("result", s);
-                    if (a.has("json")) {
-                      std::cout << Json(info) << "\n";
-                    } else {
-                      std::cout << "goal " << info.goal_id() << " ("
-                                << proto::GoalInfo::Kind_Name(info.kind())
-                                << (info.name().empty() ? "" : " '" + info.name() + "'")
-                                << "): " << proto::GoalInfo::State_Name(info.state())
-                                << (info.reason().empty() ? "" : ": " + info.reason()) << "\n";
-                    }
                     return kExitOk;
                   }});
   cmds.push_back(
@@ -592,7 +776,8 @@ std::vector<Command> Commands() {
        "Print live events: bearing (refined +- sigma), SNR and confidence per spot, the pose "
        "with the filtered heading, state "
        "changes and goals. LIST is a comma-separated subset of "
-       "bearing,pose,state,goals (default all). Ctrl-C stops.",
+       "bearing,pose,state,goals (default all). --json: one JSON document per event and line. "
+       "Ctrl-C stops.",
        {{"json", 0}, {"count", 1}, {"topics", 1}},
        0,
        0,
@@ -625,15 +810,16 @@ std::vector<Command> Commands() {
              }
              continue;
            }
+           // A stream: with --json one JSON document per line (JSON Lines).
            std::cout << (a.has("json") ? Json(e) : FormatEvent(e)) << std::endl;
            ++n;
          }
          return kExitOk;
        }});
   cmds.push_back({"export",
-                  "NAME FILE",
+                  "NAME FILE [--json]",
                   "Write a spot's model to FILE (a spot file).",
-                  {},
+                  {{"json", 0}},
                   2,
                   2,
                   [](client::Client* c, const Args& a, const GlobalOptions&) {
@@ -641,39 +827,68 @@ std::vector<Command> Commands() {
                     std::string bytes;
                     auto s = c->ExportSpot(a.positional()[0], &bytes);
                     if (!s.ok()) return Refused("export", s);
-                    if (!WriteFileAtomically(a.positional()[1], bytes)) {
-                      std::cerr << "panoloc: export: cannot write '" << a.positional()[1] << "'\n";
-                      return kExitRefused;
+                    std::string error;
+                    if (!WriteFileAtomically(a.positional()[1], bytes, &error)) {
+                      std::cerr << "panoloc: export: " << error << "\n";
+                      return kExitUsage;
+                    }
+                    if (a.has("json")) {
+                      std::cout << nlohmann::json{{"name", a.positional()[0]},
+                                                  {"file", a.positional()[1]},
+                                                  {"bytes", bytes.size()}}
+                                       .dump()
+                                << "\n";
+                      return kExitOk;
                     }
                     std::cout << "exported spot '" << a.positional()[0] << "' to "
                               << a.positional()[1] << " (" << bytes.size() << " bytes)\n";
                     return kExitOk;
                   }});
   cmds.push_back({"import",
-                  "FILE [--name NAME]",
+                  "FILE [--name NAME] [--json]",
                   "Store the spot in FILE (from export), under its own name or NAME.",
-                  {{"name", 1}},
+                  {{"name", 1}, {"json", 0}},
                   1,
                   1,
                   [](client::Client* c, const Args& a, const GlobalOptions&) {
                     a.ExpectPositional(1, 1);
                     std::string bytes;
-                    if (!ReadFile(a.positional()[0], &bytes)) {
-                      std::cerr << "panoloc: import: cannot read '" << a.positional()[0] << "'\n";
-                      return kExitRefused;
+                    std::string error;
+                    const std::string& path = a.positional()[0];
+                    if (!ReadFileOrSay(path, &bytes, &error)) {
+                      std::cerr << "panoloc: import: " << error << "\n";
+                      return kExitUsage;
                     }
                     proto::SpotInfo info;
                     auto s = c->ImportSpot(bytes, a.has("name") ? a.values("name")[0] : "", &info);
-                    if (!s.ok()) return Refused("import", s);
+                    if (!s.ok()) {
+                      // The daemon does not know the file's name; say it.
+                      for (std::string api : {"'uploaded spot file'", "uploaded spot file"}) {
+                        for (auto at = s.message.find(api); at != std::string::npos;
+                             at = s.message.find(api, at + path.size())) {
+                          s.message.replace(at, api.size(), path);
+                        }
+                      }
+                      std::string hint;
+                      if (s.code == proto::Status::ALREADY_EXISTS) {
+                        hint = "store it under another name with --name NAME";
+                      }
+                      return Refused("import " + path, s, hint);
+                    }
+                    if (a.has("json")) {
+                      std::cout << Json(info) << "\n";
+                      return kExitOk;
+                    }
                     std::cout << "imported ";
                     PrintSpot(std::cout, info);
                     return kExitOk;
                   }});
   cmds.push_back({"sim",
-                  "teleport X Y HEADING_DEG | pose",
+                  "teleport X Y HEADING_DEG | pose  [--json]",
                   "Fake robot only: move the robot without telling its odometry (the paper's "
-                  "kidnapping), or print its true pose (world frame).",
-                  {},
+                  "kidnapping), or print its true pose (world frame). A pose outside the room "
+                  "or inside furniture is refused.",
+                  {{"json", 0}},
                   1,
                   4,
                   [](client::Client* c, const Args& a, const GlobalOptions&) {
@@ -692,6 +907,10 @@ std::vector<Command> Commands() {
                     proto::SimPose pose;
                     auto s = c->SimTruePose(&pose);
                     if (!s.ok()) return Refused("sim pose", s);
+                    if (a.has("json")) {
+                      std::cout << Json(pose) << "\n";
+                      return kExitOk;
+                    }
                     std::cout << std::fixed << std::setprecision(3) << "true pose: x " << pose.x_m()
                               << " m, y " << pose.y_m() << " m, heading "
                               << FormatDeg(pose.heading_deg()) << " (t=" << std::setprecision(2)
@@ -716,8 +935,15 @@ const char* kMainUsage =
     "Commands:\n";
 
 const char* kExitCodes =
-    "\nExit codes: 0 ok, 1 usage error, 2 connection or handshake failed, 3 request refused,\n"
-    "4 goal aborted or canceled.\n";
+    "\nExit codes:\n"
+    "  0  ok (result: the goal succeeded or still runs)\n"
+    "  1  usage error, or a FILE that cannot be read or written\n"
+    "  2  connection failed, handshake refused or connection lost\n"
+    "  3  the daemon refused the request\n"
+    "  4  the goal was aborted (demo: verdict FAILURE)\n"
+    "  5  the goal was canceled\n"
+    "  6  timed out: --timeout ran out waiting for a goal, or no reply in time\n"
+    "  7  --instance names an earlier daemon run: the daemon restarted\n";
 
 void PrintMainUsage(std::ostream& out, const std::vector<Command>& cmds) {
   out << kMainUsage;

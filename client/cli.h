@@ -15,12 +15,19 @@
 
 namespace panoloc::cli {
 
-// Exit codes of `panoloc` (docs/daemon.md, "CLI").
+// Exit codes of `panoloc` (docs/clients.md, "Exit codes"; the help prints them).
 inline constexpr int kExitOk = 0;
-inline constexpr int kExitUsage = 1;       // bad command line
+inline constexpr int kExitUsage = 1;  // bad command line, or a FILE that cannot be read/written
 inline constexpr int kExitConnection = 2;  // cannot connect, handshake refused, connection lost
 inline constexpr int kExitRefused = 3;     // the daemon answered a request with an error
-inline constexpr int kExitGoalFailed = 4;  // a goal ended aborted or canceled
+inline constexpr int kExitAborted = 4;     // a goal ended ABORTED (the demo: verdict FAILURE)
+inline constexpr int kExitCanceled = 5;    // a goal ended CANCELED
+inline constexpr int kExitTimeout = 6;     // --timeout ran out, or no reply in time
+inline constexpr int kExitRestarted = 7;   // --instance names an earlier daemon run
+inline constexpr int kExitGoalFailed = kExitAborted;
+
+// The exit code for a goal's state: 0 succeeded (or still running), 4 aborted, 5 canceled.
+int ExitCodeForGoal(proto::GoalInfo::State state);
 
 struct GlobalOptions {
   std::string host = "127.0.0.1";
@@ -64,13 +71,16 @@ extern std::atomic<bool> g_interrupted;
 void InstallInterruptHandler();
 
 // Waits for a goal, printing progress lines to `out` with `label` ("calibrate"), canceling it on
-// Ctrl-C. Returns the exit code: 0 succeeded, 4 aborted/canceled, 2 connection lost.
+// Ctrl-C. Returns the exit code: 0 succeeded, 4 aborted, 5 canceled, 6 timed out, 2 connection
+// lost. With `json` the final GoalInfo goes to stdout as one JSON document (progress to `out`).
 int WaitGoalAndReport(client::Client* c, uint64_t goal_id, const std::string& label,
-                      double timeout_s, std::ostream& out, proto::GoalInfo* result = nullptr);
+                      double timeout_s, std::ostream& out, proto::GoalInfo* result = nullptr,
+                      bool json = false);
 
 // Prints a refused request ("panoloc: learn-spot: FAILED_PRECONDITION: ...") and returns 3
-// (or 2 for a connection problem).
-int Refused(const std::string& command, const client::Status& status);
+// (2 for a connection problem, 6 for no reply in time). `hint`, when not empty, is printed on
+// a line of its own after it.
+int Refused(const std::string& command, const client::Status& status, const std::string& hint = "");
 
 // `panoloc demo` (client/demo.cc).
 int RunDemo(const std::vector<std::string>& argv, const GlobalOptions& g);

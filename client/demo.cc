@@ -12,6 +12,8 @@
 #include <iomanip>
 #include <iostream>
 #include <numbers>
+#include <optional>
+#include <sstream>
 
 #include "client/cli.h"
 #include "client/daemon_process.h"
@@ -29,6 +31,11 @@ const char* const kDemoUsage =
     "start position; kidnaps the robot (teleport by DX DY metres and DHEADING degrees, default\n"
     "0.6*SPACING -0.4*SPACING 120); walks back to the target and prints how far from it the\n"
     "robot stopped, as the fake robot's true pose tells.\n"
+    "\n"
+    "The verdict is FAILURE (exit 4) when the walk back fails or ends more than half the kidnap\n"
+    "distance from the target, when the layout does not fit the room (a spot, the centre or\n"
+    "the kidnap pose outside the room or in furniture: try a smaller --spacing), or when a spot\n"
+    "is learned with a self confidence below 0.05 (its model does not recognise its own place).\n"
     "\n"
     "Options:\n"
     "  --world NAME     built-in world for the daemon it starts (default living_room)\n"
@@ -79,6 +86,10 @@ class SimbotProcess {
  private:
   pid_t pid_ = -1;
 };
+
+// Below this self confidence a spot's model does not recognise its own place (in a room the
+// demo's spots have 0.3 to 0.5).
+constexpr double kMinSelfConfidence = 0.05;
 
 }  // namespace
 
@@ -235,6 +246,21 @@ int RunDemo(const std::vector<std::string>& argv, const GlobalOptions& g) {
   if (auto s = c->GetStatus(&before); !s.ok()) return cleanup(Refused("demo: status", s));
   const std::string method = before.position_method().empty() ? "?" : before.position_method();
   out << "demo: position method '" << method << "'" << std::endl;
+  // The verdict FAILURE without the walk back: the demo cannot be run as laid out.
+  auto fail = [&](const std::string& why) {
+    out << "demo: verdict: FAILURE: " << why << std::endl;
+    return cleanup(kExitAborted);
+  };
+  // A refused teleport means the layout does not fit the room.
+  auto carry_or_fail = [&](const std::string& what, Point p) -> std::optional<int> {
+    client::Status s = carry_to(p);
+    if (s.ok()) return std::nullopt;
+    if (s.code != proto::Status::INVALID_ARGUMENT) return cleanup(Refused("demo: sim teleport", s));
+    std::ostringstream why;
+    why << std::fixed << std::setprecision(2) << "the layout does not fit the room: " << what
+        << " at (" << p.x << ", " << p.y << ") m: " << s.message << " (try a smaller --spacing)";
+    return fail(why.str());
+  };
   auto phase = [&](int n, const std::string& what) {
     out << "demo: phase " << n << "/6: " << what << std::endl;
   };
@@ -256,21 +282,29 @@ int RunDemo(const std::vector<std::string>& argv, const GlobalOptions& g) {
   for (const auto& [name, p] : spots) {
     out << "demo: carrying the robot to spot '" << name << "' at (" << p.x << ", " << p.y << ")"
         << std::endl;
-    if (auto s = carry_to(p); !s.ok()) return cleanup(Refused("demo: sim teleport", s));
+    if (auto r = carry_or_fail("spot '" + name + "'", p)) return *r;
     uint64_t id = 0;
     if (auto s = c->StartLearnSpot(name, std::make_pair(p.x, p.y), &id); !s.ok()) {
       return cleanup(Refused("demo: learn-spot", s));
     }
-    if (int r = WaitGoalAndReport(c.get(), id, "learn-spot " + name, g.timeout_s, out);
+    proto::GoalInfo learned;
+    if (int r = WaitGoalAndReport(c.get(), id, "learn-spot " + name, g.timeout_s, out, &learned);
         r != kExitOk) {
       return cleanup(r);
+    }
+    if (learned.spot().self_confidence() < kMinSelfConfidence) {
+      std::ostringstream why;
+      why << "spot '" << name << "' was learned with self confidence " << std::setprecision(3)
+          << learned.spot().self_confidence() << " (below " << kMinSelfConfidence
+          << "): its model does not recognise its own place";
+      return fail(why.str());
     }
   }
   // 3. Memorise the centre.
   phase(3, "memorise the target");
   out << "demo: carrying the robot to the centre (0, 0) and memorising target 'centre'"
       << std::endl;
-  if (auto s = carry_to({0, 0}); !s.ok()) return cleanup(Refused("demo: sim teleport", s));
+  if (auto r = carry_or_fail("the centre", {0, 0})) return *r;
   proto::SimPose centre;
   if (auto s = c->SimTruePose(&centre); !s.ok()) return cleanup(Refused("demo: sim pose", s));
   {
@@ -289,8 +323,11 @@ int RunDemo(const std::vector<std::string>& argv, const GlobalOptions& g) {
   out << "demo: kidnapping the robot to (" << (*kidnap)[0] << ", " << (*kidnap)[1]
       << "), turned by " << FormatDeg((*kidnap)[2]) << " ("
       << std::hypot((*kidnap)[0], (*kidnap)[1]) << " m from the target)" << std::endl;
-  if (auto s = c->SimTeleport(kw.x, kw.y, kh); !s.ok())
-    return cleanup(Refused("demo: sim teleport", s));
+  if (auto s = c->SimTeleport(kw.x, kw.y, kh); !s.ok()) {
+    if (s.code != proto::Status::INVALID_ARGUMENT) return cleanup(Refused("demo: sim teleport", s));
+    return fail("the layout does not fit the room: the kidnap pose: " + s.message +
+                " (try a smaller --kidnap)");
+  }
   // 5. Walk back.
   phase(5, "walk back to the target");
   int goto_result = kExitOk;

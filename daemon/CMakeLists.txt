@@ -26,6 +26,7 @@ add_library(panoloc_daemon STATIC
   link_robot.cc
   recorder.cc
   systemd_notify.cc
+  teleport_guard.cc
 )
 target_link_libraries(panoloc_daemon PUBLIC panoloc_daemon_net panoloc_core panoloc_storage
                       panoloc_sim panoloc_link)

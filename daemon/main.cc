@@ -7,6 +7,7 @@
 #include <csignal>
 #include <cstdio>
 #include <iostream>
+#include <memory>
 #include <optional>
 
 #include "daemon/config.h"
@@ -15,6 +16,7 @@
 #include "daemon/recorder.h"
 #include "daemon/server.h"
 #include "daemon/systemd_notify.h"
+#include "daemon/teleport_guard.h"
 #include "daemon/token.h"
 #include "storage/model_store.h"
 
@@ -178,8 +180,11 @@ int main(int argc, char** argv) {
 
   boost::asio::io_context io;
   daemon::Server server(io, settings.server, nullptr);
+  const daemon::SimulatorControl* sim_control = robot->simulator();
   daemon::Engine engine(settings.engine, std::move(robot), std::move(store).value(), &server);
-  server.set_service(&engine);
+  // Requests reach the engine through the guard, which refuses impossible teleports.
+  daemon::TeleportGuard guard(&engine, sim_control);
+  server.set_service(&guard);
   if (auto e = engine.Start(); !e.empty()) {
     std::cerr << "panolocd: " << e << "\n";
     return kExitStartup;

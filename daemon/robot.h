@@ -62,6 +62,9 @@ class SimulatorControl {
   virtual TruePose GetTruePose() const = 0;
   // Moves the robot without telling its odometry (the paper's kidnapping).
   virtual void Teleport(const TruePose& pose) = 0;
+  // Why the robot cannot stand at `pose` (outside the room, in a wall or furniture), empty when
+  // it can. Thread-safe: reads only what does not change.
+  virtual std::string WhyCannotStand(const TruePose& pose) const { return {}; }
 };
 
 // A robot with one camera on a pan/tilt head. Not thread-safe: the engine calls it from its own

@@ -44,6 +44,9 @@ class SimRobot : public Robot, public SimulatorControl {
     return {p.x, p.y, p.heading};
   }
   void Teleport(const TruePose& pose) override { robot_.Teleport({pose.x, pose.y, pose.heading}); }
+  std::string WhyCannotStand(const TruePose& pose) const override {
+    return robot_.WhyCannotStand({pose.x, pose.y, pose.heading});
+  }
 
  private:
   std::string description_;

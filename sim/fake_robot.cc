@@ -270,6 +270,41 @@ void FakeRobot::SetCameraSetting(CameraSetting setting) {
 
 Pose2 FakeRobot::true_pose() const { return impl_->pose; }
 void FakeRobot::Teleport(Pose2 pose) { impl_->pose = pose; }
+
+std::string FakeRobot::WhyCannotStand(Pose2 pose) const {
+  const World& world = *impl_->world;
+  const Eigen::Vector2d p(pose.x, pose.y);
+  const double radius = impl_->options.geometry.body_radius_m;
+  const double height = impl_->options.geometry.body_height_m;
+  if (!world.Collides(p, radius, height)) return {};
+  std::ostringstream s;
+  s.setf(std::ios::fixed);
+  s.precision(2);
+  s << "(" << pose.x << ", " << pose.y << ") ";
+  if (!world.InsideRoom(p)) {
+    const Eigen::Vector2d lo = world.min_corner(), hi = world.max_corner();
+    s << "is outside the room (x " << lo.x() << " to " << hi.x() << " m, y " << lo.y() << " to "
+      << hi.y() << " m)";
+    return s.str();
+  }
+  for (const Solid& solid : world.solids) {
+    if (solid.z_min >= height) continue;
+    bool near = solid.Contains(p);
+    for (size_t i = 0; i < solid.polygon.size() && !near; ++i) {
+      const Eigen::Vector2d a = solid.polygon[i];
+      const Eigen::Vector2d ab = solid.polygon[(i + 1) % solid.polygon.size()] - a;
+      const double t = std::clamp((p - a).dot(ab) / std::max(ab.squaredNorm(), 1e-18), 0.0, 1.0);
+      near = (a + t * ab - p).norm() < radius;
+    }
+    if (near) {
+      s << "is in the furniture '" << solid.name << "' (the robot's body needs " << radius
+        << " m around its centre)";
+      return s.str();
+    }
+  }
+  s << "is closer to a wall than the robot's body allows (" << radius << " m)";
+  return s.str();
+}
 double FakeRobot::time_s() const { return impl_->time; }
 const World& FakeRobot::world() const { return *impl_->world; }
 const FakeRobotOptions& FakeRobot::options() const { return impl_->options; }

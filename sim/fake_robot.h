@@ -116,6 +116,9 @@ class FakeRobot {
   Pose2 true_pose() const;
   // The paper's kidnapping: moves the robot without telling the odometry.
   void Teleport(Pose2 pose);
+  // Why the robot cannot stand at `pose` (outside the room, in a wall or in furniture, for its
+  // body's radius and height), or empty when it can. Reads only the world and the options.
+  std::string WhyCannotStand(Pose2 pose) const;
   double time_s() const;
   const World& world() const;
   const FakeRobotOptions& options() const;

@@ -315,3 +315,17 @@ TEST(FakeRobotTest, RollingShutterFollowsTheHeadPanRate) {
 
 }  // namespace
 }  // namespace panoloc::sim
+
+// Where the robot cannot stand is named: outside the room, in low furniture, against a wall; a
+// free place, or above a table top it walks under, is fine.
+TEST(FakeRobotTest, WhyCannotStandNamesThePlace) {
+  FakeRobot robot(TestWorld(), QuietOptions(), {1, 1, 0});
+  EXPECT_EQ(robot.WhyCannotStand({1, 1, 0}), "");
+  EXPECT_EQ(robot.WhyCannotStand({4, 1, 0}), "");  // under the table top
+  EXPECT_THAT(robot.WhyCannotStand({50, 50, 0}), HasSubstr("outside the room"));
+  EXPECT_THAT(robot.WhyCannotStand({4, 3, 0}), HasSubstr("in the furniture 'box'"));
+  EXPECT_THAT(robot.WhyCannotStand({4, 2.7, 0}), HasSubstr("in the furniture 'box'"));
+  EXPECT_THAT(robot.WhyCannotStand({0.05, 2, 0}), HasSubstr("closer to a wall"));
+  // Asking does not move the robot.
+  EXPECT_DOUBLE_EQ(robot.true_pose().x, 1.0);
+}

@@ -12,6 +12,14 @@ if(PANOLOC_BUILD_TESTS AND TARGET panolocd AND TARGET panoloc)
   add_dependencies(daemon_test panolocd panoloc)
 endif()
 
+# The CLI as scripts use it (JSON, exit codes, messages) against the real panolocd.
+if(TARGET panolocd AND TARGET panoloc)
+  panoloc_test(cli_test LIBS panoloc_client TIMEOUT 300 LABELS integration)
+  target_compile_definitions(cli_test PRIVATE
+    PANOLOCD_PATH="$<TARGET_FILE:panolocd>" PANOLOC_PATH="$<TARGET_FILE:panoloc>")
+  add_dependencies(cli_test panolocd panoloc)
+endif()
+
 # Checks of the source tree itself: formatting and the layering of core/.
 if(PANOLOC_BUILD_TESTS)
   add_test(NAME check_format
