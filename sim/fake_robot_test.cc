@@ -313,9 +313,6 @@ TEST(FakeRobotTest, RollingShutterFollowsTheHeadPanRate) {
   EXPECT_EQ(still.image.width, 416);
 }
 
-}  // namespace
-}  // namespace panoloc::sim
-
 // Where the robot cannot stand is named: outside the room, in low furniture, against a wall; a
 // free place, or above a table top it walks under, is fine.
 TEST(FakeRobotTest, WhyCannotStandNamesThePlace) {
@@ -329,3 +326,6 @@ TEST(FakeRobotTest, WhyCannotStandNamesThePlace) {
   // Asking does not move the robot.
   EXPECT_DOUBLE_EQ(robot.true_pose().x, 1.0);
 }
+
+}  // namespace
+}  // namespace panoloc::sim
