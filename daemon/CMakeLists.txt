@@ -31,8 +31,24 @@ add_library(panoloc_daemon STATIC
 target_link_libraries(panoloc_daemon PUBLIC panoloc_daemon_net panoloc_core panoloc_storage
                       panoloc_sim panoloc_link)
 
+# The web companion's gateway, with the files of web/ built in.
+find_package(nlohmann_json 3 REQUIRED)
+file(GLOB PANOLOC_WEB_FILES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/web/*.html
+     ${PROJECT_SOURCE_DIR}/web/*.js ${PROJECT_SOURCE_DIR}/web/*.css)
+list(FILTER PANOLOC_WEB_FILES EXCLUDE REGEX "/web/test/")
+set(PANOLOC_WEB_ASSETS_CC ${CMAKE_CURRENT_BINARY_DIR}/web_assets.cc)
+add_custom_command(
+  OUTPUT ${PANOLOC_WEB_ASSETS_CC}
+  COMMAND ${CMAKE_COMMAND} -DOUTPUT=${PANOLOC_WEB_ASSETS_CC} "-DINPUTS=${PANOLOC_WEB_FILES}"
+          -P ${CMAKE_CURRENT_SOURCE_DIR}/embed_web.cmake
+  DEPENDS ${PANOLOC_WEB_FILES} ${CMAKE_CURRENT_SOURCE_DIR}/embed_web.cmake
+  COMMENT "embedding web/"
+  VERBATIM)
+add_library(panoloc_web STATIC web_gateway.cc ${PANOLOC_WEB_ASSETS_CC})
+target_link_libraries(panoloc_web PUBLIC panoloc_daemon_net panoloc_json)
+
 add_executable(panolocd main.cc)
-target_link_libraries(panolocd PRIVATE panoloc_daemon Boost::program_options)
+target_link_libraries(panolocd PRIVATE panoloc_daemon panoloc_web Boost::program_options)
 set_target_properties(panolocd PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bin)
 
 panoloc_test(config_test LIBS panoloc_daemon)

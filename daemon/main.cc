@@ -18,6 +18,7 @@
 #include "daemon/systemd_notify.h"
 #include "daemon/teleport_guard.h"
 #include "daemon/token.h"
+#include "daemon/web_gateway.h"
 #include "storage/model_store.h"
 
 namespace po = boost::program_options;
@@ -78,7 +79,10 @@ int main(int argc, char** argv) {
       "store recorded frames as JPEG of this quality 1..100 (default: lossless YCbCr 4:4:4)")(
       "config", po::value<std::string>(),
       "configuration file, protobuf text format (proto/config.proto); flags override it")(
-      "seed", po::value<uint32_t>(), "seed of the fake robot's noise");
+      "seed", po::value<uint32_t>(), "seed of the fake robot's noise")(
+      "web-port", po::value<uint16_t>(),
+      "serve the web companion page and its HTTP/WebSocket API on this port of the listen "
+      "address (0 picks a free port; docs/web.md)");
   po::options_description hidden;
   hidden.add_options()("command", po::value<std::vector<std::string>>(), "command");
   po::options_description all;
@@ -180,11 +184,22 @@ int main(int argc, char** argv) {
 
   boost::asio::io_context io;
   daemon::Server server(io, settings.server, nullptr);
+  std::unique_ptr<daemon::WebGateway> web;
+  if (vm.count("web-port")) {
+    daemon::WebGatewayOptions wo;
+    wo.address = settings.server.address;
+    wo.port = vm["web-port"].as<uint16_t>();
+    wo.token = settings.server.token;
+    wo.require_token = settings.server.require_token;
+    web = std::make_unique<daemon::WebGateway>(io, wo, nullptr);
+  }
+  daemon::EventTee events(&server, web.get());
   const daemon::SimulatorControl* sim_control = robot->simulator();
-  daemon::Engine engine(settings.engine, std::move(robot), std::move(store).value(), &server);
+  daemon::Engine engine(settings.engine, std::move(robot), std::move(store).value(), &events);
   // Requests reach the engine through the guard, which refuses impossible teleports.
   daemon::TeleportGuard guard(&engine, sim_control);
   server.set_service(&guard);
+  if (web) web->set_service(&guard);
   if (auto e = engine.Start(); !e.empty()) {
     std::cerr << "panolocd: " << e << "\n";
     return kExitStartup;
@@ -193,6 +208,13 @@ int main(int argc, char** argv) {
     std::cerr << "panolocd: " << e << "\n";
     engine.Stop();
     return kExitStartup;
+  }
+  if (web) {
+    if (auto e = web->Start(); !e.empty()) {
+      std::cerr << "panolocd: " << e << "\n";
+      engine.Stop();
+      return kExitStartup;
+    }
   }
 
   // systemd (Type=notify): READY=1, STATUS=, WATCHDOG=1 while the engine answers, STOPPING=1.
@@ -209,6 +231,7 @@ int main(int argc, char** argv) {
     flush_timer.expires_after(std::chrono::milliseconds(200));
     flush_timer.async_wait([&](const boost::system::error_code&) {
       server.Stop();
+      if (web) web->Stop();
       io.stop();
     });
   });
@@ -216,6 +239,10 @@ int main(int argc, char** argv) {
 
   std::cout << "listening on " << FormatEndpoint(server.bound_address(), server.port())
             << std::endl;
+  if (web) {
+    std::cout << "web page on http://" << FormatEndpoint(web->bound_address(), web->port()) << "/"
+              << std::endl;
+  }
   std::cerr << "panolocd " << daemon::kDaemonVersion << ": robot " << settings.robot << ", data "
             << settings.data_dir << (settings.server.require_token ? ", token required" : "")
             << "\n";

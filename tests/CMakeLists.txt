@@ -20,6 +20,16 @@ if(TARGET panolocd AND TARGET panoloc)
   add_dependencies(cli_test panolocd panoloc)
 endif()
 
+# The web companion page in headless Chromium against panolocd --web-port (docs/web.md).
+if(PANOLOC_BUILD_TESTS AND TARGET panolocd)
+  set(PANOLOC_CHROMIUM /usr/bin/chromium CACHE FILEPATH "Chromium for the web page test")
+  add_test(NAME web_page_test
+           COMMAND /usr/bin/python3 ${PROJECT_SOURCE_DIR}/web/test/page_test.py
+                   --daemon $<TARGET_FILE:panolocd> --chromium ${PANOLOC_CHROMIUM}
+                   --out ${PROJECT_BINARY_DIR}/web_test)
+  set_tests_properties(web_page_test PROPERTIES TIMEOUT 300 LABELS integration)
+endif()
+
 # Checks of the source tree itself: formatting and the layering of core/.
 if(PANOLOC_BUILD_TESTS)
   add_test(NAME check_format

@@ -1,0 +1,479 @@
+#include "daemon/web_gateway.h"
+
+#include <google/protobuf/util/json_util.h>
+
+#include <algorithm>
+#include <boost/asio/post.hpp>
+#include <boost/beast/core.hpp>
+#include <boost/beast/http.hpp>
+#include <boost/beast/websocket.hpp>
+#include <deque>
+#include <iostream>
+
+#include "client/json.h"
+#include "daemon/web_assets.h"
+
+namespace panoloc::daemon {
+
+namespace asio = boost::asio;
+namespace beast = boost::beast;
+namespace http = beast::http;
+namespace websocket = beast::websocket;
+using asio::ip::tcp;
+using boost::system::error_code;
+
+namespace {
+
+bool TokenEquals(const std::string& a, const std::string& b) {
+  if (a.size() != b.size()) return false;
+  unsigned char diff = 0;
+  for (size_t i = 0; i < a.size(); ++i) diff |= static_cast<unsigned char>(a[i] ^ b[i]);
+  return diff == 0;
+}
+
+bool IsDroppable(const proto::Event& event) {
+  return event.body_case() != proto::Event::kState &&
+         event.body_case() != proto::Event::kGoalResult;
+}
+
+proto::SubscribeRequest::Topic TopicOf(const proto::Event& event) {
+  switch (event.body_case()) {
+    case proto::Event::kBearing:
+      return proto::SubscribeRequest::BEARING;
+    case proto::Event::kPose:
+      return proto::SubscribeRequest::POSE;
+    case proto::Event::kState:
+      return proto::SubscribeRequest::STATE;
+    case proto::Event::kGoalProgress:
+    case proto::Event::kGoalResult:
+      return proto::SubscribeRequest::GOALS;
+    default:
+      return proto::SubscribeRequest::TOPIC_UNSPECIFIED;
+  }
+}
+
+std::string EnvelopeJson(const proto::Reply& reply) {
+  proto::Envelope env;
+  *env.mutable_reply() = reply;
+  return client::ToJsonText(env);
+}
+
+std::string EnvelopeJson(const proto::Event& event) {
+  proto::Envelope env;
+  *env.mutable_event() = event;
+  return client::ToJsonText(env);
+}
+
+// The value of `key` in the query of `target` ("/ws?token=abc"), empty when absent.
+std::string QueryValue(std::string_view target, const std::string& key) {
+  const auto q = target.find('?');
+  if (q == std::string_view::npos) return {};
+  std::string_view query = target.substr(q + 1);
+  while (!query.empty()) {
+    const auto amp = query.find('&');
+    std::string_view pair = query.substr(0, amp);
+    if (pair.substr(0, key.size() + 1) == key + "=")
+      return std::string(pair.substr(key.size() + 1));
+    if (amp == std::string_view::npos) break;
+    query = query.substr(amp + 1);
+  }
+  return {};
+}
+
+// Parses a Request from its JSON mapping. Empty on success, else what is wrong.
+std::string ParseRequest(const std::string& text, proto::Request* request) {
+  google::protobuf::util::JsonParseOptions o;
+  o.ignore_unknown_fields = false;
+  const auto status = google::protobuf::util::JsonStringToMessage(text, request, o);
+  if (!status.ok())
+    return "not a Request in the JSON mapping of proto/api.proto: " + std::string(status.message());
+  return {};
+}
+
+}  // namespace
+
+// One WebSocket client: requests in, replies and events out, a bounded queue like a TCP
+// session's.
+class WebSession : public std::enable_shared_from_this<WebSession> {
+ public:
+  WebSession(WebGateway* gateway, tcp::socket socket, uint64_t id)
+      : gateway_(gateway), ws_(std::move(socket)), id_(id) {}
+
+  void Accept(http::request<http::string_body> request) {
+    ws_.set_option(websocket::stream_base::timeout::suggested(beast::role_type::server));
+    ws_.read_message_max(gateway_->options_.max_message_bytes);
+    ws_.text(true);
+    upgrade_ = std::move(request);
+    auto self = shared_from_this();
+    ws_.async_accept(upgrade_, [self](const error_code& ec) {
+      if (ec) return;
+      self->gateway_->sessions_[self->id_] = self;
+      self->DoRead();
+    });
+  }
+
+  bool Wants(proto::SubscribeRequest::Topic topic) const {
+    return std::find(topics_.begin(), topics_.end(), topic) != topics_.end();
+  }
+
+  void SendEvent(const proto::Event& event) {
+    const bool droppable = IsDroppable(event);
+    if (droppable && queued_droppable_ >= gateway_->options_.max_queued_events) {
+      // Drop the oldest queued droppable event that is not being written.
+      for (auto it = queue_.begin() + (writing_ ? 1 : 0); it != queue_.end(); ++it) {
+        if (it->droppable) {
+          queue_.erase(it);
+          --queued_droppable_;
+          break;
+        }
+      }
+    }
+    proto::Event e = event;
+    e.set_sequence(++sequence_);
+    if (droppable) ++queued_droppable_;
+    Queue(EnvelopeJson(e), droppable);
+  }
+
+  void Close() {
+    if (closed_) return;
+    closed_ = true;
+    error_code ec;
+    beast::get_lowest_layer(ws_).socket().close(ec);
+  }
+
+ private:
+  struct Out {
+    std::string text;
+    bool droppable = false;
+  };
+
+  void DoRead() {
+    auto self = shared_from_this();
+    ws_.async_read(buffer_, [self](const error_code& ec, size_t) {
+      if (ec) {
+        self->closed_ = true;
+        self->gateway_->sessions_.erase(self->id_);
+        return;
+      }
+      const std::string text = beast::buffers_to_string(self->buffer_.data());
+      self->buffer_.consume(self->buffer_.size());
+      self->OnMessage(text);
+      self->DoRead();
+    });
+  }
+
+  void OnMessage(const std::string& text) {
+    proto::Request request;
+    if (std::string err = ParseRequest(text, &request); !err.empty()) {
+      return Reply(MakeReply(0, proto::Status::INVALID_ARGUMENT, err));
+    }
+    const uint64_t rid = request.id();
+    switch (request.body_case()) {
+      case proto::Request::kHello: {
+        // The WebSocket was authorised when it opened; a Hello just says who the daemon is.
+        proto::Reply reply = OkReply(rid);
+        auto* hr = reply.mutable_hello();
+        hr->set_api_major(kApiMajor);
+        hr->set_api_minor(kApiMinor);
+        hr->set_daemon_version(kDaemonVersion);
+        hr->set_session_id(id_);
+        hr->set_max_frame_bytes(static_cast<uint32_t>(gateway_->options_.max_message_bytes));
+        FillDaemonInstance(hr);
+        return Reply(reply);
+      }
+      case proto::Request::kSubscribe: {
+        std::vector<proto::SubscribeRequest::Topic> topics;
+        for (int t : request.subscribe().topics()) {
+          if (t <= proto::SubscribeRequest::TOPIC_UNSPECIFIED ||
+              !proto::SubscribeRequest::Topic_IsValid(t)) {
+            return Reply(MakeReply(rid, proto::Status::INVALID_ARGUMENT,
+                                   "unknown subscription topic " + std::to_string(t)));
+          }
+          topics.push_back(static_cast<proto::SubscribeRequest::Topic>(t));
+        }
+        topics_ = std::move(topics);
+        return Reply(OkReply(rid));
+      }
+      case proto::Request::BODY_NOT_SET:
+        return Reply(MakeReply(rid, proto::Status::UNIMPLEMENTED, "a request needs a body"));
+      default:
+        break;
+    }
+    if (in_flight_ >= gateway_->options_.max_in_flight) {
+      return Reply(MakeReply(rid, proto::Status::RESOURCE_EXHAUSTED,
+                             "too many requests in flight (limit " +
+                                 std::to_string(gateway_->options_.max_in_flight) + ")"));
+    }
+    ++in_flight_;
+    std::weak_ptr<WebSession> weak = weak_from_this();
+    asio::io_context* io = &gateway_->io_;
+    gateway_->service_->Handle(id_, request, [weak, io](proto::Reply reply) {
+      asio::post(*io, [weak, reply = std::move(reply)]() mutable {
+        if (auto self = weak.lock()) {
+          --self->in_flight_;
+          self->Reply(reply);
+        }
+      });
+    });
+  }
+
+  void Reply(const proto::Reply& reply) { Queue(EnvelopeJson(reply), false); }
+
+  void Queue(std::string text, bool droppable) {
+    if (closed_) return;
+    queue_.push_back({std::move(text), droppable});
+    DoWrite();
+  }
+
+  void DoWrite() {
+    if (writing_ || queue_.empty() || closed_) return;
+    writing_ = true;
+    auto self = shared_from_this();
+    ws_.async_write(asio::buffer(queue_.front().text), [self](const error_code& ec, size_t) {
+      self->writing_ = false;
+      if (self->queue_.front().droppable) --self->queued_droppable_;
+      self->queue_.pop_front();
+      if (ec) {
+        self->Close();
+        return;
+      }
+      self->DoWrite();
+    });
+  }
+
+  WebGateway* gateway_;
+  websocket::stream<beast::tcp_stream> ws_;
+  http::request<http::string_body> upgrade_;
+  uint64_t id_;
+  beast::flat_buffer buffer_;
+  std::deque<Out> queue_;
+  size_t queued_droppable_ = 0;
+  bool writing_ = false;
+  bool closed_ = false;
+  size_t in_flight_ = 0;
+  uint64_t sequence_ = 0;
+  std::vector<proto::SubscribeRequest::Topic> topics_;
+};
+
+// One HTTP connection: the page's files, /api/info, POST /api/request, or the upgrade to a
+// WebSocket at /ws.
+class HttpConnection : public std::enable_shared_from_this<HttpConnection> {
+ public:
+  HttpConnection(WebGateway* gateway, tcp::socket socket)
+      : gateway_(gateway), stream_(std::move(socket)) {
+    error_code ec;
+    const auto peer = stream_.socket().remote_endpoint(ec).address();
+    peer_loopback_ = !ec && (peer.is_loopback() || (peer.is_v6() && peer.to_v6().is_v4_mapped() &&
+                                                    peer.to_v6().to_v4().is_loopback()));
+  }
+
+  void Start() { DoRead(); }
+
+ private:
+  void DoRead() {
+    request_ = {};
+    stream_.expires_after(std::chrono::seconds(30));
+    auto self = shared_from_this();
+    http::async_read(stream_, buffer_, request_, [self](const error_code& ec, size_t) {
+      if (ec) {
+        error_code ignored;
+        self->stream_.socket().shutdown(tcp::socket::shutdown_both, ignored);
+        return;
+      }
+      self->OnRequest();
+    });
+  }
+
+  // Empty when the request may use the API, else why not.
+  std::string Authorize() const {
+    std::string token =
+        QueryValue(std::string_view(request_.target().data(), request_.target().size()), "token");
+    const auto auth = request_[http::field::authorization];
+    if (token.empty() && auth.substr(0, 7) == "Bearer ") token = std::string(auth.substr(7));
+    const WebGatewayOptions& o = gateway_->options_;
+    if (!token.empty()) {
+      return !o.token.empty() && TokenEquals(token, o.token) ? "" : "wrong token";
+    }
+    if (o.require_token || !peer_loopback_) {
+      return "this daemon requires a token (see `panolocd token`; open the page as "
+             "http://HOST:PORT/#token=TOKEN)";
+    }
+    // The free access on loopback is not for pages of other sites the browser has open.
+    const auto origin = request_[http::field::origin];
+    if (!origin.empty() && origin != "http://" + std::string(request_[http::field::host])) {
+      return "a page from " + std::string(origin) + " must send the token";
+    }
+    return {};
+  }
+
+  void OnRequest() {
+    const std::string target(request_.target().data(), request_.target().size());
+    const std::string path = target.substr(0, target.find('?'));
+    if (websocket::is_upgrade(request_)) {
+      if (path != "/ws")
+        return Respond(http::status::not_found, "application/json",
+                       R"({"error":"the WebSocket is at /ws"})");
+      if (std::string why = Authorize(); !why.empty()) {
+        return Respond(http::status::unauthorized, "application/json",
+                       nlohmann::json{{"error", why}}.dump());
+      }
+      if (gateway_->sessions_.size() >= gateway_->options_.max_sessions) {
+        return Respond(http::status::service_unavailable, "application/json",
+                       R"({"error":"too many WebSocket sessions"})");
+      }
+      const uint64_t id = gateway_->next_session_id_++;
+      stream_.expires_never();
+      auto session = std::make_shared<WebSession>(gateway_, stream_.release_socket(), id);
+      session->Accept(std::move(request_));
+      return;
+    }
+    if (path == "/api/info" && request_.method() == http::verb::get) {
+      nlohmann::json info = {{"api_major", kApiMajor},
+                             {"api_minor", kApiMinor},
+                             {"daemon_version", kDaemonVersion},
+                             {"daemon_instance_id", DaemonInstanceId()},
+                             {"daemon_start_time_us", DaemonStartTimeUs()},
+                             {"token_required", !Authorize().empty()}};
+      return Respond(http::status::ok, "application/json", info.dump());
+    }
+    if (path == "/api/request") {
+      if (request_.method() != http::verb::post) {
+        return Respond(http::status::method_not_allowed, "application/json",
+                       R"({"error":"POST a Request as JSON"})");
+      }
+      if (std::string why = Authorize(); !why.empty()) {
+        return Respond(http::status::unauthorized, "application/json",
+                       nlohmann::json{{"error", why}}.dump());
+      }
+      proto::Request request;
+      if (std::string err = ParseRequest(request_.body(), &request); !err.empty()) {
+        return Respond(http::status::bad_request, "application/json",
+                       EnvelopeJson(MakeReply(0, proto::Status::INVALID_ARGUMENT, err)));
+      }
+      if (request.has_subscribe() || request.has_hello() ||
+          request.body_case() == proto::Request::BODY_NOT_SET) {
+        return Respond(http::status::bad_request, "application/json",
+                       EnvelopeJson(MakeReply(request.id(), proto::Status::INVALID_ARGUMENT,
+                                              "Hello and Subscribe are for the WebSocket (/ws)")));
+      }
+      asio::io_context* io = &gateway_->io_;
+      auto self = shared_from_this();  // kept until the reply is written
+      gateway_->service_->Handle(
+          gateway_->next_session_id_++, request, [self, io](proto::Reply reply) {
+            asio::post(*io, [self, reply = std::move(reply)]() {
+              self->Respond(http::status::ok, "application/json", EnvelopeJson(reply));
+            });
+          });
+      return;
+    }
+    if (request_.method() != http::verb::get && request_.method() != http::verb::head) {
+      return Respond(http::status::method_not_allowed, "text/plain", "GET only\n");
+    }
+    const WebAsset* asset = FindWebAsset(path == "/" ? "index.html" : path.substr(1));
+    if (!asset) return Respond(http::status::not_found, "text/plain", "not found: " + path + "\n");
+    Respond(http::status::ok, asset->content_type, std::string(asset->content));
+  }
+
+  void Respond(http::status status, const std::string& type, std::string body) {
+    auto res = std::make_shared<http::response<http::string_body>>(status, request_.version());
+    res->set(http::field::server, std::string("panolocd/") + kDaemonVersion);
+    res->set(http::field::content_type, type);
+    res->set(http::field::cache_control, "no-store");
+    res->keep_alive(request_.keep_alive());
+    res->body() = std::move(body);
+    res->prepare_payload();
+    auto self = shared_from_this();
+    http::async_write(stream_, *res, [self, res](const error_code& ec, size_t) {
+      if (ec || !res->keep_alive()) {
+        error_code ignored;
+        self->stream_.socket().shutdown(tcp::socket::shutdown_send, ignored);
+        return;
+      }
+      self->DoRead();
+    });
+  }
+
+  WebGateway* gateway_;
+  beast::tcp_stream stream_;
+  beast::flat_buffer buffer_;
+  http::request<http::string_body> request_;
+  bool peer_loopback_ = false;
+};
+
+WebGateway::WebGateway(asio::io_context& io, WebGatewayOptions options, Service* service)
+    : io_(io), options_(std::move(options)), service_(service), acceptor_(io) {}
+
+WebGateway::~WebGateway() = default;
+
+std::string WebGateway::Start() {
+  error_code ec;
+  tcp::resolver resolver(io_);
+  auto endpoints = resolver.resolve(options_.address, std::to_string(options_.port),
+                                    tcp::resolver::numeric_service, ec);
+  if (ec || endpoints.empty()) {
+    return "web: cannot resolve '" + options_.address + "': " + ec.message();
+  }
+  const tcp::endpoint endpoint = endpoints.begin()->endpoint();
+  acceptor_.open(endpoint.protocol(), ec);
+  if (!ec) acceptor_.set_option(tcp::acceptor::reuse_address(true), ec);
+  if (!ec) acceptor_.bind(endpoint, ec);
+  if (!ec) acceptor_.listen(asio::socket_base::max_listen_connections, ec);
+  if (ec) {
+    error_code ignored;
+    acceptor_.close(ignored);
+    return "web: cannot listen on " + options_.address + ":" + std::to_string(options_.port) +
+           ": " + ec.message();
+  }
+  const tcp::endpoint local = acceptor_.local_endpoint(ec);
+  port_ = local.port();
+  bound_address_ = local.address().to_string();
+  DoAccept();
+  return {};
+}
+
+void WebGateway::DoAccept() {
+  acceptor_.async_accept([this](const error_code& ec, tcp::socket socket) {
+    if (stopped_ || ec == asio::error::operation_aborted) return;
+    if (!ec) std::make_shared<HttpConnection>(this, std::move(socket))->Start();
+    DoAccept();
+  });
+}
+
+void WebGateway::Stop() {
+  if (stopped_) return;
+  stopped_ = true;
+  error_code ec;
+  acceptor_.close(ec);
+  auto sessions = sessions_;
+  for (auto& [id, weak] : sessions) {
+    if (auto s = weak.lock()) s->Close();
+  }
+  sessions_.clear();
+}
+
+void WebGateway::Publish(proto::Event event, uint64_t owner_session) {
+  constexpr int64_t kMaxPending = 4096;
+  if (IsDroppable(event) && pending_events_.load() >= kMaxPending) return;
+  pending_events_++;
+  asio::post(io_, [this, event = std::move(event), owner_session]() {
+    pending_events_--;
+    Fanout(event, owner_session);
+  });
+}
+
+void WebGateway::Fanout(const proto::Event& event, uint64_t owner_session) {
+  if (stopped_) return;
+  const auto topic = TopicOf(event);
+  for (auto it = sessions_.begin(); it != sessions_.end();) {
+    auto session = it->second.lock();
+    if (!session) {
+      it = sessions_.erase(it);
+      continue;
+    }
+    const bool own_goal = topic == proto::SubscribeRequest::GOALS && it->first == owner_session;
+    if (own_goal || session->Wants(topic)) session->SendEvent(event);
+    ++it;
+  }
+}
+
+}  // namespace panoloc::daemon
