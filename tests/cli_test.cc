@@ -279,8 +279,8 @@ TEST_F(CliTest, ExitCodesWithoutADaemon) {
 // A layout that does not fit the room: FAILURE with the reason, exit 4.
 TEST_F(CliTest, DemoFailsWhenTheLayoutDoesNotFitTheRoom) {
   const CliRun r = Cli("--timeout 120 demo --world tiny --spacing 3 --daemon " +
-                        std::string(PANOLOCD_PATH) + " --config " + *dir_ + "/fast.conf",
-                    false);
+                           std::string(PANOLOCD_PATH) + " --config " + *dir_ + "/fast.conf",
+                       false);
   EXPECT_EXIT_CODE(r, kAborted);
   EXPECT_NE(r.out.find("demo: verdict: FAILURE: the layout does not fit the room"),
             std::string::npos)
