@@ -3,6 +3,7 @@ find_package(Boost 1.74 REQUIRED COMPONENTS program_options)
 
 # The network front, independent of the engine (tests drive it with a fake Service).
 add_library(panoloc_daemon_net STATIC
+  log.cc
   server.cc
   service.cc
   token.cc
@@ -64,6 +65,7 @@ if(TARGET systemd_notify_test)  # it also runs the real panolocd
   target_compile_definitions(systemd_notify_test PRIVATE PANOLOCD_PATH="$<TARGET_FILE:panolocd>")
   add_dependencies(systemd_notify_test panolocd)
 endif()
+panoloc_test(log_test LIBS panoloc_daemon_net)
 
 # Install rules for the programs, the systemd unit and the example configuration.
 include(${PROJECT_SOURCE_DIR}/deploy/install.cmake)

@@ -13,6 +13,7 @@
 #include "daemon/config.h"
 #include "daemon/engine.h"
 #include "daemon/link_robot.h"
+#include "daemon/log.h"
 #include "daemon/recorder.h"
 #include "daemon/server.h"
 #include "daemon/systemd_notify.h"
@@ -82,7 +83,10 @@ int main(int argc, char** argv) {
       "seed", po::value<uint32_t>(), "seed of the fake robot's noise")(
       "web-port", po::value<uint16_t>(),
       "serve the web companion page and its HTTP/WebSocket API on this port of the listen "
-      "address (0 picks a free port; docs/web.md)");
+      "address (0 picks a free port; docs/web.md)")(
+      "log-level", po::value<std::string>(),
+      "error, warning, info (default: requests, goals, state changes) or debug (also status "
+      "polls)");
   po::options_description hidden;
   hidden.add_options()("command", po::value<std::vector<std::string>>(), "command");
   po::options_description all;
@@ -152,6 +156,14 @@ int main(int argc, char** argv) {
     daemon::LinkRobotOptions link;
     if (auto e = daemon::ParseLinkRobotSpec(settings.robot, &link); !e.empty()) return Usage(e);
   }
+  if (vm.count("log-level")) {
+    daemon::LogLevel level;
+    if (!daemon::ParseLogLevel(vm["log-level"].as<std::string>(), &level)) {
+      return Usage("--log-level must be error, warning, info or debug, got '" +
+                   vm["log-level"].as<std::string>() + "'");
+    }
+    daemon::SetLogLevel(level);
+  }
   if (!daemon::IsLoopbackAddress(settings.server.address)) settings.server.require_token = true;
 
   // Data directory, token, store.
@@ -194,12 +206,15 @@ int main(int argc, char** argv) {
     web = std::make_unique<daemon::WebGateway>(io, wo, nullptr);
   }
   daemon::EventTee events(&server, web.get());
+  daemon::LoggingSink logged_events(&events);
   const daemon::SimulatorControl* sim_control = robot->simulator();
-  daemon::Engine engine(settings.engine, std::move(robot), std::move(store).value(), &events);
-  // Requests reach the engine through the guard, which refuses impossible teleports.
+  daemon::Engine engine(settings.engine, std::move(robot), std::move(store).value(),
+                        &logged_events);
+  // Requests reach the engine through the log and the guard, which refuses impossible teleports.
   daemon::TeleportGuard guard(&engine, sim_control);
-  server.set_service(&guard);
-  if (web) web->set_service(&guard);
+  daemon::LoggingService logged(&guard);
+  server.set_service(&logged);
+  if (web) web->set_service(&logged);
   if (auto e = engine.Start(); !e.empty()) {
     std::cerr << "panolocd: " << e << "\n";
     return kExitStartup;
