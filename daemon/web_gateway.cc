@@ -298,7 +298,16 @@ class HttpConnection : public std::enable_shared_from_this<HttpConnection> {
       return "this daemon requires a token (see `panolocd token`; open the page as "
              "http://HOST:PORT/#token=TOKEN)";
     }
-    // The free access on loopback is not for pages of other sites the browser has open.
+    // The free access on loopback is not for pages of other sites the browser has open, nor
+    // for a name that resolves to loopback only for a while (DNS rebinding).
+    const std::string host(request_[http::field::host].data(), request_[http::field::host].size());
+    const std::string name = host.rfind(']') != std::string::npos
+                                 ? host.substr(0, host.rfind(']') + 1)
+                                 : host.substr(0, host.find(':'));
+    if (name != "localhost" && name != "[::1]" && name.rfind("127.", 0) != 0) {
+      return "the page was opened as " + host +
+             ": without the token only 127.0.0.1, [::1] or localhost are served";
+    }
     const auto origin = request_[http::field::origin];
     if (!origin.empty() && origin != "http://" + std::string(request_[http::field::host])) {
       return "a page from " + std::string(origin) + " must send the token";

@@ -11,6 +11,7 @@ small WebSocket client below.
 
 import argparse
 import base64
+import http.client
 import json
 import os
 import re
@@ -215,6 +216,17 @@ def main():
         except urllib.error.HTTPError as e:
             assert e.code == 400, e.code
             assert "no_such_request" in json.loads(e.read())["reply"]["status"]["message"]
+
+        # Without the token: no page of another origin, no name other than loopback's.
+        port = int(web_url.rstrip("/").rsplit(":", 1)[1])
+        for headers in ({"Origin": "http://evil.example"}, {"Host": f"evil.example:{port}"}):
+            conn = http.client.HTTPConnection("127.0.0.1", port, timeout=10)
+            conn.request("POST", "/api/request", body='{"get_status": {}}',
+                         headers=dict({"Content-Type": "application/json"}, **headers))
+            r = conn.getresponse()
+            assert r.status == 401, (headers, r.status)
+            assert json.loads(r.read())["error"], headers
+            conn.close()
 
         profile = os.path.join(work, "chromium")
         chromium = subprocess.Popen(
