@@ -7,15 +7,19 @@
 #include <csignal>
 #include <cstdio>
 #include <iostream>
+#include <memory>
 #include <optional>
 
 #include "daemon/config.h"
 #include "daemon/engine.h"
 #include "daemon/link_robot.h"
+#include "daemon/log.h"
 #include "daemon/recorder.h"
 #include "daemon/server.h"
 #include "daemon/systemd_notify.h"
+#include "daemon/teleport_guard.h"
 #include "daemon/token.h"
+#include "daemon/web_gateway.h"
 #include "storage/model_store.h"
 
 namespace po = boost::program_options;
@@ -76,7 +80,13 @@ int main(int argc, char** argv) {
       "store recorded frames as JPEG of this quality 1..100 (default: lossless YCbCr 4:4:4)")(
       "config", po::value<std::string>(),
       "configuration file, protobuf text format (proto/config.proto); flags override it")(
-      "seed", po::value<uint32_t>(), "seed of the fake robot's noise");
+      "seed", po::value<uint32_t>(), "seed of the fake robot's noise")(
+      "web-port", po::value<uint16_t>(),
+      "serve the web companion page and its HTTP/WebSocket API on this port of the listen "
+      "address (0 picks a free port; docs/web.md)")(
+      "log-level", po::value<std::string>(),
+      "error, warning, info (default: requests, goals, state changes) or debug (also status "
+      "polls)");
   po::options_description hidden;
   hidden.add_options()("command", po::value<std::vector<std::string>>(), "command");
   po::options_description all;
@@ -146,6 +156,14 @@ int main(int argc, char** argv) {
     daemon::LinkRobotOptions link;
     if (auto e = daemon::ParseLinkRobotSpec(settings.robot, &link); !e.empty()) return Usage(e);
   }
+  if (vm.count("log-level")) {
+    daemon::LogLevel level;
+    if (!daemon::ParseLogLevel(vm["log-level"].as<std::string>(), &level)) {
+      return Usage("--log-level must be error, warning, info or debug, got '" +
+                   vm["log-level"].as<std::string>() + "'");
+    }
+    daemon::SetLogLevel(level);
+  }
   if (!daemon::IsLoopbackAddress(settings.server.address)) settings.server.require_token = true;
 
   // Data directory, token, store.
@@ -178,8 +196,25 @@ int main(int argc, char** argv) {
 
   boost::asio::io_context io;
   daemon::Server server(io, settings.server, nullptr);
-  daemon::Engine engine(settings.engine, std::move(robot), std::move(store).value(), &server);
-  server.set_service(&engine);
+  std::unique_ptr<daemon::WebGateway> web;
+  if (vm.count("web-port")) {
+    daemon::WebGatewayOptions wo;
+    wo.address = settings.server.address;
+    wo.port = vm["web-port"].as<uint16_t>();
+    wo.token = settings.server.token;
+    wo.require_token = settings.server.require_token;
+    web = std::make_unique<daemon::WebGateway>(io, wo, nullptr);
+  }
+  daemon::EventTee events(&server, web.get());
+  daemon::LoggingSink logged_events(&events);
+  const daemon::SimulatorControl* sim_control = robot->simulator();
+  daemon::Engine engine(settings.engine, std::move(robot), std::move(store).value(),
+                        &logged_events);
+  // Requests reach the engine through the log and the guard, which refuses impossible teleports.
+  daemon::TeleportGuard guard(&engine, sim_control);
+  daemon::LoggingService logged(&guard);
+  server.set_service(&logged);
+  if (web) web->set_service(&logged);
   if (auto e = engine.Start(); !e.empty()) {
     std::cerr << "panolocd: " << e << "\n";
     return kExitStartup;
@@ -188,6 +223,13 @@ int main(int argc, char** argv) {
     std::cerr << "panolocd: " << e << "\n";
     engine.Stop();
     return kExitStartup;
+  }
+  if (web) {
+    if (auto e = web->Start(); !e.empty()) {
+      std::cerr << "panolocd: " << e << "\n";
+      engine.Stop();
+      return kExitStartup;
+    }
   }
 
   // systemd (Type=notify): READY=1, STATUS=, WATCHDOG=1 while the engine answers, STOPPING=1.
@@ -204,6 +246,7 @@ int main(int argc, char** argv) {
     flush_timer.expires_after(std::chrono::milliseconds(200));
     flush_timer.async_wait([&](const boost::system::error_code&) {
       server.Stop();
+      if (web) web->Stop();
       io.stop();
     });
   });
@@ -211,6 +254,10 @@ int main(int argc, char** argv) {
 
   std::cout << "listening on " << FormatEndpoint(server.bound_address(), server.port())
             << std::endl;
+  if (web) {
+    std::cout << "web page on http://" << FormatEndpoint(web->bound_address(), web->port()) << "/"
+              << std::endl;
+  }
   std::cerr << "panolocd " << daemon::kDaemonVersion << ": robot " << settings.robot << ", data "
             << settings.data_dir << (settings.server.require_token ? ", token required" : "")
             << "\n";

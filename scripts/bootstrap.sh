@@ -19,6 +19,8 @@ PACKAGES=(
   dpkg-dev file passwd init-system-helpers
   # scripts/bench.sh (instruction counts)
   valgrind
+  # the web page test (headless)
+  chromium
 )
 
 missing=()
