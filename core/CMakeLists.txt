@@ -3,6 +3,7 @@ add_library(panoloc_core STATIC
   appearance_model.cc
   axial_parallax.cc
   bearing_refinement.cc
+  bearing_uncertainty.cc
   calibration_procedure.cc
   camera.cc
   color_calibration.cc
@@ -10,6 +11,7 @@ add_library(panoloc_core STATIC
   goto_controller.cc
   heading_filter.cc
   horizon.cc
+  illumination.cc
   localizer.cc
   image.cc
   mcl.cc
@@ -55,4 +57,10 @@ if(PANOLOC_BUILD_BENCHMARKS)
                         benchmark::benchmark)
   add_executable(panoloc_filters_benchmark filters_benchmark.cc)
   target_link_libraries(panoloc_filters_benchmark PRIVATE panoloc_core benchmark::benchmark)
+endif()
+
+panoloc_test(illumination_test LIBS panoloc_core panoloc_core_testing)
+if(TARGET illumination_test)
+  target_compile_definitions(illumination_test PRIVATE
+                             PANOLOC_TESTDATA_DIR="${PROJECT_SOURCE_DIR}/testdata")
 endif()

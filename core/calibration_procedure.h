@@ -49,6 +49,9 @@ class CalibrationProcedure {
   CalibrationCommand OnFrame(const YCbCrImage& frame, double head_pan_rad);
   // Available once a command said done. Throws std::logic_error before.
   const CalibrationResult& result() const;
+  // True while the next frames score the camera settings (the auto-shutter), before the pixels
+  // for the colour classes are collected.
+  bool ChoosingExposure() const { return !result_; }
 
  private:
   CalibrationCommand Command() const;

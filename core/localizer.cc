@@ -10,6 +10,7 @@ constexpr double kDeg = std::numbers::pi / 180.0;
 
 std::string LocalizerOptions::Validate() const {
   if (std::string e = alignment.Validate(); !e.empty()) return e;
+  if (std::string e = uncertainty.Validate(); !e.empty()) return e;
   if (keep_scaled_correlation) {
     if (std::string e = features.Validate(); !e.empty()) return e;
   }
@@ -64,6 +65,7 @@ LocalizationResult Localizer::Update(const FrameFeatures& features, double odom_
       m.snr = a.snr;
       m.confidence = ConfidenceFromSnr(a.snr);
       m.offset_log_likelihood = a.offset_log_likelihood;
+      m.uncertainty = MeasureBearingUncertainty(a, options_.uncertainty);
       if (options_.keep_sector_correlation) {
         m.sector_correlation = std::move(a.matrix);
         m.observed_sectors = std::move(a.observed_sectors);

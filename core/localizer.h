@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "core/alignment.h"
+#include "core/bearing_uncertainty.h"
 #include "core/multi_spot.h"
 #include "core/panorama_model.h"
 #include "core/sector_features.h"
@@ -27,6 +28,8 @@ struct LocalizerOptions {
   // each of kParallaxScales (SpotMatch::scaled_correlation), binned with `features`' edges.
   bool keep_scaled_correlation = false;
   SectorFeatureOptions features;
+  // How each match's own uncertainty is measured (SpotMatch::uncertainty).
+  BearingUncertaintyOptions uncertainty;
   std::string Validate() const;
 };
 
@@ -51,6 +54,9 @@ struct SpotMatch {
   double confidence = 0.0;                    // this frame's confidence from the SNR
   double smoothed_confidence = 0.0;           // the spot's sliding average after this frame
   std::vector<double> offset_log_likelihood;  // the alignment cost curve (80 values)
+  // This frame's bearing uncertainty against the spot: a sigma that counts the curve's other
+  // peaks, and whether another peak (or a 180-degree flip) is nearly as likely.
+  BearingUncertainty uncertainty;
   // With LocalizerOptions::keep_sector_correlation: AlignmentResult::matrix and
   // observed_sectors; empty otherwise.
   Eigen::MatrixXf sector_correlation;
