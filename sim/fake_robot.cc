@@ -116,6 +116,7 @@ struct FakeRobot::Impl {
   // Gait.
   double gait_phase = 0, gait_activity = 0;
   CameraSetting setting;
+  LightChange light;
 
   Impl(std::shared_ptr<const World> w, const FakeRobotOptions& o, Pose2 start)
       : world(std::move(w)),
@@ -159,6 +160,7 @@ struct FakeRobot::Impl {
       rs.noise_seed = internal::HashCombine(options.seed, frame_index);
       rs.shutter_yaw_per_row =
           pan_rate * options.readout_time_s / static_cast<double>(options.intrinsics.height);
+      rs.light = light;
       renderer.Render(Camera(), rs, &frame.image);
     }
     return frame;
@@ -276,6 +278,13 @@ const FakeRobotOptions& FakeRobot::options() const { return impl_->options; }
 core::JointState FakeRobot::joints() const { return impl_->Joints(); }
 Pose2 FakeRobot::odometry() const { return impl_->odom; }
 CameraSetting FakeRobot::camera_setting() const { return impl_->setting; }
+
+void FakeRobot::SetLightChange(const LightChange& light) {
+  if (const std::string e = light.Validate(); !e.empty()) throw std::invalid_argument(e);
+  impl_->light = light;
+}
+
+const LightChange& FakeRobot::light_change() const { return impl_->light; }
 CameraPose FakeRobot::camera_pose() const { return impl_->Camera(); }
 bool FakeRobot::last_step_blocked() const { return impl_->blocked; }
 

@@ -13,6 +13,7 @@
 #include "core/camera.h"
 #include "core/image.h"
 #include "sim/kinematics.h"
+#include "sim/renderer.h"
 #include "sim/world.h"
 
 namespace panoloc::sim {
@@ -111,6 +112,10 @@ class FakeRobot {
   // Walk command: forward speed (m/s, clamped to the gait's maximum) and turn rate (rad/s, CCW).
   void SetWalk(double forward_m_s, double turn_rate_rad_s);
   void SetCameraSetting(CameraSetting setting);
+  // Changes the light of the scene and the camera's response from the next frame on (lamps
+  // dimmed, daylight, another white balance); throws std::invalid_argument for an invalid one.
+  void SetLightChange(const LightChange& light);
+  const LightChange& light_change() const;
 
   // Ground truth, for tests and experiments only.
   Pose2 true_pose() const;

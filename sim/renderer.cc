@@ -502,9 +502,33 @@ void Renderer::ShadeRoom(const CameraPose& pose, const RenderSettings& settings)
   }
 }
 
+std::string LightChange::Validate() const {
+  auto bad = [](double v) { return !(v > 0 && std::isfinite(v)); };
+  if (bad(gain)) return "light gain must be a positive number, got " + std::to_string(gain);
+  if (bad(gamma)) return "light gamma must be a positive number, got " + std::to_string(gamma);
+  for (int c = 0; c < 3; ++c) {
+    if (bad(channel_gain[c])) {
+      return "light channel gain " + std::to_string(c) + " must be a positive number, got " +
+             std::to_string(channel_gain[c]);
+    }
+  }
+  return "";
+}
+
+void Renderer::ApplyLight(const LightChange& light) {
+  if (light.IsIdentity()) return;
+  float* v = scratch_->rgb.data();
+  const size_t n = scratch_->rgb.size();
+  for (size_t i = 0; i < n; ++i) {
+    const double x = std::max(0.0f, v[i]) * light.gain * light.channel_gain[i % 3] / 255.0;
+    v[i] = static_cast<float>(255.0 * std::pow(x, light.gamma));
+  }
+}
+
 void Renderer::Render(const CameraPose& pose, const RenderSettings& settings,
                       core::YCbCrImage* out) {
   Shade(pose, settings);
+  ApplyLight(settings.light);
   const int W = intrinsics_.width, H = intrinsics_.height;
   if (out->width != W || out->height != H || !out->IsConsistent()) {
     *out = core::YCbCrImage(W, H);
@@ -536,6 +560,7 @@ void Renderer::Render(const CameraPose& pose, const RenderSettings& settings,
 
 void Renderer::RenderRgb(const CameraPose& pose, const RenderSettings& settings, RgbImage* out) {
   Shade(pose, settings);
+  ApplyLight(settings.light);
   *out = RgbImage(intrinsics_.width, intrinsics_.height);
   for (size_t i = 0; i < out->data.size(); ++i) out->data[i] = ToByte(scratch_->rgb[i]);
 }

@@ -12,8 +12,10 @@
 // bin's list to the first face whose height range contains the ray's height there, and compares
 // with the furniture caps, floor and ceiling.
 
+#include <array>
 #include <cstdint>
 #include <memory>
+#include <string>
 #include <vector>
 
 #include "core/camera.h"
@@ -24,6 +26,21 @@
 
 namespace panoloc::sim {
 
+// A change of the light and of the camera's response against the world as modelled: each RGB
+// channel c (0..255, after exposure) becomes 255 * (gain * channel_gain[c] * c / 255)^gamma,
+// then clipped. The default changes nothing. Lamps dimmed: gain < 1; a warmer light: red gain
+// above 1 and blue below.
+struct LightChange {
+  double gain = 1.0;                               // > 0
+  double gamma = 1.0;                              // > 0
+  std::array<double, 3> channel_gain = {1, 1, 1};  // R, G, B white balance, > 0
+  bool IsIdentity() const {
+    return gain == 1.0 && gamma == 1.0 && channel_gain == std::array<double, 3>{1, 1, 1};
+  }
+  // Empty when valid, else a message naming the field.
+  std::string Validate() const;
+};
+
 // The camera model applied after the scene's colours.
 struct RenderSettings {
   double exposure = 1.0;    // multiplier on the scene's colours (gain x shutter), > 0
@@ -32,6 +49,7 @@ struct RenderSettings {
   // Rolling shutter: extra yaw (radians, CCW) of each image row relative to the centre row,
   // per row (head_pan_rate * readout_time / height, as core::ViewGeometry takes it).
   double shutter_yaw_per_row = 0.0;
+  LightChange light;  // applied to the scene's colours before clipping
 };
 
 class Renderer {
@@ -55,6 +73,8 @@ class Renderer {
   void Shade(const CameraPose& pose, const RenderSettings& settings);
   void ShadeRoom(const CameraPose& pose, const RenderSettings& settings);
   void ShadePanorama(const CameraPose& pose, const RenderSettings& settings);
+  // Applies a light change to scratch_->rgb.
+  void ApplyLight(const LightChange& light);
 
   std::shared_ptr<const World> world_;
   core::CameraIntrinsics intrinsics_;

@@ -516,6 +516,27 @@ void Validate(const proto::World& w, const Loc& root, internal::ImageCache& imag
       errors.Add(l.Field(w.pose(i), "name"), "\"" + w.pose(i).name() + "\" is given twice");
     }
   }
+  std::set<std::string> light_names;
+  for (int i = 0; i < w.lighting_change_size(); ++i) {
+    const proto::LightingChange& lc = w.lighting_change(i);
+    const Loc l = root.Field(w, "lighting_change", i);
+    if (lc.name().empty()) {
+      errors.Add(l.Field(lc, "name"), "is empty");
+    } else if (!light_names.insert(lc.name()).second) {
+      errors.Add(l.Field(lc, "name"), "\"" + lc.name() + "\" is given twice");
+    }
+    const std::pair<const char*, std::optional<double>> values[] = {
+        {"gain", lc.has_gain() ? std::optional(lc.gain()) : std::nullopt},
+        {"gamma", lc.has_gamma() ? std::optional(lc.gamma()) : std::nullopt},
+        {"red_gain", lc.has_red_gain() ? std::optional(lc.red_gain()) : std::nullopt},
+        {"green_gain", lc.has_green_gain() ? std::optional(lc.green_gain()) : std::nullopt},
+        {"blue_gain", lc.has_blue_gain() ? std::optional(lc.blue_gain()) : std::nullopt}};
+    for (const auto& [field, v] : values) {
+      if (v && !(*v > 0 && *v < 100)) {
+        errors.Add(l.Field(lc, field), "must be in (0, 100), got " + Num(*v));
+      }
+    }
+  }
   if (w.has_room()) {
     const proto::Room& room = w.room();
     const Loc l = root.Field(w, "room");
@@ -825,6 +846,14 @@ std::shared_ptr<const World> Build(const proto::World& msg, const std::string& f
   world->description = msg.description();
   for (const auto& p : msg.pose()) {
     world->poses.push_back({p.name(), p.x_m(), p.y_m(), p.heading_deg() * kDegToRad});
+  }
+  for (const auto& lc : msg.lighting_change()) {
+    world->lighting_changes.push_back(
+        {lc.name(),
+         lc.has_gain() ? lc.gain() : 1.0,
+         lc.has_gamma() ? lc.gamma() : 1.0,
+         {lc.has_red_gain() ? lc.red_gain() : 1.0, lc.has_green_gain() ? lc.green_gain() : 1.0,
+          lc.has_blue_gain() ? lc.blue_gain() : 1.0}});
   }
   if (msg.has_room()) {
     Builder(msg, world.get(), &images, file).BuildRoom();

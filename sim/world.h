@@ -6,6 +6,7 @@
 // (proto/world.proto, docs/worlds.md); immutable once loaded and safe to share between threads.
 
 #include <Eigen/Core>
+#include <array>
 #include <cstdint>
 #include <memory>
 #include <optional>
@@ -101,6 +102,14 @@ struct PanoramaCapture {
   std::shared_ptr<const RgbImage> image;  // row 0 at the top
 };
 
+// A named change of the light (see proto LightingChange; sim::LightChange applies it).
+struct WorldLightingChange {
+  std::string name;
+  double gain = 1.0;
+  double gamma = 1.0;
+  std::array<double, 3> channel_gain = {1, 1, 1};  // R, G, B
+};
+
 // A named pose from the world file (experiments' spots and lines).
 struct WorldPose {
   std::string name;
@@ -117,6 +126,7 @@ class World {
   std::string name;
   std::string description;
   std::vector<WorldPose> poses;
+  std::vector<WorldLightingChange> lighting_changes;
 
   // Room worlds.
   std::vector<Eigen::Vector2d> outline;  // counter-clockwise, world metres
