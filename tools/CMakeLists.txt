@@ -3,13 +3,18 @@ target_link_libraries(panorama_demo PRIVATE panoloc_core panoloc_core_testing)
 
 if(TARGET panoloc_sim)
   find_package(nlohmann_json 3 REQUIRED)
-  add_library(panoloc_eval_lib STATIC eval/runner.cc eval/experiments.cc)
+  add_library(panoloc_eval_lib STATIC eval/runner.cc eval/experiments.cc eval/panoset.cc)
   target_link_libraries(panoloc_eval_lib PUBLIC panoloc_core panoloc_sim nlohmann_json::nlohmann_json)
   add_executable(panoloc-eval panoloc_eval.cc)
   target_link_libraries(panoloc-eval PRIVATE panoloc_eval_lib)
   # The plotting script sits next to the binary.
   configure_file(plot_eval.py ${CMAKE_CURRENT_BINARY_DIR}/plot_eval.py COPYONLY)
   panoloc_test(experiments_test LIBS panoloc_eval_lib)
+  panoloc_test(panoset_test LIBS panoloc_eval_lib)
+  if(TARGET panoset_test)
+    target_compile_definitions(panoset_test PRIVATE
+                               PANOLOC_TESTDATA_DIR="${PROJECT_SOURCE_DIR}/testdata")
+  endif()
 endif()
 
 # The fake robot as a separate process on the robot link (docs/robots.md).

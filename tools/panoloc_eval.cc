@@ -9,7 +9,9 @@
 #include <sstream>
 #include <string>
 
+#include "core/illumination.h"
 #include "tools/eval/experiments.h"
+#include "tools/eval/panoset.h"
 
 namespace {
 
@@ -26,7 +28,7 @@ experiments:
   translation   move along a line through the spot (figure 4b; office: figure 5a)
   grid          99 locations around the spot, error and SNR against distance (figure 5b)
   return        4 spots 1 m from the centre, kidnap and walk back to the centre (figure 6)
-  panoset       learn at a capture point of a 360-photo set, query the others
+  panoset       learn at capture points of a 360-photo set, query every capture point
 
 options:
   --world NAME|FILE   built-in world or world file (defaults: rotation living_room,
@@ -62,7 +64,20 @@ options:
                       (default 0.3, since stop 14; 0: never, as before)
   --alpha-fast A      return, best: rate of the recovery's fast likelihood average (default
                       0.03, about one head sweep, since stop 17; 0.1 before)
-  --manifest CSV      panoset: a panorama set "image,x_m,y_m,yaw_deg"
+  --illumination MODE every experiment: normalise each frame's exposure, gamma and white
+                      balance before the colour table (core/illumination.h): off (default,
+                      the paper), frame (each frame's own statistics), running (averaged
+                      over the last 30 frames)
+  --manifest CSV      panoset: a panorama set "image,x_m,y_m,yaw_deg" (testdata/panoramas/)
+  --learn-at LIST     panoset: the capture points to learn at, comma-separated indices of the
+                      manifest's rows from 0 (default 0); each is learned and queried apart
+  --yaw-step DEG      panoset: query headings every DEG degrees at each capture (default 5)
+  --light LIST        panoset: after learning, query again under each light change of a
+                      ';'-separated list: "gain=G,gamma=Y,cast=R:G:B", "warm", "cool", or
+                      "sweep" (gain x0.7..x1.3, gamma 0.8 and 1.25, +-10 % casts and the two
+                      extreme combinations), or
+                      a lighting_change of the world (living_room: evening, daylight)
+  --vertical-fov DEG  panoset: the vertical field of view of panoramas that are not 2:1
   -h, --help          this text
 )";
 
@@ -101,6 +116,37 @@ void PrintSummary(const json& r) {
   const std::string exp = r["experiment"];
   std::printf("\n%s on %s, seed %d\n", exp.c_str(), r["world"].get<std::string>().c_str(),
               r["seed"].get<int>());
+  if (exp == "panoset") {
+    auto row = [](const std::string& label, const json& s) {
+      std::printf("  %-44s %6d %9s %9s %6d", label.c_str(), s["samples"].get<int>(),
+                  Fmt(s["median_abs_error_deg"]).c_str(), Fmt(s["max_abs_error_deg"]).c_str(),
+                  s["within_3_deg"].get<int>());
+      // The per-frame uncertainty: best's combined sigma, else the frame's own.
+      const json* u = nullptr;
+      if (s.contains("uncertainty")) {
+        for (const char* key : {"bearing_sigma_deg", "frame_spread_sigma_deg"}) {
+          if (!u && s["uncertainty"].contains(key)) u = &s["uncertainty"][key];
+        }
+      }
+      if (u) {
+        std::printf(" %8s %7s", Fmt((*u)["median_deg"]).c_str(),
+                    Fmt(100.0 * (*u)["coverage_3_sigma"].get<double>(), 0).c_str());
+      } else {
+        std::printf(" %8s %7s", "-", "-");
+      }
+      std::printf(" %5d %5d\n", s["ambiguous"].get<int>(), s["unflagged_off_by_10_deg"].get<int>());
+    };
+    for (auto& [m, s] : r["summary"].items()) {
+      std::printf("%s  (%-42s %6s %9s %9s %6s %8s %7s %5s %5s)\n", m.c_str(), "group", "n",
+                  "median", "max", "<=3deg", "sigma", "3sig%", "ambig", "wrong");
+      row("all", s);
+      for (const char* part : {"by_distance", "by_light", "by_capture"}) {
+        if (!s.contains(part)) continue;
+        for (auto& [k, v] : s[part].items()) row(k, v);
+      }
+    }
+    return;
+  }
   if (exp == "return") {
     std::printf("%-8s %7s %8s %12s %12s %10s %10s\n", "method", "trials", "arrived", "median_m",
                 "p95_m", "bias_m", "spread_m");
@@ -253,6 +299,33 @@ int main(int argc, char** argv) {
       }
     } else if (a == "--manifest") {
       config.manifest = value();
+    } else if (a == "--illumination") {
+      const std::string v = value();
+      const auto mode = panoloc::core::ParseIlluminationMode(v);
+      if (!mode) Die("--illumination must be off, frame or running, got '" + v + "'");
+      config.runner.illumination.mode = *mode;
+    } else if (a == "--learn-at") {
+      config.learn_at.clear();
+      for (const std::string& item : Split(value())) {
+        const double n = ParseDouble(a, item);
+        if (!(n >= 0 && n < 1e6 && n == std::floor(n))) {
+          Die("--learn-at takes capture indices (whole numbers from 0), got '" + item + "'");
+        }
+        config.learn_at.push_back(static_cast<int>(n));
+      }
+      if (config.learn_at.empty()) Die("--learn-at needs at least one capture index");
+    } else if (a == "--yaw-step") {
+      config.yaw_step_deg = ParseDouble(a, value());
+      if (!(config.yaw_step_deg >= 0.1 && config.yaw_step_deg <= 360.0)) {
+        Die("--yaw-step must be in [0.1, 360] degrees");
+      }
+    } else if (a == "--light") {
+      config.light_spec = value();
+    } else if (a == "--vertical-fov") {
+      config.vertical_fov_deg = ParseDouble(a, value());
+      if (!(config.vertical_fov_deg > 0 && config.vertical_fov_deg <= 180)) {
+        Die("--vertical-fov must be in (0, 180] degrees");
+      }
     } else {
       Die("unknown option '" + a + "' (try --help)");
     }
@@ -261,6 +334,28 @@ int main(int argc, char** argv) {
     panoloc::eval::CheckMethods(config.methods);
   } catch (const std::exception& e) {
     Die(e.what());
+  }
+  // The output folder is checked before any work: a run must not end without its results.
+  {
+    std::error_code ec;
+    const std::filesystem::path out(config.out_dir);
+    if (std::filesystem::exists(out, ec) && !std::filesystem::is_directory(out, ec)) {
+      Die("--out " + config.out_dir + " is not a folder (it names a file)");
+    }
+    std::filesystem::create_directories(out, ec);
+    if (ec) Die("--out " + config.out_dir + ": cannot create the folder: " + ec.message());
+    const std::filesystem::path probe = out / (experiment + ".json.partial");
+    std::ofstream test(probe);
+    if (!test) Die("--out " + config.out_dir + ": cannot write there");
+    test.close();
+    std::filesystem::remove(probe, ec);
+  }
+  if (experiment != "panoset") {
+    if (!config.light_spec.empty() || config.learn_at != std::vector<int>{0} ||
+        config.vertical_fov_deg > 0 || config.yaw_step_deg != 5.0) {
+      Die("--learn-at, --yaw-step, --light and --vertical-fov are panoset options");
+    }
+    if (!config.manifest.empty()) Die("--manifest is a panoset option");
   }
   auto progress = [](const std::string& line) { std::fprintf(stderr, "  %s\n", line.c_str()); };
   json result;
@@ -281,10 +376,17 @@ int main(int argc, char** argv) {
   } catch (const std::exception& e) {
     Die(e.what());
   }
-  std::filesystem::create_directories(config.out_dir);
   const std::string json_path =
       (std::filesystem::path(config.out_dir) / (experiment + ".json")).string();
-  std::ofstream(json_path) << result.dump(1) << "\n";
+  {
+    std::ofstream json_out(json_path);
+    json_out << result.dump(1) << "\n";
+    json_out.close();
+    if (!json_out) {
+      std::fputs(result.dump(1).c_str(), stdout);
+      Die("cannot write " + json_path + " (the results are above, on standard output)");
+    }
+  }
   std::printf("wrote %s\n", json_path.c_str());
   PrintSummary(result);
   if (plot) {

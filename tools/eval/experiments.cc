@@ -15,6 +15,7 @@
 #include "core/appearance_model.h"
 #include "core/axial_parallax.h"
 #include "core/bearing_refinement.h"
+#include "core/bearing_uncertainty.h"
 #include "core/heading_filter.h"
 #include "core/mcl.h"
 #include "core/spot_depth.h"
@@ -85,6 +86,8 @@ struct Estimate {
   double confidence = 0.0;
   double sigma_deg = -1.0;        // the method's own uncertainty (best); < 0: none
   double frame_sigma_deg = -1.0;  // best: the last frame's refined-bearing sigma
+  // The last frame's own uncertainty (core::MeasureBearingUncertainty), both methods.
+  core::BearingUncertainty frame;
 };
 
 class OrientationMethod {
@@ -109,6 +112,7 @@ class PaperOrientation : public OrientationMethod {
     e.heading_deg = r.matches[0].heading_deg;
     e.snr = r.matches[0].snr;
     e.confidence = r.matches[0].confidence;
+    e.frame = r.matches[0].uncertainty;
     return e;
   }
 
@@ -183,6 +187,7 @@ class BestOrientation : public OrientationMethod {
     last_.snr = a.snr;
     last_.confidence = core::ConfidenceFromSnr(a.snr);
     last_.frame_sigma_deg = rb.sigma_deg;
+    last_.frame = core::MeasureBearingUncertainty(a, core::BearingUncertaintyOptions{});
     return last_;
   }
 
@@ -349,6 +354,12 @@ json HeadingSample(const std::string& method, const Estimate& e, double truth_de
   s["confidence"] = e.confidence;
   if (e.sigma_deg >= 0) s["sigma_deg"] = e.sigma_deg;
   if (e.frame_sigma_deg >= 0) s["frame_sigma_deg"] = e.frame_sigma_deg;
+  if (e.frame.valid) {
+    s["frame_spread_sigma_deg"] = e.frame.sigma_deg;
+    s["alternative_weight"] = e.frame.alternative_weight;
+    s["ambiguous"] = e.frame.ambiguous;
+    s["likely_flip"] = e.frame.likely_flip;
+  }
   return s;
 }
 
@@ -1132,62 +1143,34 @@ bool RenderEquirectangular(std::shared_ptr<const sim::World> world, double x, do
   return sim::SavePng(png_path, out, error);
 }
 
-json RunPanoset(const ExperimentConfig& config, const ProgressFn& progress) {
+struct HeadingSession::Impl {
+  Setup setup;
+  std::vector<std::unique_ptr<OrientationMethod>> methods;
+  ExperimentConfig config;
+};
+
+HeadingSession::HeadingSession(std::shared_ptr<const sim::World> world,
+                               const ExperimentConfig& config, sim::Pose2 learn_at,
+                               const ProgressFn& progress)
+    : impl_(std::make_unique<Impl>()) {
   CheckMethods(config.methods);
-  std::string manifest = config.manifest;
-  std::string source = "manifest";
-  if (manifest.empty()) {
-    // A synthetic set: 360-degree renderings of a room world at 5 capture points.
-    auto room = LoadWorld(config.world, "living_room");
-    const Eigen::Vector2d c = RoomCentre(*room);
-    const std::filesystem::path dir = std::filesystem::path(config.out_dir) / "panoset";
-    std::filesystem::create_directories(dir);
-    std::ofstream csv(dir / "manifest.csv");
-    csv << "image,x_m,y_m,yaw_deg\n";
-    const std::vector<Eigen::Vector2d> points = {
-        c, c + Eigen::Vector2d(0.5, 0), c + Eigen::Vector2d(0, 0.5), c + Eigen::Vector2d(-1.0, 0),
-        c + Eigen::Vector2d(0, -1.0)};
-    for (size_t i = 0; i < points.size(); ++i) {
-      const std::string name = "capture" + std::to_string(i) + ".png";
-      std::string err;
-      const double yaw_deg = 30.0 * i;
-      if (!RenderEquirectangular(room, points[i].x(), points[i].y(), 0.25, yaw_deg * kDeg, 2048,
-                                 (dir / name).string(), &err)) {
-        throw std::runtime_error("cannot write " + name + ": " + err);
-      }
-      csv << name << "," << points[i].x() << "," << points[i].y() << "," << yaw_deg << "\n";
-      if (progress) progress("rendered " + name);
-    }
-    csv.close();
-    manifest = (dir / "manifest.csv").string();
-    source = "synthetic from " + room->name;
+  impl_->config = config;
+  impl_->setup = CalibrateAndLearn(std::move(world), config, learn_at, progress);
+  impl_->methods = MakeAll(config, impl_->setup.spot);
+}
+
+HeadingSession::~HeadingSession() = default;
+
+sim::FakeRobot& HeadingSession::robot() { return impl_->setup.runner->robot(); }
+
+std::vector<json> HeadingSession::Query(sim::Pose2 pose) {
+  const auto est =
+      Observe(*impl_->setup.runner, pose, impl_->methods, 5, impl_->config.look_around_deg);
+  const double truth = core::WrapDeg((pose.heading - impl_->setup.spot_frame_heading) / kDeg);
+  std::vector<json> out;
+  for (size_t m = 0; m < impl_->methods.size(); ++m) {
+    out.push_back(HeadingSample(impl_->config.methods[m], est[m], truth));
   }
-  auto world = sim::LoadPanoramaSet(manifest);
-  if (world->captures.empty()) throw std::runtime_error(manifest + ": no captures");
-  const auto& learn_at = world->captures[0];
-  Setup s = CalibrateAndLearn(world, config, {learn_at.x_m, learn_at.y_m, 0.0}, progress);
-  auto methods = MakeAll(config, s.spot);
-  json out = Header("panoset", *world, config);
-  out["config"] = {{"manifest", manifest}, {"source", source}, {"learned_at", 0}};
-  out["samples"] = json::array();
-  const double yaw_step = config.quick ? 90.0 : 30.0;
-  for (size_t ci = 0; ci < world->captures.size(); ++ci) {
-    const auto& cap = world->captures[ci];
-    for (double yaw = 0; yaw < 360.0 - 1e-9; yaw += yaw_step) {
-      const sim::Pose2 pose{cap.x_m, cap.y_m, WrapRad(yaw * kDeg)};
-      const auto est = Observe(*s.runner, pose, methods, 5, config.look_around_deg);
-      const double truth = core::WrapDeg((pose.heading - s.spot_frame_heading) / kDeg);
-      for (size_t m = 0; m < methods.size(); ++m) {
-        json j = HeadingSample(config.methods[m], est[m], truth);
-        j["capture"] = ci;
-        j["distance_m"] = std::hypot(cap.x_m - learn_at.x_m, cap.y_m - learn_at.y_m);
-        out["samples"].push_back(j);
-      }
-    }
-    if (progress)
-      progress("capture " + std::to_string(ci + 1) + "/" + std::to_string(world->captures.size()));
-  }
-  for (const auto& m : config.methods) out["summary"][m] = SummariseErrors(out["samples"], m);
   return out;
 }
 

@@ -7,9 +7,11 @@
 #include <cstdint>
 #include <nlohmann/json.hpp>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "core/mcl.h"
+#include "sim/renderer.h"
 #include "tools/eval/runner.h"
 
 namespace panoloc::eval {
@@ -50,9 +52,16 @@ struct ExperimentConfig {
   // return, best: the rate of the recovery's fast likelihood average (core::MclOptions::
   // alpha_fast; core's default since stop 17, 0.1 before: docs/results.md).
   double alpha_fast = core::MclOptions{}.alpha_fast;
-  // panoset
-  std::string manifest;       // empty: a synthetic set rendered from `world`
-  std::string out_dir = ".";  // where a synthetic panorama set is written
+  // panoset (tools/eval/panoset.h)
+  std::string manifest;             // empty: a synthetic set rendered from `world`
+  std::string out_dir = ".";        // where a synthetic panorama set is written
+  std::vector<int> learn_at = {0};  // capture indices (manifest rows after the header, from 0)
+  double yaw_step_deg = 5.0;        // query headings at every capture point
+  // Light changes applied after learning, each one a pass over the queries (ParseLightList in
+  // tools/eval/panoset.h: "gain=G,gamma=Y,cast=R:G:B;...", "sweep", or a lighting_change name
+  // of the world); empty: the learning light only.
+  std::string light_spec;
+  double vertical_fov_deg = 0.0;  // a panorama that is not 2:1 needs it; 0: not given
   RunnerOptions runner;
 };
 
@@ -69,6 +78,25 @@ nlohmann::json RunPanoset(const ExperimentConfig& config, const ProgressFn& prog
 const std::vector<std::string>& KnownMethods();
 // Throws std::invalid_argument for an unknown method.
 void CheckMethods(const std::vector<std::string>& methods);
+
+// The heading methods learned at one place of a world, queried at others (panoset drives it;
+// tools/eval/panoset.h). Calibrates and learns on construction, in the world's light.
+class HeadingSession {
+ public:
+  HeadingSession(std::shared_ptr<const sim::World> world, const ExperimentConfig& config,
+                 sim::Pose2 learn_at, const ProgressFn& progress);
+  ~HeadingSession();
+  // Puts the robot at `pose` (a kidnapping), looks around and holds still as the heading
+  // experiments do; returns one sample per method (the heading experiments' sample keys:
+  // method, valid, true_deg, estimated_deg, error_deg, snr, confidence, sigma_deg, ...).
+  std::vector<nlohmann::json> Query(sim::Pose2 pose);
+  // The fake robot, for example to change its light after learning.
+  sim::FakeRobot& robot();
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
 
 // Writes an equirectangular 360-degree RGB image seen from (x, y) at camera height `z` in a room
 // world: width x width/2 pixels, centre column at world heading `yaw_rad`, columns to the right

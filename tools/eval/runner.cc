@@ -17,12 +17,14 @@ Runner::Runner(std::shared_ptr<const sim::World> world, const RunnerOptions& opt
                sim::Pose2 start)
     : world_(std::move(world)),
       options_(options),
-      robot_(std::make_unique<sim::FakeRobot>(world_, options.robot, start)) {
+      robot_(std::make_unique<sim::FakeRobot>(world_, options.robot, start)),
+      illumination_(options.illumination) {
   Step();
 }
 
 sim::SimFrame& Runner::Step() {
   last_ = robot_->Step();
+  illumination_.Normalize(&last_.image);
   return last_;
 }
 
@@ -33,8 +35,13 @@ core::CalibrationResult Runner::Calibrate() {
   while (!cmd.done) {
     robot_->SetCameraSetting(SettingFromIndex(cmd.camera_setting));
     robot_->SetHeadTarget(cmd.head_pan_target_rad, 0.0, 0.0);
-    const sim::SimFrame& f = Step();
-    cmd = proc.OnFrame(f.image, f.joints.head_pan);
+    // The auto-shutter scores frames as captured; the colour classes see normalised ones.
+    if (proc.ChoosingExposure()) {
+      last_ = robot_->Step();
+    } else {
+      Step();
+    }
+    cmd = proc.OnFrame(last_.image, last_.joints.head_pan);
   }
   robot_->SetCameraSetting(SettingFromIndex(cmd.camera_setting));
   table_ = proc.result().table;

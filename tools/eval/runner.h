@@ -12,6 +12,7 @@
 #include "core/calibration_procedure.h"
 #include "core/drift_correction.h"
 #include "core/goto_controller.h"
+#include "core/illumination.h"
 #include "core/localizer.h"
 #include "core/panorama_model.h"
 #include "core/scan_planner.h"
@@ -27,6 +28,9 @@ struct RunnerOptions {
   core::CalibrationOptions calibration;
   core::ScanOptions scan;
   core::GotoOptions go_to;
+  // Illumination normalisation of every frame before the colour table (core/illumination.h),
+  // after the auto-shutter: calibration, learning and localization see normalised frames.
+  core::IlluminationOptions illumination;
 };
 
 struct LearnedSpot {
@@ -100,6 +104,7 @@ class Runner {
   std::shared_ptr<const sim::World> world_;
   RunnerOptions options_;
   std::unique_ptr<sim::FakeRobot> robot_;
+  core::IlluminationNormalizer illumination_;
   sim::SimFrame last_;
   core::ColorTable table_;
   std::optional<core::DriftCorrectionOptions> drift_options_ = core::DriftCorrectionOptions{};

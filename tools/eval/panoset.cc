@@ -1,0 +1,551 @@
+#include "tools/eval/panoset.h"
+
+#include <Eigen/Core>
+#include <algorithm>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <numbers>
+#include <sstream>
+#include <stdexcept>
+
+#include "core/alignment.h"
+#include "sim/image_io.h"
+
+namespace panoloc::eval {
+namespace {
+
+using nlohmann::json;
+constexpr double kDeg = std::numbers::pi / 180.0;
+constexpr double kMaxPositionM = 1e4;
+constexpr double kMaxYawDeg = 720.0;
+constexpr int kMinWidth = 64, kMinHeight = 32;
+
+std::string Where(const std::string& path, int line) { return path + ":" + std::to_string(line); }
+
+// Splits one CSV line into fields (RFC 4180: a field in double quotes may hold commas, and ""
+// inside it is one quote). Returns false with a message on an unterminated quote.
+bool SplitCsv(const std::string& line, std::vector<std::string>* cells, std::string* error) {
+  cells->clear();
+  std::string cell;
+  bool quoted = false, was_quoted = false;
+  for (size_t i = 0; i < line.size(); ++i) {
+    const char c = line[i];
+    if (quoted) {
+      if (c == '"' && i + 1 < line.size() && line[i + 1] == '"') {
+        cell += '"';
+        ++i;
+      } else if (c == '"') {
+        quoted = false;
+      } else {
+        cell += c;
+      }
+    } else if (c == '"' && std::all_of(cell.begin(), cell.end(),
+                                       [](char x) { return x == ' ' || x == '\t'; })) {
+      cell.clear();
+      quoted = was_quoted = true;
+    } else if (c == ',') {
+      cells->push_back(was_quoted ? cell : std::string(cell));
+      cell.clear();
+      was_quoted = false;
+    } else {
+      cell += c;
+    }
+  }
+  if (quoted) {
+    *error = "a quoted field has no closing quote";
+    return false;
+  }
+  cells->push_back(cell);
+  for (std::string& s : *cells) {
+    const auto b = s.find_first_not_of(" \t\r");
+    const auto e = s.find_last_not_of(" \t\r");
+    s = b == std::string::npos ? "" : s.substr(b, e - b + 1);
+  }
+  return true;
+}
+
+bool ParseNumber(const std::string& s, double* out) {
+  if (s.empty()) return false;
+  std::istringstream in(s);
+  in.imbue(std::locale::classic());
+  in >> *out;
+  return in && in.peek() == std::char_traits<char>::eof();
+}
+
+// A JPEG ends with the EOI marker (FF D9), possibly followed by padding; libjpeg decodes a
+// truncated file with a warning and grey rows, so it is checked here.
+bool JpegIsComplete(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  in.seekg(0, std::ios::end);
+  const std::streamoff size = in.tellg();
+  const std::streamoff tail = std::min<std::streamoff>(size, 4096);
+  in.seekg(size - tail);
+  std::string bytes(static_cast<size_t>(tail), '\0');
+  in.read(bytes.data(), tail);
+  for (size_t i = bytes.size(); i-- > 1;) {
+    const auto b = static_cast<unsigned char>(bytes[i]);
+    if (b == 0xD9 && static_cast<unsigned char>(bytes[i - 1]) == 0xFF) return true;
+    if (b != 0x00 && b != 0xFF && b != '\n' && b != '\r') return false;
+  }
+  return false;
+}
+
+bool IsJpeg(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  unsigned char m[2] = {0, 0};
+  in.read(reinterpret_cast<char*>(m), 2);
+  return m[0] == 0xFF && m[1] == 0xD8;
+}
+
+struct Band {
+  const char* name;
+  double lo, hi;  // metres, (lo, hi]
+};
+constexpr Band kBands[] = {{"learn point", -1, 0.05},
+                           {"0-1 m", 0.05, 1.0},
+                           {"1-2 m", 1.0, 2.0},
+                           {"2-4 m", 2.0, 4.0},
+                           {"> 4 m", 4.0, 1e300}};
+
+double Median(std::vector<double> v) {
+  if (v.empty()) return 0.0;
+  std::sort(v.begin(), v.end());
+  const size_t n = v.size();
+  return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
+}
+
+// The share of samples whose |error| is within 3 x `key` (samples without it are skipped), and
+// the median of `key`.
+void Coverage(const std::vector<const json*>& samples, const std::string& key, json* out) {
+  std::vector<double> sigma;
+  int covered = 0;
+  for (const json* s : samples) {
+    if (!(*s)["valid"].get<bool>() || !s->contains(key)) continue;
+    const double sg = (*s)[key];
+    sigma.push_back(sg);
+    if (std::abs((*s)["error_deg"].get<double>()) <= 3.0 * sg) ++covered;
+  }
+  if (sigma.empty()) return;
+  (*out)["median_deg"] = Median(sigma);
+  (*out)["covered_by_3_sigma"] = covered;
+  (*out)["coverage_3_sigma"] = static_cast<double>(covered) / sigma.size();
+}
+
+// Errors, uncertainty and ambiguity of a group of samples of one method. The uncertainties:
+// `sigma_deg` (best: the heading fit's), `frame_spread_sigma_deg` (the last frame's
+// core::MeasureBearingUncertainty) and, for best, `bearing_sigma_deg`, both in quadrature.
+json Summarise(const std::vector<const json*>& samples) {
+  std::vector<double> err;
+  int invalid = 0, within3 = 0, ambiguous = 0, ambiguous_wrong = 0, confident_wrong = 0, flips = 0;
+  for (const json* s : samples) {
+    if (!(*s)["valid"].get<bool>()) {
+      ++invalid;
+      continue;
+    }
+    const double e = std::abs((*s)["error_deg"].get<double>());
+    err.push_back(e);
+    if (e <= 3.0) ++within3;
+    if (s->value("ambiguous", false)) {
+      ++ambiguous;
+      if (e > 10.0) ++ambiguous_wrong;
+    } else if (e > 10.0) {
+      ++confident_wrong;
+    }
+    if (s->value("likely_flip", false)) ++flips;
+  }
+  json out;
+  out["samples"] = err.size();
+  out["invalid"] = invalid;
+  out["median_abs_error_deg"] = Median(err);
+  out["max_abs_error_deg"] = err.empty() ? 0.0 : *std::max_element(err.begin(), err.end());
+  out["within_3_deg"] = within3;
+  for (const char* key : {"sigma_deg", "frame_spread_sigma_deg", "bearing_sigma_deg"}) {
+    json c;
+    Coverage(samples, key, &c);
+    if (!c.empty()) out["uncertainty"][key] = c;
+  }
+  out["ambiguous"] = ambiguous;
+  out["likely_flip"] = flips;
+  out["ambiguous_off_by_10_deg"] = ambiguous_wrong;
+  out["unflagged_off_by_10_deg"] = confident_wrong;
+  return out;
+}
+
+std::shared_ptr<const sim::World> LoadRoom(const std::string& name_or_path) {
+  const std::string name = name_or_path.empty() ? "living_room" : name_or_path;
+  if (name.find('/') != std::string::npos || name.find(".textproto") != std::string::npos) {
+    return sim::LoadWorldFile(name);
+  }
+  return sim::BuiltinWorld(name);
+}
+
+// A synthetic set: 360-degree renderings of a room world at 5 capture points.
+std::string RenderSyntheticSet(const ExperimentConfig& config, const ProgressFn& progress,
+                               std::string* source) {
+  auto room = LoadRoom(config.world);
+  const Eigen::Vector2d c = 0.5 * (room->min_corner() + room->max_corner());
+  const std::filesystem::path dir = std::filesystem::path(config.out_dir) / "panoset";
+  std::filesystem::create_directories(dir);
+  std::ofstream csv(dir / "manifest.csv");
+  csv << "image,x_m,y_m,yaw_deg\n";
+  const std::vector<Eigen::Vector2d> points = {
+      c, c + Eigen::Vector2d(0.5, 0), c + Eigen::Vector2d(0, 0.5), c + Eigen::Vector2d(-1.0, 0),
+      c + Eigen::Vector2d(0, -1.0)};
+  for (size_t i = 0; i < points.size(); ++i) {
+    const std::string name = "capture" + std::to_string(i) + ".png";
+    std::string err;
+    const double yaw_deg = 30.0 * i;
+    if (!RenderEquirectangular(room, points[i].x(), points[i].y(), 0.25, yaw_deg * kDeg, 2048,
+                               (dir / name).string(), &err)) {
+      throw std::runtime_error("cannot write " + name + ": " + err);
+    }
+    csv << name << "," << points[i].x() << "," << points[i].y() << "," << yaw_deg << "\n";
+    if (progress) progress("rendered " + name);
+  }
+  csv.close();
+  if (!csv) throw std::runtime_error("cannot write " + (dir / "manifest.csv").string());
+  *source = "synthetic from " + room->name;
+  return (dir / "manifest.csv").string();
+}
+
+}  // namespace
+
+std::shared_ptr<const sim::World> LoadPanoramaManifest(const std::string& path,
+                                                       double vertical_fov_deg) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw sim::WorldError(path + ": cannot open the panorama manifest");
+  auto world = std::make_shared<sim::World>();
+  world->kind = sim::World::Kind::kPanorama;
+  world->name = std::filesystem::path(path).stem().string();
+  const std::filesystem::path dir = std::filesystem::path(path).parent_path();
+  std::vector<std::string> errors;
+  std::string line;
+  int number = 0;
+  bool header = false;
+  while (std::getline(in, line)) {
+    ++number;
+    if (number == 1 && line.rfind("\xEF\xBB\xBF", 0) == 0) line = line.substr(3);
+    if (!line.empty() && line.back() == '\r') line.pop_back();
+    const auto first = line.find_first_not_of(" \t");
+    if (first == std::string::npos || line[first] == '#') continue;
+    const std::string where = Where(path, number) + ": ";
+    std::vector<std::string> cells;
+    std::string err;
+    if (!SplitCsv(line, &cells, &err)) {
+      errors.push_back(where + err);
+      continue;
+    }
+    if (!header) {
+      header = true;
+      if (cells != std::vector<std::string>{"image", "x_m", "y_m", "yaw_deg"}) {
+        throw sim::WorldError(where + "the header must be \"image,x_m,y_m,yaw_deg\", got \"" +
+                              line + "\"");
+      }
+      continue;
+    }
+    if (cells.size() != 4) {
+      errors.push_back(where + "expected 4 columns (image,x_m,y_m,yaw_deg), got " +
+                       std::to_string(cells.size()));
+      continue;
+    }
+    sim::PanoramaCapture cap;
+    double v[3];
+    static const char* kNames[] = {"x_m", "y_m", "yaw_deg"};
+    bool ok = true;
+    for (int k = 0; k < 3; ++k) {
+      const double limit = k < 2 ? kMaxPositionM : kMaxYawDeg;
+      if (!ParseNumber(cells[k + 1], &v[k]) || !std::isfinite(v[k])) {
+        errors.push_back(where + kNames[k] + ": not a number: \"" + cells[k + 1] + "\"");
+        ok = false;
+      } else if (std::abs(v[k]) > limit) {
+        std::ostringstream m;
+        m << where << kNames[k] << ": " << cells[k + 1] << " is out of range (at most " << limit
+          << (k < 2 ? " m" : " degrees") << " either way)";
+        errors.push_back(m.str());
+        ok = false;
+      }
+    }
+    if (cells[0].empty()) {
+      errors.push_back(where + "image: empty");
+      ok = false;
+    }
+    if (!ok) continue;
+    const std::filesystem::path image_path = std::filesystem::path(cells[0]).is_absolute()
+                                                 ? std::filesystem::path(cells[0])
+                                                 : dir / cells[0];
+    auto image = std::make_shared<sim::RgbImage>();
+    if (!sim::LoadImageFile(image_path.string(), image.get(), &err)) {
+      errors.push_back(where + "image: cannot load " + image_path.string() + ": " + err);
+      continue;
+    }
+    if (IsJpeg(image_path.string()) && !JpegIsComplete(image_path.string())) {
+      errors.push_back(where + "image: " + image_path.string() +
+                       " is truncated (no end-of-image marker)");
+      continue;
+    }
+    if (image->width < kMinWidth || image->height < kMinHeight) {
+      errors.push_back(where + "image: " + image_path.string() + " is " +
+                       std::to_string(image->width) + " x " + std::to_string(image->height) +
+                       ", smaller than " + std::to_string(kMinWidth) + " x " +
+                       std::to_string(kMinHeight));
+      continue;
+    }
+    // The renderer spans 360 degrees across and 360 * height / width degrees top to bottom
+    // (square pixels): 2:1 is the full sphere.
+    const double implied_fov = 360.0 * image->height / image->width;
+    if (image->width != 2 * image->height) {
+      std::ostringstream m;
+      m << where << "image: " << image_path.string() << " is " << image->width << " x "
+        << image->height << ", not 2:1 (a full sphere)";
+      if (vertical_fov_deg <= 0) {
+        m << "; give its vertical field of view (--vertical-fov; with square pixels it would "
+             "be "
+          << implied_fov << " degrees)";
+        errors.push_back(m.str());
+        continue;
+      }
+      if (std::abs(vertical_fov_deg - implied_fov) > 1.0 || implied_fov > 180.0) {
+        m << "; its square pixels span " << implied_fov << " degrees vertically, not the "
+          << vertical_fov_deg
+          << " given (only equirectangular images with square pixels, at "
+             "most 180 degrees, are supported)";
+        errors.push_back(m.str());
+        continue;
+      }
+    }
+    cap.image_path = image_path.string();
+    cap.x_m = v[0];
+    cap.y_m = v[1];
+    cap.yaw_rad = v[2] * kDeg;
+    cap.image = std::move(image);
+    world->captures.push_back(std::move(cap));
+  }
+  if (!header && errors.empty()) throw sim::WorldError(path + ": empty (no header line)");
+  if (!errors.empty()) {
+    std::string all;
+    for (const auto& e : errors) all += (all.empty() ? "" : "\n") + e;
+    throw sim::WorldError(all);
+  }
+  if (world->captures.empty()) throw sim::WorldError(path + ": no captures in the manifest");
+  return world;
+}
+
+sim::LightChange ParseLightChange(const std::string& spec, const sim::World* world) {
+  sim::LightChange l;
+  if (spec == "none" || spec.empty()) return l;
+  if (world) {
+    for (const auto& w : world->lighting_changes) {
+      if (w.name == spec) {
+        l.gain = w.gain;
+        l.gamma = w.gamma;
+        l.channel_gain = w.channel_gain;
+        return l;
+      }
+    }
+  }
+  if (spec == "warm") {
+    l.channel_gain = {1.1, 1.0, 0.9};
+    return l;
+  }
+  if (spec == "cool") {
+    l.channel_gain = {0.9, 1.0, 1.1};
+    return l;
+  }
+  std::stringstream ss(spec);
+  for (std::string item; std::getline(ss, item, ',');) {
+    const auto eq = item.find('=');
+    const std::string key = item.substr(0, eq);
+    const std::string value = eq == std::string::npos ? "" : item.substr(eq + 1);
+    double v = 0;
+    if (key == "gain" || key == "gamma") {
+      if (!ParseNumber(value, &v) || !(v > 0.05 && v < 20)) {
+        throw std::invalid_argument("light " + key + " must be a number in (0.05, 20), got \"" +
+                                    value + "\"");
+      }
+      (key == "gain" ? l.gain : l.gamma) = v;
+    } else if (key == "cast") {
+      std::stringstream cs(value);
+      std::string part;
+      for (int c = 0; c < 3; ++c) {
+        if (!std::getline(cs, part, ':') || !ParseNumber(part, &v) || !(v > 0.05 && v < 20)) {
+          throw std::invalid_argument(
+              "light cast must be R:G:B, three numbers in (0.05, 20), "
+              "got \"" +
+              value + "\"");
+        }
+        l.channel_gain[c] = v;
+      }
+      if (std::getline(cs, part, ':')) {
+        throw std::invalid_argument("light cast must be R:G:B, got \"" + value + "\"");
+      }
+    } else {
+      std::string names;
+      if (world) {
+        for (const auto& w : world->lighting_changes) names += ", " + w.name;
+      }
+      throw std::invalid_argument("unknown light \"" + spec +
+                                  "\" (gain=G, gamma=Y, cast=R:G:B, warm, cool" + names + ")");
+    }
+  }
+  return l;
+}
+
+std::vector<std::pair<std::string, sim::LightChange>> ParseLightList(const std::string& spec,
+                                                                     const sim::World* world) {
+  std::vector<std::string> items;
+  if (spec == "sweep") {
+    items = {"gain=0.7",
+             "gain=0.8",
+             "gain=1.2",
+             "gain=1.3",
+             "gamma=0.8",
+             "gamma=1.25",
+             "warm",
+             "cool",
+             "gain=0.7,gamma=1.25,cast=1.1:1:0.9",
+             "gain=1.3,gamma=0.8,cast=0.9:1:1.1"};
+  } else {
+    std::stringstream ss(spec);
+    for (std::string item; std::getline(ss, item, ';');) {
+      if (!item.empty()) items.push_back(item);
+    }
+  }
+  if (items.empty()) throw std::invalid_argument("--light needs at least one light change");
+  std::vector<std::pair<std::string, sim::LightChange>> out;
+  for (const auto& item : items) out.emplace_back(item, ParseLightChange(item, world));
+  return out;
+}
+
+json RunPanoset(const ExperimentConfig& config, const ProgressFn& progress) {
+  CheckMethods(config.methods);
+  if (!config.manifest.empty() && !config.world.empty()) {
+    throw std::invalid_argument(
+        "--world and --manifest both given: panoset uses either a manifest of photos or a room "
+        "world rendered into a synthetic set");
+  }
+  if (!(config.yaw_step_deg >= 0.1 && config.yaw_step_deg <= 360.0)) {
+    throw std::invalid_argument("--yaw-step must be in [0.1, 360] degrees");
+  }
+  std::string manifest = config.manifest;
+  std::string source = "manifest";
+  // The manifest and every image are checked before any work.
+  std::shared_ptr<const sim::World> world;
+  if (!manifest.empty()) world = LoadPanoramaManifest(manifest, config.vertical_fov_deg);
+  if (config.learn_at.empty()) throw std::invalid_argument("--learn-at needs a capture index");
+  if (!manifest.empty()) {
+    for (const int li : config.learn_at) {
+      if (li < 0 || li >= static_cast<int>(world->captures.size())) {
+        throw std::invalid_argument("--learn-at " + std::to_string(li) + ": " + manifest +
+                                    " has captures 0.." +
+                                    std::to_string(world->captures.size() - 1));
+      }
+    }
+  }
+  std::vector<std::pair<std::string, sim::LightChange>> lights = {{"as learned", {}}};
+  if (!config.light_spec.empty()) {
+    std::shared_ptr<const sim::World> named = world;
+    if (!named) named = LoadRoom(config.world);
+    for (auto& l : ParseLightList(config.light_spec, named.get())) lights.push_back(l);
+  }
+  if (manifest.empty()) {
+    manifest = RenderSyntheticSet(config, progress, &source);
+    world = LoadPanoramaManifest(manifest, 0.0);
+    for (const int li : config.learn_at) {
+      if (li < 0 || li >= static_cast<int>(world->captures.size())) {
+        throw std::invalid_argument("--learn-at " + std::to_string(li) +
+                                    ": the synthetic set has captures 0.." +
+                                    std::to_string(world->captures.size() - 1));
+      }
+    }
+  }
+  json out;
+  out["experiment"] = "panoset";
+  out["world"] = world->name;
+  out["seed"] = config.seed;
+  out["methods"] = config.methods;
+  out["axial_window_frames"] = config.axial_window_frames;
+  out["schema_version"] = 2;
+  out["config"] = {{"manifest", manifest},
+                   {"source", source},
+                   {"learned_at", config.learn_at},
+                   {"yaw_step_deg", config.quick ? 90.0 : config.yaw_step_deg},
+                   {"illumination", core::IlluminationModeName(config.runner.illumination.mode)}};
+  json captures = json::array();
+  for (const auto& c : world->captures) {
+    captures.push_back({{"image", std::filesystem::path(c.image_path).filename().string()},
+                        {"x_m", c.x_m},
+                        {"y_m", c.y_m},
+                        {"yaw_deg", c.yaw_rad / kDeg}});
+  }
+  out["captures"] = captures;
+  out["samples"] = json::array();
+  const double yaw_step = config.quick ? 90.0 : config.yaw_step_deg;
+  for (const int li : config.learn_at) {
+    const auto& learn = world->captures[li];
+    HeadingSession session(world, config, {learn.x_m, learn.y_m, 0.0}, progress);
+    for (const auto& [light_name, light] : lights) {
+      session.robot().SetLightChange(light);
+      for (size_t ci = 0; ci < world->captures.size(); ++ci) {
+        const auto& cap = world->captures[ci];
+        for (double yaw = 0; yaw < 360.0 - 1e-9; yaw += yaw_step) {
+          const sim::Pose2 pose{cap.x_m, cap.y_m, core::WrapRad(yaw * kDeg)};
+          for (json& j : session.Query(pose)) {
+            if (j.contains("sigma_deg") && j.contains("frame_spread_sigma_deg")) {
+              j["bearing_sigma_deg"] = std::hypot(j["sigma_deg"].get<double>(),
+                                                  j["frame_spread_sigma_deg"].get<double>());
+            }
+            j["learn_at"] = li;
+            j["capture"] = ci;
+            j["image"] = captures[ci]["image"];
+            j["x_m"] = cap.x_m;
+            j["y_m"] = cap.y_m;
+            j["yaw_deg"] = yaw;
+            j["distance_m"] = std::hypot(cap.x_m - learn.x_m, cap.y_m - learn.y_m);
+            j["light"] = light_name;
+            out["samples"].push_back(std::move(j));
+          }
+        }
+        if (progress) {
+          progress("learned at " + std::to_string(li) + ", light " + light_name + ": capture " +
+                   std::to_string(ci + 1) + "/" + std::to_string(world->captures.size()));
+        }
+      }
+    }
+    session.robot().SetLightChange({});
+  }
+  // Summaries: per method overall (every sample), and split by learn point, capture, distance
+  // band and light.
+  for (const auto& m : config.methods) {
+    std::vector<const json*> all;
+    std::map<std::string, std::vector<const json*>> by_capture, by_band, by_light;
+    for (const json& s : out["samples"]) {
+      if (s["method"] != m) continue;
+      all.push_back(&s);
+      const std::string lp = "learned at " + std::to_string(s["learn_at"].get<int>());
+      by_capture[lp + ", capture " + std::to_string(s["capture"].get<int>()) + " (" +
+                 s["image"].get<std::string>() + ")"]
+          .push_back(&s);
+      const double d = s["distance_m"];
+      for (const Band& b : kBands) {
+        if (d > b.lo && d <= b.hi) by_band[b.name].push_back(&s);
+      }
+      by_light[s["light"].get<std::string>()].push_back(&s);
+    }
+    json sm = Summarise(all);
+    for (const auto& [k, v] : by_capture) sm["by_capture"][k] = Summarise(v);
+    for (const Band& b : kBands) {
+      if (by_band.count(b.name)) sm["by_distance"][b.name] = Summarise(by_band[b.name]);
+    }
+    if (lights.size() > 1) {
+      for (const auto& [name, l] : lights) {
+        if (by_light.count(name)) sm["by_light"][name] = Summarise(by_light[name]);
+      }
+    }
+    out["summary"][m] = sm;
+  }
+  return out;
+}
+
+}  // namespace panoloc::eval

@@ -1,0 +1,180 @@
+#include "tools/eval/panoset.h"
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+#include <string>
+
+#include "sim/image_io.h"
+
+namespace panoloc::eval {
+namespace {
+
+using ::testing::HasSubstr;
+
+class PanosetManifestTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = std::filesystem::temp_directory_path() /
+           ("panoset_test_" +
+            std::string(::testing::UnitTest::GetInstance()->current_test_info()->name()));
+    std::filesystem::remove_all(dir_);
+    std::filesystem::create_directories(dir_);
+    Copy("lab.jpg");
+  }
+  void TearDown() override { std::filesystem::remove_all(dir_); }
+
+  void Copy(const std::string& name) {
+    std::filesystem::copy_file(std::filesystem::path(PANOLOC_TESTDATA_DIR) / "panoramas" / name,
+                               dir_ / name, std::filesystem::copy_options::overwrite_existing);
+  }
+  std::string Write(const std::string& name, const std::string& text) {
+    std::ofstream(dir_ / name, std::ios::binary) << text;
+    return (dir_ / name).string();
+  }
+  void WritePng(const std::string& name, int w, int h) {
+    sim::RgbImage img(w, h);
+    for (size_t i = 0; i < img.data.size(); ++i) img.data[i] = static_cast<uint8_t>(i * 7);
+    std::string err;
+    ASSERT_TRUE(sim::SavePng((dir_ / name).string(), img, &err)) << err;
+  }
+  // The message of the WorldError that loading `manifest` throws; empty when it loads.
+  std::string Error(const std::string& manifest, double vertical_fov = 0) {
+    try {
+      LoadPanoramaManifest(manifest, vertical_fov);
+    } catch (const sim::WorldError& e) {
+      return e.what();
+    }
+    return "";
+  }
+  std::filesystem::path dir_;
+};
+
+TEST_F(PanosetManifestTest, AcceptsAByteOrderMarkQuotedFieldsAndComments) {
+  const std::string m = Write("m.csv",
+                              "\xEF\xBB\xBFimage,x_m,y_m,yaw_deg\r\n"
+                              "# a comment\r\n"
+                              "\"lab.jpg\",\"1.5\",-2,30\r\n"
+                              "\n");
+  const auto world = LoadPanoramaManifest(m, 0);
+  ASSERT_EQ(world->captures.size(), 1u);
+  EXPECT_DOUBLE_EQ(world->captures[0].x_m, 1.5);
+  EXPECT_DOUBLE_EQ(world->captures[0].y_m, -2.0);
+  EXPECT_EQ(world->captures[0].image->width, 512);
+}
+
+TEST_F(PanosetManifestTest, AQuotedImageNameMayHoldACommaAndAQuote) {
+  std::filesystem::copy_file(dir_ / "lab.jpg", dir_ / "a,\"b.jpg");
+  const std::string m = Write("m.csv", "image,x_m,y_m,yaw_deg\n\"a,\"\"b.jpg\",0,0,0\n");
+  EXPECT_EQ(Error(m), "");
+}
+
+TEST_F(PanosetManifestTest, RefusesNumbersThatAreNotFiniteOrOutOfRangeNamingTheLine) {
+  const std::string m = Write("m.csv",
+                              "image,x_m,y_m,yaw_deg\n"
+                              "lab.jpg,0,0,1e300\n"
+                              "lab.jpg,nan,0,0\n"
+                              "lab.jpg,0,2e4,0\n"
+                              "lab.jpg,0,0,12abc\n");
+  const std::string e = Error(m);
+  EXPECT_THAT(e, HasSubstr("m.csv:2: yaw_deg: 1e300 is out of range"));
+  EXPECT_THAT(e, HasSubstr("m.csv:3: x_m: not a number"));
+  EXPECT_THAT(e, HasSubstr("m.csv:4: y_m: 2e4 is out of range"));
+  EXPECT_THAT(e, HasSubstr("m.csv:5: yaw_deg: not a number: \"12abc\""));
+}
+
+TEST_F(PanosetManifestTest, RefusesABadHeaderAnUnclosedQuoteAndAWrongColumnCount) {
+  EXPECT_THAT(Error(Write("h.csv", "img,x,y,yaw\nlab.jpg,0,0,0\n")),
+              HasSubstr("h.csv:1: the header must be \"image,x_m,y_m,yaw_deg\""));
+  const std::string e =
+      Error(Write("q.csv", "image,x_m,y_m,yaw_deg\n\"lab.jpg,0,0,0\nlab.jpg,0,0\n"));
+  EXPECT_THAT(e, HasSubstr("q.csv:2: a quoted field has no closing quote"));
+  EXPECT_THAT(e, HasSubstr("q.csv:3: expected 4 columns"));
+  EXPECT_THAT(Error(Write("e.csv", "")), HasSubstr("e.csv: empty"));
+  EXPECT_THAT(Error((dir_ / "missing.csv").string()), HasSubstr("cannot open"));
+}
+
+TEST_F(PanosetManifestTest, RefusesATruncatedJpeg) {
+  std::ifstream in(dir_ / "lab.jpg", std::ios::binary);
+  std::string bytes((std::istreambuf_iterator<char>(in)), {});
+  Write("cut.jpg", bytes.substr(0, bytes.size() / 2));
+  const std::string e = Error(Write("m.csv", "image,x_m,y_m,yaw_deg\ncut.jpg,0,0,0\n"));
+  EXPECT_THAT(e, HasSubstr("m.csv:2: image: "));
+  EXPECT_THAT(e, HasSubstr("truncated"));
+}
+
+TEST_F(PanosetManifestTest, RefusesATinyImageAndASquareOneUnlessItsVerticalFovIsGiven) {
+  WritePng("dot.png", 1, 1);
+  WritePng("square.png", 256, 256);
+  WritePng("band.png", 512, 128);
+  EXPECT_THAT(Error(Write("a.csv", "image,x_m,y_m,yaw_deg\ndot.png,0,0,0\n")),
+              HasSubstr("a.csv:2: image: " + (dir_ / "dot.png").string() +
+                        " is 1 x 1, smaller than 64 x 32"));
+  EXPECT_THAT(Error(Write("b.csv", "image,x_m,y_m,yaw_deg\nsquare.png,0,0,0\n")),
+              HasSubstr("not 2:1 (a full sphere); give its vertical field of view"));
+  // 1:1 with square pixels would span 360 degrees vertically: never a panorama.
+  EXPECT_THAT(Error(Write("c.csv", "image,x_m,y_m,yaw_deg\nsquare.png,0,0,0\n"), 90),
+              HasSubstr("span 360 degrees vertically"));
+  const std::string band = Write("d.csv", "image,x_m,y_m,yaw_deg\nband.png,0,0,0\n");
+  EXPECT_THAT(Error(band), HasSubstr("not 2:1"));
+  EXPECT_EQ(Error(band, 90), "");
+  EXPECT_THAT(Error(band, 60), HasSubstr("span 90 degrees vertically, not the 60 given"));
+}
+
+TEST_F(PanosetManifestTest, RunRefusesAWorldWithAManifestAndABadLearnPointBeforeAnyWork) {
+  ExperimentConfig c;
+  c.manifest = Write("m.csv", "image,x_m,y_m,yaw_deg\nlab.jpg,0,0,0\n");
+  c.world = "living_room";
+  EXPECT_THROW(
+      {
+        try {
+          RunPanoset(c, nullptr);
+        } catch (const std::invalid_argument& e) {
+          EXPECT_THAT(e.what(), HasSubstr("--world and --manifest"));
+          throw;
+        }
+      },
+      std::invalid_argument);
+  c.world.clear();
+  c.learn_at = {3};
+  try {
+    RunPanoset(c, nullptr);
+    ADD_FAILURE() << "a learn point beyond the manifest was accepted";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_THAT(e.what(), HasSubstr("--learn-at 3"));
+  }
+  c.learn_at = {0};
+  c.light_spec = "gain=0";
+  try {
+    RunPanoset(c, nullptr);
+    ADD_FAILURE() << "a zero gain was accepted";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_THAT(e.what(), HasSubstr("light gain"));
+  }
+}
+
+TEST(PanosetLightTest, ParsesChangesNamesAndTheSweep) {
+  const sim::LightChange l = ParseLightChange("gain=0.8,gamma=1.25,cast=1.1:1:0.9");
+  EXPECT_DOUBLE_EQ(l.gain, 0.8);
+  EXPECT_DOUBLE_EQ(l.gamma, 1.25);
+  EXPECT_DOUBLE_EQ(l.channel_gain[0], 1.1);
+  EXPECT_DOUBLE_EQ(l.channel_gain[2], 0.9);
+  EXPECT_DOUBLE_EQ(ParseLightChange("warm").channel_gain[0], 1.1);
+  EXPECT_EQ(ParseLightList("sweep").size(), 10u);
+  EXPECT_EQ(ParseLightList("gain=0.9;cool").size(), 2u);
+  EXPECT_THROW(ParseLightChange("cast=1:1"), std::invalid_argument);
+  EXPECT_THROW(ParseLightChange("brightness=2"), std::invalid_argument);
+  const auto world = sim::BuiltinWorld("living_room");
+  EXPECT_DOUBLE_EQ(ParseLightChange("evening", world.get()).gain, 0.7);
+  try {
+    ParseLightChange("dusk", world.get());
+    ADD_FAILURE();
+  } catch (const std::invalid_argument& e) {
+    EXPECT_THAT(e.what(), HasSubstr("evening, daylight"));
+  }
+}
+
+}  // namespace
+}  // namespace panoloc::eval
