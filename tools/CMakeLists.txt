@@ -10,7 +10,7 @@ if(TARGET panoloc_sim)
   # The plotting script sits next to the binary.
   configure_file(plot_eval.py ${CMAKE_CURRENT_BINARY_DIR}/plot_eval.py COPYONLY)
   panoloc_test(experiments_test LIBS panoloc_eval_lib)
-  panoloc_test(panoset_test LIBS panoloc_eval_lib)
+  panoloc_test(panoset_test LIBS panoloc_eval_lib TIMEOUT 600)
   if(TARGET panoset_test)
     target_compile_definitions(panoset_test PRIVATE
                                PANOLOC_TESTDATA_DIR="${PROJECT_SOURCE_DIR}/testdata")

@@ -155,6 +155,27 @@ TEST_F(PanosetManifestTest, RunRefusesAWorldWithAManifestAndABadLearnPointBefore
   }
 }
 
+// The whole pipeline on a real photo: learned in its own light, queried with the lamps dimmed
+// and a warm cast, with each frame normalised before the colour table.
+TEST_F(PanosetManifestTest, ARealPhotoKeepsItsBearingUnderAnotherLightWhenNormalised) {
+  ExperimentConfig c;
+  c.manifest = Write("m.csv", "image,x_m,y_m,yaw_deg\nlab.jpg,0,0,0\n");
+  c.methods = {"best"};
+  c.quick = true;  // 4 headings
+  c.out_dir = dir_.string();
+  c.light_spec = "gain=0.7,cast=1.1:1:0.9";
+  c.runner.illumination.mode = core::IlluminationOptions::Mode::kFrame;
+  const nlohmann::json r = RunPanoset(c, nullptr);
+  const auto& s = r["summary"]["best"]["by_light"]["gain=0.7,cast=1.1:1:0.9"];
+  EXPECT_EQ(s["samples"], 4);
+  EXPECT_LE(s["max_abs_error_deg"].get<double>(), 3.0) << s.dump();
+  for (const auto& sample : r["samples"]) {
+    EXPECT_EQ(sample["image"], "lab.jpg");
+    EXPECT_EQ(sample["distance_m"], 0.0);
+    EXPECT_TRUE(sample.contains("frame_spread_sigma_deg"));
+  }
+}
+
 TEST(PanosetLightTest, ParsesChangesNamesAndTheSweep) {
   const sim::LightChange l = ParseLightChange("gain=0.8,gamma=1.25,cast=1.1:1:0.9");
   EXPECT_DOUBLE_EQ(l.gain, 0.8);
