@@ -85,6 +85,30 @@ TEST(WorldTest, WallUStartsAtTheLeftEndSeenFromInsideForEitherOrientation) {
   EXPECT_DOUBLE_EQ(cw->wall_height_m, 2.5);  // the default
 }
 
+TEST(WorldTest, ParsesNamedLightingChangesWithDefaults) {
+  auto world = ParseWorldText(Room() +
+                                  "lighting_change { name: \"evening\" gain: 0.7 red_gain: 1.1 }\n"
+                                  "lighting_change { name: \"flat\" gamma: 0.8 }\n",
+                              "light.textproto");
+  ASSERT_EQ(world->lighting_changes.size(), 2u);
+  EXPECT_EQ(world->lighting_changes[0].name, "evening");
+  EXPECT_DOUBLE_EQ(world->lighting_changes[0].gain, 0.7);
+  EXPECT_DOUBLE_EQ(world->lighting_changes[0].gamma, 1.0);
+  EXPECT_DOUBLE_EQ(world->lighting_changes[0].channel_gain[0], 1.1);
+  EXPECT_DOUBLE_EQ(world->lighting_changes[0].channel_gain[2], 1.0);
+  EXPECT_DOUBLE_EQ(world->lighting_changes[1].gamma, 0.8);
+}
+
+TEST(WorldTest, ALightingChangeWithAZeroGainOrATakenNameIsAnError) {
+  const std::string error = ErrorOf(Room() +
+                                    "lighting_change { name: \"a\" gain: 0 }\n"
+                                    "lighting_change { name: \"a\" }\n");
+  EXPECT_THAT(error, HasSubstr("bad.textproto:10:"));
+  EXPECT_THAT(error, HasSubstr("gain"));
+  EXPECT_THAT(error, HasSubstr("must be in (0, 100)"));
+  EXPECT_THAT(error, HasSubstr("\"a\" is given twice"));
+}
+
 TEST(WorldTest, UnknownFieldIsAnErrorNamingFileLineAndField) {
   const std::string error = ErrorOf(Room("  wal { index: 0 }\n"), "living.textproto");
   EXPECT_THAT(error, HasSubstr("living.textproto:8:"));
