@@ -217,13 +217,12 @@ TEST(IlluminationTest, BearingOnARealPhotoSurvivesDimmedLampsAnotherGammaAndACas
   LearnedPhoto off(pano, M::kOff);
   EXPECT_LE(off.LargestError({}), 3.0) << "in the learning light";
   EXPECT_GT(off.LargestError(lights[0]), 10.0) << "dimmed lamps should break the paper's table";
-  for (const M mode : {M::kFrame, M::kRunning}) {
-    LearnedPhoto learned(pano, mode);
-    for (const Light& l : lights) {
-      EXPECT_LE(learned.LargestError(l), 3.0)
-          << IlluminationModeName(mode) << ": gain " << l.gain << " gamma " << l.gamma << " cast "
-          << l.cast[0] << ":" << l.cast[1] << ":" << l.cast[2];
-    }
+  // Each frame's own statistics follow a sudden change at once (the running average needs
+  // about its time constant, 30 frames, which a head sweep of 11 frames does not give).
+  LearnedPhoto learned(pano, M::kFrame);
+  for (const Light& l : lights) {
+    EXPECT_LE(learned.LargestError(l), 3.0) << "gain " << l.gain << " gamma " << l.gamma << " cast "
+                                            << l.cast[0] << ":" << l.cast[1] << ":" << l.cast[2];
   }
 }
 
