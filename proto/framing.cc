@@ -30,6 +30,8 @@ FrameDecoder::Result FrameDecoder::Feed(const uint8_t* data, size_t size, size_t
       if (prefix_bytes_ == 0) {
         length_ = 0;
         payload_.clear();
+        // Give back the room of a large frame rather than keep it for every later small one.
+        if (payload_.capacity() > 64 * 1024) std::string().swap(payload_);
       }
       const uint8_t b = data[i++];
       if (prefix_bytes_ == 9 && b > 1) {  // would overflow 64 bits
@@ -51,7 +53,6 @@ FrameDecoder::Result FrameDecoder::Feed(const uint8_t* data, size_t size, size_t
         failed_ = Result::kTooLarge;
         break;
       }
-      payload_.reserve(length_);
       if (length_ == 0) {
         in_prefix_ = true;
         *consumed = i;

@@ -14,7 +14,8 @@
 namespace panoloc::wire {
 
 // The largest payload accepted, bytes. Frames announcing more are refused before anything is
-// allocated for them.
+// allocated for them; a payload is stored as its bytes arrive, never reserved from the announced
+// length, so a peer that announces a large frame and sends little costs little.
 inline constexpr size_t kMaxFrameBytes = 1 << 20;
 
 // Appends the varint encoding of `value` to `out`.
@@ -43,6 +44,10 @@ class FrameDecoder {
   const std::string& payload() const { return payload_; }
   // The length the refused frame announced (after kTooLarge).
   uint64_t announced() const { return length_; }
+  // Changes the cap for frames whose length prefix has not been read yet (e.g. raised after a
+  // handshake, which is checked against a smaller cap).
+  void set_max_frame_bytes(size_t max_frame_bytes) { max_frame_bytes_ = max_frame_bytes; }
+  size_t max_frame_bytes() const { return max_frame_bytes_; }
 
  private:
   size_t max_frame_bytes_;

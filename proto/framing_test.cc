@@ -77,6 +77,33 @@ TEST(FramingTest, RefusesOversizedFrameFromThePrefixAlone) {
   EXPECT_EQ(r, FrameDecoder::Result::kTooLarge);
 }
 
+TEST(FramingTest, AnnouncedSizeIsNotReservedBeforeThePayloadArrives) {
+  FrameDecoder decoder(kMaxFrameBytes);
+  std::string bytes;
+  AppendVarint(kMaxFrameBytes, &bytes);  // the cap, announced ...
+  bytes += std::string(10, 'x');         // ... and 10 bytes sent
+  size_t used = 0;
+  EXPECT_EQ(decoder.Feed(reinterpret_cast<const uint8_t*>(bytes.data()), bytes.size(), &used),
+            FrameDecoder::Result::kNeedMore);
+  EXPECT_EQ(used, bytes.size());
+  EXPECT_LT(decoder.payload().capacity(), 4096u);
+}
+
+TEST(FramingTest, CapCanBeRaisedForLaterFrames) {
+  FrameDecoder decoder(16);
+  std::string bytes;
+  AppendVarint(100, &bytes);
+  size_t used = 0;
+  FrameDecoder small(16);
+  EXPECT_EQ(small.Feed(reinterpret_cast<const uint8_t*>(bytes.data()), bytes.size(), &used),
+            FrameDecoder::Result::kTooLarge);
+  decoder.set_max_frame_bytes(1000);
+  bytes += std::string(100, 'y');
+  EXPECT_EQ(decoder.Feed(reinterpret_cast<const uint8_t*>(bytes.data()), bytes.size(), &used),
+            FrameDecoder::Result::kFrame);
+  EXPECT_EQ(decoder.payload(), std::string(100, 'y'));
+}
+
 TEST(FramingTest, AcceptsFrameOfExactlyTheCap) {
   std::string stream;
   AppendVarint(kMaxFrameBytes, &stream);
