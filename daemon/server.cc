@@ -1,5 +1,7 @@
 #include "daemon/server.h"
 
+#include <google/protobuf/stubs/logging.h>
+
 #include <algorithm>
 #include <boost/asio/ip/address.hpp>
 #include <boost/asio/post.hpp>
@@ -7,6 +9,7 @@
 #include <boost/asio/write.hpp>
 #include <deque>
 #include <iostream>
+#include <mutex>
 #include <sstream>
 
 namespace panoloc::daemon {
@@ -60,7 +63,42 @@ std::string UnknownBodyDescription(const proto::Request& request) {
   return unknown.field_count() ? "field " + out.str() : "no body";
 }
 
+// At most kLogBurst protobuf lines per kLogWindow; the rest are counted and summarised.
+constexpr int kLogBurst = 5;
+constexpr auto kLogWindow = std::chrono::seconds(10);
+
+void ProtobufLogHandler(google::protobuf::LogLevel level, const char* filename, int line,
+                        const std::string& message) {
+  static std::mutex mu;
+  static std::chrono::steady_clock::time_point window_start;
+  static int in_window = 0;
+  static uint64_t suppressed = 0;
+  std::lock_guard<std::mutex> lock(mu);
+  const auto now = std::chrono::steady_clock::now();
+  if (now - window_start >= kLogWindow) {
+    if (suppressed > 0) {
+      std::cerr << "panolocd: protobuf: " << suppressed << " more messages suppressed\n";
+    }
+    window_start = now;
+    in_window = 0;
+    suppressed = 0;
+  }
+  if (++in_window > kLogBurst) {
+    ++suppressed;
+    return;
+  }
+  static const char* const kLevels[] = {"info", "warning", "error", "fatal"};
+  const int index = std::clamp(static_cast<int>(level), 0, 3);
+  std::cerr << "panolocd: protobuf " << kLevels[index] << ": " << message << " (" << filename << ":"
+            << line << ")\n";
+}
+
 }  // namespace
+
+void InstallProtobufLogHandler() {
+  static std::once_flag once;
+  std::call_once(once, [] { google::protobuf::SetLogHandler(&ProtobufLogHandler); });
+}
 
 std::string ServerOptions::Validate() const {
   if (address.empty()) return "server.address must not be empty";
@@ -69,6 +107,12 @@ std::string ServerOptions::Validate() const {
   if (max_queued_replies < 1) return "server.max_queued_replies must be >= 1";
   if (max_in_flight < 1) return "server.max_in_flight must be >= 1";
   if (max_sessions < 1) return "server.max_sessions must be >= 1";
+  if (max_sessions_per_peer < 1) return "server.max_sessions_per_peer must be >= 1";
+  if (max_pending < 1) return "server.max_pending must be >= 1";
+  if (max_queued_bytes < 1) return "server.max_queued_bytes must be >= 1";
+  if (max_hello_frame_bytes < 64) return "server.max_hello_frame_bytes must be >= 64";
+  if (idle_timeout.count() <= 0) return "server.idle_timeout must be > 0";
+  if (accept_backoff.count() < 0) return "server.accept_backoff must be >= 0";
   if (handshake_timeout.count() <= 0) return "server.handshake_timeout must be > 0";
   if (require_token && token.empty()) return "server.require_token is set but the token is empty";
   return {};
@@ -77,15 +121,39 @@ std::string ServerOptions::Validate() const {
 // One client connection. Lives on the server's io thread only.
 class Session : public std::enable_shared_from_this<Session> {
  public:
-  Session(Server* server, tcp::socket socket, uint64_t id)
+  Session(Server* server, tcp::socket socket, uint64_t id, std::string peer)
       : server_(server),
         socket_(std::move(socket)),
         timer_(server->io_),
-        decoder_(server->options_.max_frame_bytes),
-        id_(id) {}
+        decoder_(
+            std::min(server->options_.max_hello_frame_bytes, server->options_.max_frame_bytes)),
+        id_(id),
+        peer_(std::move(peer)),
+        last_activity_(std::chrono::steady_clock::now()) {}
 
   uint64_t id() const { return id_; }
   bool handshaken() const { return handshaken_; }
+  bool closed() const { return closed_; }
+  // Handshaken, and neither closing nor closed: counts against the session limits.
+  bool active() const { return handshaken_ && !released_ && !closed_ && !closing_; }
+  const std::string& peer() const { return peer_; }
+  size_t in_flight() const { return in_flight_; }
+  std::chrono::steady_clock::time_point last_activity() const { return last_activity_; }
+
+  // Closes the session to make room for another, telling the client why.
+  // With `now` it closes at once (the server needs the file descriptor back).
+  void Evict(const std::string& why, bool now) {
+    server_->sessions_evicted_++;
+    if (handshaken_ && !released_) {
+      released_ = true;  // its place is free now, while its last reply is written
+      server_->handshaken_sessions_--;
+    }
+    if (now || writing_ || !queue_.empty() || closing_) {
+      Close();  // it has not collected what it has; no point in queueing more
+      return;
+    }
+    SendReply(MakeReply(0, proto::Status::RESOURCE_EXHAUSTED, why), /*close_after=*/true);
+  }
   bool Wants(proto::SubscribeRequest::Topic topic) const {
     return std::find(topics_.begin(), topics_.end(), topic) != topics_.end();
   }
@@ -106,7 +174,12 @@ class Session : public std::enable_shared_from_this<Session> {
   void Close() {
     if (closed_) return;
     closed_ = true;
-    if (handshaken_) server_->handshaken_sessions_--;
+    if (!handshaken_) {
+      server_->pending_sessions_--;
+    } else if (!released_) {
+      server_->handshaken_sessions_--;
+    }
+    AddQueuedBytes(-static_cast<int64_t>(queued_bytes_));
     error_code ec;
     timer_.cancel();
     socket_.shutdown(tcp::socket::shutdown_both, ec);
@@ -121,13 +194,11 @@ class Session : public std::enable_shared_from_this<Session> {
     *env.mutable_reply() = reply;
     Outgoing out;
     out.bytes = wire::EncodeFrame(env);
+    out.size = static_cast<int64_t>(out.bytes.size());
+    AddQueuedBytes(out.size);
     queue_.push_back(std::move(out));
     if (close_after) closing_ = true;
-    if (++queued_replies_ > server_->options_.max_queued_replies) {
-      std::cerr << "panolocd: session " << id_ << " does not read its replies; closing it\n";
-      Close();
-      return;
-    }
+    ++queued_replies_;
     DoWrite();
   }
 
@@ -138,17 +209,29 @@ class Session : public std::enable_shared_from_this<Session> {
     out.droppable = droppable;
     out.event = event;
     out.event.set_sequence(++event_sequence_);
-    if (droppable && queued_droppable_ >= server_->options_.max_queued_events) {
-      // Drop the oldest droppable event that is not being written.
+    out.size = static_cast<int64_t>(out.event.ByteSizeLong()) + 16;
+    // Drop the oldest droppable events not being written while over the count or byte bound.
+    while (droppable &&
+           (queued_droppable_ >= server_->options_.max_queued_events ||
+            queued_bytes_ + static_cast<size_t>(out.size) > server_->options_.max_queued_bytes)) {
+      bool dropped = false;
       for (size_t i = writing_ ? batch_ : 0; i < queue_.size(); ++i) {
         if (queue_[i].is_event && queue_[i].droppable) {
+          AddQueuedBytes(-queue_[i].size);
           queue_.erase(queue_.begin() + static_cast<std::ptrdiff_t>(i));
           --queued_droppable_;
+          dropped = true;
           break;
         }
       }
+      if (!dropped) break;
+    }
+    if (droppable &&
+        queued_bytes_ + static_cast<size_t>(out.size) > server_->options_.max_queued_bytes) {
+      return;  // replies fill the queue: this event is skipped (the next one's `dropped` says so)
     }
     if (droppable) ++queued_droppable_;
+    AddQueuedBytes(out.size);
     queue_.push_back(std::move(out));
     DoWrite();
   }
@@ -187,34 +270,80 @@ class Session : public std::enable_shared_from_this<Session> {
     bool is_event = false;
     bool droppable = false;
     proto::Event event;  // serialized when written, with the drop count filled in
+    int64_t size = 0;    // bytes counted against max_queued_bytes (events: an estimate)
   };
 
+  void AddQueuedBytes(int64_t n) {
+    queued_bytes_ = static_cast<size_t>(static_cast<int64_t>(queued_bytes_) + n);
+    server_->queued_bytes_ += n;
+  }
+
+  // Reading pauses while the client has this much to collect (it resumes as replies are
+  // written), so that pipelined requests cannot make the queue grow without bound.
+  bool Paused() const {
+    const ServerOptions& o = server_->options_;
+    return in_flight_ >= o.max_in_flight || queued_replies_ >= o.max_queued_replies ||
+           queued_bytes_ >= o.max_queued_bytes;
+  }
+
+  void MaybeResume() {
+    if (!reading_ && !closed_ && !closing_ && !Paused()) ProcessInput();
+  }
+
+  // The idle timer of a handshaken session.
+  void ArmIdleTimer(std::chrono::steady_clock::duration after) {
+    auto self = shared_from_this();
+    timer_.expires_after(after);
+    timer_.async_wait([self](const error_code& ec) {
+      if (ec || self->closed_ || self->closing_) return;
+      const auto timeout = self->server_->options_.idle_timeout;
+      const auto idle = std::chrono::steady_clock::now() - self->last_activity_;
+      if (!self->topics_.empty() || self->in_flight_ > 0 || idle < timeout) {
+        self->ArmIdleTimer(idle < timeout ? timeout - idle : timeout);
+        return;
+      }
+      self->SendReply(MakeReply(0, proto::Status::DEADLINE_EXCEEDED,
+                                "idle for " + std::to_string(timeout.count()) +
+                                    " ms without a request or subscription; closing"),
+                      /*close_after=*/true);
+    });
+  }
+
   void DoRead() {
-    if (closed_ || closing_) return;
+    if (closed_ || closing_ || reading_ || Paused()) return;
+    reading_ = true;
     auto self = shared_from_this();
     socket_.async_read_some(asio::buffer(read_buffer_),
                             [self](const error_code& ec, size_t n) { self->OnRead(ec, n); });
   }
 
   void OnRead(const error_code& ec, size_t n) {
+    reading_ = false;
     if (closed_) return;
     if (ec) {  // EOF or reset: the client went away
       Close();
       return;
     }
-    const uint8_t* data = read_buffer_.data();
-    size_t left = n;
-    while (left > 0 && !closing_ && !closed_) {
+    input_pos_ = 0;
+    input_len_ = n;
+    ProcessInput();
+  }
+
+  // Decodes and handles what was read, up to where reading pauses; reads more once all of it
+  // is used.
+  void ProcessInput() {
+    while (input_pos_ < input_len_ && !closing_ && !closed_ && !Paused()) {
       size_t used = 0;
-      const auto result = decoder_.Feed(data, left, &used);
-      data += used;
-      left -= used;
+      const auto result =
+          decoder_.Feed(read_buffer_.data() + input_pos_, input_len_ - input_pos_, &used);
+      input_pos_ += used;
       if (result == wire::FrameDecoder::Result::kFrame) {
         HandleFrame(decoder_.payload());
       } else if (result == wire::FrameDecoder::Result::kTooLarge) {
         std::ostringstream msg;
         msg << "frame of " << decoder_.announced() << " bytes exceeds the limit of "
-            << server_->options_.max_frame_bytes << " bytes";
+            << decoder_.max_frame_bytes() << " bytes"
+            << (handshaken_ ? "" : " before the handshake");
         SendReply(MakeReply(0, proto::Status::RESOURCE_EXHAUSTED, msg.str()), true);
         return;
       } else if (result == wire::FrameDecoder::Result::kBadPrefix) {
@@ -224,7 +353,7 @@ class Session : public std::enable_shared_from_this<Session> {
         return;
       }
     }
-    DoRead();
+    if (input_pos_ >= input_len_) DoRead();
   }
 
   void HandleFrame(const std::string& payload) {
@@ -247,6 +376,7 @@ class Session : public std::enable_shared_from_this<Session> {
 
   void HandleRequest(const proto::Request& request) {
     const uint64_t rid = request.id();
+    last_activity_ = std::chrono::steady_clock::now();
     if (!handshaken_) {
       if (request.body_case() != proto::Request::kHello) {
         SendReply(MakeReply(rid, proto::Status::UNAUTHENTICATED,
@@ -325,16 +455,19 @@ class Session : public std::enable_shared_from_this<Session> {
         return;
       }
     }
-    if (server_->handshaken_sessions_.load() >= server_->options_.max_sessions) {
-      SendReply(MakeReply(rid, proto::Status::RESOURCE_EXHAUSTED,
-                          "too many sessions (limit " +
-                              std::to_string(server_->options_.max_sessions) + ")"),
-                true);
+    if (!server_->MakeRoomFor(peer_, /*close_now=*/false)) {
+      SendReply(
+          MakeReply(rid, proto::Status::RESOURCE_EXHAUSTED,
+                    "too many sessions (limit " + std::to_string(server_->options_.max_sessions) +
+                        ", every one with a request in flight)"),
+          true);
       return;
     }
     handshaken_ = true;
     server_->handshaken_sessions_++;
-    timer_.cancel();
+    server_->pending_sessions_--;
+    decoder_.set_max_frame_bytes(server_->options_.max_frame_bytes);
+    ArmIdleTimer(server_->options_.idle_timeout);
     proto::Reply reply = OkReply(rid);
     auto* hr = reply.mutable_hello();
     hr->set_api_major(kApiMajor);
@@ -352,6 +485,7 @@ class Session : public std::enable_shared_from_this<Session> {
           static_cast<uint32_t>(server_->handshaken_sessions_.load()));
     }
     SendReply(reply);
+    MaybeResume();
   }
 
   void DoWrite() {
@@ -393,10 +527,12 @@ class Session : public std::enable_shared_from_this<Session> {
       const Outgoing& out = queue_.front();
       if (out.is_event && out.droppable) --queued_droppable_;
       if (!out.is_event) --queued_replies_;
+      AddQueuedBytes(-out.size);
       queue_.pop_front();
     }
     batch_ = 0;
     DoWrite();
+    MaybeResume();
   }
 
   Server* server_;
@@ -404,8 +540,15 @@ class Session : public std::enable_shared_from_this<Session> {
   asio::steady_timer timer_;
   wire::FrameDecoder decoder_;
   uint64_t id_;
-  std::array<uint8_t, 64 * 1024> read_buffer_;
+  std::string peer_;                                     // the client's address
+  std::chrono::steady_clock::time_point last_activity_;  // the last request (or the connect)
+  std::array<uint8_t, 16 * 1024> read_buffer_;
+  size_t input_pos_ = 0;  // read_buffer_[input_pos_, input_len_) is read but not decoded yet
+  size_t input_len_ = 0;
+  bool reading_ = false;
+  size_t queued_bytes_ = 0;
   bool handshaken_ = false;
+  bool released_ = false;  // evicted: no longer counted as a session
   bool closing_ = false;
   bool closed_ = false;
   bool lingering_ = false;
@@ -424,12 +567,13 @@ class Session : public std::enable_shared_from_this<Session> {
 };
 
 Server::Server(asio::io_context& io, ServerOptions options, Service* service)
-    : io_(io), options_(std::move(options)), service_(service), acceptor_(io) {}
+    : io_(io), options_(std::move(options)), service_(service), acceptor_(io), accept_timer_(io) {}
 
 Server::~Server() = default;
 
 std::string Server::Start() {
   if (std::string err = options_.Validate(); !err.empty()) return err;
+  InstallProtobufLogHandler();
   error_code ec;
   tcp::resolver resolver(io_);
   auto endpoints = resolver.resolve(options_.address, std::to_string(options_.port),
@@ -457,19 +601,77 @@ std::string Server::Start() {
 
 void Server::DoAccept() {
   acceptor_.async_accept([this](const error_code& ec, tcp::socket socket) {
-    if (stopped_) return;
-    if (!ec) {
-      error_code ignored;
-      socket.set_option(tcp::no_delay(true), ignored);
-      const uint64_t id = next_session_id_++;
-      auto session = std::make_shared<Session>(this, std::move(socket), id);
-      sessions_[id] = session;
-      session->Start();
-    } else if (ec == asio::error::operation_aborted) {
+    if (stopped_ || ec == asio::error::operation_aborted) return;
+    if (ec) {
+      // Out of file descriptors (or memory): free one by closing the oldest connection that
+      // has not handshaken (else the session idle the longest), and retry after a pause rather
+      // than at once, which would spin on the same error.
+      const uint64_t n = ++accept_errors_;
+      if (n <= 3 || n % 1000 == 0) {
+        std::cerr << "panolocd: accept failed (" << ec.message() << "), " << n
+                  << " times so far; retrying in " << options_.accept_backoff.count() << " ms\n";
+      }
+      if (!EvictOldestPending()) MakeRoomFor("", /*close_now=*/true);
+      accept_timer_.expires_after(options_.accept_backoff);
+      accept_timer_.async_wait([this](const error_code& ec) {
+        if (!ec && !stopped_) DoAccept();
+      });
       return;
     }
+    error_code ignored;
+    socket.set_option(tcp::no_delay(true), ignored);
+    const tcp::endpoint remote = socket.remote_endpoint(ignored);
+    std::string peer = ignored ? std::string("unknown") : remote.address().to_string();
+    if (pending_sessions_.load() >= options_.max_pending) EvictOldestPending();
+    const uint64_t id = next_session_id_++;
+    auto session = std::make_shared<Session>(this, std::move(socket), id, std::move(peer));
+    sessions_[id] = session;
+    pending_sessions_++;
+    session->Start();
     DoAccept();
   });
+}
+
+bool Server::EvictOldestPending() {
+  for (auto& [id, session] : sessions_) {  // ordered by id: the oldest first
+    if (!session->handshaken() && !session->closed()) {
+      auto keep = session;
+      keep->Close();
+      sessions_evicted_++;
+      return true;
+    }
+  }
+  return false;
+}
+
+bool Server::MakeRoomFor(const std::string& peer, bool close_now) {
+  size_t from_peer = 0;
+  for (auto& [id, session] : sessions_) {
+    if (session->active() && session->peer() == peer) ++from_peer;
+  }
+  boost::system::error_code ec;
+  const auto address = asio::ip::make_address(peer, ec);
+  const bool limited =
+      !peer.empty() && (options_.limit_loopback_peers || ec || !address.is_loopback());
+  const bool peer_full = limited && from_peer >= options_.max_sessions_per_peer;
+  const bool full = handshaken_sessions_.load() >= options_.max_sessions;
+  if (!peer_full && !full && !peer.empty()) return true;
+  // Close the session idle the longest: of this peer when it is at its own limit, else of all.
+  std::shared_ptr<Session> victim;
+  for (auto& [id, session] : sessions_) {
+    if (!session->active() || session->in_flight() > 0) continue;
+    if (peer_full && session->peer() != peer) continue;
+    if (!victim || session->last_activity() < victim->last_activity()) victim = session;
+  }
+  if (!victim) return false;
+  const std::string limit =
+      peer_full ? "the limit of " + std::to_string(options_.max_sessions_per_peer) +
+                      " sessions from " + peer
+                : "the limit of " + std::to_string(options_.max_sessions) + " sessions";
+  victim->Evict("closed to make room for a new session: " + limit +
+                    " was reached and this session was idle the longest",
+                close_now);
+  return true;
 }
 
 void Server::Stop() {
@@ -477,6 +679,7 @@ void Server::Stop() {
   stopped_ = true;
   error_code ec;
   acceptor_.close(ec);
+  accept_timer_.cancel();
   auto sessions = sessions_;  // Close() removes from the map
   for (auto& [id, session] : sessions) session->Close();
   sessions_.clear();

@@ -4,6 +4,7 @@
 #include <atomic>
 #include <boost/asio/io_context.hpp>
 #include <boost/asio/ip/tcp.hpp>
+#include <boost/asio/steady_timer.hpp>
 #include <chrono>
 #include <cstdint>
 #include <map>
@@ -24,16 +25,37 @@ struct ServerOptions {
   std::string token;                  // the daemon's token; checked whenever a client sends one
   bool require_token = false;         // refuse a Hello without the right token
   size_t max_frame_bytes = wire::kMaxFrameBytes;
-  size_t max_queued_events = 256;    // per session; beyond, the oldest droppable event goes
-  size_t max_queued_replies = 1024;  // per session; beyond, the session is closed
-  size_t max_in_flight = 64;         // requests per session awaiting a reply
-  size_t max_sessions = 32;
+  // Frames before the handshake (a Hello is a few dozen bytes).
+  size_t max_hello_frame_bytes = 4096;
+  size_t max_queued_events = 256;  // per session; beyond, the oldest droppable event goes
+  // Per session: at this many queued replies, or queued reply bytes, or requests in flight, the
+  // server stops reading the session's requests until its replies are written.
+  size_t max_queued_replies = 1024;
+  size_t max_queued_bytes = 1 << 20;
+  size_t max_in_flight = 64;  // requests per session awaiting a reply
+  // Handshaken sessions. When full, a new Hello closes the session idle the longest (that has no
+  // request in flight); a peer address at its own limit closes its own longest idle instead.
+  size_t max_sessions = 64;
+  size_t max_sessions_per_peer = 16;  // addresses beyond loopback (see limit_loopback_peers)
+  bool limit_loopback_peers = false;  // also apply max_sessions_per_peer to loopback clients
+  // Connections not handshaken yet; beyond, the oldest of them is closed.
+  size_t max_pending = 64;
   std::chrono::milliseconds handshake_timeout{10000};
+  // A handshaken session without subscriptions or requests in flight that sends nothing for this
+  // long is closed.
+  std::chrono::milliseconds idle_timeout{600000};
+  // Pause of the accept loop after a failed accept (e.g. out of file descriptors).
+  std::chrono::milliseconds accept_backoff{100};
   // Empty when valid, otherwise a message naming the field.
   std::string Validate() const;
 };
 
 class Session;
+
+// Routes protobuf's own log lines (e.g. about a string that is not UTF-8 in a peer's frame) to
+// stderr with a "panolocd: protobuf" prefix, at most a few per 10 s with a count of the rest, so
+// that a hostile peer cannot flood the journal. Idempotent; Server::Start calls it.
+void InstallProtobufLogHandler();
 
 // The TCP front of panolocd: accepts connections, runs the handshake, frames messages, routes
 // requests to a Service and events to subscribed sessions. Runs on one io_context thread;
@@ -63,12 +85,24 @@ class Server : public EventSink {
   size_t session_count() const { return handshaken_sessions_.load(); }
   // Events not delivered because the server's own backlog was full (thread-safe).
   uint64_t events_dropped() const { return events_dropped_.load(); }
+  // Connections not handshaken yet, failed accepts, sessions closed to make room, bytes queued
+  // for writing over all sessions (thread-safe).
+  size_t pending_count() const { return pending_sessions_.load(); }
+  uint64_t accept_errors() const { return accept_errors_.load(); }
+  uint64_t sessions_evicted() const { return sessions_evicted_.load(); }
+  int64_t queued_bytes() const { return queued_bytes_.load(); }
 
  private:
   friend class Session;
   void DoAccept();
   void Fanout(const proto::Event& event, uint64_t owner_session);
   void RemoveSession(uint64_t id);
+  // Closes the oldest connection not handshaken yet; false when there is none.
+  bool EvictOldestPending();
+  // Makes room for a new session of `peer`: true when there is room (possibly after closing
+  // the longest idle session), false when every session is busy. An empty `peer` closes the
+  // longest idle session whatever the count; `close_now` closes it without a last reply.
+  bool MakeRoomFor(const std::string& peer, bool close_now);
 
   boost::asio::io_context& io_;
   ServerOptions options_;
@@ -81,6 +115,11 @@ class Server : public EventSink {
   std::atomic<size_t> handshaken_sessions_{0};
   std::atomic<int64_t> pending_events_{0};
   std::atomic<uint64_t> events_dropped_{0};
+  std::atomic<size_t> pending_sessions_{0};
+  std::atomic<uint64_t> accept_errors_{0};
+  std::atomic<uint64_t> sessions_evicted_{0};
+  std::atomic<int64_t> queued_bytes_{0};
+  boost::asio::steady_timer accept_timer_;
   bool stopped_ = false;
 };
 

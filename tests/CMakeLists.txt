@@ -34,3 +34,6 @@ add_subdirectory(${PROJECT_SOURCE_DIR}/bridge ${PROJECT_BINARY_DIR}/bridge)
 
 # Configure options, install rules, the Debian package and systemd notification (deploy/).
 include(${PROJECT_SOURCE_DIR}/deploy/tests.cmake)
+
+# The server under hostile clients: the limits of docs/protocol.md, with a fake engine.
+panoloc_test(server_limits_test LIBS panoloc_daemon_net panoloc_client TIMEOUT 120)
