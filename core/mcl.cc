@@ -108,7 +108,8 @@ std::string MclOptions::Validate() const {
 
 std::string MapBounds::Validate() const {
   std::ostringstream err;
-  if (!(min.allFinite() && max.allFinite() && min.x() < max.x() && min.y() < max.y())) {
+  if (!(min.allFinite() && max.allFinite() && (max - min).allFinite() && min.x() < max.x() &&
+        min.y() < max.y())) {
     err << "bounds must have min < max in x and y, got min (" << min.x() << ", " << min.y()
         << ") max (" << max.x() << ", " << max.y() << ")";
   }
@@ -207,7 +208,9 @@ inline void MonteCarloLocalizer::Lookup(const Prepared& m, double x, double y, d
                                         double* var_a) const {
   const double dx = x - m.sx, dy = y - m.sy;
   const double d = std::sqrt(dx * dx + dy * dy);
-  const double u = std::clamp((d - m.d_min) * m.inv_step, 0.0, kTableSize - 1.000001);
+  const double raw = (d - m.d_min) * m.inv_step;
+  // NaN (a distance that overflowed) goes to the first entry: it must never become an index.
+  const double u = raw > 0.0 ? std::min(raw, kTableSize - 1.000001) : 0.0;
   const int k = static_cast<int>(u);
   const double f = u - k;
   const double* llc = &tables_[m.table];

@@ -22,6 +22,7 @@ add_library(panoloc_daemon STATIC
   config.cc
   engine.cc
   position_estimator.cc
+  request_checks.cc
   sim_robot.cc
   link_robot.cc
   recorder.cc

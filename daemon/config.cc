@@ -3,10 +3,14 @@
 #include <google/protobuf/io/tokenizer.h>
 #include <google/protobuf/text_format.h>
 
+#include <boost/asio/io_context.hpp>
 #include <boost/asio/ip/address.hpp>
+#include <boost/asio/ip/tcp.hpp>
+#include <filesystem>
 #include <fstream>
 #include <sstream>
 
+#include "daemon/request_checks.h"
 #include "proto/config.pb.h"
 
 namespace panoloc::daemon {
@@ -63,10 +67,19 @@ std::string ParseListenAddress(const std::string& text, std::string* address, ui
 }
 
 bool IsLoopbackAddress(const std::string& address) {
-  if (address == "localhost") return true;
   boost::system::error_code ec;
   const auto a = boost::asio::ip::make_address(address, ec);
-  return !ec && a.is_loopback();
+  if (!ec) return a.is_loopback();
+  // A name (even "localhost") is loopback only when everything it resolves to is: /etc/hosts
+  // may say otherwise.
+  boost::asio::io_context io;
+  boost::asio::ip::tcp::resolver resolver(io);
+  const auto results = resolver.resolve(address, "", ec);
+  if (ec || results.empty()) return false;
+  for (const auto& r : results) {
+    if (!r.endpoint().address().is_loopback()) return false;
+  }
+  return true;
 }
 
 std::string ApplyConfigText(const std::string& text, const std::string& filename,
@@ -79,6 +92,7 @@ std::string ApplyConfigText(const std::string& text, const std::string& filename
     return errors.text().empty() ? filename + ": cannot parse" : errors.text();
   }
   const std::string where = filename + ": ";
+  if (std::string e = CheckValueRanges(config); !e.empty()) return where + e;
   if (config.has_listen()) {
     if (auto e = ParseListenAddress(config.listen(), &s->server.address, &s->server.port);
         !e.empty()) {
@@ -212,6 +226,13 @@ std::string ApplyConfigText(const std::string& text, const std::string& filename
 }
 
 std::string LoadConfigFile(const std::string& path, DaemonSettings* settings) {
+  std::error_code ec;
+  if (!std::filesystem::is_regular_file(path, ec)) {
+    return "config file '" + path + "' is not a regular file";
+  }
+  if (std::filesystem::file_size(path, ec) > (1u << 20)) {
+    return "config file '" + path + "' is larger than 1 MiB";
+  }
   std::ifstream in(path);
   if (!in) return "cannot read config file '" + path + "'";
   std::ostringstream text;

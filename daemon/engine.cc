@@ -1148,6 +1148,7 @@ void Engine::LearnStep(const RobotFrame& frame) {
   learn_offset_rad_ = g.ref_offset_rad;
   if (!map_offset_rad_) map_offset_rad_ = g.ref_offset_rad;
   if (std::string err = ReloadSpots(); !err.empty()) {
+    (void)store_->ForgetSpot(spot.name);  // a learn that fails stores nothing
     return FinishGoal(proto::GoalInfo::ABORTED, err);
   }
   *g.result.mutable_spot() = ToSpotInfo(spot);

@@ -1,5 +1,7 @@
 // panolocd: the panoloc daemon (docs/daemon.md).
 
+#include <sys/stat.h>
+
 #include <boost/asio/io_context.hpp>
 #include <boost/asio/signal_set.hpp>
 #include <boost/asio/steady_timer.hpp>
@@ -13,6 +15,7 @@
 #include "daemon/engine.h"
 #include "daemon/link_robot.h"
 #include "daemon/recorder.h"
+#include "daemon/request_checks.h"
 #include "daemon/server.h"
 #include "daemon/systemd_notify.h"
 #include "daemon/token.h"
@@ -76,7 +79,7 @@ int main(int argc, char** argv) {
       "store recorded frames as JPEG of this quality 1..100 (default: lossless YCbCr 4:4:4)")(
       "config", po::value<std::string>(),
       "configuration file, protobuf text format (proto/config.proto); flags override it")(
-      "seed", po::value<uint32_t>(), "seed of the fake robot's noise");
+      "seed", po::value<int64_t>(), "seed of the fake robot's noise, 0..4294967295");
   po::options_description hidden;
   hidden.add_options()("command", po::value<std::vector<std::string>>(), "command");
   po::options_description all;
@@ -138,7 +141,13 @@ int main(int argc, char** argv) {
   if (vm.count("robot")) settings.robot = vm["robot"].as<std::string>();
   if (vm.count("realtime")) settings.engine.realtime = true;
   if (vm.count("require-token")) settings.server.require_token = true;
-  if (vm.count("seed")) settings.sim.seed = vm["seed"].as<uint32_t>();
+  if (vm.count("seed")) {
+    const int64_t seed = vm["seed"].as<int64_t>();
+    if (seed < 0 || seed > 0xFFFFFFFFll) {
+      return Usage("--seed " + std::to_string(seed) + " is out of range 0..4294967295");
+    }
+    settings.sim.seed = static_cast<uint32_t>(seed);
+  }
   const bool external_robot = daemon::IsExternalRobotSpec(settings.robot);
   if (!external_robot) {
     if (auto e = daemon::ParseRobotSpec(settings.robot, &settings.sim); !e.empty()) return Usage(e);
@@ -148,8 +157,18 @@ int main(int argc, char** argv) {
   }
   if (!daemon::IsLoopbackAddress(settings.server.address)) settings.server.require_token = true;
 
-  // Data directory, token, store.
+  // Data directory (private, one daemon at a time), token, store.
+  ::umask(077);  // the store, its journal and the token: owner only
   std::string error;
+  if (auto e = daemon::SecureDataDir(settings.data_dir); !e.empty()) {
+    std::cerr << "panolocd: " << e << "\n";
+    return kExitStartup;
+  }
+  auto data_dir_lock = daemon::DataDirLock::Acquire(settings.data_dir, &error);
+  if (!data_dir_lock) {
+    std::cerr << "panolocd: " << error << "\n";
+    return kExitStartup;
+  }
   settings.server.token = daemon::LoadOrCreateToken(settings.data_dir, &error);
   if (settings.server.token.empty()) {
     std::cerr << "panolocd: " << error << "\n";
@@ -179,7 +198,9 @@ int main(int argc, char** argv) {
   boost::asio::io_context io;
   daemon::Server server(io, settings.server, nullptr);
   daemon::Engine engine(settings.engine, std::move(robot), std::move(store).value(), &server);
-  server.set_service(&engine);
+  daemon::CheckedService checked(&engine,
+                                 settings.data_dir);  // range checks in front of the engine
+  server.set_service(&checked);
   if (auto e = engine.Start(); !e.empty()) {
     std::cerr << "panolocd: " << e << "\n";
     return kExitStartup;

@@ -41,6 +41,25 @@ Status CheckFinite(double v, const std::string& field) {
   return OkStatus();
 }
 
+// A coordinate in metres: finite and within kMaxCoordinateM of the origin.
+Status CheckCoordinate(double v, const std::string& field) {
+  if (Status s = CheckFinite(v, field); !s.ok()) return s;
+  if (std::abs(v) > kMaxCoordinateM) {
+    return InvalidArgumentError(field + " is " + Num(v) + " m; expected within +-" +
+                                Num(kMaxCoordinateM) + " m of the origin");
+  }
+  return OkStatus();
+}
+
+// A heading in radians: finite and at most one turn either way.
+Status CheckHeading(double v, const std::string& field) {
+  if (Status s = CheckFinite(v, field); !s.ok()) return s;
+  if (std::abs(v) > kMaxHeadingRad) {
+    return InvalidArgumentError(field + " is " + Num(v) + " rad; expected within +-2 pi");
+  }
+  return OkStatus();
+}
+
 Status CheckCamera(int gain, int shutter, const std::string& prefix) {
   if (gain < 0 || gain > 2) {
     return InvalidArgumentError(prefix + ".gain is " + std::to_string(gain) + "; expected 0..2");
@@ -55,9 +74,9 @@ Status CheckCamera(int gain, int shutter, const std::string& prefix) {
 Status CheckSpotFields(const std::string& name, double x, double y, double heading,
                        double self_confidence, const std::string& prefix) {
   if (Status s = ValidateName(name, (prefix + ".name").c_str()); !s.ok()) return s;
-  if (Status s = CheckFinite(x, prefix + ".x_m"); !s.ok()) return s;
-  if (Status s = CheckFinite(y, prefix + ".y_m"); !s.ok()) return s;
-  if (Status s = CheckFinite(heading, prefix + ".heading_reference_rad"); !s.ok()) return s;
+  if (Status s = CheckCoordinate(x, prefix + ".x_m"); !s.ok()) return s;
+  if (Status s = CheckCoordinate(y, prefix + ".y_m"); !s.ok()) return s;
+  if (Status s = CheckHeading(heading, prefix + ".heading_reference_rad"); !s.ok()) return s;
   if (!(self_confidence > 0.0 && self_confidence <= 1.0)) {
     return InvalidArgumentError(prefix + ".self_confidence is " + Num(self_confidence) +
                                 "; expected (0, 1]");
@@ -85,9 +104,9 @@ Status CheckTargetFields(const std::string& name, const std::vector<SpotConfiden
     }
   }
   if (pose) {
-    if (Status s = CheckFinite(pose->x_m, prefix + ".pose.x_m"); !s.ok()) return s;
-    if (Status s = CheckFinite(pose->y_m, prefix + ".pose.y_m"); !s.ok()) return s;
-    if (Status s = CheckFinite(pose->heading_rad, prefix + ".pose.heading_rad"); !s.ok()) {
+    if (Status s = CheckCoordinate(pose->x_m, prefix + ".pose.x_m"); !s.ok()) return s;
+    if (Status s = CheckCoordinate(pose->y_m, prefix + ".pose.y_m"); !s.ok()) return s;
+    if (Status s = CheckHeading(pose->heading_rad, prefix + ".pose.heading_rad"); !s.ok()) {
       return s;
     }
   }
@@ -101,8 +120,8 @@ Status CheckTargetFields(const std::string& name, const std::vector<SpotConfiden
     if (i > 0 && views[i - 1].bin == v.bin) {
       return InvalidArgumentError(prefix + ".views lists bin " + std::to_string(v.bin) + " twice");
     }
-    if (Status s = CheckFinite(v.x_m, field + ".x_m"); !s.ok()) return s;
-    if (Status s = CheckFinite(v.y_m, field + ".y_m"); !s.ok()) return s;
+    if (Status s = CheckCoordinate(v.x_m, field + ".x_m"); !s.ok()) return s;
+    if (Status s = CheckCoordinate(v.y_m, field + ".y_m"); !s.ok()) return s;
     if (v.count <= 0) {
       return InvalidArgumentError(field + ".count is " + std::to_string(v.count) +
                                   "; expected > 0");

@@ -1,5 +1,7 @@
 #include "storage/model_store.h"
 
+#include <fcntl.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -287,14 +289,26 @@ StatusOr<std::unique_ptr<ModelStore>> ModelStore::Open(const std::string& path,
   if (!options.create_if_missing && ::access(path.c_str(), F_OK) != 0) {
     return NotFoundError("no database '" + path + "'");
   }
+  // SQLite would take an empty file for a new database and initialise it: a library truncated
+  // by a failing disk or a mistaken `> models.db` would silently become an empty one.
+  if (struct stat st{}; ::stat(path.c_str(), &st) == 0) {
+    if (!S_ISREG(st.st_mode)) return FailedPreconditionError("'" + path + "' is not a file");
+    if (st.st_size == 0) {
+      return DataLossError("'" + path +
+                           "' is empty (0 bytes), not a panoloc database; refusing to initialise "
+                           "it. Restore it from a backup, or delete it to start an empty library");
+    }
+  }
   int flags = SQLITE_OPEN_READWRITE | SQLITE_OPEN_NOMUTEX;
   if (options.create_if_missing) flags |= SQLITE_OPEN_CREATE;
   StatusOr<Database> db = Database::Open(path, flags);
   if (!db.ok()) return db.status();
   sqlite3_busy_timeout(db->get(), std::max(0, options.busy_timeout_ms));
   PANOLOC_RETURN_IF_ERROR(Prepare(&*db, path));
-  return std::unique_ptr<ModelStore>(
+  std::unique_ptr<ModelStore> store(
       new ModelStore(path, options, std::make_unique<Database>(std::move(*db))));
+  store->MakeReserve();
+  return store;
 }
 
 Status ModelStore::Hook(std::string_view point) const {
@@ -497,6 +511,29 @@ Status ModelStore::RenameRow(const char* table, const char* what, const std::str
 
 Status ModelStore::ForgetRow(const char* table, const char* what, const std::string& name,
                              bool is_spot) {
+  Status s = ForgetRowOnce(table, what, name, is_spot);
+  // A full disk (SQLite reports it as an internal error): give the reserve up and try again.
+  if (s.code == StatusCode::kInternal && ::unlink(reserve_path().c_str()) == 0) {
+    std::fprintf(stderr, "panoloc: %s; deleted the reserve file %s to free space and retrying\n",
+                 s.message.c_str(), reserve_path().c_str());
+    s = ForgetRowOnce(table, what, name, is_spot);
+  }
+  return s;
+}
+
+void ModelStore::MakeReserve() {
+  if (options_.reserve_bytes == 0 || ::access(reserve_path().c_str(), F_OK) == 0) return;
+  const std::string tmp = reserve_path() + ".tmp";
+  const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0600);
+  if (fd < 0) return;
+  const bool ok =
+      ::posix_fallocate(fd, 0, static_cast<off_t>(options_.reserve_bytes)) == 0 && ::fsync(fd) == 0;
+  ::close(fd);
+  if (!ok || ::rename(tmp.c_str(), reserve_path().c_str()) != 0) ::unlink(tmp.c_str());
+}
+
+Status ModelStore::ForgetRowOnce(const char* table, const char* what, const std::string& name,
+                                 bool is_spot) {
   std::lock_guard<std::mutex> lock(mu_);
   StatusOr<Transaction> txn = Transaction::Begin(db_.get());
   if (!txn.ok()) return txn.status();

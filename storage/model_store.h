@@ -49,6 +49,10 @@ class ModelStore {
     // "RenameSpot", ...), and by ExportSpot with "ExportSpot:before_rename" once the temporary
     // file is complete. A non-OK result aborts the operation (rolled back) and is returned.
     std::function<Status(std::string_view point)> fault_hook_for_testing;
+    // Bytes kept in a reserve file next to the database (`path`.reserve) so that forgetting
+    // works on a full disk: when a forget fails, the reserve is deleted and the forget retried
+    // (docs/storage.md, "Full disk"). The reserve is made again when the store opens. 0: none.
+    size_t reserve_bytes = size_t{2} << 20;
   };
 
   // Opens or creates the database at `path`. Errors: kNotFound (missing and not
@@ -86,8 +90,9 @@ class ModelStore {
   // `new_name`). Renaming to the same name is a no-op. Targets' confidences for the spot follow
   // the new name (in the same transaction).
   Status RenameSpot(const std::string& old_name, const std::string& new_name);
-  // kNotFound. Works on a corrupt row too. The spot's confidence is removed from every target
-  // (in the same transaction), so a later spot of the same name is not mistaken for it.
+  // kNotFound. Works on a corrupt row too, and on a full disk (see Options::reserve_bytes). The
+  // spot's confidence is removed from every target (in the same transaction), so a later spot of
+  // the same name is not mistaken for it.
   Status ForgetSpot(const std::string& name);
 
   // --- Targets. Same rules as for spots.
@@ -127,6 +132,10 @@ class ModelStore {
   Status RenameRow(const char* table, const char* what, const std::string& old_name,
                    const std::string& new_name, bool is_spot);
   Status ForgetRow(const char* table, const char* what, const std::string& name, bool is_spot);
+  Status ForgetRowOnce(const char* table, const char* what, const std::string& name, bool is_spot);
+  // Creates the reserve file when it is missing (best effort: a full disk leaves it missing).
+  void MakeReserve();
+  std::string reserve_path() const { return path_ + ".reserve"; }
 
   const std::string path_;
   const Options options_;

@@ -16,6 +16,12 @@
 
 namespace panoloc::storage {
 
+// Physical ranges of stored and requested values (docs/security.md, "Range checks"). A home or
+// an office fits in a square of 2 km: coordinates beyond are a typing error or an attack, and a
+// filter spread over them would lose its precision (or overflow).
+inline constexpr double kMaxCoordinateM = 1000.0;                   // |x|, |y| in metres, map frame
+inline constexpr double kMaxHeadingRad = 6.283185307179586 + 1e-9;  // |heading| <= 2 pi
+
 // A camera setting of the robot: the ERS-7 has 3 gains x 3 shutter speeds, index 0..2 each
 // (1 = middle). Same meaning as sim::CameraSetting.
 struct CameraSetting {

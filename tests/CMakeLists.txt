@@ -35,5 +35,21 @@ add_subdirectory(${PROJECT_SOURCE_DIR}/bridge ${PROJECT_BINARY_DIR}/bridge)
 # Configure options, install rules, the Debian package and systemd notification (deploy/).
 include(${PROJECT_SOURCE_DIR}/deploy/tests.cmake)
 
+# Range checks at the boundaries (requests, stored records, spot files, the filter's bounds).
+find_package(SQLite3 REQUIRED)
+panoloc_test(range_checks_test LIBS panoloc_daemon panoloc_storage SQLite::SQLite3)
+
 # The server under hostile clients: the limits of docs/protocol.md, with a fake engine.
 panoloc_test(server_limits_test LIBS panoloc_daemon_net panoloc_client TIMEOUT 120)
+
+# The real panolocd against hostile requests and a damaged or shared data directory.
+if(TARGET panolocd)
+  panoloc_test(daemon_security_test LIBS panoloc_client panoloc_storage SQLite::SQLite3
+               TIMEOUT 120 LABELS integration)
+  target_compile_definitions(daemon_security_test PRIVATE PANOLOCD_PATH="$<TARGET_FILE:panolocd>")
+  add_dependencies(daemon_security_test panolocd)
+endif()
+
+# A full disk (a small tmpfs; skipped where it cannot be mounted).
+panoloc_test(disk_full_test LIBS panoloc_storage TIMEOUT 60)
+
