@@ -113,6 +113,7 @@ std::string ServerOptions::Validate() const {
   if (max_hello_frame_bytes < 64) return "server.max_hello_frame_bytes must be >= 64";
   if (idle_timeout.count() <= 0) return "server.idle_timeout must be > 0";
   if (accept_backoff.count() < 0) return "server.accept_backoff must be >= 0";
+  if (max_wrong_tokens < 1) return "server.max_wrong_tokens must be >= 1";
   if (handshake_timeout.count() <= 0) return "server.handshake_timeout must be > 0";
   if (require_token && token.empty()) return "server.require_token is set but the token is empty";
   return {};
@@ -443,6 +444,14 @@ class Session : public std::enable_shared_from_this<Session> {
       return;
     }
     const std::string& expected = server_->options_.token;
+    if (const auto left = server_->TokenBlockLeft(peer_); left.count() > 0) {
+      const auto seconds = std::chrono::ceil<std::chrono::seconds>(left).count();
+      SendReply(MakeReply(rid, proto::Status::UNAUTHENTICATED,
+                          "too many wrong tokens from " + peer_ + "; try again in " +
+                              std::to_string(seconds) + " s"),
+                true);
+      return;
+    }
     if (!hello.token().empty() || server_->options_.require_token) {
       if (hello.token().empty()) {
         SendReply(MakeReply(rid, proto::Status::UNAUTHENTICATED,
@@ -451,6 +460,7 @@ class Session : public std::enable_shared_from_this<Session> {
         return;
       }
       if (expected.empty() || !TokenEquals(hello.token(), expected)) {
+        server_->NoteWrongToken(peer_);
         SendReply(MakeReply(rid, proto::Status::UNAUTHENTICATED, "wrong token"), true);
         return;
       }
@@ -672,6 +682,34 @@ bool Server::MakeRoomFor(const std::string& peer, bool close_now) {
                     " was reached and this session was idle the longest",
                 close_now);
   return true;
+}
+
+void Server::NoteWrongToken(const std::string& peer) {
+  const auto now = std::chrono::steady_clock::now();
+  if (wrong_tokens_.size() >= 4096 && !wrong_tokens_.count(peer)) {
+    // Forget the addresses whose window is over; failing that, the whole table (an attacker
+    // with that many addresses is not slowed by a table anyway).
+    std::erase_if(wrong_tokens_,
+                  [&](const auto& e) { return now - e.second.first >= options_.token_block; });
+    if (wrong_tokens_.size() >= 4096) wrong_tokens_.clear();
+  }
+  WrongTokens& w = wrong_tokens_[peer];
+  if (w.count == 0 || now - w.first >= options_.token_block) w = {0, now};
+  if (++w.count == options_.max_wrong_tokens) {
+    std::cerr << "panolocd: " << w.count << " wrong tokens from " << peer << "; refusing it for "
+              << options_.token_block.count() / 1000 << " s\n";
+  }
+}
+
+std::chrono::steady_clock::duration Server::TokenBlockLeft(const std::string& peer) {
+  const auto it = wrong_tokens_.find(peer);
+  if (it == wrong_tokens_.end() || it->second.count < options_.max_wrong_tokens) return {};
+  const auto left = it->second.first + options_.token_block - std::chrono::steady_clock::now();
+  if (left.count() <= 0) {
+    wrong_tokens_.erase(it);
+    return {};
+  }
+  return left;
 }
 
 void Server::Stop() {

@@ -44,6 +44,10 @@ struct ServerOptions {
   // A handshaken session without subscriptions or requests in flight that sends nothing for this
   // long is closed.
   std::chrono::milliseconds idle_timeout{600000};
+  // After this many wrong tokens from one address within token_block, every Hello from it is
+  // refused for token_block.
+  int max_wrong_tokens = 5;
+  std::chrono::milliseconds token_block{60000};
   // Pause of the accept loop after a failed accept (e.g. out of file descriptors).
   std::chrono::milliseconds accept_backoff{100};
   // Empty when valid, otherwise a message naming the field.
@@ -103,6 +107,14 @@ class Server : public EventSink {
   // the longest idle session), false when every session is busy. An empty `peer` closes the
   // longest idle session whatever the count; `close_now` closes it without a last reply.
   bool MakeRoomFor(const std::string& peer, bool close_now);
+  // Wrong tokens per peer address: counts one; says whether (and how long) `peer` is refused.
+  void NoteWrongToken(const std::string& peer);
+  std::chrono::steady_clock::duration TokenBlockLeft(const std::string& peer);
+  struct WrongTokens {
+    int count = 0;
+    std::chrono::steady_clock::time_point first;
+  };
+  std::map<std::string, WrongTokens> wrong_tokens_;
 
   boost::asio::io_context& io_;
   ServerOptions options_;

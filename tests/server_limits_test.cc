@@ -399,6 +399,29 @@ TEST_F(ServerLimitsTest, OnePeerAtItsLimitClosesItsOwnIdleSession) {
   EXPECT_EQ(server_->session_count(), 2u);
 }
 
+TEST_F(ServerLimitsTest, WrongTokensFromOneAddressAreRateLimited) {
+  StartServer();
+  for (int i = 0; i < 5; ++i) {
+    FdConnection c(port_);
+    proto::Request hello = HelloRequest();
+    hello.mutable_hello()->set_token("wrong-token-wrong-token");
+    ASSERT_TRUE(c.Send(Frame(hello)));
+    auto r = c.ReadReply();
+    ASSERT_TRUE(r.has_value());
+    EXPECT_EQ(r->status().message(), "wrong token");
+  }
+  // Now even the right token is refused for a while, so guessing is slow.
+  FdConnection c(port_);
+  proto::Request hello = HelloRequest();
+  hello.mutable_hello()->set_token("0123456789abcdef0123456789abcdef");
+  ASSERT_TRUE(c.Send(Frame(hello)));
+  auto r = c.ReadReply();
+  ASSERT_TRUE(r.has_value());
+  EXPECT_EQ(r->status().code(), proto::Status::UNAUTHENTICATED);
+  EXPECT_NE(r->status().message().find("too many wrong tokens from 127.0.0.1"), std::string::npos)
+      << r->status().message();
+}
+
 TEST_F(ServerLimitsTest, ProtobufLogLinesAreRateLimited) {
   StartServer();
   FdConnection c(port_);
