@@ -48,7 +48,7 @@ endif()
 
 # Modules, in dependency order (ARCHITECTURE.md). A folder joins the build when it has content.
 # PANOLOC_MODULES limits the build to some of them (e.g. "core;tools" while hacking on core).
-set(PANOLOC_MODULES "core;proto;storage;sim;daemon;client;tools;tests" CACHE STRING
+set(PANOLOC_MODULES "core;proto;storage;sim;daemon;client;tools;tests;fuzz" CACHE STRING
     "Modules to build, in dependency order")
 # What a module needs from the others (a module listed without them stops the configure, naming
 # the missing one). A module not named here needs none.

@@ -19,6 +19,7 @@ PACKAGES=(
   dpkg-dev file passwd init-system-helpers
   # scripts/bench.sh (instruction counts)
   valgrind
+  clang libclang-rt-14-dev
 )
 
 missing=()

@@ -1,0 +1,41 @@
+#!/usr/bin/env bash
+# Runs the libFuzzer targets (fuzz/) for a long time: builds them with clang, libFuzzer, ASan
+# and UBSan in build-fuzz/, copies the seed corpus to build-fuzz/fuzz-work/, and runs each
+# target in turn for SECONDS (default 3600) seconds. Stops at the first crash; the input that
+# crashed is left in build-fuzz/fuzz-work/ (crash-*, leak-*, timeout-*).
+#
+#   scripts/fuzz.sh [SECONDS] [TARGET...]     e.g. scripts/fuzz.sh 36000 frame_fuzzer
+#
+# Needs clang and libclang-rt-14-dev (scripts/bootstrap.sh installs them).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+seconds=${1:-3600}
+shift || true
+targets=("$@")
+if [ ${#targets[@]} -eq 0 ]; then
+  targets=(frame_fuzzer spot_file_fuzzer config_fuzzer world_fuzzer)
+fi
+launcher=()
+if command -v ccache >/dev/null; then launcher=(-DCMAKE_CXX_COMPILER_LAUNCHER=ccache); fi
+cmake -S . -B build-fuzz -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
+  -DCMAKE_C_COMPILER=clang -DCMAKE_CXX_COMPILER=clang++ "${launcher[@]}" \
+  -DCMAKE_CXX_FLAGS="-fsanitize=fuzzer-no-link,address,undefined -fno-sanitize-recover=undefined" \
+  -DCMAKE_EXE_LINKER_FLAGS="-fsanitize=address,undefined" \
+  -DPANOLOC_BUILD_BENCHMARKS=OFF -DPANOLOC_BUILD_TESTS=OFF \
+  -DPANOLOC_MODULES="core;proto;storage;sim;daemon;fuzz"
+cmake --build build-fuzz -j"$(nproc)" --target "${targets[@]}"
+work=build-fuzz/fuzz-work
+mkdir -p "$work"
+for t in "${targets[@]}"; do
+  corpus=${t%_fuzzer}
+  mkdir -p "$work/$corpus"
+  cp -n fuzz/corpus/"$corpus"/* "$work/$corpus/" 2>/dev/null || true
+  echo "fuzz.sh: $t for $seconds s (corpus $work/$corpus)"
+  (cd "$work" && "../fuzz/$t" -max_total_time="$seconds" -print_final_stats=1 \
+      -artifact_prefix="$t-" "$corpus") 2>&1 | tee "$work/$t.log" | grep -E "stat::|Done|ERROR|crash" || true
+  if grep -q "ERROR\|crash-" "$work/$t.log"; then
+    echo "fuzz.sh: $t found a problem; see $work/$t.log" >&2
+    exit 1
+  fi
+done
+echo "fuzz.sh: no crash"
