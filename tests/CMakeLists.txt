@@ -53,3 +53,10 @@ endif()
 # A full disk (a small tmpfs; skipped where it cannot be mounted).
 panoloc_test(disk_full_test LIBS panoloc_storage TIMEOUT 60)
 
+# SIGKILLs during imports, renames and forgets (scripts/kill_loop.sh runs more of them).
+if(TARGET panolocd)
+  panoloc_test(kill_loop_test LIBS panoloc_client panoloc_storage SQLite::SQLite3
+               TIMEOUT 240 LABELS integration)
+  target_compile_definitions(kill_loop_test PRIVATE PANOLOCD_PATH="$<TARGET_FILE:panolocd>")
+  add_dependencies(kill_loop_test panolocd)
+endif()
