@@ -158,9 +158,19 @@ TEST_F(ModelStoreTest, RefusesANewerSchemaVersionNamingBothVersions) {
 }
 
 TEST_F(ModelStoreTest, MigratesAnEmptyVersionZeroDatabase) {
-  { internal::Database db = Raw(); }  // an SQLite file with nothing in it
+  // An SQLite file with nothing in it (a table made and dropped, so that the header is there).
+  ASSERT_TRUE(Raw().Exec("CREATE TABLE t (x INTEGER); DROP TABLE t").ok());
   ASSERT_NE(OpenStore(), nullptr);
   EXPECT_EQ(RawInt("PRAGMA user_version"), ModelStore::kSchemaVersion);
+}
+
+TEST_F(ModelStoreTest, RefusesAZeroByteFileInsteadOfInitialisingIt) {
+  { internal::Database db = Raw(); }  // SQLite leaves a 0-byte file
+  ASSERT_EQ(std::filesystem::file_size(db_path_), 0u);
+  StatusOr<std::unique_ptr<ModelStore>> store = ModelStore::Open(db_path_);
+  EXPECT_EQ(store.status().code, StatusCode::kDataLoss);
+  EXPECT_THAT(store.status().message, HasSubstr("is empty (0 bytes)"));
+  EXPECT_EQ(std::filesystem::file_size(db_path_), 0u);  // left as it was
 }
 
 TEST_F(ModelStoreTest, RefusesAnotherApplicationsDatabase) {
