@@ -43,7 +43,7 @@ panoloc_test(range_checks_test LIBS panoloc_daemon panoloc_storage SQLite::SQLit
 panoloc_test(server_limits_test LIBS panoloc_daemon_net panoloc_client TIMEOUT 120)
 
 # The real panolocd against hostile requests and a damaged or shared data directory.
-if(TARGET panolocd)
+if(PANOLOC_BUILD_TESTS AND TARGET panolocd)
   panoloc_test(daemon_security_test LIBS panoloc_client panoloc_storage SQLite::SQLite3
                TIMEOUT 120 LABELS integration)
   target_compile_definitions(daemon_security_test PRIVATE PANOLOCD_PATH="$<TARGET_FILE:panolocd>")
@@ -54,7 +54,7 @@ endif()
 panoloc_test(disk_full_test LIBS panoloc_storage TIMEOUT 60)
 
 # SIGKILLs during imports, renames and forgets (scripts/kill_loop.sh runs more of them).
-if(TARGET panolocd)
+if(PANOLOC_BUILD_TESTS AND TARGET panolocd)
   panoloc_test(kill_loop_test LIBS panoloc_client panoloc_storage SQLite::SQLite3
                TIMEOUT 240 LABELS integration)
   target_compile_definitions(kill_loop_test PRIVATE PANOLOCD_PATH="$<TARGET_FILE:panolocd>")
