@@ -1,5 +1,7 @@
 // panolocd: the panoloc daemon (docs/daemon.md).
 
+#include <sys/stat.h>
+
 #include <boost/asio/io_context.hpp>
 #include <boost/asio/signal_set.hpp>
 #include <boost/asio/steady_timer.hpp>
@@ -15,6 +17,7 @@
 #include "daemon/link_robot.h"
 #include "daemon/log.h"
 #include "daemon/recorder.h"
+#include "daemon/request_checks.h"
 #include "daemon/server.h"
 #include "daemon/systemd_notify.h"
 #include "daemon/teleport_guard.h"
@@ -80,7 +83,7 @@ int main(int argc, char** argv) {
       "store recorded frames as JPEG of this quality 1..100 (default: lossless YCbCr 4:4:4)")(
       "config", po::value<std::string>(),
       "configuration file, protobuf text format (proto/config.proto); flags override it")(
-      "seed", po::value<uint32_t>(), "seed of the fake robot's noise")(
+      "seed", po::value<int64_t>(), "seed of the fake robot's noise, 0..4294967295")(
       "web-port", po::value<uint16_t>(),
       "serve the web companion page and its HTTP/WebSocket API on this port of the listen "
       "address (0 picks a free port; docs/web.md)")(
@@ -148,7 +151,13 @@ int main(int argc, char** argv) {
   if (vm.count("robot")) settings.robot = vm["robot"].as<std::string>();
   if (vm.count("realtime")) settings.engine.realtime = true;
   if (vm.count("require-token")) settings.server.require_token = true;
-  if (vm.count("seed")) settings.sim.seed = vm["seed"].as<uint32_t>();
+  if (vm.count("seed")) {
+    const int64_t seed = vm["seed"].as<int64_t>();
+    if (seed < 0 || seed > 0xFFFFFFFFll) {
+      return Usage("--seed " + std::to_string(seed) + " is out of range 0..4294967295");
+    }
+    settings.sim.seed = static_cast<uint32_t>(seed);
+  }
   const bool external_robot = daemon::IsExternalRobotSpec(settings.robot);
   if (!external_robot) {
     if (auto e = daemon::ParseRobotSpec(settings.robot, &settings.sim); !e.empty()) return Usage(e);
@@ -166,8 +175,18 @@ int main(int argc, char** argv) {
   }
   if (!daemon::IsLoopbackAddress(settings.server.address)) settings.server.require_token = true;
 
-  // Data directory, token, store.
+  // Data directory (private, one daemon at a time), token, store.
+  ::umask(077);  // the store, its journal and the token: owner only
   std::string error;
+  if (auto e = daemon::SecureDataDir(settings.data_dir); !e.empty()) {
+    std::cerr << "panolocd: " << e << "\n";
+    return kExitStartup;
+  }
+  auto data_dir_lock = daemon::DataDirLock::Acquire(settings.data_dir, &error);
+  if (!data_dir_lock) {
+    std::cerr << "panolocd: " << error << "\n";
+    return kExitStartup;
+  }
   settings.server.token = daemon::LoadOrCreateToken(settings.data_dir, &error);
   if (settings.server.token.empty()) {
     std::cerr << "panolocd: " << error << "\n";
@@ -210,9 +229,11 @@ int main(int argc, char** argv) {
   const daemon::SimulatorControl* sim_control = robot->simulator();
   daemon::Engine engine(settings.engine, std::move(robot), std::move(store).value(),
                         &logged_events);
-  // Requests reach the engine through the log and the guard, which refuses impossible teleports.
+  // Requests reach the engine through the log, the range checks and the guard, which refuses
+  // impossible teleports.
   daemon::TeleportGuard guard(&engine, sim_control);
-  daemon::LoggingService logged(&guard);
+  daemon::CheckedService checked(&guard, settings.data_dir);
+  daemon::LoggingService logged(&checked);
   server.set_service(&logged);
   if (web) web->set_service(&logged);
   if (auto e = engine.Start(); !e.empty()) {

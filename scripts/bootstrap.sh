@@ -21,6 +21,8 @@ PACKAGES=(
   valgrind
   # the web page test (headless)
   chromium
+  # the fuzz targets' libFuzzer build (scripts/fuzz.sh)
+  clang libclang-rt-14-dev
 )
 
 missing=()
