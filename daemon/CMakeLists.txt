@@ -21,6 +21,7 @@ target_link_libraries(panoloc_link PUBLIC panoloc_proto panoloc_core PRIVATE JPE
 add_library(panoloc_daemon STATIC
   config.cc
   engine.cc
+  engine_core.cc
   position_estimator.cc
   sim_robot.cc
   link_robot.cc

@@ -4,6 +4,7 @@
 #include <google/protobuf/text_format.h>
 
 #include <boost/asio/ip/address.hpp>
+#include <cmath>
 #include <fstream>
 #include <sstream>
 
@@ -30,6 +31,101 @@ class Collector : public google::protobuf::io::ErrorCollector {
   std::string filename_;
   std::string text_;
 };
+
+// The field's value as a number (numeric fields only).
+double NumberValue(const google::protobuf::Message& m, const google::protobuf::FieldDescriptor* f) {
+  const auto* r = m.GetReflection();
+  using FD = google::protobuf::FieldDescriptor;
+  switch (f->cpp_type()) {
+    case FD::CPPTYPE_INT32:
+      return r->GetInt32(m, f);
+    case FD::CPPTYPE_UINT32:
+      return r->GetUInt32(m, f);
+    case FD::CPPTYPE_INT64:
+      return static_cast<double>(r->GetInt64(m, f));
+    case FD::CPPTYPE_UINT64:
+      return static_cast<double>(r->GetUInt64(m, f));
+    case FD::CPPTYPE_DOUBLE:
+      return r->GetDouble(m, f);
+    case FD::CPPTYPE_FLOAT:
+      return r->GetFloat(m, f);
+    default:
+      return 0.0;
+  }
+}
+
+std::string FormatNumber(double v) {
+  std::ostringstream s;
+  s << v;
+  return s.str();
+}
+
+}  // namespace
+
+std::string CheckValue(const google::protobuf::Message& message,
+                       const google::protobuf::FieldDescriptor* field, const std::string& path) {
+  using FD = google::protobuf::FieldDescriptor;
+  if (field->cpp_type() == FD::CPPTYPE_BOOL) return {};
+  const std::string rule = field->options().GetExtension(proto::valid);
+  if (rule.empty()) return path + " has no validity rule in proto/config.proto";
+  if (rule == "any") {
+    if (field->cpp_type() == FD::CPPTYPE_DOUBLE || field->cpp_type() == FD::CPPTYPE_FLOAT) {
+      const double v = NumberValue(message, field);
+      if (!std::isfinite(v)) return path + " must be finite, got " + FormatNumber(v);
+    }
+    return {};
+  }
+  if (field->cpp_type() == FD::CPPTYPE_STRING) {
+    const std::string value = message.GetReflection()->GetString(message, field);
+    std::string choices;
+    std::istringstream in(rule);
+    for (std::string choice; std::getline(in, choice, '|');) {
+      if (choice == value) return {};
+      choices += (choices.empty() ? "\"" : ", \"") + choice + "\"";
+    }
+    return path + " must be one of " + choices + ", got \"" + value + "\"";
+  }
+  const double v = NumberValue(message, field);
+  std::istringstream in(rule);
+  if (rule[0] == '>') {
+    const bool inclusive = rule.size() > 1 && rule[1] == '=';
+    in.ignore(inclusive ? 2 : 1);
+    double a = 0.0;
+    in >> a;
+    if (!in) return path + " has a bad validity rule '" + rule + "'";
+    const bool ok = std::isfinite(v) && (inclusive ? v >= a : v > a);
+    if (!ok) return path + " must be " + rule + ", got " + FormatNumber(v);
+    return {};
+  }
+  char open = 0, comma = 0, close = 0;
+  double a = 0.0, b = 0.0;
+  in >> open >> a >> comma >> b >> close;
+  if (!in || (open != '[' && open != '(') || comma != ',' || (close != ']' && close != ')')) {
+    return path + " has a bad validity rule '" + rule + "'";
+  }
+  const bool ok =
+      std::isfinite(v) && (open == '[' ? v >= a : v > a) && (close == ']' ? v <= b : v < b);
+  if (!ok) return path + " must be in " + rule + ", got " + FormatNumber(v);
+  return {};
+}
+
+std::string CheckFields(const google::protobuf::Message& message, const std::string& prefix) {
+  const auto* d = message.GetDescriptor();
+  const auto* r = message.GetReflection();
+  for (int i = 0; i < d->field_count(); ++i) {
+    const auto* f = d->field(i);
+    if (f->is_repeated() || !r->HasField(message, f)) continue;
+    const std::string path = prefix.empty() ? f->name() : prefix + "." + f->name();
+    if (f->cpp_type() == google::protobuf::FieldDescriptor::CPPTYPE_MESSAGE) {
+      if (std::string e = CheckFields(r->GetMessage(message, f), path); !e.empty()) return e;
+      continue;
+    }
+    if (std::string e = CheckValue(message, f, path); !e.empty()) return e;
+  }
+  return {};
+}
+
+namespace {
 
 #define PANOLOC_SET(msg, field, target) \
   if ((msg).has_##field()) (target) = (msg).field()
@@ -79,6 +175,8 @@ std::string ApplyConfigText(const std::string& text, const std::string& filename
     return errors.text().empty() ? filename + ": cannot parse" : errors.text();
   }
   const std::string where = filename + ": ";
+  // Every field set is checked against its rule in proto/config.proto, named by its path.
+  if (std::string e = CheckFields(config, ""); !e.empty()) return where + e;
   if (config.has_listen()) {
     if (auto e = ParseListenAddress(config.listen(), &s->server.address, &s->server.port);
         !e.empty()) {
@@ -112,6 +210,8 @@ std::string ApplyConfigText(const std::string& text, const std::string& filename
   PANOLOC_SET(l, self_check_frames, el.self_check_frames);
   PANOLOC_SET(l, drift_correction, el.drift_correction);
   PANOLOC_SET(l, unseen_turn_check, el.unseen_turn_check);
+  PANOLOC_SET(l, reference_min_frames, el.reference_min_frames);
+  PANOLOC_SET(l, reference_max_std_deg, el.reference_max_std_deg);
 
   const auto& z = config.localization();
   auto& ez = s->engine.localization;

@@ -1,6 +1,8 @@
 #ifndef PANOLOC_DAEMON_CONFIG_H_
 #define PANOLOC_DAEMON_CONFIG_H_
 
+#include <google/protobuf/message.h>
+
 #include <cstdint>
 #include <string>
 
@@ -30,6 +32,14 @@ bool IsLoopbackAddress(const std::string& address);
 std::string ApplyConfigText(const std::string& text, const std::string& filename,
                             DaemonSettings* settings);
 std::string LoadConfigFile(const std::string& path, DaemonSettings* settings);
+
+// Checks every field set in `message` (a configuration message of proto/config.proto, nested
+// messages included) against its (valid) rule; the error names the field's path below
+// `prefix` ("go_to.arrival_radius_m must be > 0, got -1"). Empty when all are valid.
+std::string CheckFields(const google::protobuf::Message& message, const std::string& prefix);
+// ... one scalar field of `message` at `path`.
+std::string CheckValue(const google::protobuf::Message& message,
+                       const google::protobuf::FieldDescriptor* field, const std::string& path);
 
 }  // namespace panoloc::daemon
 

@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 #include <fstream>
+#include <memory>
 #include <sstream>
 
 #include "proto/config.pb.h"
@@ -74,6 +75,66 @@ TEST(ConfigTest, BadValuesNameTheField) {
   s = DaemonSettings();
   err = ApplyConfigText("go_to { final_handover_s: 0 }", "c.conf", &s);
   EXPECT_NE(err.find("go_to.final_handover_s must be > 0"), std::string::npos) << err;
+}
+
+// The error names the key as written in the file, generated from the field's rule.
+TEST(ConfigTest, ErrorsNameTheKeysPathAndItsRule) {
+  DaemonSettings s;
+  EXPECT_EQ(ApplyConfigText("go_to { arrival_radius_m: -1 }", "c.conf", &s),
+            "c.conf: go_to.arrival_radius_m must be > 0, got -1");
+  EXPECT_EQ(ApplyConfigText("calibration { head_pan_limit_deg: 500 }", "c.conf", &s),
+            "c.conf: calibration.head_pan_limit_deg must be in [0, 90], got 500");
+  EXPECT_EQ(ApplyConfigText("localization { mcl { alpha_fast: 0 } }", "c.conf", &s),
+            "c.conf: localization.mcl.alpha_fast must be in (0, 1], got 0");
+  EXPECT_EQ(ApplyConfigText("learning { reference_max_std_deg: 0 }", "c.conf", &s),
+            "c.conf: learning.reference_max_std_deg must be in (0, 180], got 0");
+  EXPECT_EQ(ApplyConfigText("sim { start_x_m: inf }", "c.conf", &s),
+            "c.conf: sim.start_x_m must be finite, got inf");
+  EXPECT_EQ(ApplyConfigText("localization { normalization: \"sideways\" }", "c.conf", &s),
+            "c.conf: localization.normalization must be one of \"none\", \"by_self\", got "
+            "\"sideways\"");
+}
+
+// Every field of the schema but the switches carries a rule, and every rule parses.
+void CheckEveryRule(const google::protobuf::Descriptor* d, const std::string& prefix) {
+  using FD = google::protobuf::FieldDescriptor;
+  for (int i = 0; i < d->field_count(); ++i) {
+    const FD* f = d->field(i);
+    const std::string path = prefix + f->name();
+    if (f->cpp_type() == FD::CPPTYPE_MESSAGE) {
+      CheckEveryRule(f->message_type(), path + ".");
+      continue;
+    }
+    if (f->cpp_type() == FD::CPPTYPE_BOOL) continue;
+    EXPECT_FALSE(f->options().GetExtension(proto::valid).empty()) << path << " has no rule";
+    // A message with the field at a default value: the rule must parse (its verdict may be
+    // either).
+    std::unique_ptr<google::protobuf::Message> m(
+        google::protobuf::MessageFactory::generated_factory()->GetPrototype(d)->New());
+    const auto* r = m->GetReflection();
+    switch (f->cpp_type()) {
+      case FD::CPPTYPE_INT32:
+        r->SetInt32(m.get(), f, 1);
+        break;
+      case FD::CPPTYPE_UINT32:
+        r->SetUInt32(m.get(), f, 1);
+        break;
+      case FD::CPPTYPE_DOUBLE:
+        r->SetDouble(m.get(), f, 1.0);
+        break;
+      case FD::CPPTYPE_STRING:
+        r->SetString(m.get(), f, "x");
+        break;
+      default:
+        ADD_FAILURE() << path << ": a field type the check does not know";
+    }
+    EXPECT_EQ(CheckValue(*m, f, path).find("bad validity rule"), std::string::npos)
+        << CheckValue(*m, f, path);
+  }
+}
+
+TEST(ConfigTest, EveryFieldHasAValidityRule) {
+  CheckEveryRule(proto::DaemonConfig::descriptor(), "");
 }
 
 TEST(ConfigTest, ListenAddresses) {

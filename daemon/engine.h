@@ -5,209 +5,35 @@
 #include <condition_variable>
 #include <cstdint>
 #include <deque>
-#include <functional>
-#include <map>
 #include <memory>
 #include <mutex>
 #include <optional>
 #include <string>
 #include <thread>
-#include <vector>
 
-#include "core/alignment.h"
-#include "core/axial_parallax.h"
-#include "core/calibration_procedure.h"
-#include "core/color_calibration.h"
-#include "core/drift_correction.h"
-#include "core/goto_controller.h"
-#include "core/heading_filter.h"
-#include "core/localizer.h"
-#include "core/scan_planner.h"
-#include "core/sector_features.h"
-#include "core/unseen_turn.h"
-#include "daemon/position_estimator.h"
+#include "daemon/engine_core.h"
 #include "daemon/robot.h"
 #include "daemon/service.h"
-#include "proto/api.pb.h"
 #include "storage/model_store.h"
 
 namespace panoloc::daemon {
 
-// Options of the engine, nested like its jobs. Defaults are the paper's values where it gives
-// them (docs/daemon.md lists them all); Validate() names the first bad field.
-struct EngineOptions {
-  struct Calibration {
-    // The paper's calibration phase (auto-shutter, pixels while the head sweeps, EM, table).
-    core::CalibrationOptions procedure;
-    // The body turns while pixels are collected, so that colours all around are seen
-    // (degrees per second; 0: head only, as the paper describes it).
-    double body_turn_rate_deg_s = 90.0;
-  } calibration;
-
-  struct Learning {
-    core::ScanOptions scan;
-    int self_check_frames = 45;  // frames aligned on the spot after learning (self confidence)
-    // Loop closure of the learning scan (core/drift_correction.h, docs/daemon.md "Drift-
-    // corrected learning"): the scan's frames are kept as class images, and after the scan the
-    // odometry heading drift of the turn is fitted and removed from the stored model.
-    // On by default: with it the default "mcl" demo in the living room ended 0.074 / 0.138 /
-    // 0.032 m from its target (seeds 1-3), without it 0.286 / 0.151 / 0.054 m (docs/daemon.md).
-    // A scan that closes its loop on fewer than drift.min_corrections frames keeps the plain
-    // model. Scans much faster than 20 deg/s fit worse with the smoother (docs/daemon.md).
-    bool drift_correction = true;
-    // The daemon keeps every 2nd frame of a 20 deg/s scan (a 40 MB bound), so the loop closure
-    // compares each late frame with the anchor frames within 30 degrees of its body heading
-    // (core's default 15 left 3-4 frames in the demo's scans, fewer than min_corrections).
-    core::DriftCorrectionOptions drift = [] {
-      core::DriftCorrectionOptions o;
-      o.body_window_deg = 30.0;
-      return o;
-    }();
-    // Memory bound of the kept frames: when the next frame would exceed it, every second kept
-    // frame is dropped and from then on only every (twice as many)-th frame is kept.
-    size_t drift_buffer_bytes = 40u << 20;
-    // A turn the odometry did not see (the robot carried and turned on the way; its model would
-    // be turned against the map). With the MCL's sector depths (two spots or more learned
-    // before) the scan's heading is fitted at the spot's position
-    // (PositionEstimator::FitHeadingAt): a fit unseen_turn_fit_min_deg or more from the
-    // dead-reckoned heading corrects the new model by it (the drift correction's kept frames are
-    // rebuilt at the fitted heading), or refuses the learn when no frames were kept. Otherwise
-    // (core/unseen_turn.h) every scan frame is aligned against the spots learned before, and
-    // when many put the rotation 60 degrees or more from the dead-reckoned heading the learn is
-    // refused with nothing stored.
-    bool unseen_turn_check = true;
-    core::UnseenTurnOptions unseen_turn;
-    // The fit counts only when it leads every heading more than 15 degrees from its best by
-    // unseen_turn_fit_min_lead nats per frame (else the check above decides); it corrects at
-    // unseen_turn_fit_min_deg from the dead-reckoned heading or more. Measured (docs/daemon.md):
-    // without a turn the fits were 3-7 degrees off, with leads of 2.6-4.4 nats a frame in the
-    // living room and 0.5 in "tiny" between spots 0.6 m apart, where the fit was wrong.
-    double unseen_turn_fit_min_lead = 1.0;
-    double unseen_turn_fit_min_deg = 15.0;
-  } learning;
-
-  struct Localization {
-    core::SectorFeatureOptions features;
-    // Every spot is matched on every frame, where the paper cycled one spot per frame; the
-    // sliding average's weight is therefore lower than core's default (0.05 per frame on each of
-    // 4 spots is about the time constant of 0.2 per visit while cycling through 4).
-    core::LocalizerOptions localizer = [] {
-      core::LocalizerOptions o;
-      o.multi_spot.smoothing = 0.05;
-      return o;
-    }();
-    // The head sweeps side to side while localizing and walking, so that sectors all around
-    // are seen; 0 keeps it straight ahead.
-    double head_sweep_limit_deg = 60.0;
-    double head_tilt_deg = 0.0;
-    // MemorizeTarget averages the sliding confidences over this many frames.
-    int memorize_frames = 60;
-    // With "mcl", MemorizeTarget also turns the robot once in place at this rate (degrees per
-    // second, head sweeping) and stores the position estimate per view direction
-    // (core::ViewTarget): the estimate swings with the direction the camera looks, and go-to
-    // compares like with like. 0: it stands still and stores one position.
-    double memorize_turn_rate_deg_s = 20.0;
-    // Position estimation method: "mcl" (Monte Carlo localization with odometry, the parallax
-    // measurement and recovery; the default) or "multi_spot" (the paper's equation 6 and its
-    // imprinted-target rule).
-    std::string position_method = "mcl";
-    // Options of "mcl".
-    MclEstimatorOptions mcl;
-    // The heading filter (docs/daemon.md, "Heading filter"): one core::HeadingFilter over the
-    // map heading, predicted with each localized frame's odometry heading change and updated
-    // with the mixture of every matched spot's bearing modes (weighted by the spots' frame
-    // confidences). Reported in PoseEstimate.filtered_heading_*; the position methods keep
-    // their own heading. Sub-sector bearings (BearingEvent.refined_bearing_deg) are computed
-    // with heading_filter_options.bearing whether the filter runs or not.
-    bool heading_filter = true;
-    core::HeadingFilterOptions heading_filter_options;
-    // A kidnapping the odometry did not see: the frame's predictive ratio (the confidence-
-    // weighted mean of the spots' HeadingFilter::PredictiveRatio) below this restarts the
-    // filter from uniform (the value of core's heading experiments, docs/eval.md).
-    double heading_kidnap_ratio = 0.1;
-    // Per spot, the heading fitted over the last frames' refined bearings with the parallax of a
-    // step along the body's axis removed (core/axial_parallax.h, docs/daemon.md "Fitted
-    // bearing"): BearingEvent.SpotBearing.fitted_bearing_*. Not in the config file.
-    core::AxialParallaxOptions axial_parallax;
-  } localization;
-
-  struct Goto {
-    // The controller's options, with a tighter arrival radius and progress step than
-    // core::GotoOptions' defaults: equation (6) compresses distances toward the spots' centroid
-    // (a true 0.36 m reads as about 0.08 m in the world "tiny"), so the estimate is used as a
-    // direction signal until the confidences balance (docs/daemon.md, "Arrival rule").
-    core::GotoOptions controller = [] {
-      core::GotoOptions o;
-      o.arrival_radius_m = 0.03;
-      o.progress_min_m = 0.01;
-      return o;
-    }();
-    // The controller with "mcl": its estimate is in true metres (equation 6's compression does
-    // not apply), so the arrival radius is core's scale, not the paper rule's.
-    core::GotoOptions mcl_controller = [] {
-      core::GotoOptions o;
-      o.arrival_radius_m = 0.06;
-      o.progress_min_m = 0.02;
-      return o;
-    }();
-    // With "mcl" the settle period also lasts until the estimate's position_std_m is below this
-    // (metres), at most settle_max_s robot seconds: after a kidnapping the filter first has to
-    // find the robot again.
-    double mcl_settle_std_m = 0.15;
-    double settle_max_s = 10.0;
-    // With "mcl", the final approach (core::FinalApproachOptions, as panoloc-eval's best): once
-    // the controller arrives, or stops making progress after its best distance came within
-    // final_no_progress_m of the target. Every look is pooled (core::FinalApproachTarget). The
-    // config's final_steps, final_look_s and final_tolerance_m are its max_steps (0: no final
-    // approach), look_s and tolerance_m. After the last step an average beyond final_no_progress_m
-    // aborts the goal ("did not converge") instead of calling it arrived.
-    core::FinalApproachOptions final_approach;
-    double final_no_progress_m = 0.25;
-    // ... and a walk whose best distance came within final_no_progress_m hands over to the
-    // final approach after this many robot seconds without progress (mcl_controller's
-    // progress_min_m), not the controller's progress_window_s: near the target the estimate
-    // swings by 0.1-0.3 m and the walk chased it for the whole window (living room, seeds 1-12:
-    // the go-to took a median 54 s with 30 s, 30 s with 8 s; docs/daemon.md, stop 18).
-    double final_handover_s = 8.0;
-    // Abort when no position estimate was available for this long (robot seconds).
-    double no_estimate_timeout_s = 10.0;
-    // Robot seconds of localizing (head sweeping, body still) before the first step, so that
-    // the sliding confidences reflect where the robot is now.
-    double settle_s = 1.5;
-    // Robot seconds between two controller updates (the arrival rule counts updates); the walk
-    // command holds in between.
-    double update_interval_s = 0.2;
-    // Robot seconds between two progress events.
-    double progress_interval_s = 0.25;
-  } go_to;
-
-  // Pace every frame to the robot's real time (--realtime). Without it goals and memorizing run
-  // as fast as the machine allows, and plain localization is paced at idle_time_factor.
-  bool realtime = false;
-  // Robot seconds per wall second while localizing with nothing else to do (0: unpaced).
-  double idle_time_factor = 1.0;
-  // Recent goals kept for GetGoalResult.
-  int recent_goals = 64;
-
-  std::string Validate() const;
-};
-
-// The state machine of panolocd (docs/daemon.md): idle, calibrating, learning, localizing,
-// going to a target, fault. It owns the robot and steps it frame by frame on its own thread;
-// requests arrive through Service::Handle and are executed between frames on that thread, so
-// the engine's state needs no locks. Time comes only from the robot's frames.
+// The daemon's thread shell around EngineCore: requests arrive through Service::Handle from the
+// server's threads and are queued; one engine thread executes them between frames and steps the
+// core, pacing the frames to the wall clock (real time with --realtime, idle_time_factor while
+// only localizing, unpaced while a goal or a memorize runs). Everything the engine decides is
+// the core's; the shell holds the only thread, lock and clock.
 class Engine : public Service {
  public:
-  // `sink` receives the events (may be null); all three must outlive the engine.
+  // `sink` receives the events (may be null); it must outlive the engine.
   Engine(const EngineOptions& options, std::unique_ptr<Robot> robot,
          std::unique_ptr<storage::ModelStore> store, EventSink* sink);
   ~Engine() override;
   Engine(const Engine&) = delete;
   Engine& operator=(const Engine&) = delete;
 
-  // Loads the colour table, spots and targets from the store and starts the engine thread.
-  // Returns an error message, empty on success. Problems with single records (a corrupt spot)
-  // are logged to stderr and skipped, not fatal.
+  // Loads the store (EngineCore::Load) and starts the engine thread. Returns an error message,
+  // empty on success.
   std::string Start();
   // Aborts the running goal ("daemon shutting down"), answers queued requests UNAVAILABLE and
   // joins the thread. Idempotent.
@@ -216,149 +42,32 @@ class Engine : public Service {
   void Handle(uint64_t session_id, const proto::Request& request, ReplyFn reply) override;
 
  private:
-  struct Goal;
-  struct Memorize;
   struct Command {
     uint64_t session = 0;
     proto::Request request;
     ReplyFn reply;
   };
-
-  // ---- engine thread ----
   void Run();
-  void Execute(Command& command);
-  bool WantsFrames() const;
-  void ProcessFrame(RobotFrame& frame);
-  void EnterFault(const std::string& reason);
-  // Answers the pending MemorizeTarget with `code` and stops its turn.
-  void AbortMemorize(proto::Status::Code code, const std::string& reason);
-  void SetState(proto::EngineState state, const std::string& reason);
-  proto::EngineState RestingState() const;
-  void UpdateRestingState();
-
-  // Request handlers (engine thread); each answers through `reply` exactly once.
-  void DoGetStatus(Command& c);
-  void DoStartGoal(Command& c);
-  void DoCancelGoal(Command& c);
-  void DoGetGoalResult(Command& c);
-  void DoListSpots(Command& c);
-  void DoRenameSpot(Command& c);
-  void DoForgetSpot(Command& c);
-  void DoListTargets(Command& c);
-  void DoRenameTarget(Command& c);
-  void DoForgetTarget(Command& c);
-  void DoMemorizeTarget(Command& c);
-  void DoExportSpot(Command& c);
-  void DoImportSpot(Command& c);
-  void DoSimTeleport(Command& c);
-  void DoSimTruePose(Command& c);
-  void DoClearFault(Command& c);
-
-  // Jobs, one frame at a time.
-  void CalibrateStep(const RobotFrame& frame);
-  void LearnStep(const RobotFrame& frame);
-  // At the end of a learn's scan: the verdict of its frames on a turn the odometry did not see.
-  // Returns the reason to refuse the spot, or empty (and the verdict in g.turn_summary).
-  std::string CheckUnseenTurn(Goal& g);
-  void LocalizeStep(const RobotFrame& frame);
-  // Predicts and updates the heading filter with one localized frame.
-  void HeadingFilterStep(const core::LocalizationResult& r, const RobotFrame& frame);
-  void GotoStep(const RobotFrame& frame);
-  // The final approach of a go-to with "mcl" (Goto::final_steps).
-  void FinalApproachStep(const RobotFrame& frame);
-  // The goal's displacement to its target or spot in the map frame, if there is an estimate.
-  std::optional<Eigen::Vector2d> GotoDisplacement(const RobotFrame& frame) const;
-  void MemorizeStep(const RobotFrame& frame);
-  void SweepHead(const RobotFrame& frame, double limit_deg);
-
-  // Goals.
-  void FinishGoal(proto::GoalInfo::State state, const std::string& reason);
-  // The current goal's progress event with its id, kind, phase, fraction and elapsed time.
-  proto::Event ProgressEvent(const std::string& phase, double fraction) const;
-  void PublishProgress(const std::string& phase, double fraction, double coverage = 0.0);
-  // A go-to's progress with its estimate: distance (m) and bearing (rad) to the target.
-  void PublishGotoProgress(const std::string& phase, double fraction, double distance_m,
-                           double bearing_rad, double confidence);
-  proto::GoalInfo* FindGoal(uint64_t goal_id);
-
-  // Spots and localization.
-  std::string ReloadSpots();  // from the store; rebuilds the localizer
-  void RebuildLocalizer();
-  core::FrameFeatures Features(const RobotFrame& frame, double reference_heading_rad) const;
-  double MapFromOdomOffset() const;  // radians; the heading of the odometry frame in the map
-  double HeadingNow(const Odometry& odometry) const;  // map heading: the estimator's, else ours
-  proto::PoseEstimate PoseNow() const;
-  void Publish(proto::Event event, uint64_t owner = 0);
-  static int64_t UnixMicros();
+  // Records a frame-rate sample after a step (wall clock, for GetStatus only).
+  void SampleRate();
+  bool Rate(double* frames_per_second, double* time_factor) const;
 
   EngineOptions options_;
-  std::unique_ptr<Robot> robot_;
-  std::unique_ptr<storage::ModelStore> store_;
-  EventSink* sink_;
-  core::CameraIntrinsics intrinsics_;
+  EngineCore core_;
 
-  // Requests from the server.
   std::mutex mutex_;
   std::condition_variable cv_;
   std::deque<Command> commands_;
   bool stop_ = false;
   std::thread thread_;
-  bool started_ = false;
 
-  // Engine-thread state.
-  proto::EngineState state_ = proto::ENGINE_STATE_IDLE;
-  std::string state_reason_;
-  std::string fault_reason_;
-  std::optional<storage::Calibration> calibration_;
-  CameraSettings camera_;
-  std::vector<storage::Spot> spots_;  // sorted by name
-  std::unique_ptr<core::Localizer> localizer_;
-  std::unique_ptr<PositionEstimator> position_;
-  std::optional<double> map_offset_rad_;  // last heading estimate minus odometry heading
-  std::optional<core::LocalizationResult> last_localization_;
-  std::vector<std::string> matched_last_frame_;
-  // The heading filter (map frame) and its bookkeeping.
-  std::optional<core::HeadingFilter> heading_filter_;
-  std::optional<double> heading_filter_last_odom_;
-  uint64_t heading_filter_updates_ = 0;                      // since the last (re)start
-  uint32_t heading_filter_restarts_ = 0;                     // kidnappings detected in this run
-  std::vector<core::BearingMode> frame_modes_, spot_modes_;  // scratch
-  // Per spot name: the axial-parallax fit of its refined bearings (emptied when spots reload).
-  std::map<std::string, core::AxialParallaxFit> axial_fits_;
-  // The spot learned in this run that anchors odometry-based spot positions.
-  struct Anchor {
-    Eigen::Vector2d map_position;
-    Odometry odometry;
-    double map_offset_rad = 0.0;
-  };
-  std::optional<Anchor> anchor_;
-  // The map heading of the odometry frame by dead reckoning from the first spot learned in this
-  // run, with every later scan's fitted drift removed: the reference heading of the next learn.
-  // (The localizer's heading, map_offset_rad_, is off by up to a sector and more between spots;
-  // spots learned in its frames disagreed by that much, which the MCL took for position.)
-  std::optional<double> learn_offset_rad_;
-  // The odometry heading error estimated by the learning scans' loop closures (as panoloc-eval's
-  // Runner carries it): the sum of the scans' fitted drifts and its sigma. The drift itself is
-  // removed from the map heading through the learn's ref_offset_rad (anchor_, map_offset_rad_).
-  double drift_error_rad_ = 0.0;
-  double drift_sigma_rad_ = 0.0;
-  std::unique_ptr<Goal> goal_;
-  std::unique_ptr<Memorize> memorize_;
-  std::deque<proto::GoalInfo> recent_goals_;
-  uint64_t next_goal_id_ = 1;
-  RobotFrame last_frame_;
-  bool have_frame_ = false;
-  uint64_t frames_ = 0;
-  double head_sweep_direction_ = 1.0;
-
-  // Statistics (wall clock, for GetStatus only; never used for decisions).
+  // Engine-thread state: frame-rate statistics and pacing (wall clock).
   struct RateSample {
     std::chrono::steady_clock::time_point wall;
     uint64_t frames;
     double robot_time_s;
   };
   std::deque<RateSample> rate_samples_;
-  // Pacing (wall clock): when the next frame may be taken.
   std::optional<std::chrono::steady_clock::time_point> pace_wall_anchor_;
   double pace_robot_anchor_s_ = 0.0;
   double pace_factor_ = 0.0;

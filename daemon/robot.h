@@ -1,8 +1,8 @@
 #ifndef PANOLOC_DAEMON_ROBOT_H_
 #define PANOLOC_DAEMON_ROBOT_H_
 
-// The robot seam (ARCHITECTURE.md, "Seams"): what the engine needs from a robot, and nothing
-// about which robot it is. Backends: SimRobot (the fake robot of sim/), later real ones.
+// The robot seam: what the engine needs from a robot, and nothing about which robot it is.
+// Backends: SimRobot (the fake robot of sim/), and any other implementation of Robot.
 
 #include <memory>
 #include <string>
@@ -73,6 +73,9 @@ class Robot {
   // "sim:living_room", or a real robot's address.
   virtual std::string Describe() const = 0;
   virtual core::CameraIntrinsics intrinsics() const = 0;
+  // Where the camera sits on the head and the head on the body (metres). The default is the
+  // ERS-7's (core::HeadGeometry's defaults); a robot of another build reports its own.
+  virtual core::HeadGeometry head_geometry() const { return {}; }
   // Rolling-shutter readout time, seconds (0 = global shutter).
   virtual double readout_time_s() const = 0;
   // Seconds between frames.

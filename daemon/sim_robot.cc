@@ -22,6 +22,7 @@ class SimRobot : public Robot, public SimulatorControl {
 
   std::string Describe() const override { return description_; }
   core::CameraIntrinsics intrinsics() const override { return robot_.options().intrinsics; }
+  core::HeadGeometry head_geometry() const override { return robot_.options().geometry.head; }
   double readout_time_s() const override { return robot_.options().readout_time_s; }
   double frame_period_s() const override { return 1.0 / robot_.options().frame_rate_hz; }
 

@@ -193,16 +193,20 @@ struct FakeRobot::Impl {
 
     // Odometry: per-step Gaussian noise whose variance grows linearly with the motion, so that
     // the per-metre (per-radian) standard deviations hold at any frame rate.
+    // No motion, no draw: the noise of a walk does not depend on how many frames the robot
+    // stood still before it (a daemon localizes for a wall-clock-dependent number of frames).
     const double ds_odo = (blocked && !options.odometry_counts_blocked_steps) ? 0.0 : ds;
-    const double ds_noisy =
-        ds_odo + options.odom_forward_noise * std::sqrt(std::abs(ds_odo)) * odom_rng.Normal();
-    const double dth_noisy =
-        dtheta + options.odom_turn_noise * std::sqrt(std::abs(dtheta)) * odom_rng.Normal() +
-        options.odom_drift_noise * std::sqrt(std::abs(ds_odo)) * odom_rng.Normal();
-    const double omid = odom.heading + 0.5 * dth_noisy;
-    odom.x += ds_noisy * std::cos(omid);
-    odom.y += ds_noisy * std::sin(omid);
-    odom.heading = WrapAngle(odom.heading + dth_noisy);
+    if (ds_odo != 0.0 || dtheta != 0.0) {
+      const double ds_noisy =
+          ds_odo + options.odom_forward_noise * std::sqrt(std::abs(ds_odo)) * odom_rng.Normal();
+      const double dth_noisy =
+          dtheta + options.odom_turn_noise * std::sqrt(std::abs(dtheta)) * odom_rng.Normal() +
+          options.odom_drift_noise * std::sqrt(std::abs(ds_odo)) * odom_rng.Normal();
+      const double omid = odom.heading + 0.5 * dth_noisy;
+      odom.x += ds_noisy * std::cos(omid);
+      odom.y += ds_noisy * std::sin(omid);
+      odom.heading = WrapAngle(odom.heading + dth_noisy);
+    }
 
     // Gait bobbing fades in and out over a quarter of a second.
     const bool walking = cmd_forward != 0.0 || cmd_turn != 0.0;

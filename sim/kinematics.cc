@@ -41,12 +41,8 @@ Eigen::Matrix3d CameraAxes() {
 
 std::string RobotGeometry::Validate() const {
   std::ostringstream err;
-  if (!neck_pivot.allFinite()) {
-    err << "geometry.neck_pivot must be finite";
-  } else if (!(neck_length_m >= 0 && neck_length_m < 1.0)) {
-    err << "geometry.neck_length_m must be in [0, 1), got " << neck_length_m;
-  } else if (!camera_in_head.allFinite()) {
-    err << "geometry.camera_in_head must be finite";
+  if (std::string e = head.Validate(); !e.empty()) {
+    err << "geometry." << e;
   } else if (!(body_radius_m > 0 && body_radius_m < 2.0)) {
     err << "geometry.body_radius_m must be in (0, 2), got " << body_radius_m;
   } else if (!(body_height_m > 0 && body_height_m < 3.0)) {
@@ -67,8 +63,8 @@ CameraPose CameraPoseInWorld(const RobotGeometry& g, double x, double y, double 
   const Eigen::Matrix3d head = RotZ(j.head_pan) * RotY(-j.head_tilt);
   // Chain of translations, each in the frame of its joint.
   const Eigen::Vector3d in_body =
-      trunk *
-      (g.neck_pivot + neck * (Eigen::Vector3d(0, 0, g.neck_length_m) + head * g.camera_in_head));
+      trunk * (g.head.neck_pivot +
+               neck * (Eigen::Vector3d(0, 0, g.head.neck_length_m) + head * g.head.camera_in_head));
   const Eigen::Matrix3d yaw = RotZ(heading);
   CameraPose pose;
   pose.position = Eigen::Vector3d(x, y, body_lift_m) + yaw * in_body;

@@ -15,12 +15,11 @@ namespace panoloc::sim {
 
 // Lengths of the chain, metres. The body frame has its origin on the floor under the body
 // centre, x forward, y left, z up. At zero joint angles the camera is at
-// neck_pivot + (0, 0, neck_length) + camera_in_head: (0.135, 0, 0.25) by default.
+// head.neck_pivot + (0, 0, head.neck_length_m) + head.camera_in_head: (0.135, 0, 0.25) with
+// the ERS-7's numbers (core::HeadGeometry's defaults, the one place they are written).
 struct RobotGeometry {
-  Eigen::Vector3d neck_pivot{0.065, 0.0, 0.17};    // the tilt1 axis, in the body frame
-  double neck_length_m = 0.08;                     // tilt1 to the pan / tilt2 axes, along the neck
-  Eigen::Vector3d camera_in_head{0.07, 0.0, 0.0};  // camera centre from tilt2, head frame
-  double body_radius_m = 0.15;                     // collision circle around the body origin
+  core::HeadGeometry head;
+  double body_radius_m = 0.15;  // collision circle around the body origin
   double body_height_m = 0.30;  // furniture whose bottom is below this stops the robot
 
   std::string Validate() const;  // empty when valid, else names the bad field

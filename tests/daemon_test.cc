@@ -33,7 +33,7 @@ namespace fs = std::filesystem;
 // second of wall time in the small world. Most tests exercise the protocol and the state
 // machine, not the position method, so this pins the paper's "multi_spot" (its MemorizeTarget
 // stands for a second; the default "mcl" turns the robot once) and the plain learning scan (the
-// drift smoother fits 60 deg/s scans worse, docs/daemon.md). WriteConfigWithMethod selects mcl.
+// drift smoother fits 60 deg/s scans worse, docs/daemon.md).
 constexpr const char* kFastConfig = R"(
 calibration { sweep_frames: 60 body_turn_rate_deg_s: 90 em_max_iterations: 40 }
 learning { min_views_per_sector: 3 body_turn_rate_deg_s: 60 self_check_frames: 15 drift_correction: false }
@@ -50,21 +50,6 @@ std::string MakeTempDir(const std::string& tag) {
 std::string WriteConfig(const std::string& dir, const std::string& extra = "") {
   const std::string path = dir + "/fast.conf";
   std::ofstream(path) << kFastConfig << extra;
-  return path;
-}
-
-// The fast configuration's text with localization.position_method set to `method`.
-std::string FastConfigWithMethod(const std::string& method) {
-  std::string config = kFastConfig;
-  const std::string key = "position_method: \"multi_spot\"";
-  config.replace(config.find(key), key.size(), "position_method: \"" + method + "\"");
-  return config;
-}
-
-// ... written to a file in `dir`.
-std::string WriteConfigWithMethod(const std::string& dir, const std::string& method) {
-  const std::string path = dir + "/" + method + ".conf";
-  std::ofstream(path) << FastConfigWithMethod(method);
   return path;
 }
 
@@ -195,12 +180,21 @@ class DaemonTest : public ::testing::Test {
 
   // Waits until the daemon has a heading estimate against the spots it loaded: a learn before
   // that is refused. Subscribes `c` to POSE.
+  // Until the heading filter has settled (15 pose events in a row with a filtered heading of at
+  // most 5 degrees std, the learning.reference_* defaults) the daemon refuses a learn.
   static void WaitForHeading(SocketClient* c) {
     ASSERT_TRUE(c->Subscribe({proto::SubscribeRequest::POSE}).ok());
+    int settled = 0;
     ASSERT_TRUE(c->WaitForEvent(
-        [](const proto::Event& ev) { return ev.has_pose() && ev.pose().pose().heading_valid(); },
-        30s))
-        << "no heading estimate within 30 s";
+        [&](const proto::Event& ev) {
+          if (!ev.has_pose()) return false;
+          const auto& p = ev.pose().pose();
+          settled =
+              p.filtered_heading_valid() && p.filtered_heading_std_deg() <= 5.0 ? settled + 1 : 0;
+          return settled >= 15;
+        },
+        60s))
+        << "no settled heading estimate within 60 s";
   }
 
   std::string Cli(const DaemonProcess* d) {
@@ -265,80 +259,6 @@ DemoRun RunDemo(const std::string& config, const std::string& extra_args = "") {
   return d;
 }
 
-// Monte Carlo localization (selected by the configuration; experimental): the filter finds the
-// kidnapped robot again and walks it to the target memorised per view direction. Measured in
-// "tiny" with this configuration (kidnapped 0.36 m): final true distance 0.015, 0.057 and 0.051
-// m for the fake robot's seeds 1-3 with the final approach (stop 10; 0.033, 0.094, 0.101 m
-// without it, 0.28-0.39 m before stop 9); the bound leaves margin and still fails when the
-// filter gets lost (it then ends a metre or more away, or aborts).
-TEST_F(DaemonTest, DemoWithMcl) {
-  const std::string dir = NewDir(false);
-  const DemoRun d = RunDemo(WriteConfigWithMethod(dir, "mcl"));
-  const std::string& out = d.run.output;
-  EXPECT_NE(out.find("position method 'mcl'"), std::string::npos) << out;
-  EXPECT_NE(out.find("goto centre: succeeded"), std::string::npos) << out;
-  ASSERT_FALSE(std::isnan(d.distance)) << out;
-  EXPECT_NEAR(d.kidnapped, 0.361, 0.01) << out;
-  EXPECT_LT(d.distance, 0.15) << out;
-  // The walk ends with the final approach: the displacement averaged while standing, then at
-  // most go_to.final_steps (3) dead-reckoned steps.
-  const auto line = out.find("goto centre: succeeded");
-  const double averaged = NumberAfter(out, "arrived: estimated distance ", line);
-  const double steps = NumberAfter(out, " s) after ", line);
-  ASSERT_FALSE(std::isnan(steps)) << out;
-  EXPECT_NE(out.find("final-approach steps", line), std::string::npos) << out;
-  EXPECT_GE(steps, 0);
-  EXPECT_LE(steps, 3);
-  // Fewer than 3 steps: the average fell below go_to.final_tolerance_m.
-  if (steps < 3) {
-    EXPECT_LE(averaged, 0.035) << out;  // printed to 2 decimals
-  }
-  // While it stands and looks, the progress lines report the average so far.
-  int looks = 0;
-  double largest = 0.0;
-  for (auto at = out.find("  final approach"); at < line;
-       at = out.find("  final approach", at + 1)) {
-    const std::string progress = out.substr(at, out.find('\n', at) - at);
-    const double avg = NumberAfter(progress, "average distance ");
-    ASSERT_FALSE(std::isnan(avg)) << progress;
-    largest = std::max(largest, avg);
-    ++looks;
-  }
-  EXPECT_GE(looks, 1) << out;
-  EXPECT_GT(largest, 0.0) << out;
-  EXPECT_LT(largest, 1.0) << out;
-}
-
-// A walk that stops making progress near the target hands over to the final approach after
-// go_to.final_handover_s, not after the controller's whole progress window: with an arrival
-// radius no estimate meets and a window as long as the timeout, the walk could otherwise only
-// end by the timeout (60 s).
-TEST_F(DaemonTest, AWalkStalledNearTheTargetHandsOverToTheFinalApproach) {
-  const std::string dir = NewDir(false);
-  std::string config = FastConfigWithMethod("mcl");
-  const std::string window = "progress_window_s: 20";
-  config.replace(config.find(window), window.size(),
-                 "progress_window_s: 60 mcl_arrival_radius_m: 0.001 final_handover_s: 2");
-  const std::string path = dir + "/handover.conf";
-  std::ofstream(path) << config;
-  const DemoRun d = RunDemo(path);
-  const std::string& out = d.run.output;
-  const auto line = out.rfind("goto centre: ");  // the goal's result, after "accepted"
-  ASSERT_NE(line, std::string::npos) << out;
-  const auto end = out.find('\n', line);
-  EXPECT_LT(out.find("final-approach steps", line), end) << out;
-  const auto handed = out.find("the walk handed over at ", line);
-  ASSERT_LT(handed, end) << out;
-  const double at_s = NumberAfter(out, "the walk handed over at ", line);
-  const double stalled_s = NumberAfter(out, " s after ", handed);
-  const double best_m = NumberAfter(out, "(best ", handed);
-  EXPECT_LT(at_s, 60.0) << out;
-  EXPECT_GE(stalled_s, 2.0) << out;
-  EXPECT_LT(stalled_s, 2.5) << out;  // the first controller update past 2 s (0.2 s apart)
-  EXPECT_LE(best_m, 0.25) << out;    // go_to.final_no_progress_m
-  EXPECT_EQ(out.find("timeout after"), std::string::npos) << out;
-}
-
 // What a user gets with no configuration: the daemon's defaults (mcl, drift-corrected learning
 // at 20 deg/s; about 20 s of wall time in "tiny"). Measured in "tiny": 0.067, 0.036 and 0.065 m
 // from the target for the fake robot's seeds 1-3 (stop 11), every scan drift-corrected from
@@ -359,26 +279,6 @@ TEST_F(DaemonTest, DemoWithTheShippedDefaults) {
   EXPECT_NE(out.find("demo: verdict: SUCCESS"), std::string::npos) << out;
   ASSERT_FALSE(std::isnan(d.distance)) << out;
   EXPECT_LT(d.distance, 0.15) << out;
-}
-
-// A final approach whose last average is still beyond go_to.final_no_progress_m aborts the goal
-// rather than calling it arrived. With a tolerance and a limit of 0 no average can pass, so the
-// one step allowed is walked and the goal ends "did not converge".
-TEST_F(DaemonTest, FinalApproachThatDoesNotConvergeAbortsTheGoTo) {
-  const std::string dir = NewDir(false);
-  std::string config = FastConfigWithMethod("mcl");
-  const std::string go_to = "go_to { ";
-  config.insert(config.find(go_to) + go_to.size(),
-                "final_steps: 1 final_tolerance_m: 0 final_no_progress_m: 0 ");
-  const std::string path = dir + "/no_converge.conf";
-  std::ofstream(path) << config;
-  const DemoRun d = RunDemo(path);
-  const std::string& out = d.run.output;
-  const auto line = out.find("goto centre: aborted: final approach did not converge");
-  ASSERT_NE(line, std::string::npos) << out;
-  EXPECT_NE(out.find("after 1 final-approach steps", line), std::string::npos) << out;
-  EXPECT_NE(out.find("demo: verdict: FAILURE"), std::string::npos) << out;
-  EXPECT_EQ(d.run.exit_code, 4) << out;
 }
 
 // The paper's method (the fast config's): the imprinted-target rule walks back to within a few
@@ -591,75 +491,6 @@ TEST_F(DaemonTest, FilteredHeadingFollowsTruthAndAKidnapping) {
   const std::optional<double> fit2 = fitted_a(after.back());
   ASSERT_TRUE(fit2.has_value());
   EXPECT_LT(std::abs(AngleDiffDeg(*fit2, truth2)), 2.5) << "fitted " << *fit2;
-}
-
-// A robot carried to a new spot and turned on the way: the odometry does not see the turn, so
-// the new scan's dead-reckoned heading is off by it and its model would be turned against the
-// map. The scan's frames against the spots learned before find the turn and the learn is
-// refused with nothing stored; carried without the turn, the spot is learned in the map's
-// frame (its own bearing on it is the true heading). Measured (seed 1): the turned scan's
-// verdict 80 degrees, from 218 of 424 votes and none at 0; carried without the turn, 201 of 414
-// votes agree with the odometry and the new spot's median own bearing is 2.6 degrees from the
-// truth.
-TEST_F(DaemonTest, LearnAfterAnUnseenTurnIsRefused) {
-  const std::string dir = NewDir(true);
-  DaemonProcess* d = Start(dir);
-  ASSERT_TRUE(d);
-  SocketClient* c = Connect(d);
-  ASSERT_TRUE(c);
-  // Until the daemon has a heading against a and b it refuses to learn.
-  WaitForHeading(c);
-  proto::SimPose start;
-  ASSERT_TRUE(c->SimTruePose(&start).ok());
-  auto learn = [&](const std::string& name, double x, double y) {
-    uint64_t id = 0;
-    proto::GoalInfo info;
-    EXPECT_TRUE(c->StartLearnSpot(name, std::make_pair(x, y), &id).ok());
-    EXPECT_TRUE(c->WaitGoal(id, 120s, nullptr, &info).ok());
-    return info;
-  };
-  // A first spot in this run, 0.3 m north of b: later learns dead-reckon from it.
-  ASSERT_TRUE(c->SimTeleport(1.3, 1.3, start.heading_deg()).ok());
-  const proto::GoalInfo first = learn("c", 0.3, 0.3);
-  ASSERT_EQ(first.state(), proto::GoalInfo::SUCCEEDED) << first.reason();
-  EXPECT_NE(first.reason().find("agree with the odometry"), std::string::npos) << first.reason();
-
-  // Carried 0.6 m west and turned by 90 degrees on the way.
-  ASSERT_TRUE(c->SimTeleport(0.7, 1.3, start.heading_deg() + 90.0).ok());
-  const proto::GoalInfo turned = learn("d", -0.3, 0.3);
-  EXPECT_EQ(turned.state(), proto::GoalInfo::ABORTED) << turned.reason();
-  EXPECT_NE(turned.reason().find("learning spot 'd': the robot was turned by about"),
-            std::string::npos)
-      << turned.reason();
-  EXPECT_NE(turned.reason().find("nothing stored"), std::string::npos) << turned.reason();
-  const double found = NumberAfter(turned.reason(), "turned by about ");
-  EXPECT_NEAR(found, 90.0, 30.0) << turned.reason();
-  std::vector<proto::SpotInfo> spots;
-  ASSERT_TRUE(c->ListSpots(&spots).ok());
-  ASSERT_EQ(spots.size(), 3u);  // a, b, c
-
-  // Turned back (carried without the turn): learned, in the map's frame.
-  ASSERT_TRUE(c->SimTeleport(0.7, 1.3, start.heading_deg()).ok());
-  const proto::GoalInfo back = learn("d", -0.3, 0.3);
-  ASSERT_EQ(back.state(), proto::GoalInfo::SUCCEEDED) << back.reason();
-  EXPECT_NE(back.reason().find("heading check: "), std::string::npos) << back.reason();
-  ASSERT_TRUE(c->Subscribe({proto::SubscribeRequest::BEARING}).ok());
-  proto::SimPose now;
-  ASSERT_TRUE(c->SimTruePose(&now).ok());
-  const double truth = now.heading_deg() + map_from_world_deg_;
-  std::vector<double> own;
-  while (own.size() < 30) {
-    proto::Event e;
-    ASSERT_TRUE(c->NextEvent(&e, 10s)) << "no bearing event within 10 s";
-    if (!e.has_bearing() || e.time_s() <= now.time_s()) continue;
-    for (const auto& b : e.bearing().spots()) {
-      if (b.spot_name() == "d" && b.matched()) own.push_back(b.refined_bearing_deg());
-    }
-  }
-  std::sort(own.begin(), own.end(),
-            [&](double x, double y) { return AngleDiffDeg(x, truth) < AngleDiffDeg(y, truth); });
-  EXPECT_LT(std::abs(AngleDiffDeg(own[own.size() / 2], truth)), 5.0)
-      << "median own bearing " << own[own.size() / 2] << ", truth " << truth;
 }
 
 // Switched off (localization.heading_filter: false): no filtered heading, refined bearings

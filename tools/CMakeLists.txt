@@ -1,10 +1,11 @@
 add_executable(panorama_demo panorama_demo.cc)
 target_link_libraries(panorama_demo PRIVATE panoloc_core panoloc_core_testing)
 
-if(TARGET panoloc_sim)
+if(TARGET panoloc_sim AND TARGET panoloc_daemon)
   find_package(nlohmann_json 3 REQUIRED)
-  add_library(panoloc_eval_lib STATIC eval/runner.cc eval/experiments.cc)
-  target_link_libraries(panoloc_eval_lib PUBLIC panoloc_core panoloc_sim nlohmann_json::nlohmann_json)
+  add_library(panoloc_eval_lib STATIC eval/runner.cc eval/experiments.cc eval/engine_return.cc)
+  target_link_libraries(panoloc_eval_lib PUBLIC panoloc_core panoloc_sim panoloc_daemon
+                        nlohmann_json::nlohmann_json)
   add_executable(panoloc-eval panoloc_eval.cc)
   target_link_libraries(panoloc-eval PRIVATE panoloc_eval_lib)
   # The plotting script sits next to the binary.

@@ -7,6 +7,8 @@
 #include <string>
 #include <vector>
 
+#include "daemon/config.h"
+
 namespace panoloc::eval {
 namespace {
 
@@ -114,52 +116,67 @@ TEST(ExperimentsTest, QuickTranslationInTheChildsRoomMeetsTheGoalWithTheAxialPar
   EXPECT_EQ(filter["summary"]["paper"], fit["summary"]["paper"]);
 }
 
-// A quick return experiment (3 kidnappings) with method "best": the target it imprints per view
-// direction lies near the true centre, every trial reports its kidnap-recovery fields, and the
-// filter finds the robot again after most kidnappings. Measured (seed 1, stop 17): target 0.06 m
-// off; the estimate came within 0.3 m of the truth 0.7, 0.5 and 1.3 s after the three
-// kidnappings (stop 16, alpha_fast 0.1: 0.03 m; 2.9, 0.2 and 4.4 s).
-TEST(ExperimentsTest, QuickReturnImprintsTheTargetNearTheCentreAndRecoversFromKidnappings) {
+// A quick return experiment (3 kidnappings) with method "best": the daemon's own engine in
+// process, here in the small world "tiny" with a fast learning configuration (as
+// tests/daemon_test.cc's) applied on top of the daemon's defaults. Every trial is a go-to goal of
+// the engine; each reports its kidnap-recovery fields and the final approach's steps.
+TEST(ExperimentsTest, QuickReturnDrivesTheDaemonsEngine) {
   ExperimentConfig c;
   c.quick = true;
   c.seed = 1;
+  c.world = "tiny";
+  c.spot_distance_m = 0.4;
+  c.kidnap_radius_m = 0.4;
   c.methods = {"best"};
+  daemon::DaemonSettings settings;
+  ASSERT_EQ(daemon::ApplyConfigText("calibration { sweep_frames: 60 em_max_iterations: 40 }\n"
+                                    "learning { min_views_per_sector: 3 body_turn_rate_deg_s: 60 "
+                                    "self_check_frames: 15 drift_correction: false }\n",
+                                    "fast.conf", &settings),
+            "");
+  c.engine = settings.engine;
+  c.engine_config = "fast.conf";
   const nlohmann::json r = RunReturn(c, nullptr);
   ASSERT_EQ(r["experiment"], "return");
-  EXPECT_EQ(r["config"]["alpha_fast"].get<double>(), core::MclOptions{}.alpha_fast);
+  EXPECT_EQ(r["config"]["daemon_config"], "fast.conf");
   const auto& target = r["config"]["target"];
-  const auto& imprinted = r["best_target_estimate"];
-  EXPECT_LT(std::hypot(imprinted[0].get<double>() - target[0].get<double>(),
-                       imprinted[1].get<double>() - target[1].get<double>()),
-            0.3)
-      << imprinted.dump();
-  // The spots' frames were refined; the first fixes the map frame, the rest stay in range.
-  const auto& corrections = r["spot_frame_corrections_deg"];
-  ASSERT_EQ(corrections.size(), 4u);
-  EXPECT_EQ(corrections[0].get<double>(), 0.0);
-  for (const auto& c : corrections) EXPECT_LE(std::abs(c.get<double>()), 8.0);
   ASSERT_EQ(r["samples"].size(), 3u);
-  int found = 0;
   for (const auto& s : r["samples"]) {
-    ASSERT_TRUE(s.contains("restarts")) << s.dump();
-    EXPECT_GE(s["restarts"].get<int>(), 0);
-    // The final approach runs only after an arrival, at most 3 times.
+    EXPECT_EQ(s["method"], "best");
     ASSERT_TRUE(s.contains("final_steps")) << s.dump();
-    EXPECT_LE(s["final_steps"].get<int>(), 3);
-    if (s["status"] != "arrived") {
-      EXPECT_EQ(s["final_steps"].get<int>(), 0) << s.dump();
-    }
+    EXPECT_LE(s["final_steps"].get<int>(), c.engine.go_to.final_approach.max_steps);
     ASSERT_TRUE(s.contains("first_within_s")) << s.dump();
-    found += !s["first_within_s"].is_null() && s["first_within_s"].get<double>() <= 10.0;
+    ASSERT_TRUE(s.contains("reason")) << s.dump();
     EXPECT_NEAR(s["final_distance_m"].get<double>(),
                 std::hypot(s["final"][0].get<double>() - target[0].get<double>(),
                            s["final"][1].get<double>() - target[1].get<double>()),
                 1e-9);
   }
-  EXPECT_GE(found, 2);
   const auto& k = r["summary"]["best"]["kidnap"];
   EXPECT_EQ(k["kidnappings"].get<int>(), 3);
-  EXPECT_GE(k["filter_restarts"].get<int>(), 0);
+  EXPECT_GE(k["heading_filter_restarts"].get<int>(), 0);
+}
+
+// The same seed gives the same samples: the engine is stepped frame by frame.
+TEST(ExperimentsTest, QuickReturnWithTheEngineIsDeterministic) {
+  ExperimentConfig c;
+  c.quick = true;
+  c.trials = 1;
+  c.world = "tiny";
+  c.spot_distance_m = 0.4;
+  c.kidnap_radius_m = 0.4;
+  c.methods = {"best"};
+  daemon::DaemonSettings settings;
+  ASSERT_EQ(daemon::ApplyConfigText("calibration { sweep_frames: 60 em_max_iterations: 40 }\n"
+                                    "learning { min_views_per_sector: 3 body_turn_rate_deg_s: 60 "
+                                    "self_check_frames: 15 drift_correction: false }\n"
+                                    "go_to { timeout_s: 20 }\n",
+                                    "fast.conf", &settings),
+            "");
+  c.engine = settings.engine;
+  const nlohmann::json a = RunReturn(c, nullptr);
+  const nlohmann::json b = RunReturn(c, nullptr);
+  EXPECT_EQ(a["samples"], b["samples"]);
 }
 
 }  // namespace

@@ -9,6 +9,7 @@
 #include <sstream>
 #include <string>
 
+#include "daemon/config.h"
 #include "tools/eval/experiments.h"
 
 namespace {
@@ -35,13 +36,17 @@ options:
   --seed N            seed of the fake robot and of the experiment (default 1)
   --method LIST       comma-separated methods to compare in one run (default paper):
                       paper  the paper's method as published
-                      best   refined bearings + heading filter on a drift-corrected spot
-                             model; return: Monte Carlo localization (docs/eval.md)
+                      best   heading experiments: refined bearings + heading filter on a
+                             drift-corrected spot model; return: the daemon itself (its engine
+                             in process, stepped frame by frame) with the daemon's defaults,
+                             or with the configuration --config gives
+  --config FILE       return, best: a panolocd configuration file (deploy/panolocd.conf's
+                      syntax) applied on top of the daemon's defaults
   --look-around DEG   heading experiments: the head pans to +-DEG at each position before the
                       front-facing frames (default 90; 0: front-facing frames only)
   --axial-window N    heading experiments, best: the heading is fitted over the last N frames
-                      with the parallax of a step along the body's axis removed (default 40,
-                      since stop 16; 0: the heading filter alone, as before)
+                      with the parallax of a step along the body's axis removed (default 40;
+                      0: the heading filter alone)
   --out DIR           output folder (default .)
   --quick             fewer samples (smoke runs and tests)
   --no-plot           do not draw the PNG
@@ -50,18 +55,11 @@ options:
   --step M            translation: spacing of the positions (default 0.1)
   --grid-step M       grid: spacing (default 0.3)
   --trials N          return: number of kidnappings (default 50)
-  --no-parallax-scale return, best: read each sector as seen; by default (since stop 13)
-                      each is read at the scale of its view (docs/results.md, "Return to a
-                      target")
-  --no-camera-offset  return, best: the parallax measurement's rays start at the body's
-                      turning axis; by default (since stop 13) they start at the camera,
-                      placed from the head's joints
+  --no-parallax-scale return, best: localization.mcl.parallax_scale false
+  --no-camera-offset  return, best: localization.mcl.camera_offset false
   --confidence-spread M
-                      return, best: the appearance confidence term joins the parallax
-                      measurement while the particles' position spread is above M metres
-                      (default 0.3, since stop 14; 0: never, as before)
-  --alpha-fast A      return, best: rate of the recovery's fast likelihood average (default
-                      0.03, about one head sweep, since stop 17; 0.1 before)
+                      return, best: localization.mcl.parallax_confidence_above_spread_m
+  --alpha-fast A      return, best: localization.mcl.alpha_fast
   --manifest CSV      panoset: a panorama set "image,x_m,y_m,yaw_deg"
   -h, --help          this text
 )";
@@ -233,30 +231,32 @@ int main(int argc, char** argv) {
       config.grid_step_m = ParseDouble(a, value());
     } else if (a == "--trials") {
       config.trials = static_cast<int>(ParseDouble(a, value()));
-    } else if (a == "--parallax-scale") {  // the default; kept for stop 12's commands
-      config.parallax_scale = true;
-    } else if (a == "--no-parallax-scale") {
-      config.parallax_scale = false;
-    } else if (a == "--no-camera-offset") {
-      config.camera_offset = false;
-    } else if (a == "--confidence-spread") {
-      config.confidence_spread_m = ParseDouble(a, value());
-      if (!(config.confidence_spread_m >= 0.0)) Die("--confidence-spread must be >= 0");
-    } else if (a == "--alpha-fast") {
-      config.alpha_fast = ParseDouble(a, value());
-      const double slow = panoloc::core::MclOptions{}.alpha_slow;
-      if (!(config.alpha_fast > slow && config.alpha_fast <= 1.0)) {
-        std::ostringstream m;
-        m << "--alpha-fast must be above the slow average's rate " << slow << " and at most 1, got "
-          << config.alpha_fast;
-        Die(m.str());
+    } else if (a == "--config") {
+      config.engine_config = value();
+      panoloc::daemon::DaemonSettings settings;
+      settings.engine = config.engine;
+      if (std::string e = panoloc::daemon::LoadConfigFile(config.engine_config, &settings);
+          !e.empty()) {
+        Die(e);
       }
+      config.engine = settings.engine;
+    } else if (a == "--no-parallax-scale") {
+      config.engine.localization.mcl.parallax_scale = false;
+    } else if (a == "--no-camera-offset") {
+      config.engine.localization.mcl.camera_offset = false;
+    } else if (a == "--confidence-spread") {
+      const double m = ParseDouble(a, value());
+      if (!(m >= 0.0)) Die("--confidence-spread must be >= 0");
+      config.engine.localization.mcl.mcl.parallax_confidence_above_spread_m = m;
+    } else if (a == "--alpha-fast") {
+      config.engine.localization.mcl.mcl.alpha_fast = ParseDouble(a, value());
     } else if (a == "--manifest") {
       config.manifest = value();
     } else {
       Die("unknown option '" + a + "' (try --help)");
     }
   }
+  if (std::string e = config.engine.Validate(); !e.empty()) Die(e);
   try {
     panoloc::eval::CheckMethods(config.methods);
   } catch (const std::exception& e) {

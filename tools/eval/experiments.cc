@@ -22,6 +22,7 @@
 #include "sim/image_io.h"
 #include "sim/kinematics.h"
 #include "sim/renderer.h"
+#include "tools/eval/engine_return.h"
 
 namespace panoloc::eval {
 namespace {
@@ -31,32 +32,14 @@ constexpr double kDeg = std::numbers::pi / 180.0;
 
 using core::WrapRad;  // (-pi, pi]
 
-// return, method "best": the MCL position counts as recovered once it is within this distance of
-// the truth and stays there for kRecoveredHoldFrames frames (1 s), or until the trial ends.
+// return, method "best": the position estimate counts as recovered once it is within this
+// distance of the truth and stays there for kRecoveredHoldFrames frames (1 s), or until the
+// trial ends.
 constexpr double kRecoveredWithinM = 0.30;
 constexpr int kRecoveredHoldFrames = 30;
-// ... and the robot walks only while the particles' position variance (m^2, x plus y) is below
-// this; otherwise it turns in place and looks around (kBestLookTurnDegS).
-constexpr double kWalkMaxPositionVar = 0.3 * 0.3;
-// return: after a kidnapping both methods look around (the head sweeps) for this many frames
-// before they walk.
+// return, method "paper": after a kidnapping the robot looks around (the head sweeps) for this
+// many frames before it walks.
 constexpr int kStartLookFrames = 60;
-// return, best: while it looks (those frames, and whenever the particles disagree) the body
-// turns in place at this rate, so that the camera sees the whole panorama rather than the head
-// sweep's 240 degrees: a narrow view fits wrong poses as well as the true one. 12 kidnappings
-// of seed 1: 10 held within 0.3 m within 10 s and 12 arrived, largest final distance 0.17 m,
-// against 7, 10 and 1.26 m standing (30 deg/s: 7, 12, 0.13 m; 90: 8, 12, 0.16 m).
-constexpr double kBestLookTurnDegS = 45.0;
-// return, best: the GotoController's arrival radius (the paper's method keeps core's 0.12 m).
-constexpr double kBestArrivalRadiusM = 0.06;
-// Method "best" starts its filter over after a walk without progress, or after standing unsure
-// (position variance above kWalkMaxPositionVar) for kMaxUnsureFrames frames, if this much of the
-// trial's time is left.
-constexpr double kRestartMinLeftS = 10.0;
-constexpr int kMaxUnsureFrames = 300;
-// Method "best" imprints the target over a full body turn at this rate.
-constexpr double kImprintTurnRateDegS = 20.0;
-// Method "best", final approach: core::FinalApproachOptions' defaults, as the daemon's.
 
 std::shared_ptr<const sim::World> LoadWorld(const std::string& name_or_path,
                                             const std::string& fallback) {
@@ -526,214 +509,6 @@ json RunGrid(const ExperimentConfig& config, const ProgressFn& progress) {
 
 namespace {
 
-// One spot's appearance samples from a calibration walk (method "best").
-struct SpotCalibration {
-  std::vector<core::AppearanceSample> samples;
-};
-
-// The match quality "best" models against distance: the mean per-sector correlation along the
-// best path, in (0.001, 1]. On robocup_field it separates 0..0.5 m from the spot (about 0.96)
-// from farther (about 0.90) better than the confidence 1 - 1/SNR, which hardly changes with
-// distance there.
-double MatchQuality(const core::AlignmentResult& a) {
-  return a.observed_sectors.empty() ? 0.0 : a.path_correlation / a.observed_sectors.size();
-}
-
-// One frame's measurements against every spot, and the storage they point into.
-struct SpotMeasurements {
-  std::vector<core::AlignmentResult> alignments;  // per spot
-  // Per spot, with depths: the frame's correlation matrices at each of core::kParallaxScales.
-  std::vector<std::vector<Eigen::MatrixXf>> scaled;
-  std::vector<core::MclMeasurement> z;  // one per valid alignment
-};
-
-// Aligns a frame against every spot; fills out->z. With depths the measurements are parallax
-// measurements; with `scale_features` too they read each sector at the scale of its view
-// (core::MclMeasurement::scaled_correlation), binned with its edges.
-void MeasureSpots(const core::FrameFeatures& feats, double odom_heading,
-                  const std::vector<std::shared_ptr<core::MatchModel>>& models,
-                  const std::vector<Eigen::Vector2d>& positions, const std::vector<double>& frames,
-                  const std::vector<core::AppearanceModel>* appearance,
-                  const std::vector<core::SectorDepths>* depths,
-                  const core::SectorFeatureOptions* scale_features,
-                  const Eigen::Vector2d& camera_in_body, SpotMeasurements* out) {
-  std::vector<core::AlignmentResult>* alignments = &out->alignments;
-  alignments->resize(models.size());
-  out->z.clear();
-  for (size_t j = 0; j < models.size(); ++j) {
-    (*alignments)[j] = core::Align(feats, *models[j], core::AlignmentOptions{}, depths != nullptr);
-  }
-  out->scaled.assign(models.size(), {});
-  if (depths && scale_features) {
-    const std::vector<core::SectorSignature> sigs =
-        core::RescaledSignatures(feats, core::kParallaxScales, *scale_features);
-    for (size_t j = 0; j < models.size(); ++j) {
-      out->scaled[j] = core::ScaledCorrelations(sigs, core::kParallaxScales.size(), *models[j]);
-    }
-  }
-  for (size_t j = 0; j < models.size(); ++j) {
-    const core::AlignmentResult& a = (*alignments)[j];
-    if (!a.valid) continue;
-    core::MclMeasurement z;
-    z.spot_position = positions[j];
-    z.spot_frame_rad = frames[j];
-    z.offset_log_likelihood = a.offset_log_likelihood;
-    z.snr = a.snr;
-    z.odom_heading_rad = odom_heading;
-    z.confidence = MatchQuality(a);
-    z.appearance = appearance ? &(*appearance)[j] : nullptr;
-    if (depths) {
-      z.sector_correlation = &a.matrix;
-      z.observed_sectors = a.observed_sectors;
-      z.depths = &(*depths)[j];
-      z.scaled_correlation = out->scaled[j];
-      z.camera_in_body = camera_in_body;
-    }
-    out->z.push_back(z);
-  }
-}
-
-// Where the frame's camera was in the body frame (x forward, y left), from its joints and the
-// fake robot's geometry, as core's parallax measurement takes it.
-Eigen::Vector2d CameraInBody(const Runner& runner, const sim::SimFrame& f) {
-  const sim::RobotGeometry& g = runner.options().robot.geometry;
-  core::HeadGeometry head;
-  head.neck_pivot = g.neck_pivot;
-  head.neck_length_m = g.neck_length_m;
-  head.camera_in_head = g.camera_in_head;
-  return core::CameraPositionInBody(head, f.joints).head<2>();
-}
-
-Eigen::Vector3d OdomPose(const sim::SimFrame& f) {
-  return {f.odometry.x, f.odometry.y, f.odometry.heading};
-}
-
-struct ReturnSetup {
-  std::vector<std::shared_ptr<core::MatchModel>> models;
-  std::vector<core::PanoramaModel> corrected;  // the spots' drift-corrected models
-  // Orientation of each model's frame in the map frame: 0 for the spots (all corrected models
-  // share the first scan's odometry frame); the target snapshot's from the MCL heading.
-  std::vector<double> frames;
-  std::vector<core::AppearanceModel> appearance;
-  json appearance_json = json::array();
-  double calibration_walk_s = 0.0;
-};
-
-// The calibration walk of method "best": from the last learned spot, whose position the robot
-// knows (it just learned it there) and whose heading the drift-corrected scan estimated, it
-// walks by dead reckoning over the given waypoints with its head sweeping. Every second frame
-// is aligned against every spot; the distance to each spot (from the dead-reckoned position),
-// the frame's confidence and its refined bearing's error against the dead-reckoned heading are
-// that spot's appearance samples. No ground truth is used.
-void CalibrationWalk(Runner& runner, const std::vector<Eigen::Vector2d>& spots,
-                     const std::vector<Eigen::Vector2d>& waypoints, ReturnSetup* setup,
-                     const ProgressFn& progress) {
-  std::vector<SpotCalibration> cal(spots.size());
-  const Eigen::Vector3d odom0 = OdomPose(runner.last());
-  // Map pose at the start: the last spot, heading = odometry minus its estimated error.
-  const Eigen::Vector3d map0(spots.back().x(), spots.back().y(),
-                             core::WrapRad(odom0.z() - runner.odometry_error_rad()));
-  auto map_pose = [&](const sim::SimFrame& f) {
-    const Eigen::Vector3d d = core::OdometryDelta(odom0, OdomPose(f));
-    const double c = std::cos(map0.z()), s = std::sin(map0.z());
-    return Eigen::Vector3d(map0.x() + c * d.x() - s * d.y(), map0.y() + s * d.x() + c * d.y(),
-                           core::WrapRad(map0.z() + d.z()));
-  };
-  const double t0 = runner.last().time_s;
-  SpotMeasurements meas;
-  int frame = 0;
-  for (const Eigen::Vector2d& w : waypoints) {
-    runner.WalkTo(
-        [&](const sim::SimFrame& f) -> std::optional<std::pair<Eigen::Vector2d, double>> {
-          const Eigen::Vector3d p = map_pose(f);
-          if (++frame % 2 == 0) {
-            MeasureSpots(runner.Features(f), f.odometry.heading, setup->models, spots,
-                         setup->frames, nullptr, nullptr, nullptr, Eigen::Vector2d::Zero(), &meas);
-            for (size_t j = 0; j < spots.size(); ++j) {
-              const core::AlignmentResult& a = meas.alignments[j];
-              if (!a.valid) continue;
-              const core::RefinedBearing rb =
-                  core::RefineBearing(a, core::BearingRefinementOptions{});
-              const double heading = f.odometry.heading + rb.rotation_deg * kDeg;
-              cal[j].samples.push_back({(p.head<2>() - spots[j]).norm(), MatchQuality(a),
-                                        std::abs(core::WrapDeg((heading - p.z()) / kDeg))});
-            }
-          }
-          return std::make_pair(Eigen::Vector2d(w - p.head<2>()), p.z());
-        },
-        30.0);
-  }
-  setup->calibration_walk_s = runner.last().time_s - t0;
-  for (size_t j = 0; j < spots.size(); ++j) {
-    setup->appearance.push_back(core::AppearanceModel::Fit(cal[j].samples));
-    const auto& p = setup->appearance.back().params();
-    setup->appearance_json.push_back(
-        {{"spot", j},
-         {"samples", p.num_samples},
-         {"confidence", {p.confidence[0], p.confidence[1], p.confidence[2]}},
-         {"confidence_spread",
-          {p.confidence_spread[0], p.confidence_spread[1], p.confidence_spread[2]}},
-         {"bearing_sigma_deg",
-          {p.bearing_sigma_deg[0], p.bearing_sigma_deg[1], p.bearing_sigma_deg[2]}},
-         {"distance_range_m", {p.min_distance_m, p.max_distance_m}}});
-    if (progress) {
-      std::ostringstream m;
-      m << "best: spot " << j << " appearance from " << p.num_samples << " frames: confidence "
-        << setup->appearance.back().ExpectedConfidence(0.0) << " at 0 m, "
-        << setup->appearance.back().ExpectedConfidence(1.0) << " at 1 m, "
-        << setup->appearance.back().ExpectedConfidence(2.0) << " at 2 m; bearing sigma "
-        << setup->appearance.back().BearingSigmaDeg(1.0) << " deg at 1 m";
-      progress(m.str());
-    }
-  }
-}
-
-// Scoring only: the distance from p along world azimuth `az` to the first wall or furniture side
-// whose top is above `min_top_m` (what a sector above the horizon sees), metres; 0 when none.
-double TrueDepth(const sim::World& w, const Eigen::Vector2d& p, double az, double min_top_m) {
-  const Eigen::Vector2d u(std::cos(az), std::sin(az));
-  double best = 0.0;
-  for (const sim::Face& f : w.faces) {
-    if (f.z_max <= min_top_m) continue;
-    const Eigen::Vector2d e = f.b - f.a;
-    const double den = u.x() * e.y() - u.y() * e.x();
-    if (std::abs(den) < 1e-12) continue;
-    const Eigen::Vector2d q = f.a - p;
-    const double t = (q.x() * e.y() - q.y() * e.x()) / den;
-    const double s = (q.x() * u.y() - q.y() * u.x()) / den;
-    if (t > 1e-6 && s >= 0.0 && s <= 1.0 && (best == 0.0 || t < best)) best = t;
-  }
-  return best;
-}
-
-// The plane sweep's sector depths (core::EstimateSectorDepths) against the truth: the median
-// and 90th percentile of |log(estimated / true)| over the measured sectors.
-json ScoreDepths(const sim::World& w, const std::vector<Eigen::Vector2d>& spots,
-                 const std::vector<core::SectorDepths>& depths, double frame_heading,
-                 const ProgressFn& progress) {
-  json out = json::array();
-  for (size_t j = 0; j < spots.size(); ++j) {
-    std::vector<double> err;
-    for (int k = 0; k < core::kNumSectors; ++k) {
-      if (!depths[j].measured[k]) continue;
-      const double az = frame_heading + (k + 0.5) * 2.0 * std::numbers::pi / core::kNumSectors;
-      const double truth = TrueDepth(w, spots[j], az, 0.35);
-      if (truth > 0.0) err.push_back(std::abs(std::log(depths[j].depth_m[k] / truth)));
-    }
-    out.push_back({{"spot", j},
-                   {"measured_sectors", depths[j].num_measured},
-                   {"median_abs_log_ratio", Median(err)},
-                   {"p90_abs_log_ratio", Percentile(err, 90)}});
-    if (progress) {
-      std::ostringstream m;
-      m << "depth: spot " << j << " " << depths[j].num_measured << "/80 sectors measured, "
-        << "median |log(estimate/truth)| " << Median(err) << ", p90 " << Percentile(err, 90);
-      progress(m.str());
-    }
-  }
-  return out;
-}
-
 json Quantiles(std::vector<double> v) {
   return {{"median", Median(v)},
           {"p95", Percentile(v, 95)},
@@ -755,138 +530,19 @@ json RunReturn(const ExperimentConfig& config, const ProgressFn& progress) {
       {c.x + r, c.y}, {c.x, c.y + r}, {c.x - r, c.y}, {c.x, c.y - r}};
   json out = Header("return", *world, config);
   const int trials = config.quick ? 3 : config.trials;
-  out["config"] = {{"trials", trials},
-                   {"spot_distance_m", r},
-                   {"kidnap_radius_m", config.kidnap_radius_m},
-                   {"target", {c.x, c.y}},
-                   {"recovered_within_m", kRecoveredWithinM},
-                   {"recovered_hold_frames", kRecoveredHoldFrames},
-                   {"parallax_scale", config.parallax_scale},
-                   {"camera_offset", config.camera_offset},
-                   {"confidence_spread_m", config.confidence_spread_m},
-                   {"alpha_fast", config.alpha_fast}};
-  out["samples"] = json::array();
-  for (const std::string& method : config.methods) {
-    const bool best = method == "best";
-    RunnerOptions ro = config.runner;
-    ro.robot.seed = config.seed;
-    // The MCL's distances are true metres (equation 6 compresses them toward the spots'
-    // centroid), so best arrives on a tighter radius, as the daemon's go_to.mcl_arrival_radius_m.
-    if (best) ro.go_to.arrival_radius_m = kBestArrivalRadiusM;
-    Runner runner(world, ro, {spots[0].x(), spots[0].y(), 0.0});
-    runner.Calibrate();
-    std::vector<core::LocalizerSpot> learned;
-    ReturnSetup setup;
-    for (size_t i = 0; i < spots.size(); ++i) {
-      runner.robot().Teleport({spots[i].x(), spots[i].y(), runner.robot().true_pose().heading});
-      const LearnedSpot ls = runner.LearnSpot();
-      learned.push_back({"spot" + std::to_string(i), spots[i], 1.0,
-                         std::make_shared<core::MatchModel>(ls.model, core::AlignmentOptions{}),
-                         nullptr});
-      setup.models.push_back(
-          std::make_shared<core::MatchModel>(ls.corrected_model, core::AlignmentOptions{}));
-      setup.corrected.push_back(ls.corrected_model);
-      setup.frames.push_back(0.0);
-      if (progress) {
-        std::ostringstream m;
-        m << method << ": learned spot " << i + 1 << "/4; odometry heading error estimated "
-          << runner.odometry_error_rad() / kDeg << " deg from " << ls.corrections
-          << " loop-closure frames (truth, for scoring only: "
-          << core::WrapDeg(-runner.OdometryFrameHeading() / kDeg) << ")";
-        progress(m.str());
-      }
-    }
-    std::vector<core::SectorDepths> depths;
-    if (best) {
-      std::vector<core::SpotView> views;
-      for (size_t i = 0; i < spots.size(); ++i) {
-        views.push_back({spots[i], 0.0, &setup.corrected[i]});
-      }
-      // The spots' models carry the odometry heading error left between their scans: refine
-      // their frames by how well the models agree (core::RefineSpotFrames).
-      core::SpotFrameResult fr = core::RefineSpotFrames(views);
-      json corrections = json::array();
-      for (size_t i = 0; i < spots.size(); ++i) {
-        setup.frames[i] = fr.frame_rad[i];
-        corrections.push_back(fr.correction_rad[i] / kDeg);
-      }
-      out["spot_frame_corrections_deg"] = corrections;
-      if (progress) {
-        std::ostringstream m;
-        m << "best: spot frames corrected by";
-        for (size_t i = 0; i < spots.size(); ++i) m << " " << fr.correction_rad[i] / kDeg;
-        m << " deg (models' agreement " << fr.initial_consistency << " -> " << fr.consistency
-          << " nats)";
-        progress(m.str());
-      }
-      depths = std::move(fr.depths);  // at the refined frames
-      out["depth"] = ScoreDepths(*world, spots, depths, 0.0, progress);
-    }
-    core::Localizer localizer(core::LocalizerOptions{}, learned);
-    core::MclOptions mo;
-    mo.seed = config.seed * 2654435761u + 17;
-    mo.parallax_confidence_above_spread_m = config.confidence_spread_m;
-    mo.alpha_fast = config.alpha_fast;
-    core::MonteCarloLocalizer mcl(mo);
-    core::MapBounds bounds{world->min_corner(), world->max_corner()};
-    if (best) {
-      // From the last spot across the centre to the opposite one, to a side one, across again.
-      CalibrationWalk(runner, spots, {spots[1], spots[0], spots[2]}, &setup, progress);
-      out["appearance"] = setup.appearance_json;
-      out["calibration_walk_s"] = setup.calibration_walk_s;
-    }
-    SpotMeasurements meas;
-    std::optional<Eigen::Vector3d> last_odom;
-    const std::vector<Eigen::Vector2d>& positions = spots;
-    // One frame of method "best": predict with the odometry since the last frame, weight with
-    // every spot.
-    auto mcl_step = [&](const sim::SimFrame& f) {
-      const Eigen::Vector3d odom = OdomPose(f);
-      if (last_odom) mcl.Predict(core::OdometryDelta(*last_odom, odom));
-      last_odom = odom;
-      MeasureSpots(runner.Features(f), f.odometry.heading, setup.models, positions, setup.frames,
-                   &setup.appearance, depths.empty() ? nullptr : &depths,
-                   config.parallax_scale ? &runner.options().features : nullptr,
-                   config.camera_offset ? CameraInBody(runner, f) : Eigen::Vector2d::Zero(), &meas);
-      mcl.Update(meas.z);
-    };
-    // Memorise the target: stand at the centre and look around. The paper imprints the spots'
-    // confidences; "best" imprints the MCL position found there (no map coordinate is given).
-    runner.robot().Teleport({c.x, c.y, runner.robot().true_pose().heading});
-    if (best) mcl.Initialize(bounds);
-    const double limit = config.runner.scan.head_pan_limit_deg * kDeg;
-    // "best" imprints what the MCL says at the target as a function of where the camera looks:
-    // its estimate swings with the view direction (docs/results.md), so the target is the mean
-    // estimate per view direction (map heading + head pan, 12 bins) and sweep direction, over
-    // a full body turn with the head sweeping. The walk back compares like with like.
-    core::ViewTarget view_target;
-    for (int i = 0; i < 120; ++i) {
-      runner.robot().SetHeadTarget((i / 30) % 2 ? -limit : limit, 0, 0);
-      const sim::SimFrame& f = runner.Step();
-      if (best) {
-        mcl_step(f);
-      } else {
-        localizer.Update(runner.Features(f), f.odometry.heading);
-      }
-    }
-    if (best) {
-      int sweep = 1;
-      double turned = 0.0, prev = runner.last().odometry.heading;
-      runner.robot().SetWalk(0.0, kImprintTurnRateDegS * kDeg);
-      while (turned < 2 * std::numbers::pi) {
-        runner.SweepHead(&sweep);
-        const sim::SimFrame& f = runner.Step();
-        turned += std::abs(WrapRad(f.odometry.heading - prev));
-        prev = f.odometry.heading;
-        mcl_step(f);
-        view_target.Add(mcl.Estimate().pose, f.joints);
-      }
-      runner.robot().SetWalk(0.0, 0.0);
-    }
-    const std::vector<double> target = localizer.multi_spot().confidences();
-    const Eigen::Vector2d target_xy =
-        best ? view_target.Mean().value_or(Eigen::Vector2d(c.x, c.y)) : Eigen::Vector2d(c.x, c.y);
-    if (best) out["best_target_estimate"] = {target_xy.x(), target_xy.y()};
+  const double trial_s = config.quick ? 40.0 : 90.0;
+  out["config"] = {
+      {"trials", trials},
+      {"spot_distance_m", r},
+      {"kidnap_radius_m", config.kidnap_radius_m},
+      {"target", {c.x, c.y}},
+      {"trial_s", trial_s},
+      {"recovered_within_m", kRecoveredWithinM},
+      {"recovered_hold_frames", kRecoveredHoldFrames},
+      {"daemon_config", config.engine_config.empty() ? json(nullptr) : json(config.engine_config)}};
+  // The kidnappings, the same for every method.
+  std::vector<std::array<double, 3>> starts;
+  {
     std::mt19937 rng(config.seed * 104729u + 3);
     auto uniform = [&] { return rng() / 4294967296.0; };
     for (int t = 0; t < trials; ++t) {
@@ -897,109 +553,71 @@ json RunReturn(const ExperimentConfig& config, const ProgressFn& progress) {
         start = {c.x + rad * std::cos(a), c.y + rad * std::sin(a),
                  WrapRad(uniform() * 2 * std::numbers::pi)};
       } while (world->Collides({start.x, start.y}, 0.2, 0.3));
+      starts.push_back({start.x, start.y, start.heading});
+    }
+  }
+  out["samples"] = json::array();
+  for (const std::string& method : config.methods) {
+    if (method != "paper") {
+      // A daemon configuration: the daemon's own engine, stepped in process.
+      EngineReturnSetup setup;
+      setup.method = method;
+      setup.options = config.engine;
+      setup.world = config.world.empty() ? "robocup_field" : config.world;
+      setup.seed = config.seed;
+      setup.spots = spots;
+      setup.target = {c.x, c.y};
+      setup.starts = starts;
+      setup.trial_s = trial_s;
+      setup.recovered_within_m = kRecoveredWithinM;
+      setup.recovered_hold_frames = kRecoveredHoldFrames;
+      RunReturnWithEngine(setup, progress, &out["samples"]);
+      continue;
+    }
+    RunnerOptions ro = config.runner;
+    ro.robot.seed = config.seed;
+    Runner runner(world, ro, {spots[0].x(), spots[0].y(), 0.0});
+    runner.Calibrate();
+    std::vector<core::LocalizerSpot> learned;
+    for (size_t i = 0; i < spots.size(); ++i) {
+      runner.robot().Teleport({spots[i].x(), spots[i].y(), runner.robot().true_pose().heading});
+      const LearnedSpot ls = runner.LearnSpot();
+      learned.push_back({"spot" + std::to_string(i), spots[i], 1.0,
+                         std::make_shared<core::MatchModel>(ls.model, core::AlignmentOptions{}),
+                         nullptr});
+      if (progress) {
+        std::ostringstream m;
+        m << method << ": learned spot " << i + 1 << "/4";
+        progress(m.str());
+      }
+    }
+    core::Localizer localizer(core::LocalizerOptions{}, learned);
+    // Memorise the target: stand at the centre and look around; the paper imprints the spots'
+    // confidences.
+    runner.robot().Teleport({c.x, c.y, runner.robot().true_pose().heading});
+    const double limit = config.runner.scan.head_pan_limit_deg * kDeg;
+    for (int i = 0; i < 120; ++i) {
+      runner.robot().SetHeadTarget((i / 30) % 2 ? -limit : limit, 0, 0);
+      const sim::SimFrame& f = runner.Step();
+      localizer.Update(runner.Features(f), f.odometry.heading);
+    }
+    const std::vector<double> target = localizer.multi_spot().confidences();
+    for (int t = 0; t < trials; ++t) {
+      const sim::Pose2 start{starts[t][0], starts[t][1], starts[t][2]};
       runner.robot().Teleport(start);
       const double t0 = runner.last().time_s;
-      std::optional<double> recovered_s, first_within_s, run_start_s;
-      int run_frames = 0;
-      std::vector<double> pose_err;
       int frames_since_put_down = 0;
-      int unsure_frames = 0;
-      // Best: a walk that makes no progress means the filter has settled on a wrong pose (it
-      // steers into a wall or goal); the robot then starts the filter over on the whole field,
-      // looks again and walks on, within the trial's time.
-      const double trial_s = config.quick ? 40.0 : 90.0;
-      int restarts = 0;
-      // Scoring only: how far the estimate is from the truth, and when it came back.
-      auto score = [&](const sim::SimFrame& f, const core::MclEstimate& e) {
-        const sim::Pose2 truth = runner.robot().true_pose();
-        const double err = std::hypot(e.pose.x() - truth.x, e.pose.y() - truth.y);
-        pose_err.push_back(err);
-        if (err <= kRecoveredWithinM) {
-          if (!first_within_s) first_within_s = f.time_s - t0;
-          if (run_frames++ == 0) run_start_s = f.time_s - t0;
-          if (!recovered_s && run_frames >= kRecoveredHoldFrames) recovered_s = run_start_s;
-        } else {
-          run_frames = 0;
-        }
-      };
-      // Best: start the filter over on the whole field and look again.
-      auto restart = [&] {
-        mcl.Initialize(bounds);
-        frames_since_put_down = 0;
-        unsure_frames = 0;
-        ++restarts;
-      };
-      // Best: the displacement to the target as the current view saw it there.
-      auto to_target = [&](const core::MclEstimate& e, const core::JointState& joints) {
-        return Eigen::Vector2d(view_target.At(e.pose, joints).value_or(target_xy) -
-                               e.pose.head<2>());
-      };
-      core::GotoStatus status = core::GotoStatus::kRunning;
-      while (true) {
-        status = runner.WalkTo(
-            [&](const sim::SimFrame& f) -> std::optional<std::pair<Eigen::Vector2d, double>> {
-              // Both methods: put down, the robot first looks around before it walks.
-              const bool looking = ++frames_since_put_down <= kStartLookFrames;
-              if (!best) {
-                const core::LocalizationResult lr =
-                    localizer.Update(runner.Features(f), f.odometry.heading);
-                const auto disp = localizer.multi_spot().DisplacementToTarget(target);
-                if (looking || !disp || !lr.heading_rad) return std::nullopt;
-                return std::make_pair(*disp, *lr.heading_rad);
-              }
-              mcl_step(f);
-              const core::MclEstimate e = mcl.Estimate();
-              score(f, e);
-              // Turn in place and look while the particles disagree (e.g. just after a kidnapping);
-              // when they keep disagreeing, start over on the whole field.
-              const bool unsure = e.covariance(0, 0) + e.covariance(1, 1) > kWalkMaxPositionVar;
-              unsure_frames = unsure ? unsure_frames + 1 : 0;
-              if (unsure_frames >= kMaxUnsureFrames &&
-                  trial_s - (f.time_s - t0) >= kRestartMinLeftS) {
-                restart();
-              }
-              if (looking || unsure) return std::nullopt;
-              return std::make_pair(to_target(e, f.joints), e.pose.z());
-            },
-            trial_s - (runner.last().time_s - t0), nullptr, best ? kBestLookTurnDegS * kDeg : 0.0);
-        const double left_s = trial_s - (runner.last().time_s - t0);
-        if (!best || status != core::GotoStatus::kNoProgress || left_s < kRestartMinLeftS) break;
-        restart();
-      }
-      int final_steps = 0;
-      if (best && status == core::GotoStatus::kArrived) {
-        // Final approach: the estimate swings from frame to frame as the head sweeps; stand,
-        // average the displacement over the sweeps, and walk the rest by dead reckoning.
-        const core::FinalApproachOptions fa;
-        const core::GotoOptions step_go = core::FinalStepOptions(ro.go_to, fa);
-        const int look_frames = static_cast<int>(std::lround(fa.look_s * ro.robot.frame_rate_hz));
-        // Every look's estimates pooled in the odometry frame, as the daemon does.
-        core::FinalApproachTarget pool;
-        for (; final_steps < fa.max_steps; ++final_steps) {
-          if (runner.last().time_s - t0 > trial_s) break;
-          runner.robot().SetWalk(0.0, 0.0);
-          int sweep = 1;
-          for (int i = 0; i < look_frames; ++i) {
-            runner.SweepHead(&sweep);
-            const sim::SimFrame& f = runner.Step();
-            mcl_step(f);
-            const core::MclEstimate e = mcl.Estimate();
-            score(f, e);
-            const Eigen::Vector3d odom = OdomPose(f);
-            pool.Add(odom.head<2>(), odom.z(), e.pose.z(), to_target(e, f.joints));
-          }
-          const Eigen::Vector2d goal = *pool.Mean();
-          if ((goal - OdomPose(runner.last()).head<2>()).norm() < fa.tolerance_m) break;
-          runner.WalkTo(
-              [&](const sim::SimFrame& f) -> std::optional<std::pair<Eigen::Vector2d, double>> {
-                mcl_step(f);
-                score(f, mcl.Estimate());
-                return std::make_pair(Eigen::Vector2d(goal - OdomPose(f).head<2>()),
-                                      f.odometry.heading);
-              },
-              fa.step_timeout_s, &step_go);
-        }
-      }
+      const core::GotoStatus status = runner.WalkTo(
+          [&](const sim::SimFrame& f) -> std::optional<std::pair<Eigen::Vector2d, double>> {
+            // Put down, the robot first looks around before it walks.
+            const bool looking = ++frames_since_put_down <= kStartLookFrames;
+            const core::LocalizationResult lr =
+                localizer.Update(runner.Features(f), f.odometry.heading);
+            const auto disp = localizer.multi_spot().DisplacementToTarget(target);
+            if (looking || !disp || !lr.heading_rad) return std::nullopt;
+            return std::make_pair(*disp, *lr.heading_rad);
+          },
+          trial_s, nullptr, 0.0);
       const sim::Pose2 end = runner.robot().true_pose();
       json s;
       s["method"] = method;
@@ -1010,23 +628,11 @@ json RunReturn(const ExperimentConfig& config, const ProgressFn& progress) {
       s["start_distance_m"] = std::hypot(start.x - c.x, start.y - c.y);
       s["status"] = core::GotoStatusName(status);
       s["seconds"] = runner.last().time_s - t0;
-      if (best) {
-        // Kidnap recovery: simulated seconds from the teleport until the MCL position is within
-        // kRecoveredWithinM of the truth to stay for kRecoveredHoldFrames frames or to the end
-        // (null: never during the trial); first_within_s: the first frame within it at all.
-        if (!recovered_s && run_frames > 0) recovered_s = run_start_s;
-        s["recovered_s"] = recovered_s ? json(*recovered_s) : json(nullptr);
-        s["first_within_s"] = first_within_s ? json(*first_within_s) : json(nullptr);
-        s["final_pose_error_m"] = pose_err.empty() ? 0.0 : pose_err.back();
-        s["restarts"] = restarts;
-        s["final_steps"] = final_steps;
-      }
       out["samples"].push_back(s);
       if (progress) {
         std::ostringstream m;
         m << method << ": trial " << t + 1 << "/" << trials << " " << core::GotoStatusName(status)
           << ", stopped " << s["final_distance_m"].get<double>() << " m from the target";
-        if (best) m << ", recovered " << s["recovered_s"].dump() << " s";
         progress(m.str());
       }
     }
@@ -1040,7 +646,7 @@ json RunReturn(const ExperimentConfig& config, const ProgressFn& progress) {
       xs.push_back(s["final"][0]);
       ys.push_back(s["final"][1]);
       arrived += s["status"] == "arrived";
-      restarts += s.value("restarts", 0);
+      restarts += s.value("heading_filter_restarts", 0);
       if (s.contains("recovered_s")) {
         ++kidnaps;
         if (!s["recovered_s"].is_null()) {
@@ -1069,7 +675,7 @@ json RunReturn(const ExperimentConfig& config, const ProgressFn& progress) {
       out["summary"][m]["kidnap"] = {{"kidnappings", kidnaps},
                                      {"recovered", recovered},
                                      {"recovered_within_10s", within_10s},
-                                     {"filter_restarts", restarts},
+                                     {"heading_filter_restarts", restarts},
                                      {"recovery_s", Quantiles(rec)}};
     }
   }

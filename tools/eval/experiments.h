@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "core/mcl.h"
+#include "daemon/engine_core.h"
 #include "tools/eval/runner.h"
 
 namespace panoloc::eval {
@@ -36,20 +37,10 @@ struct ExperimentConfig {
   int trials = 50;
   double spot_distance_m = 1.0;
   double kidnap_radius_m = 1.5;
-  // return, best: the parallax measurement reads each sector at the scale of its view
-  // (core::MclMeasurement::scaled_correlation); on by default since stop 13, with the camera
-  // offset below (docs/results.md).
-  bool parallax_scale = true;
-  // return, best: the parallax measurement's rays start at the camera, from the frame's joints
-  // (core::MclMeasurement::camera_in_body); false: at the body's turning axis (before stop 13).
-  bool camera_offset = true;
-  // return, best: the appearance confidence term joins the parallax measurement while the
-  // particles' position spread is above this, metres (core::MclOptions::
-  // parallax_confidence_above_spread_m; 0: never, as before stop 14).
-  double confidence_spread_m = 0.3;
-  // return, best: the rate of the recovery's fast likelihood average (core::MclOptions::
-  // alpha_fast; core's default since stop 17, 0.1 before: docs/results.md).
-  double alpha_fast = core::MclOptions{}.alpha_fast;
+  // return, best: the daemon's engine options, its defaults unless --config FILE (or the flags
+  // that set single fields) changed them; engine_config names the file.
+  daemon::EngineOptions engine;
+  std::string engine_config;
   // panoset
   std::string manifest;       // empty: a synthetic set rendered from `world`
   std::string out_dir = ".";  // where a synthetic panorama set is written
