@@ -210,7 +210,7 @@ std::string ApplyConfigText(const std::string& text, const std::string& filename
   PANOLOC_SET(l, self_check_frames, el.self_check_frames);
   PANOLOC_SET(l, drift_correction, el.drift_correction);
   PANOLOC_SET(l, unseen_turn_check, el.unseen_turn_check);
-  PANOLOC_SET(l, reference_min_frames, el.reference_min_frames);
+  PANOLOC_SET(l, reference_min_updates, el.reference_min_updates);
   PANOLOC_SET(l, reference_max_std_deg, el.reference_max_std_deg);
 
   const auto& z = config.localization();

@@ -125,7 +125,7 @@ std::string EngineOptions::Validate() const {
   if (std::string e = learning.scan.Validate(); !e.empty()) return "learning." + e;
   if (learning.self_check_frames < 1) return "learning.self_check_frames must be >= 1";
   if (std::string e = learning.drift.Validate(); !e.empty()) return "learning." + e;
-  if (learning.reference_min_frames < 1) return "learning.reference_min_frames must be >= 1";
+  if (learning.reference_min_updates < 1) return "learning.reference_min_updates must be >= 1";
   if (!(learning.reference_max_std_deg > 0 && learning.reference_max_std_deg <= 180)) {
     return "learning.reference_max_std_deg must be in (0, 180]";
   }
@@ -503,7 +503,7 @@ core::FrameFeatures EngineCore::Features(const RobotFrame& frame,
 double EngineCore::MapFromOdomOffset() const { return map_offset_rad_.value_or(0.0); }
 
 std::optional<double> EngineCore::SettledMapOffset(std::string* why) const {
-  const int min_frames = options_.learning.reference_min_frames;
+  const int min_updates = options_.learning.reference_min_updates;
   const double max_std = options_.learning.reference_max_std_deg * kDeg;
   if (!have_frame_) {
     *why = "no frame yet";
@@ -512,9 +512,9 @@ std::optional<double> EngineCore::SettledMapOffset(std::string* why) const {
   if (heading_filter_) {
     // The heading filter's estimate: predicted with the odometry, updated with every matched
     // spot's bearing modes.
-    if (static_cast<int>(heading_filter_frames_) < min_frames) {
+    if (static_cast<int>(heading_filter_frames_) < min_updates) {
       *why = "the heading filter has run for " + std::to_string(heading_filter_frames_) + " of " +
-             std::to_string(min_frames) + " frames";
+             std::to_string(min_updates) + " frames";
       return std::nullopt;
     }
     const core::HeadingEstimate h = heading_filter_->Estimate();
@@ -526,8 +526,8 @@ std::optional<double> EngineCore::SettledMapOffset(std::string* why) const {
     return WrapRad(h.heading_rad - last_frame_.odometry.heading);
   }
   // Without the filter: the circular mean of the last frames' headings, their spread checked.
-  if (static_cast<int>(recent_offsets_.size()) < min_frames) {
-    *why = std::to_string(recent_offsets_.size()) + " of " + std::to_string(min_frames) +
+  if (static_cast<int>(recent_offsets_.size()) < min_updates) {
+    *why = std::to_string(recent_offsets_.size()) + " of " + std::to_string(min_updates) +
            " consecutive frames localized";
     return std::nullopt;
   }
@@ -1200,7 +1200,7 @@ void EngineCore::LocalizeStep(const RobotFrame& frame) {
   } else {
     recent_offsets_.clear();  // the run of localized frames is broken
   }
-  while (static_cast<int>(recent_offsets_.size()) > options_.learning.reference_min_frames) {
+  while (static_cast<int>(recent_offsets_.size()) > options_.learning.reference_min_updates) {
     recent_offsets_.pop_front();
   }
   proto::Event ev;

@@ -82,12 +82,12 @@ struct EngineOptions {
     double unseen_turn_fit_min_deg = 15.0;
     // The first learn in a run with spots learned before builds its model in the map heading
     // localization gives, and waits until that heading has settled: the heading filter's
-    // estimate after at least reference_min_frames frames since its first update (since its
-    // last restart after a kidnapping), its mode's std at most
+    // estimate after it has run for at least reference_min_updates frames since its first
+    // update after its last (re)start, its mode's std at most
     // reference_max_std_deg (without the filter: the circular mean of the last
-    // reference_min_frames localized frames' headings, their spread at most that). Until then
+    // reference_min_updates localized frames' headings, their spread at most that). Until then
     // the learn is refused.
-    int reference_min_frames = 15;
+    int reference_min_updates = 15;
     double reference_max_std_deg = 5.0;
   } learning;
 
@@ -343,7 +343,7 @@ class EngineCore {
   std::optional<core::HeadingFilter> heading_filter_;
   std::optional<double> heading_filter_last_odom_;
   uint64_t heading_filter_updates_ = 0;   // since the last (re)start
-  uint64_t heading_filter_frames_ = 0;    // localized frames with a filtered heading since then
+  uint64_t heading_filter_frames_ = 0;    // localized frames since its first update
   uint32_t heading_filter_restarts_ = 0;  // kidnappings detected in this run
   std::vector<core::BearingMode> frame_modes_, spot_modes_;  // scratch
   // Per spot name: the axial-parallax fit of its refined bearings (emptied when spots reload).

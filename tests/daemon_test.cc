@@ -180,8 +180,9 @@ class DaemonTest : public ::testing::Test {
 
   // Waits until the daemon has a heading estimate against the spots it loaded: a learn before
   // that is refused. Subscribes `c` to POSE.
-  // Until the heading filter has settled (15 pose events in a row with a filtered heading of at
-  // most 5 degrees std, the learning.reference_* defaults) the daemon refuses a learn.
+  // Until the heading filter has settled (15 frames with a filtered heading of at most 5
+  // degrees std, the learning.reference_* defaults) the daemon refuses a learn: 30 pose events
+  // in a row with such a heading leave a margin.
   static void WaitForHeading(SocketClient* c) {
     ASSERT_TRUE(c->Subscribe({proto::SubscribeRequest::POSE}).ok());
     int settled = 0;
@@ -191,7 +192,7 @@ class DaemonTest : public ::testing::Test {
           const auto& p = ev.pose().pose();
           settled =
               p.filtered_heading_valid() && p.filtered_heading_std_deg() <= 5.0 ? settled + 1 : 0;
-          return settled >= 15;
+          return settled >= 30;
         },
         60s))
         << "no settled heading estimate within 60 s";
