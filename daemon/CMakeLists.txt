@@ -22,6 +22,7 @@ target_link_libraries(panoloc_link PUBLIC panoloc_proto panoloc_core PRIVATE JPE
 add_library(panoloc_daemon STATIC
   config.cc
   engine.cc
+  engine_core.cc
   position_estimator.cc
   request_checks.cc
   sim_robot.cc

@@ -2,7 +2,7 @@
 #define PANOLOC_DAEMON_ROBOT_H_
 
 // The robot seam (docs/architecture.md, "Seams"): what the engine needs from a robot, and nothing
-// about which robot it is. Backends: SimRobot (the fake robot of sim/), later real ones.
+// about which robot it is. Backends: SimRobot (the fake robot of sim/), the robot link and replay robots.
 
 #include <memory>
 #include <string>
@@ -76,6 +76,9 @@ class Robot {
   // "sim:living_room", or a real robot's address.
   virtual std::string Describe() const = 0;
   virtual core::CameraIntrinsics intrinsics() const = 0;
+  // Where the camera sits on the head and the head on the body (metres). The default is the
+  // ERS-7's (core::HeadGeometry's defaults); a robot of another build reports its own.
+  virtual core::HeadGeometry head_geometry() const { return {}; }
   // Rolling-shutter readout time, seconds (0 = global shutter).
   virtual double readout_time_s() const = 0;
   // Seconds between frames.

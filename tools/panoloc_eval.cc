@@ -10,6 +10,7 @@
 #include <string>
 
 #include "core/illumination.h"
+#include "daemon/config.h"
 #include "tools/eval/experiments.h"
 #include "tools/eval/panoset.h"
 
@@ -37,8 +38,12 @@ options:
   --seed N            seed of the fake robot and of the experiment (default 1)
   --method LIST       comma-separated methods to compare in one run (default paper):
                       paper  the paper's method as published
-                      best   refined bearings + heading filter on a drift-corrected spot
-                             model; return: Monte Carlo localization (docs/eval.md)
+                      best   heading experiments: refined bearings + heading filter on a
+                             drift-corrected spot model; return: the daemon itself (its engine
+                             in process, stepped frame by frame) with the daemon's defaults,
+                             or with the configuration --config gives
+  --config FILE       return, best: a panolocd configuration file (deploy/panolocd.conf's
+                      syntax) applied on top of the daemon's defaults
   --look-around DEG   heading experiments: the head pans to +-DEG at each position before the
                       front-facing frames (default 90; 0: front-facing frames only)
   --axial-window N    heading experiments, best: the heading is fitted over the last N frames
@@ -52,17 +57,11 @@ options:
   --step M            translation: spacing of the positions (default 0.1)
   --grid-step M       grid: spacing (default 0.3)
   --trials N          return: number of kidnappings (default 50)
-  --no-parallax-scale return, best: read each sector as seen; by default
-                      each is read at the scale of its view (docs/eval.md, "Methods")
-  --no-camera-offset  return, best: the parallax measurement's rays start at the body's
-                      turning axis; by default they start at the camera,
-                      placed from the head's joints
+  --no-parallax-scale return, best: localization.mcl.parallax_scale false
+  --no-camera-offset  return, best: localization.mcl.camera_offset false
   --confidence-spread M
-                      return, best: the appearance confidence term joins the parallax
-                      measurement while the particles' position spread is above M metres
-                      (default 0.3; 0: never)
-  --alpha-fast A      return, best: rate of the recovery's fast likelihood average (default
-                      0.03, about one head sweep)
+                      return, best: localization.mcl.parallax_confidence_above_spread_m
+  --alpha-fast A      return, best: localization.mcl.alpha_fast
   --illumination MODE every experiment: normalise each frame's exposure, gamma and white
                       balance before the colour table (core/illumination.h): off (default,
                       the paper), frame (each frame's own statistics), running (averaged
@@ -278,24 +277,25 @@ int main(int argc, char** argv) {
       config.grid_step_m = ParseDouble(a, value());
     } else if (a == "--trials") {
       config.trials = static_cast<int>(ParseDouble(a, value()));
-    } else if (a == "--parallax-scale") {  // the default, accepted for explicitness
-      config.parallax_scale = true;
-    } else if (a == "--no-parallax-scale") {
-      config.parallax_scale = false;
-    } else if (a == "--no-camera-offset") {
-      config.camera_offset = false;
-    } else if (a == "--confidence-spread") {
-      config.confidence_spread_m = ParseDouble(a, value());
-      if (!(config.confidence_spread_m >= 0.0)) Die("--confidence-spread must be >= 0");
-    } else if (a == "--alpha-fast") {
-      config.alpha_fast = ParseDouble(a, value());
-      const double slow = panoloc::core::MclOptions{}.alpha_slow;
-      if (!(config.alpha_fast > slow && config.alpha_fast <= 1.0)) {
-        std::ostringstream m;
-        m << "--alpha-fast must be above the slow average's rate " << slow << " and at most 1, got "
-          << config.alpha_fast;
-        Die(m.str());
+    } else if (a == "--config") {
+      config.engine_config = value();
+      panoloc::daemon::DaemonSettings settings;
+      settings.engine = config.engine;
+      if (std::string e = panoloc::daemon::LoadConfigFile(config.engine_config, &settings);
+          !e.empty()) {
+        Die(e);
       }
+      config.engine = settings.engine;
+    } else if (a == "--no-parallax-scale") {
+      config.engine.localization.mcl.parallax_scale = false;
+    } else if (a == "--no-camera-offset") {
+      config.engine.localization.mcl.camera_offset = false;
+    } else if (a == "--confidence-spread") {
+      const double m = ParseDouble(a, value());
+      if (!(m >= 0.0)) Die("--confidence-spread must be >= 0");
+      config.engine.localization.mcl.mcl.parallax_confidence_above_spread_m = m;
+    } else if (a == "--alpha-fast") {
+      config.engine.localization.mcl.mcl.alpha_fast = ParseDouble(a, value());
     } else if (a == "--manifest") {
       config.manifest = value();
     } else if (a == "--illumination") {
@@ -329,6 +329,7 @@ int main(int argc, char** argv) {
       Die("unknown option '" + a + "' (try --help)");
     }
   }
+  if (std::string e = config.engine.Validate(); !e.empty()) Die(e);
   try {
     panoloc::eval::CheckMethods(config.methods);
   } catch (const std::exception& e) {

@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "core/mcl.h"
+#include "daemon/engine_core.h"
 #include "sim/renderer.h"
 #include "tools/eval/runner.h"
 
@@ -38,20 +39,10 @@ struct ExperimentConfig {
   int trials = 50;
   double spot_distance_m = 1.0;
   double kidnap_radius_m = 1.5;
-  // return, best: the parallax measurement reads each sector at the scale of its view
-  // (core::MclMeasurement::scaled_correlation); on by default, with the camera
-  // offset below (docs/results.md).
-  bool parallax_scale = true;
-  // return, best: the parallax measurement's rays start at the camera, from the frame's joints
-  // (core::MclMeasurement::camera_in_body); false: at the body's turning axis.
-  bool camera_offset = true;
-  // return, best: the appearance confidence term joins the parallax measurement while the
-  // particles' position spread is above this, metres (core::MclOptions::
-  // parallax_confidence_above_spread_m; 0: never).
-  double confidence_spread_m = 0.3;
-  // return, best: the rate of the recovery's fast likelihood average (core::MclOptions::
-  // alpha_fast; core's default: docs/results.md).
-  double alpha_fast = core::MclOptions{}.alpha_fast;
+  // return, best: the daemon's engine options, its defaults unless --config FILE (or the flags
+  // that set single fields) changed them; engine_config names the file.
+  daemon::EngineOptions engine;
+  std::string engine_config;
   // panoset (tools/eval/panoset.h)
   std::string manifest;             // empty: a synthetic set rendered from `world`
   std::string out_dir = ".";        // where a synthetic panorama set is written
