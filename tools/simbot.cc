@@ -150,7 +150,7 @@ class SimBot {
     joint("head_pan", lim.pan_min, lim.pan_max, lim.pan_speed);
     joint("head_tilt", lim.head_tilt_min, lim.head_tilt_max, lim.tilt_speed);
     joint("neck_tilt", lim.neck_tilt_min, lim.neck_tilt_max, lim.tilt_speed);
-    const auto& g = defaults.geometry;
+    const auto& g = defaults.geometry.head;
     auto* mount = h->mutable_mount();
     mount->mutable_neck_pivot()->set_x(g.neck_pivot.x());
     mount->mutable_neck_pivot()->set_y(g.neck_pivot.y());
