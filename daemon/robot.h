@@ -2,7 +2,8 @@
 #define PANOLOC_DAEMON_ROBOT_H_
 
 // The robot seam (docs/architecture.md, "Seams"): what the engine needs from a robot, and nothing
-// about which robot it is. Backends: SimRobot (the fake robot of sim/), the robot link and replay robots.
+// about which robot it is. Backends: SimRobot (the fake robot of sim/), the robot link and replay
+// robots.
 
 #include <memory>
 #include <string>

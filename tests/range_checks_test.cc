@@ -105,7 +105,7 @@ TEST(ConfigRangesTest, ValuesOutsideTheirUnitsRangeAreRefusedNamingTheKey) {
   std::string e = daemon::ApplyConfigText("learning { max_duration_s: inf }", "x.conf", &settings);
   EXPECT_NE(e.find("learning.max_duration_s"), std::string::npos) << e;
   e = daemon::ApplyConfigText("learning { max_duration_s: -5 }", "x.conf", &settings);
-  EXPECT_NE(e.find("max_duration_s is -5"), std::string::npos) << e;
+  EXPECT_NE(e.find("learning.max_duration_s must be > 0, got -5"), std::string::npos) << e;
   e = daemon::ApplyConfigText("go_to { timeout_s: 1e12 }", "x.conf", &settings);
   EXPECT_NE(e.find("go_to.timeout_s"), std::string::npos) << e;
   EXPECT_EQ(daemon::ApplyConfigText("go_to { timeout_s: 60 }", "x.conf", &settings), "");
