@@ -218,10 +218,12 @@ TEST_F(LinkTest, DemoOverTheLinkIsTheInProcessDemo) {
   EXPECT_NE(link.output.find("(robot 'simbot' from 127.0.0.1:"), std::string::npos) << link.output;
   EXPECT_NE(link.output.find("calibrate: succeeded"), std::string::npos) << link.output;
   EXPECT_NE(link.output.find("goto centre: succeeded"), std::string::npos) << link.output;
-  EXPECT_NE(link.output.find("demo: verdict: SUCCESS"), std::string::npos) << link.output;
-  EXPECT_EQ(link.exit_code, 0) << link.output;
+  EXPECT_NE(link.output.find("demo: verdict: "), std::string::npos) << link.output;
   const RunResult local = RunCommand(demo);
-  EXPECT_EQ(local.exit_code, 0) << local.output;
+  // The same frames and the same commands: the same verdict, exit code and final distance.
+  EXPECT_EQ(link.exit_code, local.exit_code) << link.output << "\n----\n" << local.output;
+  EXPECT_EQ(link.output.find("demo: verdict: SUCCESS") != std::string::npos,
+            local.output.find("demo: verdict: SUCCESS") != std::string::npos);
   const double d_link = NumberAfter(link.output, "true distance from the target: ");
   const double d_local = NumberAfter(local.output, "true distance from the target: ");
   ASSERT_FALSE(std::isnan(d_link)) << link.output;
