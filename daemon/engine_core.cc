@@ -617,6 +617,19 @@ std::string EngineCore::ReloadSpots() {
   return {};
 }
 
+void EngineCore::ResetMapFrame() {
+  anchor_.reset();
+  learn_offset_rad_.reset();
+  drift_error_rad_ = 0.0;
+  drift_sigma_rad_ = 0.0;
+  map_offset_rad_.reset();
+  recent_offsets_.clear();
+  if (heading_filter_) heading_filter_.emplace(options_.localization.heading_filter_options);
+  heading_filter_last_odom_.reset();
+  heading_filter_updates_ = 0;
+  heading_filter_frames_ = 0;
+}
+
 void EngineCore::RebuildLocalizer() {
   last_localization_.reset();
   if (spots_.empty()) {
@@ -1659,6 +1672,7 @@ void EngineCore::DoForgetSpot(Command& c) {
     return c.reply(StorageError(rid, s));
   }
   ReloadSpots();
+  if (spots_.empty()) ResetMapFrame();
   UpdateRestingState();
   c.reply(OkReply(rid));
 }

@@ -307,6 +307,10 @@ class EngineCore {
 
   // Spots and localization.
   std::string ReloadSpots();  // from the store; rebuilds the localizer
+  // With no spot left the map frame is gone: forgets the odometry anchor, the learns' reference
+  // heading and drift estimate and the heading filter, so the next learn starts a new map at
+  // the origin instead of being placed and turned by spots that no longer exist.
+  void ResetMapFrame();
   void RebuildLocalizer();
   core::FrameFeatures Features(const RobotFrame& frame, double reference_heading_rad) const;
   double MapFromOdomOffset() const;  // radians; the heading of the odometry frame in the map

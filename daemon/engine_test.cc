@@ -305,6 +305,41 @@ TEST_F(EngineTest, LearnBeforeAnyHeadingAfterARestartIsRefused) {
   EXPECT_EQ(SpotNames(), (std::vector<std::string>{"a", "b"}));
 }
 
+// Forgetting every spot forgets the map: the next learn without a position is the first spot of
+// a new map, at the origin, not placed by the odometry anchor of a spot that no longer exists.
+// While one spot is left the anchor stays (the odometry still relates to the map).
+TEST_F(EngineTest, ForgettingEverySpotStartsANewMap) {
+  ASSERT_TRUE(StartEngine(false));
+  proto::StartGoalRequest calibrate;
+  calibrate.mutable_calibrate();
+  ASSERT_EQ(RunGoal(calibrate).state(), proto::GoalInfo::SUCCEEDED);
+  ASSERT_EQ(RunGoal(Learn("a", 0.5, 0.5)).state(), proto::GoalInfo::SUCCEEDED);
+  proto::StartGoalRequest unplaced;
+  unplaced.mutable_learn_spot()->set_name("b");
+  // Without a position, on the same place: placed by the anchor, about where a is.
+  ASSERT_EQ(RunGoal(unplaced).state(), proto::GoalInfo::SUCCEEDED);
+  auto position_of = [&](const std::string& name) {
+    proto::Request r;
+    r.mutable_list_spots();
+    const proto::Reply reply = Call(r);
+    for (const auto& s : reply.spots().spots()) {
+      if (s.name() == name) return Eigen::Vector2d(s.x_m(), s.y_m());
+    }
+    ADD_FAILURE() << "no spot " << name;
+    return Eigen::Vector2d(NAN, NAN);
+  };
+  EXPECT_LT((position_of("b") - Eigen::Vector2d(0.5, 0.5)).norm(), 0.05);
+  for (const char* name : {"a", "b"}) {
+    proto::Request forget;
+    forget.mutable_forget_spot()->set_name(name);
+    ASSERT_EQ(Call(forget).status().code(), proto::Status::OK);
+  }
+  unplaced.mutable_learn_spot()->set_name("c");
+  const proto::GoalInfo c = RunGoal(unplaced);
+  ASSERT_EQ(c.state(), proto::GoalInfo::SUCCEEDED) << c.reason();
+  EXPECT_LT(position_of("c").norm(), 1e-9);
+}
+
 // A learn after the robot was carried and turned by 90 degrees on the way, which its odometry
 // did not see, is refused with nothing stored; carried without the turn it is learned in the
 // map's frame (its own bearing is the true heading). The first learn after the restart takes

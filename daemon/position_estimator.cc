@@ -107,6 +107,12 @@ class MclPositionEstimator : public PositionEstimator {
     multi_->SetSpots(spots);
     spots_.clear();
     for (const auto& s : spots) spots_.push_back({s.name, s.position, s.self_confidence});
+    // A forgotten spot's appearance samples go with it (a spot learned again under its name
+    // starts afresh).
+    std::erase_if(samples_, [&](const auto& entry) {
+      return std::none_of(spots.begin(), spots.end(),
+                          [&](const core::LocalizerSpot& s) { return s.name == entry.first; });
+    });
     appearance_dirty_ = true;
     depths_.clear();
     frames_.assign(spots.size(), 0.0);  // the daemon builds every model in the map frame
