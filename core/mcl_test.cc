@@ -317,8 +317,10 @@ TEST(MclTest, RecoversFromAKidnapping) {
   EXPECT_LT(HeadingErrorDeg(mcl.Estimate(), truth), 3.0);
 }
 
-// The recovery cap: after the same kidnapping no update replaces more than 3 % of the
-// particles (15 of 500), and the robot is still found, later than without the cap.
+// The recovery cap: after the same kidnapping no update replaces more than 1 % of the
+// particles (5 of 500), where without the cap some update replaces more, and the robot is still
+// found. (Measured on x86-64: at most 27 without the cap, found after 9 updates; 5 with it,
+// found after 3. Which run recovers first depends on the draws, so it is not asserted.)
 TEST(MclTest, RecoveryCapBoundsTheRandomParticlesPerUpdate) {
   auto run = [](double cap, int* max_injected) {
     SyntheticWorld world;
@@ -341,15 +343,14 @@ TEST(MclTest, RecoveryCapBoundsTheRandomParticlesPerUpdate) {
   };
   int max_uncapped = 0, max_capped = 0;
   const int uncapped = run(1.0, &max_uncapped);
-  const int capped = run(0.03, &max_capped);
+  const int capped = run(0.01, &max_capped);
   std::cout << "recovered after " << uncapped << " updates (at most " << max_uncapped
-            << " random particles per update), capped at 3 %: " << capped << " (at most "
+            << " random particles per update), capped at 1 %: " << capped << " (at most "
             << max_capped << ")\n";
-  EXPECT_GT(max_uncapped, 15);
-  EXPECT_LE(max_capped, 15);
-  ASSERT_GT(uncapped, 0);
-  ASSERT_GT(capped, 0);
-  EXPECT_GE(capped, uncapped);
+  EXPECT_GT(max_uncapped, 5);
+  EXPECT_LE(max_capped, 5);
+  EXPECT_GT(uncapped, 0);
+  EXPECT_GT(capped, 0);
 }
 
 TEST(MclTest, SameSeedSameResultDifferentSeedDifferentParticles) {

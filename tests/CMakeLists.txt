@@ -1,12 +1,18 @@
 # Tests across modules: the daemon's server with the real client over loopback, and the real
 # panolocd binary with the fake robot driven by the real client and CLI.
 # Each needs its modules in PANOLOC_MODULES.
+if(PANOLOC_BUILD_TESTS)
+  # Running the real programs: a command line, a file, a temporary directory, a figure.
+  add_library(panoloc_test_support STATIC test_support.cc)
+  target_link_libraries(panoloc_test_support PUBLIC GTest::gtest)
+  target_include_directories(panoloc_test_support PUBLIC ${PROJECT_SOURCE_DIR})
+endif()
 if(TARGET panoloc_daemon_net AND TARGET panoloc_client)
   panoloc_test(server_client_test LIBS panoloc_daemon_net panoloc_client TIMEOUT 60)
 endif()
 
 if(PANOLOC_BUILD_TESTS AND TARGET panolocd AND TARGET panoloc)
-  panoloc_test(daemon_test LIBS panoloc_client TIMEOUT 300 LABELS integration)
+  panoloc_test(daemon_test LIBS panoloc_client panoloc_test_support TIMEOUT 300 LABELS integration)
   target_compile_definitions(daemon_test PRIVATE
     PANOLOCD_PATH="$<TARGET_FILE:panolocd>" PANOLOC_PATH="$<TARGET_FILE:panoloc>")
   add_dependencies(daemon_test panolocd panoloc)
@@ -46,7 +52,7 @@ endif()
 
 # The robot link end to end: panolocd --robot link:... with panoloc-simbot in another process.
 if(PANOLOC_BUILD_TESTS AND TARGET panolocd AND TARGET panoloc AND TARGET panoloc-simbot)
-  panoloc_test(link_test LIBS panoloc_client TIMEOUT 400 LABELS integration)
+  panoloc_test(link_test LIBS panoloc_client panoloc_test_support TIMEOUT 400 LABELS integration)
   target_compile_definitions(link_test PRIVATE PANOLOCD_PATH="$<TARGET_FILE:panolocd>"
     PANOLOC_PATH="$<TARGET_FILE:panoloc>" SIMBOT_PATH="$<TARGET_FILE:panoloc-simbot>")
   add_dependencies(link_test panolocd panoloc panoloc-simbot)
@@ -67,7 +73,7 @@ panoloc_test(server_limits_test LIBS panoloc_daemon_net panoloc_client TIMEOUT 1
 
 # The real panolocd against hostile requests and a damaged or shared data directory.
 if(PANOLOC_BUILD_TESTS AND TARGET panolocd)
-  panoloc_test(daemon_security_test LIBS panoloc_client panoloc_storage SQLite::SQLite3
+  panoloc_test(daemon_security_test LIBS panoloc_client panoloc_test_support panoloc_storage SQLite::SQLite3
                TIMEOUT 120 LABELS integration)
   target_compile_definitions(daemon_security_test PRIVATE PANOLOCD_PATH="$<TARGET_FILE:panolocd>")
   add_dependencies(daemon_security_test panolocd)

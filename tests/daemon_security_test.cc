@@ -17,6 +17,7 @@
 #include "client/daemon_process.h"
 #include "storage/model_store.h"
 #include "storage/testing/test_records.h"
+#include "tests/test_support.h"
 
 namespace panoloc {
 namespace {
@@ -24,31 +25,12 @@ namespace {
 using namespace std::chrono_literals;
 using client::DaemonProcess;
 using client::SocketClient;
+using tests::MakeTempDir;
+using tests::NumberAfter;
+using tests::ReadFile;
+using tests::RunCommand;
+using tests::RunResult;
 namespace fs = std::filesystem;
-
-struct RunResult {
-  int exit_code = -1;
-  std::string output;
-};
-
-RunResult RunCommand(const std::string& command) {
-  RunResult r;
-  FILE* p = ::popen((command + " 2>&1").c_str(), "r");
-  if (!p) return r;
-  char buf[4096];
-  size_t n;
-  while ((n = fread(buf, 1, sizeof(buf), p)) > 0) r.output.append(buf, n);
-  const int status = ::pclose(p);
-  r.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  return r;
-}
-
-std::string ReadFile(const std::string& path) {
-  std::ifstream in(path);
-  std::stringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
 
 mode_t ModeOf(const std::string& path) {
   struct stat st {};

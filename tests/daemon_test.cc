@@ -20,6 +20,7 @@
 #include "client/daemon_process.h"
 #include "proto/framing.h"
 #include "tests/raw_connection.h"
+#include "tests/test_support.h"
 
 namespace panoloc {
 namespace {
@@ -27,6 +28,11 @@ namespace {
 using namespace std::chrono_literals;
 using client::DaemonProcess;
 using client::SocketClient;
+using tests::MakeTempDir;
+using tests::NumberAfter;
+using tests::ReadFile;
+using tests::RunCommand;
+using tests::RunResult;
 namespace fs = std::filesystem;
 
 // Fewer views and faster turns than the paper's defaults, so that a whole learn takes about a
@@ -41,34 +47,10 @@ localization { position_method: "multi_spot" memorize_frames: 30 }
 go_to { timeout_s: 60 progress_window_s: 20 }
 )";
 
-std::string MakeTempDir(const std::string& tag) {
-  std::string tmpl = (fs::temp_directory_path() / ("panoloc-test-" + tag + "-XXXXXX")).string();
-  EXPECT_NE(::mkdtemp(tmpl.data()), nullptr);
-  return tmpl;
-}
-
 std::string WriteConfig(const std::string& dir, const std::string& extra = "") {
   const std::string path = dir + "/fast.conf";
   std::ofstream(path) << kFastConfig << extra;
   return path;
-}
-
-struct RunResult {
-  int exit_code = -1;
-  std::string output;
-};
-
-// Runs a command line through the shell, capturing stdout and stderr.
-RunResult RunCommand(const std::string& command) {
-  RunResult r;
-  FILE* p = ::popen((command + " 2>&1").c_str(), "r");
-  if (!p) return r;
-  char buf[4096];
-  size_t n;
-  while ((n = fread(buf, 1, sizeof(buf), p)) > 0) r.output.append(buf, n);
-  const int status = ::pclose(p);
-  r.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  return r;
 }
 
 class DaemonTest : public ::testing::Test {
@@ -220,13 +202,6 @@ bool IsState(const proto::Event& e, proto::EngineState s) {
 }
 
 // ---- the whole story ----
-
-// The demo's figures: the number after `key` in `output` (NaN when absent).
-double NumberAfter(const std::string& output, const std::string& key, size_t from = 0) {
-  const auto at = output.find(key, from);
-  if (at == std::string::npos) return std::nan("");
-  return std::stod(output.substr(at + key.size()));
-}
 
 struct DemoRun {
   RunResult run;

@@ -22,6 +22,7 @@
 
 #include "client/client.h"
 #include "client/daemon_process.h"
+#include "tests/test_support.h"
 
 namespace panoloc {
 namespace {
@@ -29,6 +30,11 @@ namespace {
 using namespace std::chrono_literals;
 using client::DaemonProcess;
 using client::SocketClient;
+using tests::MakeTempDir;
+using tests::NumberAfter;
+using tests::ReadFile;
+using tests::RunCommand;
+using tests::RunResult;
 namespace fs = std::filesystem;
 
 // As tests/daemon_test.cc's fast configuration: a whole learn in about a second of wall time.
@@ -38,29 +44,6 @@ learning { min_views_per_sector: 3 body_turn_rate_deg_s: 60 self_check_frames: 1
 localization { position_method: "multi_spot" memorize_frames: 30 }
 go_to { timeout_s: 60 progress_window_s: 20 }
 )";
-
-struct RunResult {
-  int exit_code = -1;
-  std::string output;
-};
-
-RunResult RunCommand(const std::string& command) {
-  RunResult r;
-  FILE* p = ::popen((command + " 2>&1").c_str(), "r");
-  if (!p) return r;
-  char buf[4096];
-  size_t n;
-  while ((n = fread(buf, 1, sizeof(buf), p)) > 0) r.output.append(buf, n);
-  const int status = ::pclose(p);
-  r.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  return r;
-}
-
-double NumberAfter(const std::string& output, const std::string& key) {
-  const auto at = output.find(key);
-  if (at == std::string::npos) return std::nan("");
-  return std::stod(output.substr(at + key.size()));
-}
 
 // panoloc-simbot as a child process; its stderr (status lines) comes through a pipe that the
 // test reads with a timeout, its stdout (--log-commands) goes to a file.
@@ -129,13 +112,6 @@ class Simbot {
   std::string buffer_;
   std::string lines_;
 };
-
-std::string ReadFile(const std::string& path) {
-  std::ifstream in(path);
-  std::stringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
 
 class LinkTest : public ::testing::Test {
  protected:
