@@ -212,6 +212,10 @@ std::string ApplyConfigText(const std::string& text, const std::string& filename
   PANOLOC_SET(c, em_max_iterations, ec.procedure.clustering.max_iterations);
   PANOLOC_SET(c, em_max_samples, ec.procedure.clustering.max_samples);
   PANOLOC_SET(c, em_seed, ec.procedure.clustering.seed);
+  if (c.has_illumination()) {
+    // The field's rule has admitted the name.
+    ec.illumination = *core::ParseIlluminationMode(c.illumination());
+  }
 
   const auto& l = config.learning();
   auto& el = s->engine.learning;

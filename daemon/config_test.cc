@@ -137,6 +137,16 @@ TEST(ConfigTest, EveryFieldHasAValidityRule) {
   CheckEveryRule(proto::DaemonConfig::descriptor(), "");
 }
 
+TEST(ConfigTest, IlluminationModeIsCheckedAndSet) {
+  DaemonSettings s;
+  EXPECT_EQ(s.engine.calibration.illumination, core::IlluminationOptions::Mode::kOff);
+  EXPECT_EQ(ApplyConfigText("calibration { illumination: \"frame\" }", "x.conf", &s), "");
+  EXPECT_EQ(s.engine.calibration.illumination, core::IlluminationOptions::Mode::kFrame);
+  const std::string e = ApplyConfigText("calibration { illumination: \"auto\" }", "x.conf", &s);
+  EXPECT_NE(e.find("calibration.illumination"), std::string::npos) << e;
+  EXPECT_EQ(s.engine.calibration.illumination, core::IlluminationOptions::Mode::kFrame);
+}
+
 TEST(ConfigTest, ListenAddresses) {
   std::string a;
   uint16_t p = 0;

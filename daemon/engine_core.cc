@@ -335,7 +335,27 @@ void EngineCore::Shutdown(const std::string& reason) {
   }
 }
 
+void EngineCore::NormalizeIllumination(RobotFrame& frame) {
+  using Mode = core::IlluminationOptions::Mode;
+  Mode mode = Mode::kOff;
+  if (goal_ && goal_->kind == proto::GoalInfo::CALIBRATE) {
+    if (goal_->calibration->ChoosingExposure()) return;
+    mode = options_.calibration.illumination;
+  } else if (calibration_) {
+    mode = calibration_->illumination;
+  }
+  if (mode == Mode::kOff) return;
+  if (!normalizer_ || normalizer_mode_ != mode) {
+    core::IlluminationOptions o;
+    o.mode = mode;
+    normalizer_.emplace(o);
+    normalizer_mode_ = mode;
+  }
+  normalizer_->Normalize(&frame.image);
+}
+
 void EngineCore::ProcessFrame(RobotFrame& frame) {
+  NormalizeIllumination(frame);
   ++frames_;
   have_frame_ = true;
   last_frame_.time_s = frame.time_s;
@@ -975,6 +995,7 @@ void EngineCore::CalibrateStep(const RobotFrame& frame) {
   cal.table = result.table;
   cal.camera = {camera.gain, camera.shutter};
   cal.created_time_us = UnixMicros();
+  cal.illumination = options_.calibration.illumination;
   if (auto s = store_->SaveColorTable(cal); !s.ok()) {
     return FinishGoal(proto::GoalInfo::ABORTED, "cannot store the colour table: " + s.ToString());
   }
@@ -987,7 +1008,11 @@ void EngineCore::CalibrateStep(const RobotFrame& frame) {
   const std::string summary = "camera gain " + std::to_string(camera.gain) + " shutter " +
                               std::to_string(camera.shutter) + ", " +
                               std::to_string(result.samples) + " pixels, " +
-                              std::to_string(cal.mixture.iterations) + " EM iterations";
+                              std::to_string(cal.mixture.iterations) + " EM iterations" +
+                              (cal.illumination == core::IlluminationOptions::Mode::kOff
+                                   ? ""
+                                   : ", frames normalised (illumination " +
+                                         core::IlluminationModeName(cal.illumination) + ")");
   calibration_ = std::move(cal);
   RebuildLocalizer();  // same spots, fresh confidences under the new table
   FinishGoal(proto::GoalInfo::SUCCEEDED, summary);
@@ -1595,6 +1620,7 @@ void EngineCore::DoGetStatus(Command& c) {
   s->set_state(state_);
   s->set_state_reason(state_reason_);
   s->set_calibrated(calibration_.has_value());
+  if (calibration_) s->set_illumination(core::IlluminationModeName(calibration_->illumination));
   s->mutable_camera()->set_gain(camera_.gain);
   s->mutable_camera()->set_shutter(camera_.shutter);
   s->set_num_spots(static_cast<uint32_t>(spots_.size()));

@@ -17,6 +17,7 @@
 #include "core/drift_correction.h"
 #include "core/goto_controller.h"
 #include "core/heading_filter.h"
+#include "core/illumination.h"
 #include "core/localizer.h"
 #include "core/scan_planner.h"
 #include "core/sector_features.h"
@@ -38,6 +39,8 @@ struct EngineOptions {
     // The body turns while pixels are collected, so that colours all around are seen
     // (degrees per second; 0: head only, as the paper describes it).
     double body_turn_rate_deg_s = 90.0;
+    // Frame normalisation before the colour table, stored with the calibration it makes.
+    core::IlluminationOptions::Mode illumination = core::IlluminationOptions::Mode::kOff;
   } calibration;
 
   struct Learning {
@@ -311,6 +314,10 @@ class EngineCore {
   // heading and drift estimate and the heading filter, so the next learn starts a new map at
   // the origin instead of being placed and turned by spots that no longer exist.
   void ResetMapFrame();
+  // Normalises the frame's exposure, gamma and white balance as the colour table in use expects
+  // (the stored calibration's mode; while calibrating the configured one, and the frames that
+  // score the camera settings stay as captured).
+  void NormalizeIllumination(RobotFrame& frame);
   void RebuildLocalizer();
   core::FrameFeatures Features(const RobotFrame& frame, double reference_heading_rad) const;
   double MapFromOdomOffset() const;  // radians; the heading of the odometry frame in the map
@@ -335,6 +342,8 @@ class EngineCore {
   std::string state_reason_;
   std::string fault_reason_;
   std::optional<storage::Calibration> calibration_;
+  std::optional<core::IlluminationNormalizer> normalizer_;  // of normalizer_mode_
+  core::IlluminationOptions::Mode normalizer_mode_ = core::IlluminationOptions::Mode::kOff;
   CameraSettings camera_;
   std::vector<storage::Spot> spots_;  // sorted by name
   std::unique_ptr<core::Localizer> localizer_;

@@ -305,6 +305,41 @@ TEST_F(EngineTest, LearnBeforeAnyHeadingAfterARestartIsRefused) {
   EXPECT_EQ(SpotNames(), (std::vector<std::string>{"a", "b"}));
 }
 
+// calibration.illumination: the calibration stores the mode it was made with, and the table
+// keeps being read through it after a restart, also when the configuration has changed since
+// (a table built from normalised frames cannot read raw ones); the next calibration takes the
+// configured mode. (In the simulated rooms normalisation does not help the bearing; on real
+// photos it does: docs/real-photos.md.)
+TEST_F(EngineTest, TheCalibrationKeepsTheIlluminationModeItWasMadeWith) {
+  auto status_mode = [&] {
+    proto::Request r;
+    r.mutable_get_status();
+    return Call(r).get_status().illumination();
+  };
+  ASSERT_TRUE(StartEngine(false));
+  EXPECT_EQ(status_mode(), "");  // not calibrated
+  ASSERT_EQ(ApplyConfigText("calibration { illumination: \"frame\" }", "light.conf", &settings_),
+            "");
+  ASSERT_TRUE(StartEngine(false));
+  proto::StartGoalRequest calibrate;
+  calibrate.mutable_calibrate();
+  const proto::GoalInfo cal = RunGoal(calibrate);
+  ASSERT_EQ(cal.state(), proto::GoalInfo::SUCCEEDED) << cal.reason();
+  EXPECT_NE(cal.reason().find("frames normalised (illumination frame)"), std::string::npos)
+      << cal.reason();
+  EXPECT_EQ(status_mode(), "frame");
+  ASSERT_EQ(RunGoal(Learn("a", 0.0, 0.0)).state(), proto::GoalInfo::SUCCEEDED);
+
+  ASSERT_EQ(ApplyConfigText("calibration { illumination: \"off\" }", "light.conf", &settings_), "");
+  ASSERT_TRUE(StartEngine(false));
+  EXPECT_EQ(status_mode(), "frame");
+  EXPECT_EQ(SpotNames(), std::vector<std::string>{"a"});
+  const proto::GoalInfo again = RunGoal(calibrate);
+  ASSERT_EQ(again.state(), proto::GoalInfo::SUCCEEDED) << again.reason();
+  EXPECT_EQ(again.reason().find("normalised"), std::string::npos) << again.reason();
+  EXPECT_EQ(status_mode(), "off");
+}
+
 // Forgetting every spot forgets the map: the next learn without a position is the first spot of
 // a new map, at the origin, not placed by the odometry anchor of a spot that no longer exists.
 // While one spot is left the anchor stays (the odometry still relates to the map).

@@ -336,6 +336,9 @@ proto::StoredColorTable ToProto(const Calibration& c) {
   p.set_em_iterations(static_cast<uint32_t>(std::max(0, c.mixture.iterations)));
   *p.mutable_camera() = ToProto(c.camera);
   p.set_created_time_us(c.created_time_us);
+  if (c.illumination != core::IlluminationOptions::Mode::kOff) {
+    p.set_illumination(core::IlluminationModeName(c.illumination));
+  }
   return p;
 }
 
@@ -397,9 +400,19 @@ Status FromProto(const proto::StoredColorTable& stored, Calibration* out) {
   } catch (const std::exception& e) {
     return InvalidArgumentError(prefix + ".table: " + e.what());
   }
+  auto illumination = core::IlluminationOptions::Mode::kOff;
+  if (!stored.illumination().empty()) {
+    const auto mode = core::ParseIlluminationMode(stored.illumination());
+    if (!mode) {
+      return InvalidArgumentError(prefix + ".illumination is '" + stored.illumination() +
+                                  "'; expected off, frame or running");
+    }
+    illumination = *mode;
+  }
   out->mixture = std::move(mixture);
   out->camera = camera;
   out->created_time_us = stored.created_time_us();
+  out->illumination = illumination;
   return OkStatus();
 }
 

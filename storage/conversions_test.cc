@@ -141,6 +141,22 @@ TEST(CalibrationConversionTest, RoundTripsDefaultSixBitTableWithoutMixture) {
   EXPECT_EQ(back.table.table().size(), 262144u);
 }
 
+TEST(CalibrationConversionTest, RoundTripsTheIlluminationModeAndRefusesAnUnknownOne) {
+  Calibration c = RandomCalibration(10);
+  Calibration back;
+  ASSERT_TRUE(FromProto(Reparse(ToProto(c)), &back).ok());
+  EXPECT_EQ(back.illumination, core::IlluminationOptions::Mode::kOff);
+  EXPECT_EQ(ToProto(c).illumination(), "");  // a table made as the paper does writes nothing new
+  c.illumination = core::IlluminationOptions::Mode::kFrame;
+  ASSERT_TRUE(FromProto(Reparse(ToProto(c)), &back).ok());
+  EXPECT_EQ(back.illumination, core::IlluminationOptions::Mode::kFrame);
+  proto::StoredColorTable p = ToProto(c);
+  p.set_illumination("bright");
+  const Status s = FromProto(p, &back);
+  EXPECT_EQ(s.code, StatusCode::kInvalidArgument);
+  EXPECT_THAT(s.message, HasSubstr("illumination is 'bright'"));
+}
+
 TEST(CalibrationConversionTest, ValidateRejectsEmptyTable) {
   Calibration c;
   const Status s = Validate(c);

@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "core/color_calibration.h"
+#include "core/illumination.h"
 #include "core/multi_spot.h"
 #include "core/panorama_model.h"
 #include "storage/status.h"
@@ -38,6 +39,8 @@ struct Calibration {
   core::GaussianMixture mixture;
   CameraSetting camera;
   int64_t created_time_us = 0;  // caller's clock (the daemon passes Unix time), microseconds
+  // How every frame the table reads is normalised first (the table was built from such frames).
+  core::IlluminationOptions::Mode illumination = core::IlluminationOptions::Mode::kOff;
 };
 
 // A learned place.

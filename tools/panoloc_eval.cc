@@ -303,6 +303,7 @@ int main(int argc, char** argv) {
       const auto mode = panoloc::core::ParseIlluminationMode(v);
       if (!mode) Die("--illumination must be off, frame or running, got '" + v + "'");
       config.runner.illumination.mode = *mode;
+      config.engine.calibration.illumination = *mode;  // return through the daemon's engine
     } else if (a == "--learn-at") {
       config.learn_at.clear();
       for (const std::string& item : Split(value())) {
