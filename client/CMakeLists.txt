@@ -14,9 +14,20 @@ target_link_libraries(panoloc_client PUBLIC panoloc_proto panoloc_json Boost::he
                       Threads::Threads)
 target_sources(panoloc_client PRIVATE daemon_process.cc)
 
+# Finding daemons on the network (`panoloc discover`; the TXT record panolocd announces).
+include(PanolocAvahi)
+add_library(panoloc_discover STATIC discover.cc)
+target_include_directories(panoloc_discover PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(panoloc_discover PUBLIC nlohmann_json::nlohmann_json)
+if(PANOLOC_HAVE_AVAHI)
+  target_compile_definitions(panoloc_discover PRIVATE PANOLOC_HAVE_AVAHI)
+  target_link_libraries(panoloc_discover PRIVATE PkgConfig::AVAHI)
+endif()
+panoloc_test(discover_test LIBS panoloc_discover)
+
 # Both programs go to bin/ of the build tree, so that `panoloc demo` finds panolocd next to it.
-add_executable(panoloc cli.cc demo.cc)
-target_link_libraries(panoloc PRIVATE panoloc_client)
+add_executable(panoloc cli.cc demo.cc discover_cli.cc)
+target_link_libraries(panoloc PRIVATE panoloc_client panoloc_discover)
 set_target_properties(panoloc PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bin)
 
 # The Python client (python/), built and tested beside the C++ one.

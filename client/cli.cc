@@ -17,6 +17,7 @@
 #include <iostream>
 #include <sstream>
 
+#include "client/discover.h"
 #include "client/json.h"
 
 namespace panoloc::cli {
@@ -952,6 +953,8 @@ void PrintMainUsage(std::ostream& out, const std::vector<Command>& cmds) {
   }
   out << "  " << std::left << std::setw(16) << "demo"
       << " [--connect HOST:PORT] [--world NAME] ...\n";
+  out << "  " << std::left << std::setw(16) << "discover"
+      << " [--timeout SECONDS] [--json]  (daemons on the network)\n";
   out << kExitCodes;
 }
 
@@ -1020,6 +1023,8 @@ int main(int argc, char** argv) {
       rest.insert(rest.begin(), {"--connect", g.host + ":" + std::to_string(g.port)});
     return RunDemo(rest, g);
   }
+  if (name == "discover")
+    return panoloc::client::RunDiscover(rest);  // needs no daemon to connect to
   const Command* cmd = nullptr;
   for (const auto& c : cmds) {
     if (name == c.name) cmd = &c;

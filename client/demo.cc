@@ -165,6 +165,7 @@ int RunDemo(const std::vector<std::string>& argv, const GlobalOptions& g) {
     // Over the link the daemon picks a free port for the robot, and reports it in the status.
     if (robot_link) args.back() = "link:127.0.0.1:0";
     if (!config.empty()) args.insert(args.end(), {"--config", config});
+    args.push_back("--no-announce");  // the demo's own daemon is not for the network
     out << "demo: starting " << daemon_path << " (world '" << world << "', data " << data_dir << ")"
         << std::endl;
     const std::string log = data_dir + "/panolocd.log";

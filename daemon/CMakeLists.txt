@@ -50,8 +50,19 @@ add_custom_command(
 add_library(panoloc_web STATIC web_gateway.cc ${PANOLOC_WEB_ASSETS_CC})
 target_link_libraries(panoloc_web PUBLIC panoloc_daemon_net panoloc_json)
 
+# The announcement on the network (mDNS/DNS-SD through Avahi; without libavahi-client the
+# daemon is built without it: cmake/PanolocAvahi.cmake).
+include(PanolocAvahi)
+add_library(panoloc_discovery STATIC discovery.cc)
+target_link_libraries(panoloc_discovery PUBLIC panoloc_daemon_net panoloc_discover)
+if(PANOLOC_HAVE_AVAHI)
+  target_compile_definitions(panoloc_discovery PRIVATE PANOLOC_HAVE_AVAHI)
+  target_link_libraries(panoloc_discovery PRIVATE PkgConfig::AVAHI)
+endif()
+
 add_executable(panolocd main.cc)
-target_link_libraries(panolocd PRIVATE panoloc_daemon panoloc_web Boost::program_options)
+target_link_libraries(panolocd PRIVATE panoloc_daemon panoloc_web panoloc_discovery
+                      Boost::program_options)
 set_target_properties(panolocd PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bin)
 
 panoloc_test(config_test LIBS panoloc_daemon)

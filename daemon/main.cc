@@ -2,6 +2,7 @@
 
 #include <sys/stat.h>
 
+#include <algorithm>
 #include <boost/asio/io_context.hpp>
 #include <boost/asio/signal_set.hpp>
 #include <boost/asio/steady_timer.hpp>
@@ -13,6 +14,7 @@
 #include <optional>
 
 #include "daemon/config.h"
+#include "daemon/discovery.h"
 #include "daemon/engine.h"
 #include "daemon/link_robot.h"
 #include "daemon/log.h"
@@ -89,7 +91,11 @@ int main(int argc, char** argv) {
       "address (0 picks a free port; docs/web.md)")(
       "log-level", po::value<std::string>(),
       "error, warning, info (default: requests, goals, state changes) or debug (also status "
-      "polls)");
+      "polls)")("no-announce",
+                "do not announce the daemon on the network (mDNS/DNS-SD _panoloc._tcp through "
+                "Avahi, which `panoloc discover` finds; docs/clients.md)")(
+      "announce-name", po::value<std::string>(),
+      "the robot's name in the announcement (default: the host name)");
   po::options_description hidden;
   hidden.add_options()("command", po::value<std::vector<std::string>>(), "command");
   po::options_description all;
@@ -172,6 +178,15 @@ int main(int argc, char** argv) {
                    vm["log-level"].as<std::string>() + "'");
     }
     daemon::SetLogLevel(level);
+  }
+  if (vm.count("announce-name")) {
+    const std::string& name = vm["announce-name"].as<std::string>();
+    const bool control = std::any_of(name.begin(), name.end(),
+                                     [](char c) { return static_cast<unsigned char>(c) < 0x20; });
+    if (name.empty() || name.size() > 63 || control) {
+      return Usage("--announce-name must be 1..63 bytes without control characters, got '" + name +
+                   "'");
+    }
   }
   if (!daemon::IsLoopbackAddress(settings.server.address)) settings.server.require_token = true;
 
@@ -273,6 +288,22 @@ int main(int argc, char** argv) {
   });
   std::signal(SIGPIPE, SIG_IGN);
 
+  // The announcement on the network, when the Avahi daemon runs (daemon/discovery.h).
+  std::unique_ptr<daemon::Announcer> announcer;
+  if (!vm.count("no-announce")) {
+    daemon::AnnounceOptions ao;
+    ao.txt.name = vm.count("announce-name") ? vm["announce-name"].as<std::string>()
+                                            : daemon::DefaultAnnounceName();
+    ao.txt.api_major = daemon::kApiMajor;
+    ao.txt.api_minor = daemon::kApiMinor;
+    ao.txt.web_port = web ? web->port() : 0;
+    ao.txt.instance_id = daemon::DaemonInstanceId();
+    ao.port = server.port();
+    ao.loopback_only = daemon::IsLoopbackAddress(server.bound_address());
+    std::string why;
+    announcer = daemon::StartAnnouncer(ao, &why);
+    if (!announcer) daemon::Log(daemon::LogLevel::kInfo, "discovery: not announced: " + why);
+  }
   std::cout << "listening on " << FormatEndpoint(server.bound_address(), server.port())
             << std::endl;
   if (web) {

@@ -12,6 +12,8 @@ PACKAGES=(
   libgtest-dev libgmock-dev libbenchmark-dev
   libpng-dev libjpeg-dev
   nlohmann-json3-dev
+  # discovery: panolocd announces itself through the Avahi daemon (mDNS/DNS-SD)
+  libavahi-client-dev
   python3 python3-matplotlib
   python3-opencv python3-protobuf
   # scripts/package.sh (cpack -G DEB runs dpkg-shlibdeps and file) and its test (useradd,

@@ -20,6 +20,15 @@ if(PANOLOC_BUILD_TESTS AND TARGET panolocd AND TARGET panoloc)
   add_dependencies(cli_test panolocd panoloc)
 endif()
 
+# Discovery: `panoloc discover` finds panolocd through Avahi (skipped, saying why, without a
+# running Avahi daemon).
+if(PANOLOC_BUILD_TESTS AND TARGET panolocd AND TARGET panoloc)
+  panoloc_test(discovery_test LIBS panoloc_client TIMEOUT 180 LABELS integration)
+  target_compile_definitions(discovery_test PRIVATE
+    PANOLOCD_PATH="$<TARGET_FILE:panolocd>" PANOLOC_PATH="$<TARGET_FILE:panoloc>")
+  add_dependencies(discovery_test panolocd panoloc)
+endif()
+
 # The web companion page in headless Chromium against panolocd --web-port (docs/web.md).
 if(PANOLOC_BUILD_TESTS AND TARGET panolocd)
   set(PANOLOC_CHROMIUM /usr/bin/chromium CACHE FILEPATH "Chromium for the web page test")
