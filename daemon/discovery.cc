@@ -72,11 +72,18 @@ class AvahiAnnouncer : public Announcer {
   std::string Start() {
     poll_ = avahi_threaded_poll_new();
     if (!poll_) return "cannot start the Avahi event loop";
+    // NO_FAIL: without a running Avahi daemon the client waits for one to appear (a robot
+    // that boots panolocd before avahi-daemon is announced all the same).
     int error = 0;
-    client_ = avahi_client_new(avahi_threaded_poll_get(poll_), static_cast<AvahiClientFlags>(0),
+    client_ = avahi_client_new(avahi_threaded_poll_get(poll_), AVAHI_CLIENT_NO_FAIL,
                                &AvahiAnnouncer::OnClient, this, &error);
     if (!client_) {
-      return std::string("the Avahi daemon is not running (") + avahi_strerror(error) + ")";
+      return std::string("cannot reach the Avahi daemon (") + avahi_strerror(error) + ")";
+    }
+    if (avahi_client_get_state(client_) == AVAHI_CLIENT_CONNECTING) {
+      Log(LogLevel::kInfo,
+          "discovery: not announced yet: the Avahi daemon is not running (announced once it "
+          "starts)");
     }
     if (avahi_threaded_poll_start(poll_) < 0) return "cannot start the Avahi thread";
     return {};
@@ -95,9 +102,24 @@ class AvahiAnnouncer : public Announcer {
         if (self->group_) avahi_entry_group_reset(self->group_);
         break;
       case AVAHI_CLIENT_FAILURE:
-        Log(LogLevel::kWarning, std::string("discovery: lost the Avahi daemon (") +
-                                    avahi_strerror(avahi_client_errno(client)) +
-                                    "); no longer announced");
+        if (avahi_client_errno(client) == AVAHI_ERR_DISCONNECTED) {
+          // The Avahi daemon stopped: wait for it again with a new client (as avahi-publish).
+          Log(LogLevel::kInfo,
+              "discovery: the Avahi daemon stopped; announced again once it is back");
+          self->group_ = nullptr;  // freed with the client
+          avahi_client_free(client);
+          int error = 0;
+          self->client_ =
+              avahi_client_new(avahi_threaded_poll_get(self->poll_), AVAHI_CLIENT_NO_FAIL,
+                               &AvahiAnnouncer::OnClient, self, &error);
+          if (!self->client_) {
+            Log(LogLevel::kWarning,
+                std::string("discovery: no longer announced: ") + avahi_strerror(error));
+          }
+        } else {
+          Log(LogLevel::kWarning, std::string("discovery: no longer announced: ") +
+                                      avahi_strerror(avahi_client_errno(client)));
+        }
         break;
       default:
         break;
