@@ -79,6 +79,7 @@ if(TARGET systemd_notify_test)  # it also runs the real panolocd
   add_dependencies(systemd_notify_test panolocd)
 endif()
 panoloc_test(log_test LIBS panoloc_daemon_net)
+panoloc_test(recorder_test LIBS panoloc_daemon)
 
 # Install rules for the programs, the systemd unit and the example configuration.
 include(${PROJECT_SOURCE_DIR}/deploy/install.cmake)

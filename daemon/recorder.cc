@@ -244,6 +244,10 @@ class RecordingRobot : public Robot, public SimulatorControl {
   SimulatorControl* simulator() override { return robot_->simulator() ? this : nullptr; }
 
   TruePose GetTruePose() const override { return robot_->simulator()->GetTruePose(); }
+  // The recorded robot's own answer: recording must not let a teleport into a wall through.
+  std::string WhyCannotStand(const TruePose& pose) const override {
+    return robot_->simulator()->WhyCannotStand(pose);
+  }
   void Teleport(const TruePose& pose) override {
     link::SimTeleport m;
     m.mutable_pose()->set_x_m(pose.x);
