@@ -47,8 +47,10 @@ add_custom_command(
   DEPENDS ${PANOLOC_WEB_FILES} ${CMAKE_CURRENT_SOURCE_DIR}/embed_web.cmake
   COMMENT "embedding web/"
   VERBATIM)
-add_library(panoloc_web STATIC web_gateway.cc ${PANOLOC_WEB_ASSETS_CC})
-target_link_libraries(panoloc_web PUBLIC panoloc_daemon_net panoloc_json)
+find_package(PNG REQUIRED)
+add_library(panoloc_web STATIC web_gateway.cc spot_picture.cc ${PANOLOC_WEB_ASSETS_CC})
+target_link_libraries(panoloc_web PUBLIC panoloc_daemon_net panoloc_json panoloc_storage
+                      PRIVATE PNG::PNG)
 
 # The announcement on the network (mDNS/DNS-SD through Avahi; without libavahi-client the
 # daemon is built without it: cmake/PanolocAvahi.cmake).
@@ -80,6 +82,7 @@ if(TARGET systemd_notify_test)  # it also runs the real panolocd
 endif()
 panoloc_test(log_test LIBS panoloc_daemon_net)
 panoloc_test(recorder_test LIBS panoloc_daemon)
+panoloc_test(spot_picture_test LIBS panoloc_web PNG::PNG)
 
 # Install rules for the programs, the systemd unit and the example configuration.
 include(${PROJECT_SOURCE_DIR}/deploy/install.cmake)

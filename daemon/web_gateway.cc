@@ -11,6 +11,7 @@
 #include <iostream>
 
 #include "client/json.h"
+#include "daemon/spot_picture.h"
 #include "daemon/web_assets.h"
 
 namespace panoloc::daemon {
@@ -344,6 +345,24 @@ class HttpConnection : public std::enable_shared_from_this<HttpConnection> {
                              {"daemon_start_time_us", DaemonStartTimeUs()},
                              {"token_required", !Authorize().empty()}};
       return Respond(http::status::ok, "application/json", info.dump());
+    }
+    if (path == "/api/spot.png" &&
+        (request_.method() == http::verb::get || request_.method() == http::verb::head)) {
+      if (std::string why = Authorize(); !why.empty()) {
+        return Respond(http::status::unauthorized, "application/json",
+                       nlohmann::json{{"error", why}}.dump());
+      }
+      asio::io_context* io = &gateway_->io_;
+      auto self = shared_from_this();  // kept until the picture is written
+      HandleSpotPictureRequest(
+          gateway_->service_, gateway_->next_session_id_++,
+          DecodeQueryValue(QueryValue(target, "name")),
+          [self, io](int status, std::string type, std::string body) {
+            asio::post(*io, [self, status, type = std::move(type), body = std::move(body)]() {
+              self->Respond(static_cast<http::status>(status), type, body);
+            });
+          });
+      return;
     }
     if (path == "/api/request") {
       if (request_.method() != http::verb::post) {

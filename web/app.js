@@ -124,7 +124,51 @@ function showLists() {
     }
   }
   if ([...sel.options].some((o) => o.value === keep)) sel.value = keep;
+  showModelChoices();
 }
+
+// The spot model picture (GET /api/spot.png?name=, a PNG the gateway draws from the model).
+function showModelChoices() {
+  const sel = $("model-spot");
+  const keep = sel.value;
+  sel.innerHTML = "";
+  for (const s of spots) {
+    const o = document.createElement("option");
+    o.value = s.name;
+    o.textContent = s.name;
+    sel.appendChild(o);
+  }
+  if ([...sel.options].some((o) => o.value === keep)) sel.value = keep;
+  showModel();
+}
+
+function showModel() {
+  const name = $("model-spot").value;
+  const img = $("spot-model");
+  const spot = spots.find((s) => s.name === name);
+  if (!spot) {
+    img.removeAttribute("src");
+    delete img.dataset.spot;
+    $("model-caption").textContent = "no spot learned yet";
+    return;
+  }
+  // The creation time makes a relearned spot's picture a new URL.
+  const src = "api/spot.png?name=" + encodeURIComponent(name) + "&v=" + spot.created_time_us +
+              (token ? "&token=" + encodeURIComponent(token) : "");
+  if (img.getAttribute("src") === src) return;
+  img.onload = () => {
+    img.dataset.spot = name;
+    $("model-caption").textContent = `'${name}' at (${spot.x_m.toFixed(2)}, ` +
+        `${spot.y_m.toFixed(2)}) m, reference ${spot.heading_reference_deg.toFixed(1)}°, self ` +
+        `confidence ${spot.self_confidence.toFixed(3)}`;
+  };
+  img.onerror = () => {
+    delete img.dataset.spot;
+    $("model-caption").textContent = `cannot show the model of '${name}'`;
+  };
+  img.src = src;
+}
+$("model-spot").onchange = showModel;
 
 function showPose() {
   if (!pose || !pose.valid) {

@@ -276,6 +276,26 @@ def main():
         learned = dev.eval('$("spots").innerText')
         print(f"page_test: learned: {learned!r}")
 
+        # A spot's panorama model as a picture: on the page, and straight from the gateway.
+        dev.wait_for('$("spot-model").dataset.spot === "east" || '
+                     '$("spot-model").dataset.spot === "west"', 20, "a spot model picture")
+        dev.eval('$("model-spot").value = "west"; $("model-spot").onchange(); true')
+        dev.wait_for('$("spot-model").dataset.spot === "west" && $("spot-model").complete', 20,
+                     "the picture of 'west'")
+        size = dev.eval('[$("spot-model").naturalWidth, $("spot-model").naturalHeight]')
+        assert size == [320, 208], size
+        assert "'west'" in dev.eval('$("model-caption").textContent')
+        with urllib.request.urlopen(web_url + "api/spot.png?name=west", timeout=10) as r:
+            assert r.headers["Content-Type"] == "image/png", r.headers
+            assert r.read(8) == b"\x89PNG\r\n\x1a\n"
+        try:
+            urllib.request.urlopen(web_url + "api/spot.png?name=no%20such%20spot", timeout=10)
+            raise AssertionError("the picture of an unknown spot was served")
+        except urllib.error.HTTPError as e:
+            assert e.code == 404, e.code
+            assert "no such spot" in json.loads(e.read())["error"]
+        print(f"page_test: spot model picture {size[0]}x{size[1]}")
+
         # Go to the first spot from a little away.
         api(web_url, {"sim_teleport": {"x_m": pose["x_m"] + 0.2, "y_m": pose["y_m"] + 0.1,
                                        "heading_deg": pose["heading_deg"] + 15}})
