@@ -23,6 +23,7 @@ add_library(panoloc_daemon STATIC
   config.cc
   engine.cc
   engine_core.cc
+  particle_tap.cc
   position_estimator.cc
   request_checks.cc
   sim_robot.cc
@@ -82,6 +83,7 @@ if(TARGET systemd_notify_test)  # it also runs the real panolocd
 endif()
 panoloc_test(log_test LIBS panoloc_daemon_net)
 panoloc_test(recorder_test LIBS panoloc_daemon)
+panoloc_test(particle_tap_test LIBS panoloc_daemon panoloc_core_testing)
 panoloc_test(spot_picture_test LIBS panoloc_web PNG::PNG)
 
 # Install rules for the programs, the systemd unit and the example configuration.

@@ -18,6 +18,7 @@
 #include "daemon/engine.h"
 #include "daemon/link_robot.h"
 #include "daemon/log.h"
+#include "daemon/particle_tap.h"
 #include "daemon/recorder.h"
 #include "daemon/request_checks.h"
 #include "daemon/server.h"
@@ -241,9 +242,13 @@ int main(int argc, char** argv) {
   }
   daemon::EventTee events(&server, web.get());
   daemon::LoggingSink logged_events(&events);
+  // Monte Carlo localization's particles for the PARTICLES topic (daemon/particle_tap.h).
+  auto particle_tap = std::make_shared<daemon::ParticleTap>();
+  settings.engine.localization.mcl.particle_tap = particle_tap;
+  daemon::ParticleEventSink particle_events(&logged_events, particle_tap.get());
   const daemon::SimulatorControl* sim_control = robot->simulator();
   daemon::Engine engine(settings.engine, std::move(robot), std::move(store).value(),
-                        &logged_events);
+                        &particle_events);
   // Requests reach the engine through the log, the range checks and the guard, which refuses
   // impossible teleports.
   daemon::TeleportGuard guard(&engine, sim_control);

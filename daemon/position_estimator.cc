@@ -7,6 +7,8 @@
 #include <numbers>
 #include <sstream>
 
+#include "daemon/particle_tap.h"
+
 namespace panoloc::daemon {
 
 Eigen::Matrix2d PositionEstimator::PositionCovariance() const {
@@ -193,6 +195,7 @@ class MclPositionEstimator : public PositionEstimator {
     last_odom_ = odom;
     if (++frames_since_update_ < options_.update_every_frames && have_estimate_) {
       estimate_ = mcl_.Estimate();  // predicted only
+      OfferParticles();
       return;
     }
     frames_since_update_ = 0;
@@ -210,6 +213,14 @@ class MclPositionEstimator : public PositionEstimator {
     }
     if (!measurements_.empty() && mcl_.Update(measurements_)) have_estimate_ = true;
     if (have_estimate_) estimate_ = mcl_.Estimate();
+    OfferParticles();
+  }
+
+  // A sample of the set for the PARTICLES events, when one is wanted.
+  void OfferParticles() {
+    if (options_.particle_tap && options_.particle_tap->Wanted()) {
+      options_.particle_tap->Put(SampleParticles(mcl_.Particles()));
+    }
   }
 
   std::optional<HeadingFit> FitHeadingAt(const Eigen::Vector2d& position,

@@ -112,6 +112,8 @@ class PositionEstimator {
 std::unique_ptr<PositionEstimator> MakeMultiSpotPositionEstimator(
     const core::MultiSpotOptions& options);
 
+class ParticleTap;  // daemon/particle_tap.h
+
 // Options of the Monte Carlo estimator.
 struct MclEstimatorOptions {
   // Particles, motion noise, recovery, seed, parallax temperature: core's, except that recovery
@@ -183,6 +185,9 @@ struct MclEstimatorOptions {
     o.default_params.bearing_sigma_deg = Eigen::Vector3d(2.0, 0.0, 30.0);
     return o;
   }();
+  // Where a sample of the particles goes when it asks for one (the PARTICLES events); none:
+  // no sampling. Not a configuration key: panolocd sets it.
+  std::shared_ptr<ParticleTap> particle_tap;
   std::string Validate() const;  // names the first bad field ("localization.mcl.…")
 };
 

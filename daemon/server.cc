@@ -39,6 +39,8 @@ proto::SubscribeRequest::Topic TopicOf(const proto::Event& event) {
     case proto::Event::kGoalProgress:
     case proto::Event::kGoalResult:
       return proto::SubscribeRequest::GOALS;
+    case proto::Event::kParticles:
+      return proto::SubscribeRequest::PARTICLES;
     case proto::Event::BODY_NOT_SET:
       break;
   }

@@ -48,6 +48,8 @@ proto::SubscribeRequest::Topic TopicOf(const proto::Event& event) {
     case proto::Event::kGoalProgress:
     case proto::Event::kGoalResult:
       return proto::SubscribeRequest::GOALS;
+    case proto::Event::kParticles:
+      return proto::SubscribeRequest::PARTICLES;
     default:
       return proto::SubscribeRequest::TOPIC_UNSPECIFIED;
   }

@@ -12,6 +12,8 @@ const pending = new Map();  // request id -> {resolve, reject}
 let spots = [];
 let targets = [];
 let pose = null;
+let particles = [];  // a sample of MCL's particles (ParticlesEvent), empty without MCL
+let particlesTotal = 0;
 let activeGoal = 0;
 const history = new Map();  // spot name -> [{t, bearing, snr}]
 const HISTORY = 300;
@@ -51,7 +53,7 @@ function connect() {
     const hello = await call({ hello: { api_major: 1, client_name: "panoloc-web" } });
     $("daemon").textContent = "panolocd " + hello.hello.daemon_version + ", instance " +
                               hello.hello.daemon_instance_id;
-    await call({ subscribe: { topics: ["BEARING", "POSE", "STATE", "GOALS"] } });
+    await call({ subscribe: { topics: ["BEARING", "POSE", "STATE", "GOALS", "PARTICLES"] } });
     await refresh();
   };
   ws.onclose = () => {
@@ -183,7 +185,16 @@ function showPose() {
 function onEvent(e) {
   if (e.pose) {
     pose = e.pose.pose;
+    if (pose.method !== "mcl") particles = [];
     showPose();
+    scheduleDraw();
+  } else if (e.particles) {
+    particles = e.particles.particles || [];
+    particlesTotal = e.particles.total;
+    // How many particles the map shows (read by the page test).
+    $("map").dataset.particles = particles.length;
+    $("particles").textContent = particles.length ?
+        `${particles.length} of ${particlesTotal} particles shown` : "";
     scheduleDraw();
   } else if (e.bearing) {
     for (const b of e.bearing.spots) {
@@ -243,6 +254,7 @@ function drawMap() {
   const pts = spots.map((s) => [s.x_m, s.y_m]);
   for (const t of targets) if (t.pose && t.pose.valid) pts.push([t.pose.x_m, t.pose.y_m]);
   if (pose && pose.valid) pts.push([pose.x_m, pose.y_m]);
+  for (const p of particles) pts.push([p.x_m, p.y_m]);
   if (pts.length === 0) pts.push([0, 0]);
   let [x0, y0, x1, y1] = [Infinity, Infinity, -Infinity, -Infinity];
   for (const [x, y] of pts) {
@@ -261,6 +273,17 @@ function drawMap() {
   }
   for (let gy = Math.floor(cy - span / 2); gy <= cy + span / 2; gy++) {
     g.beginPath(); g.moveTo(0, Y(gy)); g.lineTo(c.width, Y(gy)); g.stroke();
+  }
+  // The particles: a dot each, darker for a heavier one, with a tick along its heading.
+  let wmax = 0;
+  for (const p of particles) wmax = Math.max(wmax, p.weight);
+  for (const p of particles) {
+    const a = wmax > 0 ? 0.25 + 0.75 * (p.weight / wmax) : 0.5;
+    const px = X(p.x_m), py = Y(p.y_m), h = (p.heading_deg * Math.PI) / 180;
+    g.strokeStyle = g.fillStyle = `rgba(106, 27, 154, ${a.toFixed(2)})`;
+    g.fillRect(px - 1.5, py - 1.5, 3, 3);
+    g.beginPath(); g.moveTo(px, py); g.lineTo(px + 6 * Math.cos(h), py - 6 * Math.sin(h));
+    g.stroke();
   }
   g.font = "12px sans-serif";
   for (const s of spots) {

@@ -9,7 +9,7 @@ import time
 from panoloc._proto import api_pb2 as api
 
 API_MAJOR = 1
-API_MINOR = 4
+API_MINOR = 5
 DEFAULT_PORT = 7878
 # The daemon refuses frames over 1 MiB; the client refuses to read larger ones too.
 MAX_FRAME_BYTES = 1 << 20

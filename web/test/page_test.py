@@ -1,8 +1,9 @@
 """The web companion page in a real headless Chromium against panolocd with the fake robot.
 
-Starts panolocd (world "tiny", the fast test configuration) with --web-port 0 and Chromium
-with its DevTools protocol, loads the page, presses Calibrate, Learn here (twice) and Go to,
-and checks the progress and the result the page shows. Keeps a screenshot of the page at the
+Starts panolocd (world "tiny", the fast test configuration with Monte Carlo localization) with
+--web-port 0 and Chromium with its DevTools protocol, loads the page, presses Calibrate, Learn
+here (twice) and Go to, and checks the progress and the result the page shows, the particles
+on the map and a spot's model picture. Keeps a screenshot of the page at the
 end (OUT/web_page.png). Only the standard library: the DevTools protocol is spoken over a
 small WebSocket client below.
 
@@ -26,7 +27,7 @@ import urllib.request
 FAST_CONFIG = """
 calibration { sweep_frames: 60 body_turn_rate_deg_s: 90 em_max_iterations: 40 }
 learning { min_views_per_sector: 3 body_turn_rate_deg_s: 60 self_check_frames: 15 drift_correction: false }
-localization { position_method: "multi_spot" memorize_frames: 30 }
+localization { position_method: "mcl" memorize_frames: 30 }
 go_to { timeout_s: 60 progress_window_s: 20 }
 """
 
@@ -232,7 +233,7 @@ def main():
         chromium = subprocess.Popen(
             [args.chromium, "--headless=new", "--no-sandbox", "--disable-gpu",
              "--disable-dev-shm-usage", "--no-first-run", "--remote-debugging-port=0",
-             f"--user-data-dir={profile}", "--window-size=1280,900", "about:blank"],
+             f"--user-data-dir={profile}", "--window-size=1280,1150", "about:blank"],
             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
         procs.append(chromium)
         browser_url = None
@@ -247,7 +248,7 @@ def main():
                 break
         assert browser_url, "Chromium did not start its DevTools endpoint"
         dev = DevTools(browser_url)
-        dev.call("Emulation.setDeviceMetricsOverride", session=True, width=1280, height=900,
+        dev.call("Emulation.setDeviceMetricsOverride", session=True, width=1280, height=1150,
                  deviceScaleFactor=1, mobile=False)
         dev.call("Page.navigate", session=True, url=web_url)
         dev.wait_for('typeof $ === "function" && document.getElementById("connection") && '
@@ -275,6 +276,12 @@ def main():
         dev.wait_for('$("spots").children.length === 2', 10, "both spots in the list")
         learned = dev.eval('$("spots").innerText')
         print(f"page_test: learned: {learned!r}")
+
+        # Monte Carlo localization's particles on the map (the PARTICLES events).
+        n = dev.wait_for('Number($("map").dataset.particles || 0)', 30, "particles on the map")
+        assert 0 < n <= 200, n
+        assert "particles shown" in dev.eval('$("particles").textContent')
+        print(f"page_test: {n} particles on the map")
 
         # A spot's panorama model as a picture: on the page, and straight from the gateway.
         dev.wait_for('$("spot-model").dataset.spot === "east" || '
