@@ -23,6 +23,7 @@ add_library(panoloc_daemon STATIC
   config.cc
   engine.cc
   engine_core.cc
+  particle_tap.cc
   position_estimator.cc
   request_checks.cc
   sim_robot.cc
@@ -47,11 +48,24 @@ add_custom_command(
   DEPENDS ${PANOLOC_WEB_FILES} ${CMAKE_CURRENT_SOURCE_DIR}/embed_web.cmake
   COMMENT "embedding web/"
   VERBATIM)
-add_library(panoloc_web STATIC web_gateway.cc ${PANOLOC_WEB_ASSETS_CC})
-target_link_libraries(panoloc_web PUBLIC panoloc_daemon_net panoloc_json)
+find_package(PNG REQUIRED)
+add_library(panoloc_web STATIC web_gateway.cc spot_picture.cc ${PANOLOC_WEB_ASSETS_CC})
+target_link_libraries(panoloc_web PUBLIC panoloc_daemon_net panoloc_json panoloc_storage
+                      PRIVATE PNG::PNG)
+
+# The announcement on the network (mDNS/DNS-SD through Avahi; without libavahi-client the
+# daemon is built without it: cmake/PanolocAvahi.cmake).
+include(PanolocAvahi)
+add_library(panoloc_discovery STATIC discovery.cc)
+target_link_libraries(panoloc_discovery PUBLIC panoloc_daemon_net panoloc_discover)
+if(PANOLOC_HAVE_AVAHI)
+  target_compile_definitions(panoloc_discovery PRIVATE PANOLOC_HAVE_AVAHI)
+  target_link_libraries(panoloc_discovery PRIVATE PkgConfig::AVAHI)
+endif()
 
 add_executable(panolocd main.cc)
-target_link_libraries(panolocd PRIVATE panoloc_daemon panoloc_web Boost::program_options)
+target_link_libraries(panolocd PRIVATE panoloc_daemon panoloc_web panoloc_discovery
+                      Boost::program_options)
 set_target_properties(panolocd PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bin)
 
 panoloc_test(config_test LIBS panoloc_daemon)
@@ -68,6 +82,9 @@ if(TARGET systemd_notify_test)  # it also runs the real panolocd
   add_dependencies(systemd_notify_test panolocd)
 endif()
 panoloc_test(log_test LIBS panoloc_daemon_net)
+panoloc_test(recorder_test LIBS panoloc_daemon)
+panoloc_test(particle_tap_test LIBS panoloc_daemon panoloc_core_testing)
+panoloc_test(spot_picture_test LIBS panoloc_web PNG::PNG)
 
 # Install rules for the programs, the systemd unit and the example configuration.
 include(${PROJECT_SOURCE_DIR}/deploy/install.cmake)
