@@ -17,6 +17,7 @@ add_library(panoloc_core STATIC
   mcl.cc
   multi_spot.cc
   panorama_model.cc
+  parallax_bearing.cc
   scan_planner.cc
   sector_features.cc
   spot_depth.cc
@@ -42,6 +43,7 @@ panoloc_test(heading_filter_test LIBS panoloc_core panoloc_core_testing)
 panoloc_test(mcl_test LIBS panoloc_core panoloc_core_testing)
 panoloc_test(multi_spot_test LIBS panoloc_core panoloc_core_testing)
 panoloc_test(panorama_model_test LIBS panoloc_core panoloc_core_testing)
+panoloc_test(parallax_bearing_test LIBS panoloc_core panoloc_core_testing)
 panoloc_test(scan_planner_test LIBS panoloc_core panoloc_core_testing)
 panoloc_test(sector_features_test LIBS panoloc_core panoloc_core_testing)
 panoloc_test(unseen_turn_test LIBS panoloc_core panoloc_core_testing)
