@@ -42,6 +42,9 @@ options:
                              drift-corrected spot model; return: the daemon itself (its engine
                              in process, stepped frame by frame) with the daemon's defaults,
                              or with the configuration --config gives
+                      warp   heading experiments: min-warping, a bearing that lets near
+                             sectors move more than far ones after a step away from
+                             the spot (core/parallax_bearing.h)
   --config FILE       return, best: a panolocd configuration file (deploy/panolocd.conf's
                       syntax) applied on top of the daemon's defaults
   --look-around DEG   heading experiments: the head pans to +-DEG at each position before the

@@ -176,6 +176,27 @@ TEST_F(PanosetManifestTest, ARealPhotoKeepsItsBearingUnderAnotherLightWhenNormal
   }
 }
 
+// The synthetic living-room set (five captures 0.5-1 m apart): min-warping follows the
+// parallax of a step away from the learned spot better than the rigid alignment, and its sigma
+// widens with it.
+TEST_F(PanosetManifestTest, WarpFollowsTheParallaxOfAStepAwayFromTheSpot) {
+  ExperimentConfig c;
+  c.methods = {"best", "warp"};
+  c.quick = true;  // 4 headings at each of the 5 captures
+  c.out_dir = dir_.string();
+  const nlohmann::json r = RunPanoset(c, nullptr);
+  const auto& best = r["summary"]["best"]["by_distance"]["0-1 m"];
+  const auto& warp = r["summary"]["warp"]["by_distance"]["0-1 m"];
+  ASSERT_EQ(warp["samples"], 16) << warp.dump();
+  EXPECT_LT(warp["median_abs_error_deg"].get<double>(), 3.0) << warp.dump();
+  EXPECT_LT(warp["median_abs_error_deg"].get<double>(), best["median_abs_error_deg"].get<double>())
+      << best.dump();
+  EXPECT_GE(warp["uncertainty"]["bearing_sigma_deg"]["coverage_3_sigma"].get<double>(), 0.9)
+      << warp.dump();
+  const auto& at_spot = r["summary"]["warp"]["by_distance"]["learn point"];
+  EXPECT_LT(at_spot["max_abs_error_deg"].get<double>(), 3.0) << at_spot.dump();
+}
+
 TEST(PanosetLightTest, ParsesChangesNamesAndTheSweep) {
   const sim::LightChange l = ParseLightChange("gain=0.8,gamma=1.25,cast=1.1:1:0.9");
   EXPECT_DOUBLE_EQ(l.gain, 0.8);

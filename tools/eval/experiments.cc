@@ -18,6 +18,7 @@
 #include "core/bearing_uncertainty.h"
 #include "core/heading_filter.h"
 #include "core/mcl.h"
+#include "core/parallax_bearing.h"
 #include "core/spot_depth.h"
 #include "core/view_target.h"
 #include "sim/image_io.h"
@@ -186,6 +187,30 @@ class BestOrientation : public OrientationMethod {
   double axial_slope_rad_ = 0.0;  // b of the last valid fit
 };
 
+// Min-warping (core/parallax_bearing.h): the sectors of the last frames pooled in the odometry
+// frame, each allowed the shift of one step direction and its own depth; the bearing of the best
+// step direction and rotation, with a sigma that counts the parallax model's disagreement with
+// the rigid alignment.
+class WarpOrientation : public OrientationMethod {
+ public:
+  explicit WarpOrientation(const core::PanoramaModel& model)
+      : model_(model, core::AlignmentOptions{}), tracker_(core::ParallaxBearingOptions{}) {}
+  Estimate Update(const core::FrameFeatures& features, double odom_heading_rad) override {
+    const core::ParallaxBearing p = tracker_.Update(features, model_);
+    Estimate e;
+    if (!p.valid) return e;
+    e.valid = true;
+    e.heading_deg = core::WrapDeg(p.rotation_deg + odom_heading_rad / kDeg);
+    e.sigma_deg = p.parallax_sigma_deg;
+    e.frame = p.uncertainty;
+    return e;
+  }
+
+ private:
+  core::MatchModel model_;
+  core::ParallaxBearingTracker tracker_;
+};
+
 // The paper's method uses the spot as the paper learned it; "best" the drift-corrected model of
 // the same scan.
 std::unique_ptr<OrientationMethod> MakeOrientation(const std::string& method,
@@ -194,6 +219,7 @@ std::unique_ptr<OrientationMethod> MakeOrientation(const std::string& method,
   if (method == "best") {
     return std::make_unique<BestOrientation>(spot.corrected_model, axial_window);
   }
+  if (method == "warp") return std::make_unique<WarpOrientation>(spot.corrected_model);
   throw std::invalid_argument("unknown method '" + method + "'");
 }
 
@@ -349,7 +375,7 @@ json HeadingSample(const std::string& method, const Estimate& e, double truth_de
 }  // namespace
 
 const std::vector<std::string>& KnownMethods() {
-  static const std::vector<std::string> known = {"paper", "best"};
+  static const std::vector<std::string> known = {"paper", "best", "warp"};
   return known;
 }
 
@@ -530,6 +556,11 @@ json Quantiles(std::vector<double> v) {
 
 json RunReturn(const ExperimentConfig& config, const ProgressFn& progress) {
   CheckMethods(config.methods);
+  for (const auto& m : config.methods) {
+    if (m == "warp") {
+      throw std::invalid_argument("return: method 'warp' is a heading method (use paper, best)");
+    }
+  }
   auto world = LoadWorld(config.world, "robocup_field");
   // The target: the world's "centre" pose, else its spot. The living room names the place the
   // daemon's demo uses, since around its spot the south one would be under the coffee table.
