@@ -79,6 +79,10 @@ options:
                       extreme combinations), or
                       a lighting_change of the world (living_room: evening, daylight)
   --vertical-fov DEG  panoset: the vertical field of view of panoramas that are not 2:1
+  --capture-points LIST
+                      panoset without --manifest: where the synthetic set is rendered,
+                      ';'-separated "x,y" offsets in metres from the room's centre (default
+                      "0,0;0.5,0;0,0.5;-1,0;0,-1")
   -h, --help          this text
 )";
 
@@ -323,6 +327,19 @@ int main(int argc, char** argv) {
       }
     } else if (a == "--light") {
       config.light_spec = value();
+    } else if (a == "--capture-points") {
+      config.capture_offsets.clear();
+      std::stringstream list(value());
+      for (std::string item; std::getline(list, item, ';');) {
+        const std::vector<std::string> xy = Split(item);
+        if (xy.size() != 2) Die("--capture-points takes \"x,y;x,y;...\", got '" + item + "'");
+        const double x = ParseDouble(a, xy[0]), y = ParseDouble(a, xy[1]);
+        if (!(std::abs(x) <= 100 && std::abs(y) <= 100)) {
+          Die("--capture-points: '" + item + "' is more than 100 m from the room's centre");
+        }
+        config.capture_offsets.push_back({x, y});
+      }
+      if (config.capture_offsets.empty()) Die("--capture-points needs at least one point");
     } else if (a == "--vertical-fov") {
       config.vertical_fov_deg = ParseDouble(a, value());
       if (!(config.vertical_fov_deg > 0 && config.vertical_fov_deg <= 180)) {

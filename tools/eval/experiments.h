@@ -53,6 +53,9 @@ struct ExperimentConfig {
   // of the world); empty: the learning light only.
   std::string light_spec;
   double vertical_fov_deg = 0.0;  // a panorama that is not 2:1 needs it; 0: not given
+  // The synthetic set's capture points, offsets in metres from the room's centre (x, y).
+  std::vector<std::pair<double, double>> capture_offsets = {
+      {0, 0}, {0.5, 0}, {0, 0.5}, {-1.0, 0}, {0, -1.0}};
   RunnerOptions runner;
 };
 

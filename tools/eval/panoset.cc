@@ -190,9 +190,17 @@ std::string RenderSyntheticSet(const ExperimentConfig& config, const ProgressFn&
   std::filesystem::create_directories(dir);
   std::ofstream csv(dir / "manifest.csv");
   csv << "image,x_m,y_m,yaw_deg\n";
-  const std::vector<Eigen::Vector2d> points = {
-      c, c + Eigen::Vector2d(0.5, 0), c + Eigen::Vector2d(0, 0.5), c + Eigen::Vector2d(-1.0, 0),
-      c + Eigen::Vector2d(0, -1.0)};
+  std::vector<Eigen::Vector2d> points;
+  for (const auto& [dx, dy] : config.capture_offsets) {
+    const Eigen::Vector2d p = c + Eigen::Vector2d(dx, dy);
+    if ((p.array() < room->min_corner().array()).any() ||
+        (p.array() > room->max_corner().array()).any()) {
+      throw std::invalid_argument("capture point (" + std::to_string(dx) + ", " +
+                                  std::to_string(dy) + ") from the centre lies outside " +
+                                  room->name);
+    }
+    points.push_back(p);
+  }
   for (size_t i = 0; i < points.size(); ++i) {
     const std::string name = "capture" + std::to_string(i) + ".png";
     std::string err;
@@ -425,6 +433,12 @@ json RunPanoset(const ExperimentConfig& config, const ProgressFn& progress) {
         "--world and --manifest both given: panoset uses either a manifest of photos or a room "
         "world rendered into a synthetic set");
   }
+  if (!config.manifest.empty() && config.capture_offsets != ExperimentConfig{}.capture_offsets) {
+    throw std::invalid_argument(
+        "--capture-points and --manifest both given: capture points place a synthetic set "
+        "rendered from a room world");
+  }
+  if (config.capture_offsets.empty()) throw std::invalid_argument("no capture points");
   if (!(config.yaw_step_deg >= 0.1 && config.yaw_step_deg <= 360.0)) {
     throw std::invalid_argument("--yaw-step must be in [0.1, 360] degrees");
   }
