@@ -16,6 +16,7 @@
 #include "core/localizer.h"
 #include "core/mcl.h"
 #include "core/panorama_model.h"
+#include "core/parallax_bearing.h"
 #include "core/sector_features.h"
 #include "core/spot_depth.h"
 #include "core/testing/stage_main.h"
@@ -137,6 +138,20 @@ void BM_ScaledCorrelations(benchmark::State& state) {
   }
 }
 BENCHMARK(BM_ScaledCorrelations)->Arg(4)->Arg(20)->Unit(benchmark::kMicrosecond);
+
+// Min-warping on a pooled head sweep (N sectors of the textured test room, a metre from the
+// spot): the search over 36 step directions and 80 rotations of one frame's Update.
+void BM_ParallaxBearing(benchmark::State& state) {
+  const testing::TexturedRoom room = testing::TexturedRoom::Irregular();
+  const MatchModel model(room.LearnSpot({0.0, 0.0}), AlignmentOptions{});
+  const double fov = state.range(0) * kSectorWidthDeg * kDeg;
+  const FrameFeatures f = room.View({1.0, 0.0, 0.3}, 0.0, fov, 5);
+  for (auto _ : state) {
+    ParallaxBearingTracker tracker(ParallaxBearingOptions{});
+    benchmark::DoNotOptimize(tracker.Update(f, model));
+  }
+}
+BENCHMARK(BM_ParallaxBearing)->Arg(53)->Arg(80)->Unit(benchmark::kMicrosecond);
 
 // Work done once when the spots change (MCL's parallax measurement): N spots in the textured
 // test room (4: about 1.2 m apart; more: on a grid 0.5 m apart), every later frame turned by 2
