@@ -40,7 +40,19 @@ TEST(ExperimentsTest, UnknownMethodIsRefusedWithTheKnownOnes) {
     EXPECT_NE(std::string(e.what()).find("best"), std::string::npos);
   }
   EXPECT_NO_THROW(CheckMethods({"paper", "best"}));
-  EXPECT_EQ(KnownMethods(), (std::vector<std::string>{"paper", "best"}));
+  EXPECT_EQ(KnownMethods(), (std::vector<std::string>{"paper", "best", "warp"}));
+}
+
+TEST(ExperimentsTest, ReturnRefusesTheHeadingOnlyMethod) {
+  ExperimentConfig c;
+  c.methods = {"warp"};
+  c.quick = true;
+  try {
+    RunReturn(c, nullptr);
+    FAIL() << "no exception";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("warp"), std::string::npos) << e.what();
+  }
 }
 
 TEST(ExperimentsTest, UnknownMethodIsRefusedByTheExperimentsToo) {
