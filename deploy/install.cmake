@@ -16,7 +16,7 @@ set(PANOLOC_SYSTEMD_UNIT_DIR "lib/systemd/system" CACHE STRING
 
 function(panoloc_install_rules)
   include(GNUInstallDirs)  # in the scope the rules are added in
-  foreach(target panolocd panoloc panoloc-eval)
+  foreach(target panolocd panoloc panoloc-eval panoloc-simbot)
     if(TARGET ${target})
       install(TARGETS ${target} RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
     endif()
@@ -47,6 +47,7 @@ function(panoloc_install_rules)
     set(PANOLOC_BINDIR \"${CMAKE_INSTALL_BINDIR}\")
     set(PANOLOC_SYSCONFDIR \"${CMAKE_INSTALL_SYSCONFDIR}\")
     set(PANOLOC_DOCDIR \"${CMAKE_INSTALL_DOCDIR}\")
+    set(PANOLOC_DATADIR \"${CMAKE_INSTALL_DATADIR}\")
     set(PANOLOC_UNITDIR \"${PANOLOC_SYSTEMD_UNIT_DIR}\")
     include(\"${PROJECT_SOURCE_DIR}/deploy/install_config.cmake\")")
 endfunction()

@@ -26,23 +26,27 @@ endfunction()
 panoloc_full_dir(bindir "${PANOLOC_BINDIR}" BINDIR)
 panoloc_full_dir(sysconfdir "${PANOLOC_SYSCONFDIR}" SYSCONFDIR)
 panoloc_full_dir(docdir "${PANOLOC_DOCDIR}" DOCDIR)
+panoloc_full_dir(datadir "${PANOLOC_DATADIR}" DATADIR)
 panoloc_full_dir(unitdir "${PANOLOC_UNITDIR}" UNITDIR)
 if(staging AND (IS_ABSOLUTE "${PANOLOC_SYSCONFDIR}" OR IS_ABSOLUTE "${PANOLOC_UNITDIR}"))
   message(STATUS "Staging prefix ${prefix}: absolute directories go under it "
                  "(configuration in ${sysconfdir})")
 endif()
 
-# The unit names the installed paths of this prefix.
-file(READ "${PANOLOC_SOURCE_DIR}/deploy/panolocd.service" unit)
-string(REPLACE "/usr/local/bin/" "${bindir}/" unit "${unit}")
-string(REPLACE "/etc/panoloc/" "${sysconfdir}/panoloc/" unit "${unit}")
-string(REPLACE "/usr/local/share/doc/panoloc/" "${docdir}/" unit "${unit}")
-# One generated file per destination, so that two installs at once do not share it.
+# The units (the daemon's and the reference robot bridge's) name the installed paths of this
+# prefix. One generated file per destination, so that two installs at once do not share it.
 string(MD5 key "$ENV{DESTDIR}${prefix}")
-set(generated "${PANOLOC_BINARY_DIR}/deploy/install/${key}/panolocd.service")
-file(WRITE "${generated}" "${unit}")
-file(INSTALL DESTINATION "${unitdir}" TYPE FILE
-     PERMISSIONS OWNER_READ OWNER_WRITE GROUP_READ WORLD_READ FILES "${generated}")
+foreach(name panolocd.service panoloc-bridge.service)
+  file(READ "${PANOLOC_SOURCE_DIR}/deploy/${name}" unit)
+  string(REPLACE "/usr/local/bin/" "${bindir}/" unit "${unit}")
+  string(REPLACE "/etc/panoloc/" "${sysconfdir}/panoloc/" unit "${unit}")
+  string(REPLACE "/usr/local/share/doc/panoloc/" "${docdir}/" unit "${unit}")
+  string(REPLACE "/usr/local/share/panoloc/" "${datadir}/panoloc/" unit "${unit}")
+  set(generated "${PANOLOC_BINARY_DIR}/deploy/install/${key}/${name}")
+  file(WRITE "${generated}" "${unit}")
+  file(INSTALL DESTINATION "${unitdir}" TYPE FILE
+       PERMISSIONS OWNER_READ OWNER_WRITE GROUP_READ WORLD_READ FILES "${generated}")
+endforeach()
 
 # The configuration: installed when absent, never overwritten.
 set(conf "$ENV{DESTDIR}${sysconfdir}/panoloc/panolocd.conf")

@@ -39,8 +39,9 @@ expect=(/usr/bin/panolocd /usr/bin/panoloc /usr/lib/systemd/system/panolocd.serv
         /usr/share/doc/panoloc/deploy.md /usr/share/doc/panoloc/daemon.md
         /usr/share/doc/panoloc/protocol.md /usr/share/panoloc/proto/api.proto)
 if grep -q '^PANOLOC_MODULES:STRING=.*tools' "$build/CMakeCache.txt"; then
-  expect+=(/usr/bin/panoloc-eval /usr/share/panoloc/plot_eval.py)
+  expect+=(/usr/bin/panoloc-eval /usr/share/panoloc/plot_eval.py /usr/bin/panoloc-simbot)
 fi
+expect+=(/usr/lib/systemd/system/panoloc-bridge.service /usr/share/panoloc/bridge/webcam_bridge.py)
 for proto in "$src"/proto/*.proto; do expect+=("/usr/share/panoloc/proto/$(basename "$proto")"); done
 if [ -d "$src/python" ]; then expect+=(/usr/share/panoloc/python/); fi
 for path in "${expect[@]}"; do
@@ -75,6 +76,13 @@ for line in "Type=notify" "WatchdogSec=" \
     "Documentation=file:///usr/share/doc/panoloc/deploy.md"; do
   grep -q "^$line" "$unit" || fail "the unit lacks '$line'"
 done
+# The bridge's unit names the packaged bridge, not a /usr/local one.
+bridge_unit="$root/usr/lib/systemd/system/panoloc-bridge.service"
+grep -q "/usr/share/panoloc/bridge/webcam_bridge.py" "$bridge_unit" ||
+  fail "panoloc-bridge.service does not run /usr/share/panoloc/bridge/webcam_bridge.py"
+if grep -q "/usr/local" "$bridge_unit"; then
+  fail "panoloc-bridge.service names /usr/local: $(grep /usr/local "$bridge_unit" | head -2)"
+fi
 # Every page an installed page links to is installed.
 for page in "$root"/usr/share/doc/panoloc/*.md; do
   for link in $(grep -o -E '(\]\(|docs/)[a-z_]+\.md' "$page" | sed -E 's/^(\]\(|docs\/)//' | sort -u); do
