@@ -1009,15 +1009,39 @@ std::shared_ptr<const World> ParseWorldText(const std::string& text,
   const Loc root(&filename_for_errors, &tree);
   Validate(msg, root, images, errors);
   errors.ThrowIfAny();
-  return Build(msg, filename_for_errors, images);
+  auto world = Build(msg, filename_for_errors, images);
+  // A named pose (the robot's start, an experiment's spot) must be on the floor.
+  for (int i = 0; i < msg.pose_size(); ++i) {
+    const proto::WorldPose& p = msg.pose(i);
+    if (!world->InsideRoom(Eigen::Vector2d(p.x_m(), p.y_m()))) {
+      errors.Add(root.Field(msg, "pose", i), "\"" + p.name() + "\" at (" + Num(p.x_m()) + ", " +
+                                                 Num(p.y_m()) +
+                                                 ") m is outside the room's floor outline");
+    }
+  }
+  errors.ThrowIfAny();
+  return world;
 }
 
 std::shared_ptr<const World> LoadWorldFile(const std::string& path) {
+  // A world file is text of a few kilobytes; reading stops at this size (e.g. for /dev/zero).
+  constexpr size_t kMaxWorldFileBytes = 16 << 20;
+  std::error_code ec;
+  if (std::filesystem::is_directory(path, ec)) {
+    throw WorldError(path + ": is a directory, not a world file");
+  }
   std::ifstream in(path, std::ios::binary);
   if (!in) throw WorldError(path + ": cannot open the world file");
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return ParseWorldText(ss.str(), path, DirOf(path));
+  std::string text;
+  char chunk[65536];
+  while (in.read(chunk, sizeof(chunk)) || in.gcount() > 0) {
+    text.append(chunk, static_cast<size_t>(in.gcount()));
+    if (text.size() > kMaxWorldFileBytes) {
+      throw WorldError(path + ": larger than " + std::to_string(kMaxWorldFileBytes) +
+                       " bytes: not a world file");
+    }
+  }
+  return ParseWorldText(text, path, DirOf(path));
 }
 
 std::vector<std::string> BuiltinWorldNames() {

@@ -289,6 +289,23 @@ TEST(WorldTest, NamedPosesAreFound) {
               HasSubstr("pose[1].name: \"a\" is given twice"));
 }
 
+TEST(WorldTest, StartPoseOutsideTheRoomIsRefusedNamingIt) {
+  const std::string error = ErrorOf("pose { name: \"start\" x_m: 9 y_m: 1 }\n" + Room());
+  EXPECT_THAT(error, HasSubstr("pose[0]"));
+  EXPECT_THAT(error, HasSubstr("\"start\" at (9, 1) m is outside the room's floor outline"));
+  EXPECT_NO_THROW(
+      ParseWorldText("pose { name: \"start\" x_m: 2 y_m: 1 }\n" + Room(), "in.textproto"));
+}
+
+TEST(WorldTest, LoadWorldFileStopsReadingAFileWithoutEnd) {
+  try {
+    LoadWorldFile("/dev/zero");
+    FAIL();
+  } catch (const WorldError& e) {
+    EXPECT_THAT(e.what(), HasSubstr("/dev/zero: larger than"));
+  }
+}
+
 TEST(WorldTest, TextureMipLevelsAverage) {
   RgbImage base(4, 2);
   for (int x = 0; x < 4; ++x) {
