@@ -1,6 +1,11 @@
 # The client library (C++) and the `panoloc` command-line tool.
 find_package(Boost 1.74 REQUIRED)
 find_package(nlohmann_json 3 REQUIRED)
+find_package(OpenSSL 3 REQUIRED)
+# Certificate fingerprints (SHA-256), shared by the daemon and the clients that pin them.
+add_library(panoloc_fingerprint STATIC fingerprint.cc)
+target_include_directories(panoloc_fingerprint PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(panoloc_fingerprint PUBLIC OpenSSL::Crypto)
 # API messages as JSON (the CLI's --json and the daemon's web gateway).
 add_library(panoloc_json STATIC json.cc)
 target_include_directories(panoloc_json PUBLIC ${PROJECT_SOURCE_DIR})
@@ -11,7 +16,7 @@ add_library(panoloc_client STATIC
 )
 target_include_directories(panoloc_client PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(panoloc_client PUBLIC panoloc_proto panoloc_json Boost::headers
-                      Threads::Threads)
+                      Threads::Threads panoloc_fingerprint OpenSSL::SSL OpenSSL::Crypto)
 target_sources(panoloc_client PRIVATE daemon_process.cc)
 
 # Finding daemons on the network (`panoloc discover`; the TXT record panolocd announces).

@@ -1,15 +1,18 @@
 # panolocd: the server, sessions, framing, auth, the engine and the robot backends.
 find_package(Boost 1.74 REQUIRED COMPONENTS program_options)
+find_package(OpenSSL 3 REQUIRED)
 
 # The network front, independent of the engine (tests drive it with a fake Service).
 add_library(panoloc_daemon_net STATIC
   log.cc
   server.cc
   service.cc
+  tls.cc
   token.cc
 )
 target_include_directories(panoloc_daemon_net PUBLIC ${PROJECT_SOURCE_DIR})
-target_link_libraries(panoloc_daemon_net PUBLIC panoloc_proto Boost::headers Threads::Threads)
+target_link_libraries(panoloc_daemon_net PUBLIC panoloc_proto Boost::headers Threads::Threads
+                      panoloc_fingerprint OpenSSL::SSL OpenSSL::Crypto)
 
 
 # The robot link's codec (proto/link.proto), shared by the daemon and the robot-side programs.

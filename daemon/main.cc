@@ -24,6 +24,7 @@
 #include "daemon/server.h"
 #include "daemon/systemd_notify.h"
 #include "daemon/teleport_guard.h"
+#include "daemon/tls.h"
 #include "daemon/token.h"
 #include "daemon/web_gateway.h"
 #include "storage/model_store.h"
@@ -40,13 +41,15 @@ constexpr int kExitStartup = 2;  // data directory, store, robot or listening fa
 
 const char* kUsage =
     "Usage: panolocd [OPTIONS]\n"
-    "       panolocd token [--data-dir DIR]\n"
+    "       panolocd token [token|fingerprint] [--data-dir DIR]\n"
     "\n"
     "The panoloc daemon: localizes the robot from the colour transitions of the room and serves\n"
     "the panoloc API (docs/protocol.md) over TCP.\n"
     "\n"
     "Commands:\n"
-    "  token                  print the API token (created on first use), then exit\n"
+    "  token                  print the API token and the SHA-256 fingerprint of the TLS\n"
+    "                         certificate that clients pin (both created on first use), then\n"
+    "                         exit; `token token` or `token fingerprint` prints one alone\n"
     "\n";
 
 int Usage(const std::string& error) {
@@ -79,6 +82,9 @@ int main(int argc, char** argv) {
       "pace the fake robot to real time (default: as fast as possible while a goal "
       "runs, real time while only localizing)")(
       "require-token", "refuse clients without the token even on loopback")(
+      "insecure",
+      "allow plain TCP (no TLS) on a listen address beyond loopback: the token and all "
+      "traffic cross the network in clear")(
       "record", po::value<std::string>(),
       "record every frame, joint state, odometry and command into FILE (MCAP with protobuf "
       "schemas; replay with --robot replay:FILE; docs/robots.md)")(
@@ -131,14 +137,27 @@ int main(int argc, char** argv) {
   if (vm.count("command")) commands = vm["command"].as<std::vector<std::string>>();
   if (!commands.empty()) {
     if (commands[0] != "token") return Usage("unknown command '" + commands[0] + "'");
-    if (commands.size() > 1) return Usage("token takes no arguments");
+    if (commands.size() > 2 ||
+        (commands.size() == 2 && commands[1] != "token" && commands[1] != "fingerprint")) {
+      return Usage("token takes no argument, or one of: token, fingerprint");
+    }
+    ::umask(077);
     std::string error;
     const std::string token = daemon::LoadOrCreateToken(settings.data_dir, &error);
     if (token.empty()) {
       std::cerr << "panolocd: " << error << "\n";
       return kExitStartup;
     }
-    std::cout << token << "\n";
+    daemon::TlsIdentity identity;
+    if (!daemon::LoadOrCreateTlsIdentity(settings.data_dir, &identity, &error)) {
+      std::cerr << "panolocd: " << error << "\n";
+      return kExitStartup;
+    }
+    if (commands.size() == 2) {
+      std::cout << (commands[1] == "token" ? token : identity.fingerprint) << "\n";
+    } else {
+      std::cout << "token        " << token << "\nfingerprint  " << identity.fingerprint << "\n";
+    }
     return kExitOk;
   }
 
@@ -171,6 +190,18 @@ int main(int argc, char** argv) {
   } else if (settings.robot.rfind("link:", 0) == 0) {
     daemon::LinkRobotOptions link;
     if (auto e = daemon::ParseLinkRobotSpec(settings.robot, &link); !e.empty()) return Usage(e);
+    if (!daemon::IsLoopbackAddress(link.address)) {
+      if (!vm.count("insecure")) {
+        std::cerr << "panolocd: the robot link has no TLS: listening for the robot on "
+                  << link.address
+                  << " (beyond loopback) needs --insecure, as its token and frames would cross "
+                     "the network in clear; or run the robot-side process on this machine, or "
+                     "tunnel it (docs/security.md, \"Transport security\")\n";
+        return kExitStartup;
+      }
+      std::cerr << "panolocd: warning: --insecure: the robot link on " << link.address
+                << " has no TLS; its token and frames cross the network in clear\n";
+    }
   }
   if (vm.count("log-level")) {
     daemon::LogLevel level;
@@ -189,7 +220,8 @@ int main(int argc, char** argv) {
                    "'");
     }
   }
-  if (!daemon::IsLoopbackAddress(settings.server.address)) settings.server.require_token = true;
+  const bool beyond_loopback = !daemon::IsLoopbackAddress(settings.server.address);
+  if (beyond_loopback) settings.server.require_token = true;
 
   // Data directory (private, one daemon at a time), token, store.
   ::umask(077);  // the store, its journal and the token: owner only
@@ -207,6 +239,24 @@ int main(int argc, char** argv) {
   if (settings.server.token.empty()) {
     std::cerr << "panolocd: " << error << "\n";
     return kExitStartup;
+  }
+  // The TLS key and certificate, made at the first start whatever the listen address, so that
+  // the fingerprint stays the same when the daemon later listens beyond loopback.
+  daemon::TlsIdentity tls_identity;
+  if (!daemon::LoadOrCreateTlsIdentity(settings.data_dir, &tls_identity, &error)) {
+    std::cerr << "panolocd: " << error << "\n";
+    return kExitStartup;
+  }
+  if (beyond_loopback && vm.count("insecure")) {
+    std::cerr << "panolocd: warning: --insecure: listening on " << settings.server.address
+              << " without TLS; the token and all traffic cross the network in clear\n";
+  } else if (beyond_loopback) {
+    auto ctx = daemon::MakeTlsServerContext(tls_identity, &error);
+    if (!ctx) {
+      std::cerr << "panolocd: " << error << "\n";
+      return kExitStartup;
+    }
+    settings.server.tls = std::move(ctx);
   }
   const std::string db_path = settings.data_dir + "/models.db";
   auto store = storage::ModelStore::Open(db_path);
@@ -238,6 +288,7 @@ int main(int argc, char** argv) {
     wo.port = vm["web-port"].as<uint16_t>();
     wo.token = settings.server.token;
     wo.require_token = settings.server.require_token;
+    wo.tls = settings.server.tls;
     web = std::make_unique<daemon::WebGateway>(io, wo, nullptr);
   }
   daemon::EventTee events(&server, web.get());
@@ -312,11 +363,13 @@ int main(int argc, char** argv) {
   std::cout << "listening on " << FormatEndpoint(server.bound_address(), server.port())
             << std::endl;
   if (web) {
-    std::cout << "web page on http://" << FormatEndpoint(web->bound_address(), web->port()) << "/"
-              << std::endl;
+    std::cout << "web page on " << (settings.server.tls ? "https://" : "http://")
+              << FormatEndpoint(web->bound_address(), web->port()) << "/" << std::endl;
   }
   std::cerr << "panolocd " << daemon::kDaemonVersion << ": robot " << settings.robot << ", data "
             << settings.data_dir << (settings.server.require_token ? ", token required" : "")
+            << (settings.server.tls ? ", TLS, certificate fingerprint " + tls_identity.fingerprint
+                                    : std::string())
             << "\n";
   notifier.Ready("listening on " + FormatEndpoint(server.bound_address(), server.port()));
   io.run();

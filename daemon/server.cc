@@ -5,8 +5,12 @@
 #include <algorithm>
 #include <boost/asio/ip/address.hpp>
 #include <boost/asio/post.hpp>
+#include <boost/asio/ssl/context.hpp>
+#include <boost/asio/ssl/stream.hpp>
 #include <boost/asio/steady_timer.hpp>
 #include <boost/asio/write.hpp>
+#include <boost/beast/core/detect_ssl.hpp>
+#include <boost/beast/core/flat_buffer.hpp>
 #include <deque>
 #include <iostream>
 #include <mutex>
@@ -19,6 +23,16 @@ using asio::ip::tcp;
 using boost::system::error_code;
 
 namespace {
+
+bool IsLoopbackPeer(const std::string& peer) {
+  boost::system::error_code ec;
+  const auto a = asio::ip::make_address(peer, ec);
+  if (ec) return false;
+  if (a.is_v6() && a.to_v6().is_v4_mapped()) {
+    return a.to_v6().to_v4().is_loopback();
+  }
+  return a.is_loopback();
+}
 
 // Constant-time comparison, so that a wrong token does not leak how much of it was right.
 bool TokenEquals(const std::string& a, const std::string& b) {
@@ -166,11 +180,22 @@ class Session : public std::enable_shared_from_this<Session> {
     timer_.expires_after(server_->options_.handshake_timeout);
     timer_.async_wait([self](const error_code& ec) {
       if (ec || self->handshaken_ || self->closed_) return;
+      if (!self->transport_ready_) {  // still in the TLS handshake: nothing can be said
+        self->Close();
+        return;
+      }
       self->SendReply(
           MakeReply(0, proto::Status::UNAUTHENTICATED, "no Hello within the handshake timeout"),
           /*close_after=*/true);
     });
-    DoRead();
+    if (!server_->options_.tls) {
+      transport_ready_ = true;
+      DoRead();
+      return;
+    }
+    boost::beast::async_detect_ssl(socket_, sniff_, [self](const error_code& ec, bool is_tls) {
+      self->OnDetected(ec, is_tls);
+    });
   }
 
   // Closes at once, dropping whatever is queued.
@@ -185,6 +210,7 @@ class Session : public std::enable_shared_from_this<Session> {
     AddQueuedBytes(-static_cast<int64_t>(queued_bytes_));
     error_code ec;
     timer_.cancel();
+    sniff_.clear();
     socket_.shutdown(tcp::socket::shutdown_both, ec);
     socket_.close(ec);
     server_->RemoveSession(id_);
@@ -240,31 +266,90 @@ class Session : public std::enable_shared_from_this<Session> {
   }
 
  private:
+  // Calls `f` with the stream the session speaks: the TLS stream, else the socket.
+  template <typename F>
+  void WithStream(F&& f) {
+    if (tls_) {
+      f(*tls_);
+    } else {
+      f(socket_);
+    }
+  }
+
+  // The first bytes tell a TLS ClientHello from a plain frame.
+  void OnDetected(const error_code& ec, bool is_tls) {
+    if (closed_) return;
+    if (ec) {
+      Close();
+      return;
+    }
+    if (is_tls) {
+      tls_ = std::make_unique<asio::ssl::stream<tcp::socket&>>(socket_, *server_->options_.tls);
+      auto self = shared_from_this();
+      tls_->async_handshake(asio::ssl::stream_base::server, sniff_.data(),
+                            [self](const error_code& ec, size_t) {
+                              if (self->closed_) return;
+                              if (ec) {  // not TLS 1.3, or not TLS at all
+                                self->Close();
+                                return;
+                              }
+                              self->sniff_.clear();
+                              self->transport_ready_ = true;
+                              self->DoRead();
+                            });
+      return;
+    }
+    transport_ready_ = true;
+    if (!IsLoopbackPeer(peer_)) {
+      SendReply(MakeReply(0, proto::Status::UNAUTHENTICATED,
+                          "this daemon speaks TLS to clients beyond loopback: connect with "
+                          "its certificate fingerprint (printed by `panolocd token`)"),
+                /*close_after=*/true);
+      return;
+    }
+    // A plain client on loopback: what was read is its first bytes.
+    const size_t n = std::min(sniff_.size(), read_buffer_.size());
+    asio::buffer_copy(asio::buffer(read_buffer_), sniff_.data(), n);
+    sniff_.clear();
+    input_pos_ = 0;
+    input_len_ = n;
+    ProcessInput();
+  }
+
   // After the last reply of a refused connection: send FIN, then read and discard what the
   // client still sends (so that the kernel does not answer with a reset that could destroy the
   // reply before the client reads it), and close on EOF or after a short while.
   void Linger() {
     if (lingering_ || closed_) return;
     lingering_ = true;
-    error_code ec;
-    socket_.shutdown(tcp::socket::shutdown_send, ec);
     auto self = shared_from_this();
     timer_.expires_after(std::chrono::seconds(2));
     timer_.async_wait([self](const error_code& ec) {
       if (!ec) self->Close();
     });
+    error_code ec;
+    if (tls_) {
+      // close_notify, then wait for the client's (or the timer). A read in flight is
+      // canceled first (OnRead ignores it while lingering).
+      if (reading_) socket_.cancel(ec);
+      tls_->async_shutdown([self](const error_code&) { self->Close(); });
+      return;
+    }
+    socket_.shutdown(tcp::socket::shutdown_send, ec);
     DiscardRead();
   }
 
   void DiscardRead() {
     auto self = shared_from_this();
-    socket_.async_read_some(asio::buffer(read_buffer_), [self](const error_code& ec, size_t) {
-      if (self->closed_) return;
-      if (ec) {
-        self->Close();
-        return;
-      }
-      self->DiscardRead();
+    WithStream([&](auto& stream) {
+      stream.async_read_some(asio::buffer(read_buffer_), [self](const error_code& ec, size_t) {
+        if (self->closed_) return;
+        if (ec) {
+          self->Close();
+          return;
+        }
+        self->DiscardRead();
+      });
     });
   }
 
@@ -316,13 +401,15 @@ class Session : public std::enable_shared_from_this<Session> {
     if (closed_ || closing_ || reading_ || Paused()) return;
     reading_ = true;
     auto self = shared_from_this();
-    socket_.async_read_some(asio::buffer(read_buffer_),
-                            [self](const error_code& ec, size_t n) { self->OnRead(ec, n); });
+    WithStream([&](auto& stream) {
+      stream.async_read_some(asio::buffer(read_buffer_),
+                             [self](const error_code& ec, size_t n) { self->OnRead(ec, n); });
+    });
   }
 
   void OnRead(const error_code& ec, size_t n) {
     reading_ = false;
-    if (closed_) return;
+    if (closed_ || lingering_) return;
     if (ec) {  // EOF or reset: the client went away
       Close();
       return;
@@ -525,8 +612,10 @@ class Session : public std::enable_shared_from_this<Session> {
     }
     writing_ = true;
     auto self = shared_from_this();
-    asio::async_write(socket_, asio::buffer(write_buffer_),
-                      [self](const error_code& ec, size_t) { self->OnWrite(ec); });
+    WithStream([&](auto& stream) {
+      asio::async_write(stream, asio::buffer(write_buffer_),
+                        [self](const error_code& ec, size_t) { self->OnWrite(ec); });
+    });
   }
 
   void OnWrite(const error_code& ec) {
@@ -550,6 +639,9 @@ class Session : public std::enable_shared_from_this<Session> {
 
   Server* server_;
   tcp::socket socket_;
+  std::unique_ptr<asio::ssl::stream<tcp::socket&>> tls_;  // set once the client speaks TLS
+  boost::beast::flat_buffer sniff_{4096};  // the first bytes, read to tell TLS from plain
+  bool transport_ready_ = false;           // plain, or the TLS handshake is done
   asio::steady_timer timer_;
   wire::FrameDecoder decoder_;
   uint64_t id_;

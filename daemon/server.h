@@ -16,6 +16,10 @@
 #include "proto/api.pb.h"
 #include "proto/framing.h"
 
+namespace boost::asio::ssl {
+class context;
+}  // namespace boost::asio::ssl
+
 namespace panoloc::daemon {
 
 // Limits of the TCP server (docs/protocol.md, "Limits").
@@ -24,6 +28,10 @@ struct ServerOptions {
   uint16_t port = 7878;               // 0: an ephemeral port (see Server::port())
   std::string token;                  // the daemon's token; checked whenever a client sends one
   bool require_token = false;         // refuse a Hello without the right token
+  // TLS (docs/security.md, "Transport security"). When set, every connection from beyond
+  // loopback must speak TLS (a plain one gets a refusal saying so); one from a loopback address
+  // may speak TLS or plain, told apart by its first bytes.
+  std::shared_ptr<boost::asio::ssl::context> tls;
   size_t max_frame_bytes = wire::kMaxFrameBytes;
   // Frames before the handshake (a Hello is a few dozen bytes).
   size_t max_hello_frame_bytes = 4096;

@@ -4,11 +4,16 @@
 
 #include <algorithm>
 #include <boost/asio/post.hpp>
+#include <boost/asio/ssl/context.hpp>
 #include <boost/beast/core.hpp>
+#include <boost/beast/core/detect_ssl.hpp>
 #include <boost/beast/http.hpp>
+#include <boost/beast/ssl.hpp>
 #include <boost/beast/websocket.hpp>
+#include <boost/beast/websocket/ssl.hpp>
 #include <deque>
 #include <iostream>
+#include <type_traits>
 
 #include "client/json.h"
 #include "daemon/spot_picture.h"
@@ -22,8 +27,15 @@ namespace http = beast::http;
 namespace websocket = beast::websocket;
 using asio::ip::tcp;
 using boost::system::error_code;
+using PlainStream = beast::tcp_stream;
+using TlsStream = beast::ssl_stream<beast::tcp_stream>;
 
 namespace {
+
+bool IsLoopback(const asio::ip::address& a) {
+  return a.is_loopback() ||
+         (a.is_v6() && a.to_v6().is_v4_mapped() && a.to_v6().to_v4().is_loopback());
+}
 
 bool TokenEquals(const std::string& a, const std::string& b) {
   if (a.size() != b.size()) return false;
@@ -95,12 +107,24 @@ std::string ParseRequest(const std::string& text, proto::Request* request) {
 
 }  // namespace
 
+// What the gateway needs of a WebSocket session, whatever its stream.
+class WebSessionBase {
+ public:
+  virtual ~WebSessionBase() = default;
+  virtual bool Wants(proto::SubscribeRequest::Topic topic) const = 0;
+  virtual void SendEvent(const proto::Event& event) = 0;
+  virtual void Close() = 0;
+};
+
 // One WebSocket client: requests in, replies and events out, a bounded queue like a TCP
 // session's.
-class WebSession : public std::enable_shared_from_this<WebSession> {
+template <typename Stream>
+class WebSession : public WebSessionBase, public std::enable_shared_from_this<WebSession<Stream>> {
  public:
-  WebSession(WebGateway* gateway, tcp::socket socket, uint64_t id)
-      : gateway_(gateway), ws_(std::move(socket)), id_(id) {}
+  WebSession(WebGateway* gateway, Stream stream, uint64_t id)
+      : gateway_(gateway), ws_(std::move(stream)), id_(id) {}
+  using std::enable_shared_from_this<WebSession<Stream>>::shared_from_this;
+  using std::enable_shared_from_this<WebSession<Stream>>::weak_from_this;
 
   void Accept(http::request<http::string_body> request) {
     ws_.set_option(websocket::stream_base::timeout::suggested(beast::role_type::server));
@@ -115,11 +139,11 @@ class WebSession : public std::enable_shared_from_this<WebSession> {
     });
   }
 
-  bool Wants(proto::SubscribeRequest::Topic topic) const {
+  bool Wants(proto::SubscribeRequest::Topic topic) const override {
     return std::find(topics_.begin(), topics_.end(), topic) != topics_.end();
   }
 
-  void SendEvent(const proto::Event& event) {
+  void SendEvent(const proto::Event& event) override {
     const bool droppable = IsDroppable(event);
     if (droppable && queued_droppable_ >= gateway_->options_.max_queued_events) {
       // Drop the oldest queued droppable event that is not being written.
@@ -137,7 +161,7 @@ class WebSession : public std::enable_shared_from_this<WebSession> {
     Queue(EnvelopeJson(e), droppable);
   }
 
-  void Close() {
+  void Close() override {
     if (closed_) return;
     closed_ = true;
     error_code ec;
@@ -245,7 +269,7 @@ class WebSession : public std::enable_shared_from_this<WebSession> {
   }
 
   WebGateway* gateway_;
-  websocket::stream<beast::tcp_stream> ws_;
+  websocket::stream<Stream> ws_;
   http::request<http::string_body> upgrade_;
   uint64_t id_;
   beast::flat_buffer buffer_;
@@ -259,28 +283,49 @@ class WebSession : public std::enable_shared_from_this<WebSession> {
 };
 
 // One HTTP connection: the page's files, /api/info, POST /api/request, or the upgrade to a
-// WebSocket at /ws.
-class HttpConnection : public std::enable_shared_from_this<HttpConnection> {
+// WebSocket at /ws. `buffer` holds bytes already read (while telling TLS from plain).
+template <typename Stream>
+class HttpConnection : public std::enable_shared_from_this<HttpConnection<Stream>> {
  public:
-  HttpConnection(WebGateway* gateway, tcp::socket socket)
-      : gateway_(gateway), stream_(std::move(socket)) {
+  HttpConnection(WebGateway* gateway, Stream stream, beast::flat_buffer buffer)
+      : gateway_(gateway), stream_(std::move(stream)), buffer_(std::move(buffer)) {
     error_code ec;
-    const auto peer = stream_.socket().remote_endpoint(ec).address();
-    peer_loopback_ = !ec && (peer.is_loopback() || (peer.is_v6() && peer.to_v6().is_v4_mapped() &&
-                                                    peer.to_v6().to_v4().is_loopback()));
+    const auto peer = beast::get_lowest_layer(stream_).socket().remote_endpoint(ec).address();
+    peer_loopback_ = !ec && IsLoopback(peer);
+  }
+  using std::enable_shared_from_this<HttpConnection<Stream>>::shared_from_this;
+
+  // For a plain request where TLS is required: answers every request by saying so.
+  void set_refuse_plain() { refuse_plain_ = true; }
+
+  void Start() {
+    if constexpr (std::is_same_v<Stream, TlsStream>) {
+      beast::get_lowest_layer(stream_).expires_after(std::chrono::seconds(30));
+      auto self = shared_from_this();
+      stream_.async_handshake(asio::ssl::stream_base::server, buffer_.data(),
+                              [self](const error_code& ec, size_t used) {
+                                if (ec) return;  // not TLS 1.3: the connection closes
+                                self->buffer_.consume(used);
+                                self->DoRead();
+                              });
+    } else {
+      DoRead();
+    }
   }
 
-  void Start() { DoRead(); }
-
  private:
+  void ShutdownSocket(tcp::socket::shutdown_type how) {
+    error_code ignored;
+    beast::get_lowest_layer(stream_).socket().shutdown(how, ignored);
+  }
+
   void DoRead() {
     request_ = {};
-    stream_.expires_after(std::chrono::seconds(30));
+    beast::get_lowest_layer(stream_).expires_after(std::chrono::seconds(30));
     auto self = shared_from_this();
     http::async_read(stream_, buffer_, request_, [self](const error_code& ec, size_t) {
       if (ec) {
-        error_code ignored;
-        self->stream_.socket().shutdown(tcp::socket::shutdown_both, ignored);
+        self->ShutdownSocket(tcp::socket::shutdown_both);
         return;
       }
       self->OnRequest();
@@ -321,6 +366,16 @@ class HttpConnection : public std::enable_shared_from_this<HttpConnection> {
   void OnRequest() {
     const std::string target(request_.target().data(), request_.target().size());
     const std::string path = target.substr(0, target.find('?'));
+    if (refuse_plain_) {
+      const std::string host(request_[http::field::host].data(),
+                             request_[http::field::host].size());
+      request_.keep_alive(false);
+      return Respond(http::status::bad_request, "text/plain",
+                     "this daemon serves HTTPS to clients beyond loopback: open https://" +
+                         (host.empty() ? std::string("HOST:PORT") : host) +
+                         "/ and check that the certificate's SHA-256 fingerprint is the one "
+                         "`panolocd token` prints\n");
+    }
     if (websocket::is_upgrade(request_)) {
       if (path != "/ws")
         return Respond(http::status::not_found, "application/json",
@@ -334,8 +389,8 @@ class HttpConnection : public std::enable_shared_from_this<HttpConnection> {
                        R"({"error":"too many WebSocket sessions"})");
       }
       const uint64_t id = gateway_->next_session_id_++;
-      stream_.expires_never();
-      auto session = std::make_shared<WebSession>(gateway_, stream_.release_socket(), id);
+      beast::get_lowest_layer(stream_).expires_never();
+      auto session = std::make_shared<WebSession<Stream>>(gateway_, std::move(stream_), id);
       session->Accept(std::move(request_));
       return;
     }
@@ -415,8 +470,7 @@ class HttpConnection : public std::enable_shared_from_this<HttpConnection> {
     auto self = shared_from_this();
     http::async_write(stream_, *res, [self, res](const error_code& ec, size_t) {
       if (ec || !res->keep_alive()) {
-        error_code ignored;
-        self->stream_.socket().shutdown(tcp::socket::shutdown_send, ignored);
+        self->ShutdownSocket(tcp::socket::shutdown_send);
         return;
       }
       self->DoRead();
@@ -424,11 +478,38 @@ class HttpConnection : public std::enable_shared_from_this<HttpConnection> {
   }
 
   WebGateway* gateway_;
-  beast::tcp_stream stream_;
+  Stream stream_;
   beast::flat_buffer buffer_;
   http::request<http::string_body> request_;
   bool peer_loopback_ = false;
+  bool refuse_plain_ = false;
 };
+
+// Reads a connection's first bytes on a TLS gateway and hands it on: TLS, plain from loopback,
+// or plain from beyond loopback (told to use https://).
+void DetectAndServe(WebGateway* gateway, tcp::socket socket, asio::ssl::context* ctx) {
+  struct Detect {
+    PlainStream stream;
+    beast::flat_buffer buffer;
+  };
+  auto d = std::make_shared<Detect>(Detect{PlainStream(std::move(socket)), {}});
+  d->stream.expires_after(std::chrono::seconds(30));
+  beast::async_detect_ssl(d->stream, d->buffer, [gateway, ctx, d](const error_code& ec, bool tls) {
+    if (ec) return;
+    if (tls) {
+      std::make_shared<HttpConnection<TlsStream>>(gateway, TlsStream(std::move(d->stream), *ctx),
+                                                  std::move(d->buffer))
+          ->Start();
+      return;
+    }
+    error_code peer_ec;
+    const auto peer = d->stream.socket().remote_endpoint(peer_ec).address();
+    auto conn = std::make_shared<HttpConnection<PlainStream>>(gateway, std::move(d->stream),
+                                                              std::move(d->buffer));
+    if (peer_ec || !IsLoopback(peer)) conn->set_refuse_plain();
+    conn->Start();
+  });
+}
 
 WebGateway::WebGateway(asio::io_context& io, WebGatewayOptions options, Service* service)
     : io_(io), options_(std::move(options)), service_(service), acceptor_(io) {}
@@ -464,7 +545,13 @@ std::string WebGateway::Start() {
 void WebGateway::DoAccept() {
   acceptor_.async_accept([this](const error_code& ec, tcp::socket socket) {
     if (stopped_ || ec == asio::error::operation_aborted) return;
-    if (!ec) std::make_shared<HttpConnection>(this, std::move(socket))->Start();
+    if (!ec && options_.tls) {
+      DetectAndServe(this, std::move(socket), options_.tls.get());
+    } else if (!ec) {
+      std::make_shared<HttpConnection<PlainStream>>(this, PlainStream(std::move(socket)),
+                                                    beast::flat_buffer())
+          ->Start();
+    }
     DoAccept();
   });
 }

@@ -6,7 +6,8 @@
 // requests as JSON (the protobuf JSON mapping of proto/api.proto's Request and Reply, numbers as
 // numbers) and forwards events to subscribed WebSocket sessions. Same token rule as the TCP API:
 // a sent token is always checked; it is required when the gateway listens beyond loopback, with
-// --require-token, and for a page from another origin.
+// --require-token, and for a page from another origin. With TLS options (beyond loopback) it
+// serves HTTPS and WSS; a browser on loopback may still use plain HTTP.
 
 #include <atomic>
 #include <boost/asio/io_context.hpp>
@@ -18,6 +19,10 @@
 
 #include "daemon/service.h"
 
+namespace boost::asio::ssl {
+class context;
+}  // namespace boost::asio::ssl
+
 namespace panoloc::daemon {
 
 struct WebGatewayOptions {
@@ -25,13 +30,20 @@ struct WebGatewayOptions {
   uint16_t port = 0;  // 0: an ephemeral port (see WebGateway::port())
   std::string token;
   bool require_token = false;
+  // When set: HTTPS (and WSS) with this context; a plain request from beyond loopback gets a
+  // page saying to use https://.
+  std::shared_ptr<boost::asio::ssl::context> tls;
   size_t max_message_bytes = 1 << 20;
   size_t max_queued_events = 256;  // per WebSocket; beyond, the oldest droppable event goes
   size_t max_in_flight = 64;       // requests per WebSocket awaiting a reply
   size_t max_sessions = 32;
 };
 
+class WebSessionBase;
+template <typename Stream>
 class WebSession;
+template <typename Stream>
+class HttpConnection;
 
 class WebGateway : public EventSink {
  public:
@@ -53,7 +65,9 @@ class WebGateway : public EventSink {
   void Publish(proto::Event event, uint64_t owner_session) override;
 
  private:
+  template <typename Stream>
   friend class WebSession;
+  template <typename Stream>
   friend class HttpConnection;
   void DoAccept();
   void Fanout(const proto::Event& event, uint64_t owner_session);
@@ -67,7 +81,7 @@ class WebGateway : public EventSink {
   // Session ids of the gateway, far from the TCP server's (which count from 1), so that goal
   // ownership never mixes them up.
   uint64_t next_session_id_ = uint64_t{1} << 48;
-  std::map<uint64_t, std::weak_ptr<WebSession>> sessions_;
+  std::map<uint64_t, std::weak_ptr<WebSessionBase>> sessions_;
   std::atomic<int64_t> pending_events_{0};
   bool stopped_ = false;
 };
