@@ -18,6 +18,7 @@
 #include <sstream>
 
 #include "client/discover.h"
+#include "client/fingerprint.h"
 #include "client/json.h"
 
 namespace panoloc::cli {
@@ -117,12 +118,14 @@ std::unique_ptr<client::SocketClient> ConnectOrReport(const GlobalOptions& g,
   o.host = host;
   o.port = port;
   o.token = token.empty() ? client::DefaultToken() : token;
+  o.fingerprint = g.fingerprint.empty() ? client::DefaultFingerprint() : g.fingerprint;
+  o.insecure = g.insecure;
   o.client_name = "panoloc-cli";
   std::unique_ptr<client::SocketClient> c;
   client::Status s = client::SocketClient::Connect(o, &c);
   if (!s.ok()) {
     std::cerr << "panoloc: " << s.ToString() << "\n";
-    if (s.code == proto::Status::UNAVAILABLE) {
+    if (s.code == proto::Status::UNAVAILABLE && s.message.rfind("cannot ", 0) == 0) {
       std::cerr << "panoloc: is panolocd running? (start it with `panolocd`, or use "
                    "--connect HOST:PORT)\n";
     }
@@ -247,6 +250,8 @@ struct Command {
   size_t min_positional;
   size_t max_positional;
   std::function<int(client::Client*, const Args&, const GlobalOptions&)> run;
+  // Checks before connecting (e.g. that a FILE argument can be read); an exit code, or 0.
+  std::function<int(const Args&)> before_connect = nullptr;
 };
 
 std::string Json(const google::protobuf::Message& m) { return client::ToJsonText(m); }
@@ -305,8 +310,18 @@ int PrintStarted(const client::Client* c, uint64_t id, bool json) {
   return kExitOk;
 }
 
-// Reads a whole file; on failure `*error` says why, with the errno text.
-bool ReadFileOrSay(const std::string& path, std::string* out, std::string* error) {
+// The largest spot file a request can carry (the daemon's frame limit).
+constexpr size_t kMaxSpotFileBytes = size_t{1} << 20;
+
+// Reads a whole file of at most `max_bytes` (whatever it is: a device such as /dev/zero is read
+// only that far); on failure `*error` says why, with the errno text or the limit.
+bool ReadFileOrSay(const std::string& path, size_t max_bytes, std::string* out,
+                   std::string* error) {
+  std::error_code ec;
+  if (std::filesystem::is_directory(path, ec)) {
+    *error = "cannot read " + path + ": it is a directory";
+    return false;
+  }
   FILE* f = std::fopen(path.c_str(), "rb");
   if (!f) {
     *error = "cannot read " + path + ": " + std::strerror(errno);
@@ -315,7 +330,16 @@ bool ReadFileOrSay(const std::string& path, std::string* out, std::string* error
   out->clear();
   char buf[65536];
   size_t n;
-  while ((n = std::fread(buf, 1, sizeof(buf), f)) > 0) out->append(buf, n);
+  while ((n = std::fread(buf, 1, sizeof(buf), f)) > 0) {
+    if (out->size() + n > max_bytes) {
+      std::fclose(f);
+      out->clear();
+      *error = path + " is larger than " + std::to_string(max_bytes) +
+               " bytes, the most a spot file can be: not a spot file from `panoloc export`";
+      return false;
+    }
+    out->append(buf, n);
+  }
   const bool failed = std::ferror(f);
   const int err = errno;
   std::fclose(f);
@@ -856,7 +880,7 @@ std::vector<Command> Commands() {
                     std::string bytes;
                     std::string error;
                     const std::string& path = a.positional()[0];
-                    if (!ReadFileOrSay(path, &bytes, &error)) {
+                    if (!ReadFileOrSay(path, kMaxSpotFileBytes, &bytes, &error)) {
                       std::cerr << "panoloc: import: " << error << "\n";
                       return kExitUsage;
                     }
@@ -882,6 +906,14 @@ std::vector<Command> Commands() {
                     }
                     std::cout << "imported ";
                     PrintSpot(std::cout, info);
+                    return kExitOk;
+                  },
+                  [](const Args& a) {
+                    std::string bytes, error;
+                    if (!ReadFileOrSay(a.positional()[0], kMaxSpotFileBytes, &bytes, &error)) {
+                      std::cerr << "panoloc: import: " << error << "\n";
+                      return kExitUsage;
+                    }
                     return kExitOk;
                   }});
   cmds.push_back({"sim",
@@ -922,7 +954,8 @@ std::vector<Command> Commands() {
 }
 
 const char* kMainUsage =
-    "Usage: panoloc [--connect HOST:PORT] [--token TOKEN] [--timeout SECONDS] COMMAND [ARGS]\n"
+    "Usage: panoloc [--connect HOST:PORT] [--token TOKEN] [--fingerprint SHA256] [--insecure]\n"
+    "               [--timeout SECONDS] COMMAND [ARGS]\n"
     "\n"
     "The command-line client of panolocd.\n"
     "\n"
@@ -930,6 +963,11 @@ const char* kMainUsage =
     "  --connect HOST:PORT  the daemon (default $PANOLOC_CONNECT, else 127.0.0.1:7878)\n"
     "  --token TOKEN        the daemon's token (default $PANOLOC_TOKEN, else the token file in\n"
     "                       $PANOLOC_DATA_DIR or ~/.local/share/panoloc when readable)\n"
+    "  --fingerprint SHA256 connect over TLS and accept only the daemon whose certificate has\n"
+    "                       this SHA-256 fingerprint (`panolocd token` prints it; default\n"
+    "                       $PANOLOC_FINGERPRINT, else, for a daemon beyond loopback, the\n"
+    "                       certificate in the data directory when readable)\n"
+    "  --insecure           plain TCP to a daemon beyond loopback started with --insecure\n"
     "  --timeout SECONDS    how long to wait for a goal (default 3600)\n"
     "  --help               this help; `panoloc COMMAND --help` for a command's\n"
     "\n"
@@ -985,7 +1023,11 @@ int main(int argc, char** argv) {
         PrintMainUsage(std::cout, cmds);
         return kExitOk;
       }
-      if (a == "--connect" || a == "--token" || a == "--timeout") {
+      if (a == "--insecure") {
+        g.insecure = true;
+        continue;
+      }
+      if (a == "--connect" || a == "--token" || a == "--timeout" || a == "--fingerprint") {
         if (i + 1 >= args.size()) throw UsageError{"option '" + a + "' needs a value"};
         const std::string& v = args[++i];
         if (a == "--connect") {
@@ -993,6 +1035,13 @@ int main(int argc, char** argv) {
           connect_given = true;
         } else if (a == "--token") {
           g.token = v;
+        } else if (a == "--fingerprint") {
+          if (panoloc::client::NormalizeFingerprint(v).empty()) {
+            throw UsageError{"--fingerprint '" + v +
+                             "' is not a SHA-256 fingerprint: expected 64 hex digits, as "
+                             "`panolocd token` prints them"};
+          }
+          g.fingerprint = v;
         } else {
           g.timeout_s = ParseDouble(v, "--timeout");
         }
@@ -1043,6 +1092,9 @@ int main(int argc, char** argv) {
     Args parsed(rest, cmd->flags);
     // Check the command line before connecting (a usage error needs no daemon).
     parsed.ExpectPositional(cmd->min_positional, cmd->max_positional);
+    if (cmd->before_connect) {
+      if (const int code = cmd->before_connect(parsed); code != kExitOk) return code;
+    }
     auto c = ConnectOrReport(g, g.host, g.port, g.token);
     if (!c) return kExitConnection;
     return cmd->run(c.get(), parsed, g);

@@ -33,6 +33,8 @@ struct GlobalOptions {
   std::string host = "127.0.0.1";
   uint16_t port = client::kDefaultPort;
   std::string token;          // empty: client::DefaultToken()
+  std::string fingerprint;    // empty: client::DefaultFingerprint()
+  bool insecure = false;      // plain TCP beyond loopback
   double timeout_s = 3600.0;  // waiting for a goal
 };
 

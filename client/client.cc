@@ -30,8 +30,10 @@ std::string DefaultToken() {
     return {};
   }
   std::ifstream in(dir + "/token");
-  std::string token;
-  if (in) std::getline(in, token);
+  std::string token(256, '\0');  // a token is 64 characters: read no more than a line of it
+  in.read(token.data(), static_cast<std::streamsize>(token.size()));
+  token.resize(static_cast<size_t>(in.gcount()));
+  token = token.substr(0, token.find_first_of("\r\n"));
   return token;
 }
 

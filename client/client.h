@@ -5,6 +5,7 @@
 // socket implementation (SocketClient). docs/protocol.md describes what goes over the wire.
 
 #include <atomic>
+#include <boost/system/error_code.hpp>
 #include <chrono>
 #include <condition_variable>
 #include <cstdint>
@@ -139,6 +140,14 @@ struct ConnectOptions {
   uint16_t port = kDefaultPort;
   // Sent in Hello. Empty: none (fine for a daemon on loopback without --require-token).
   std::string token;
+  // SHA-256 fingerprint of the daemon's TLS certificate (`panolocd token` prints it; the forms
+  // of client/fingerprint.h). When given, the connection is TLS and a daemon presenting another
+  // certificate is refused. When empty, a daemon beyond loopback is reached over TLS pinned to
+  // the certificate in the local data directory (LocalFingerprint), one on loopback over plain
+  // TCP.
+  std::string fingerprint;
+  // Plain TCP to a daemon beyond loopback (one started with --insecure).
+  bool insecure = false;
   std::string client_name = "panoloc-client";
   Duration timeout{5000};  // connect + handshake
   // API version to announce; only tests change these.
@@ -151,8 +160,15 @@ struct ConnectOptions {
 // when readable, else empty.
 std::string DefaultToken();
 
-// A client over TCP. Connect() performs the handshake; a refused handshake returns its status
-// (UNAUTHENTICATED, FAILED_PRECONDITION, ...). A reader thread delivers replies and events.
+// The fingerprint a client should pin when none is given: $PANOLOC_FINGERPRINT, else empty.
+std::string DefaultFingerprint();
+// The fingerprint of the certificate in the default data directory (DATA_DIR/tls.crt) when
+// readable, else empty; `path` (may be null) receives the file's path.
+std::string LocalFingerprint(std::string* path = nullptr);
+
+// A client over TCP, or TLS (ConnectOptions::fingerprint). Connect() performs the handshake; a
+// refused handshake returns its status (UNAUTHENTICATED, FAILED_PRECONDITION, ...). A thread of its
+// own reads, writes and delivers replies and events.
 class SocketClient : public Client {
  public:
   ~SocketClient() override;
@@ -164,11 +180,18 @@ class SocketClient : public Client {
   void Close() override;
 
   const proto::HelloReply& hello() const { return hello_; }
+  // The connection is TLS (with the pinned certificate).
+  bool is_tls() const;
 
  private:
   struct Impl;
   explicit SocketClient(std::unique_ptr<Impl> impl);
-  void ReaderLoop();
+  // On the io thread.
+  void StartRead();
+  void OnRead(const boost::system::error_code& ec, size_t n);
+  void DoWrite();
+  // The connection has ended (for `why`): wakes every waiter. Idempotent.
+  void Finish(const std::string& why);
 
   std::unique_ptr<Impl> impl_;
   proto::HelloReply hello_;

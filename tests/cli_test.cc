@@ -268,6 +268,17 @@ TEST_F(CliTest, ExitCodesWithoutADaemon) {
   EXPECT_EXIT_CODE(Cli("--connect 127.0.0.1:1 status", false), kConnection);
   EXPECT_EXIT_CODE(Cli("bogus", false), kUsage);
   EXPECT_EXIT_CODE(Cli("wait", false), kUsage);
+  // A file too large to be a spot file is refused before connecting, naming it, however large
+  // (a device without end included).
+  CliRun r = Cli("--connect 127.0.0.1:1 import /dev/zero", false);
+  EXPECT_EXIT_CODE(r, kUsage);
+  EXPECT_NE(r.err.find("/dev/zero is larger than 1048576 bytes"), std::string::npos) << r.err;
+  r = Cli("--connect 127.0.0.1:1 import " + *dir_, false);
+  EXPECT_EXIT_CODE(r, kUsage);
+  EXPECT_NE(r.err.find("it is a directory"), std::string::npos) << r.err;
+  r = Cli("--fingerprint 12:34 status", false);
+  EXPECT_EXIT_CODE(r, kUsage);
+  EXPECT_NE(r.err.find("--fingerprint"), std::string::npos) << r.err;
   const CliRun help = Cli("--help", false);
   EXPECT_EXIT_CODE(help, kOk);
   // The help names every exit code.
