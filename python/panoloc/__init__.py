@@ -20,6 +20,9 @@ from panoloc.client import (  # noqa: F401
     PanolocError,
     connect,
     default_data_dir,
+    default_fingerprint,
     default_token,
+    local_fingerprint,
+    normalize_fingerprint,
 )
 from panoloc._proto import api_pb2 as api  # noqa: F401

@@ -1,8 +1,11 @@
 """The panolocd API over TCP: framing, handshake, requests, goals and events."""
 
 import collections
+import hashlib
+import ipaddress
 import os
 import socket
+import ssl
 import threading
 import time
 
@@ -60,6 +63,135 @@ def default_token(data_dir=None):
             return f.readline().strip()
     except OSError:
         return ""
+
+
+def normalize_fingerprint(text):
+    """A SHA-256 fingerprint as 64 lower-case hex digits, from the forms a user may write.
+
+    Accepts either case, colons between bytes, and a "sha256:" or "SHA256 Fingerprint=" prefix
+    (as ``openssl x509 -fingerprint -sha256`` prints it). Raises ValueError otherwise.
+    """
+    t = text.strip()
+    for prefix in ("SHA256 Fingerprint=", "sha256 Fingerprint=", "sha256:", "SHA256:"):
+        if t.startswith(prefix):
+            t = t[len(prefix):]
+            break
+    t = t.replace(":", "").lower()
+    if len(t) != 64 or any(c not in "0123456789abcdef" for c in t):
+        raise ValueError(f"bad certificate fingerprint {text!r}: expected 64 hex digits "
+                         "(as `panolocd token` prints them)")
+    return t
+
+
+def default_fingerprint():
+    """$PANOLOC_FINGERPRINT, else None."""
+    return os.environ.get("PANOLOC_FINGERPRINT") or None
+
+
+def local_fingerprint(data_dir=None):
+    """The fingerprint of DATA_DIR/tls.crt (the local daemon's certificate), else None."""
+    path = os.path.join(data_dir or default_data_dir(), "tls.crt")
+    try:
+        with open(path, encoding="ascii") as f:
+            pem = f.read(16 * 1024)
+        return hashlib.sha256(ssl.PEM_cert_to_DER_cert(pem)).hexdigest()
+    except (OSError, ValueError):
+        return None
+
+
+def _is_loopback(sock):
+    try:
+        address = ipaddress.ip_address(sock.getpeername()[0].split("%")[0])
+    except (OSError, ValueError):
+        return False
+    if getattr(address, "ipv4_mapped", None):
+        address = address.ipv4_mapped
+    return address.is_loopback
+
+
+class _TlsSocket:
+    """TLS over a connected socket through memory BIOs, so that one thread may read while
+    others write (one SSL object must not be used by two threads at once)."""
+
+    def __init__(self, sock, expected, where, timeout):
+        self._sock = sock
+        ctx = ssl.SSLContext(ssl.PROTOCOL_TLS_CLIENT)
+        ctx.minimum_version = ssl.TLSVersion.TLSv1_3
+        # The certificate is self-signed: it is checked against the pinned fingerprint below.
+        ctx.check_hostname = False
+        ctx.verify_mode = ssl.CERT_NONE
+        self._in = ssl.MemoryBIO()
+        self._out = ssl.MemoryBIO()
+        self._tls = ctx.wrap_bio(self._in, self._out, server_side=False)
+        self._lock = threading.Lock()
+        sock.settimeout(timeout)
+        try:
+            while True:
+                try:
+                    self._tls.do_handshake()
+                    self._flush()
+                    break
+                except ssl.SSLWantReadError:
+                    self._flush()
+                    data = sock.recv(65536)
+                    if not data:
+                        raise EOFError("the daemon closed the connection")
+                    self._in.write(data)
+        except (OSError, EOFError, ssl.SSLError) as e:
+            raise PanolocError(
+                api.Status.UNAVAILABLE,
+                f"TLS handshake with {where} failed: {e} (a daemon listening on loopback, or "
+                "started with --insecure, speaks plain TCP: leave out the fingerprint)") from None
+        sock.settimeout(None)
+        got = hashlib.sha256(self._tls.getpeercert(binary_form=True) or b"").hexdigest()
+        if got != expected:
+            raise PanolocError(
+                api.Status.UNAUTHENTICATED,
+                f"the certificate of {where} has SHA-256 fingerprint {got}, expected {expected}: "
+                "not the daemon that was pinned, or its key was replaced; not connecting "
+                "(`panolocd token` on the robot prints its fingerprint)")
+
+    def _flush(self):
+        data = self._out.read()
+        if data:
+            self._sock.sendall(data)
+
+    def sendall(self, data):
+        with self._lock:
+            view = memoryview(data)
+            while view:
+                n = self._tls.write(view)
+                view = view[n:]
+            self._flush()
+
+    def recv(self, n):
+        while True:
+            with self._lock:
+                try:
+                    return self._tls.read(n)
+                except ssl.SSLWantReadError:
+                    pass
+                except ssl.SSLZeroReturnError:
+                    return b""
+                finally:
+                    self._flush()
+            data = self._sock.recv(65536)
+            if not data:
+                return b""
+            with self._lock:
+                self._in.write(data)
+
+    def setsockopt(self, *args):
+        self._sock.setsockopt(*args)
+
+    def settimeout(self, t):
+        self._sock.settimeout(t)
+
+    def shutdown(self, how):
+        self._sock.shutdown(how)
+
+    def close(self):
+        self._sock.close()
 
 
 def _encode_varint(n):
@@ -144,18 +276,42 @@ class Client:
     """A connection to panolocd. Thread-safe; use ``connect()`` to make one."""
 
     def __init__(self, host="127.0.0.1", port=DEFAULT_PORT, token=None, data_dir=None,
-                 timeout=10.0, client_name="panoloc-python"):
+                 timeout=10.0, client_name="panoloc-python", fingerprint=None, insecure=False):
         self.timeout = timeout
         if token is None:
             token = default_token(data_dir)
+        pin = normalize_fingerprint(fingerprint) if fingerprint else None
         self._lock = threading.Condition()
         self._pending = {}
         self._next_id = 1
         self._events = collections.deque(maxlen=4096)
         self._goals = collections.OrderedDict()
         self._closed_reason = None
-        self._sock = socket.create_connection((host, port), timeout=timeout)
-        self._sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        try:
+            sock = socket.create_connection((host, port), timeout=timeout)
+        except OSError as e:
+            raise PanolocError(api.Status.UNAVAILABLE,
+                               f"cannot connect to panolocd at {host}:{port}: {e}") from None
+        sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        # TLS when a fingerprint is given, and beyond loopback unless told otherwise.
+        self.tls = bool(pin) or (not insecure and not _is_loopback(sock))
+        if self.tls:
+            if not pin:
+                pin = local_fingerprint(data_dir)
+            if not pin:
+                sock.close()
+                raise PanolocError(
+                    api.Status.UNAUTHENTICATED,
+                    f"{host}:{port} is beyond loopback, where panolocd speaks TLS: give the "
+                    "fingerprint of its certificate (fingerprint=, $PANOLOC_FINGERPRINT; "
+                    "`panolocd token` on the robot prints it), or insecure=True for a daemon "
+                    "started with --insecure")
+            try:
+                sock = _TlsSocket(sock, pin, f"{host}:{port}", timeout)
+            except PanolocError:
+                sock.close()
+                raise
+        self._sock = sock
         self._sock.settimeout(None)
         self._send_lock = threading.Lock()
         self._reader = threading.Thread(target=self._read_loop, name="panoloc-reader", daemon=True)
@@ -495,18 +651,27 @@ class Client:
         self._events.append(event)
 
 
-def connect(address=None, token=None, data_dir=None, timeout=10.0, client_name="panoloc-python"):
+def connect(address=None, token=None, data_dir=None, timeout=10.0, client_name="panoloc-python",
+            fingerprint=None, insecure=False):
     """Connects and performs the handshake.
 
     ``address``: "HOST:PORT" (default $PANOLOC_CONNECT, else 127.0.0.1:7878). ``token``: the
     daemon's token (default $PANOLOC_TOKEN, else DATA_DIR/token; ``data_dir`` defaults to
     $PANOLOC_DATA_DIR, else ~/.local/share/panoloc). Without a token a daemon on loopback
     still accepts the client (docs/protocol.md, "Handshake").
+
+    ``fingerprint``: the SHA-256 fingerprint of the daemon's certificate (`panolocd token`
+    prints it; default $PANOLOC_FINGERPRINT). Given, the connection is TLS and a daemon with
+    another certificate is refused (PanolocError UNAUTHENTICATED naming both). Without it a
+    daemon beyond loopback is reached over TLS pinned to DATA_DIR/tls.crt, one on loopback over
+    plain TCP. ``insecure=True``: plain TCP beyond loopback (a daemon started with --insecure).
     """
+    if fingerprint is None:
+        fingerprint = default_fingerprint()
     address = address or os.environ.get("PANOLOC_CONNECT") or f"127.0.0.1:{DEFAULT_PORT}"
     host, sep, port = address.rpartition(":")
     if not sep or not port.isdigit():
         raise ValueError(f"bad address {address!r}: expected HOST:PORT")
     host = host.strip("[]")
     return Client(host, int(port), token=token, data_dir=data_dir, timeout=timeout,
-                  client_name=client_name)
+                  client_name=client_name, fingerprint=fingerprint, insecure=insecure)

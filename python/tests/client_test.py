@@ -29,13 +29,13 @@ DAEMON = None
 class Daemon:
     """panolocd on an ephemeral loopback port with its own data directory."""
 
-    def __init__(self, data_dir, extra=()):
+    def __init__(self, data_dir, extra=(), listen="127.0.0.1:0"):
         config = os.path.join(data_dir, "fast.conf")
         with open(config, "w") as f:
             f.write(FAST_CONFIG)
         self.log = open(os.path.join(data_dir, "panolocd.log"), "w")
         self.proc = subprocess.Popen(
-            [DAEMON, "--data-dir", data_dir, "--listen", "127.0.0.1:0", "--robot", "sim:tiny",
+            [DAEMON, "--data-dir", data_dir, "--listen", listen, "--robot", "sim:tiny",
              "--config", config, *extra],
             stdout=subprocess.PIPE, stderr=self.log, text=True)
         line = self.proc.stdout.readline()
@@ -165,6 +165,60 @@ class PythonClientTest(unittest.TestCase):
         with self.assertRaises(panoloc.PanolocError) as e:
             c.status()
         self.assertEqual(e.exception.code, api.Status.UNAVAILABLE)
+
+
+class PythonClientTlsTest(unittest.TestCase):
+    """A daemon listening beyond loopback (0.0.0.0), reached through 127.0.0.1 with the pin."""
+
+    @classmethod
+    def setUpClass(cls):
+        cls.dir = tempfile.mkdtemp(prefix="panoloc-python-tls-test-")
+        cls.daemon = Daemon(cls.dir, listen="0.0.0.0:0")
+        cls.port = int(cls.daemon.address.rsplit(":", 1)[1])
+        out = subprocess.run([DAEMON, "token", "--data-dir", cls.dir], check=True,
+                             capture_output=True, text=True).stdout.split()
+        assert out[0] == "token" and out[2] == "fingerprint", out
+        cls.token, cls.fingerprint = out[1], out[3]
+
+    @classmethod
+    def tearDownClass(cls):
+        cls.daemon.stop()
+        shutil.rmtree(cls.dir, ignore_errors=True)
+
+    def connect(self, **kwargs):
+        kwargs.setdefault("token", self.token)
+        c = panoloc.connect(f"127.0.0.1:{self.port}", **kwargs)
+        self.addCleanup(c.close)
+        return c
+
+    def test_pinned_session_answers_and_learns(self):
+        c = self.connect(fingerprint=self.fingerprint, timeout=60)
+        self.assertTrue(c.tls)
+        self.assertEqual(c.status().state, api.ENGINE_STATE_IDLE)
+        self.assertEqual(c.calibrate().result(timeout=120).state, api.GoalInfo.SUCCEEDED)
+        info = c.learn_spot("sofa", at=(0.0, 0.0)).result(timeout=120)
+        self.assertEqual(info.state, api.GoalInfo.SUCCEEDED, info.reason)
+        self.assertEqual([s.name for s in c.spots()], ["sofa"])
+        data = c.export_spot("sofa")  # a reply of many TLS records
+        self.assertGreater(len(data), 1000)
+        # The forms openssl prints are the same pin.
+        colons = ":".join(self.fingerprint[i:i + 2] for i in range(0, 64, 2)).upper()
+        self.assertTrue(self.connect(fingerprint="SHA256 Fingerprint=" + colons).tls)
+        self.assertEqual(panoloc.local_fingerprint(self.dir), self.fingerprint)
+
+    def test_wrong_pin_is_refused_naming_both(self):
+        with self.assertRaises(panoloc.PanolocError) as e:
+            self.connect(fingerprint="c" * 64)
+        self.assertEqual(e.exception.code, api.Status.UNAUTHENTICATED)
+        self.assertIn(f"has SHA-256 fingerprint {self.fingerprint}, expected {'c' * 64}",
+                      str(e.exception))
+        with self.assertRaises(ValueError):
+            self.connect(fingerprint="12:34")
+
+    def test_plain_client_on_loopback_still_works(self):
+        c = self.connect()
+        self.assertFalse(c.tls)
+        self.assertIn(c.status().state, (api.ENGINE_STATE_IDLE, api.ENGINE_STATE_LOCALIZING))
 
 
 def main():
