@@ -97,3 +97,10 @@ if(PANOLOC_BUILD_BENCHMARKS)
   add_executable(panoloc_link_benchmark link_benchmark.cc)
   target_link_libraries(panoloc_link_benchmark PRIVATE panoloc_daemon benchmark::benchmark)
 endif()
+
+# What TLS adds to a status round trip and to a connect (plain against TLS, over loopback).
+if(PANOLOC_BUILD_BENCHMARKS AND "client" IN_LIST PANOLOC_MODULES)
+  add_executable(panoloc_tls_benchmark tls_benchmark.cc)
+  target_link_libraries(panoloc_tls_benchmark PRIVATE panoloc_daemon_net panoloc_client
+                        benchmark::benchmark)
+endif()

@@ -9,6 +9,8 @@ PACKAGES=(
   libboost-dev libboost-program-options-dev
   libprotobuf-dev protobuf-compiler
   libsqlite3-dev
+  # TLS for the API and the web page beyond loopback (Boost.Asio SSL)
+  libssl-dev
   libgtest-dev libgmock-dev libbenchmark-dev
   libpng-dev libjpeg-dev
   nlohmann-json3-dev
