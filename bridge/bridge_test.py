@@ -116,7 +116,8 @@ def main():
         assert rc == 0 and re.search(r"bearing: a -?\d+\.\d deg", out), out
         rc, out = run("status")
         assert rc == 0 and "state:       fault" not in out, out
-        print("bridge_test: ok (%d frames)" % frames)
+        check_tls_link(panolocd, panoloc, proto_dir, bridge, tmp)
+        print("bridge_test: ok (%d frames; TLS link with the pinned certificate)" % frames)
         return 0
     finally:
         for p in (bot, daemon):
@@ -128,6 +129,44 @@ def main():
                     p.kill()
         log.close()
         shutil.rmtree(tmp, ignore_errors=True)
+
+
+def check_tls_link(panolocd, panoloc, proto_dir, bridge, tmp):
+    """A link beyond loopback (0.0.0.0, reached through 127.0.0.1) speaks TLS: a wrong pin is
+    refused naming both fingerprints, the right one connects."""
+    data = os.path.join(tmp, "tls")
+    out = subprocess.run([panolocd, "token", "--data-dir", data], check=True, capture_output=True,
+                         text=True).stdout.split()
+    token, fingerprint = out[1], out[3]
+    log = open(os.path.join(tmp, "panolocd-tls.log"), "w")
+    daemon = bot = None
+    try:
+        daemon = subprocess.Popen([panolocd, "--data-dir", data, "--listen", "127.0.0.1:0", "--robot",
+                                   "link:0.0.0.0:0,timeout_s=20"],
+                                  stdout=subprocess.PIPE, stderr=log, text=True)
+        api = wait_for_line(daemon, daemon.stdout, r"listening on (\S+)", 30, []).group(1)
+        status = subprocess.run([panoloc, "--connect", api, "status"], capture_output=True, text=True,
+                                timeout=60).stdout
+        port = re.search(r"link:0\.0\.0\.0:(\d+) \(waiting for a robot\)", status).group(1)
+        args = ["/usr/bin/python3", bridge, "--connect", "127.0.0.1:" + port, "--synthetic",
+                "--proto-dir", proto_dir, "--once", "--token", token]
+        wrong = subprocess.run(args + ["--fingerprint", "e" * 64], capture_output=True, text=True,
+                               timeout=60)
+        assert wrong.returncode == 2, wrong.stderr
+        assert "has SHA-256 fingerprint %s, expected %s" % (fingerprint, "e" * 64) in wrong.stderr, \
+            wrong.stderr
+        bot = subprocess.Popen(args + ["--fingerprint", fingerprint], stderr=subprocess.PIPE,
+                               text=True)
+        wait_for_line(bot, bot.stderr, r"connected to panolocd", 30, [])
+    finally:
+        for p in (bot, daemon):
+            if p and p.poll() is None:
+                p.terminate()
+                try:
+                    p.wait(10)
+                except subprocess.TimeoutExpired:
+                    p.kill()
+        log.close()
 
 
 if __name__ == "__main__":

@@ -21,9 +21,12 @@ puts it next to this script's build copy (or pass --proto-dir).
 """
 
 import argparse
+import hashlib
+import ipaddress
 import math
 import os
 import socket
+import ssl
 import sys
 import threading
 import time
@@ -58,6 +61,102 @@ def encode(message):
             prefix.append(byte)
             break
     return bytes(prefix) + payload
+
+
+def normalize_fingerprint(text):
+    """64 lower-case hex digits from a SHA-256 fingerprint as `panolocd token` or openssl print
+    it (colons, either case, a "sha256:" or "SHA256 Fingerprint=" prefix); None if it is not one."""
+    t = text.strip()
+    for prefix in ("SHA256 Fingerprint=", "sha256 Fingerprint=", "sha256:", "SHA256:"):
+        if t.startswith(prefix):
+            t = t[len(prefix):]
+            break
+    t = t.replace(":", "").lower()
+    return t if len(t) == 64 and all(c in "0123456789abcdef" for c in t) else None
+
+
+def is_loopback_peer(sock):
+    try:
+        a = ipaddress.ip_address(sock.getpeername()[0].split("%")[0])
+    except (OSError, ValueError):
+        return False
+    if getattr(a, "ipv4_mapped", None):
+        a = a.ipv4_mapped
+    return a.is_loopback
+
+
+class TlsLink:
+    """TLS 1.3 over a connected socket, with the daemon's certificate pinned by its SHA-256
+    fingerprint. Memory BIOs under a lock let the reader thread and the sender share it."""
+
+    def __init__(self, sock, fingerprint):
+        self.sock = sock
+        ctx = ssl.SSLContext(ssl.PROTOCOL_TLS_CLIENT)
+        ctx.minimum_version = ssl.TLSVersion.TLSv1_3
+        ctx.check_hostname = False  # self-signed: the pin below is the check
+        ctx.verify_mode = ssl.CERT_NONE
+        self._in, self._out = ssl.MemoryBIO(), ssl.MemoryBIO()
+        self._tls = ctx.wrap_bio(self._in, self._out, server_side=False)
+        self._lock = threading.Lock()
+        while True:
+            try:
+                self._tls.do_handshake()
+                self._flush()
+                break
+            except ssl.SSLWantReadError:
+                self._flush()
+                data = sock.recv(65536)
+                if not data:
+                    raise OSError("TLS handshake: the daemon closed the connection")
+                self._in.write(data)
+        got = hashlib.sha256(self._tls.getpeercert(binary_form=True) or b"").hexdigest()
+        if got != fingerprint:
+            raise ValueError("the certificate of the daemon has SHA-256 fingerprint %s, expected %s: "
+                             "not the daemon that was pinned, or its key was replaced; not connecting"
+                             % (got, fingerprint))
+
+    def _flush(self):
+        data = self._out.read()
+        if data:
+            self.sock.sendall(data)
+
+    def sendall(self, data):
+        with self._lock:
+            view = memoryview(data)
+            while view:
+                view = view[self._tls.write(view):]
+            self._flush()
+
+    def recv(self, n):
+        while True:
+            with self._lock:
+                try:
+                    return self._tls.read(n)
+                except ssl.SSLWantReadError:
+                    pass
+                except ssl.SSLZeroReturnError:
+                    return b""
+                finally:
+                    self._flush()
+            data = self.sock.recv(65536)
+            if not data:
+                return b""
+            with self._lock:
+                self._in.write(data)
+
+    def read(self, n):
+        """Exactly n bytes (fewer only at the end of the stream), as a file's read."""
+        chunks, left = [], n
+        while left:
+            chunk = self.recv(left)
+            if not chunk:
+                break
+            chunks.append(chunk)
+            left -= len(chunk)
+        return b"".join(chunks)
+
+    def close(self):
+        self.sock.close()
 
 
 def read_message(sock_file, message_type):
@@ -234,6 +333,7 @@ class OpenCvSource:
 class Bridge:
     def __init__(self, args, pb):
         self.args, self.pb = args, pb
+        self.fingerprint = normalize_fingerprint(args.fingerprint) if args.fingerprint else None
         self.log = (lambda text: print("webcam_bridge: " + text, file=sys.stderr, flush=True))
         self.driver = make_driver(args.motor, self.log)
         if args.synthetic:
@@ -314,7 +414,25 @@ class Bridge:
         host, _, port = self.args.connect.rpartition(":")
         sock = socket.create_connection((host.strip("[]"), int(port)))
         sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-        sock_file = sock.makefile("rb")
+        # TLS with the pinned certificate when a fingerprint is given, and always beyond
+        # loopback unless --insecure.
+        pin = self.fingerprint
+        if pin or (not self.args.insecure and not is_loopback_peer(sock)):
+            if not pin:
+                sock.close()
+                self.log("%s is beyond loopback, where the link speaks TLS: give --fingerprint "
+                         "(`panolocd token` prints it), or --insecure for a daemon started with "
+                         "--insecure" % self.args.connect)
+                return "refused"
+            try:
+                sock = TlsLink(sock, pin)
+            except ValueError as e:
+                sock.close()
+                self.log(str(e))
+                return "refused"
+            sock_file = sock
+        else:
+            sock_file = sock.makefile("rb")
         done = {}
         sock.sendall(encode(self.hello()))
         threading.Thread(target=self.reader, args=(sock_file, done), daemon=True).start()
@@ -395,12 +513,20 @@ def main():
     p.add_argument("--motor", default="stub", help="stub or serial-pan:DEVICE[:BAUD]")
     p.add_argument("--name", default="webcam")
     p.add_argument("--token", default="", help="API token (non-loopback link)")
+    p.add_argument("--fingerprint", default=os.environ.get("PANOLOC_FINGERPRINT", ""),
+                   help="SHA-256 fingerprint of the daemon's certificate (`panolocd token`; default "
+                   "$PANOLOC_FINGERPRINT): the link is TLS and another certificate is refused; needed "
+                   "for a link beyond loopback")
+    p.add_argument("--insecure", action="store_true",
+                   help="plain TCP to a link beyond loopback (a daemon started with --insecure)")
     p.add_argument("--once", action="store_true", help="exit when the link drops")
     p.add_argument("--max-frames", type=int, default=0, help="stop after N frames (0: never)")
     p.add_argument("--proto-dir", help="where link_pb2.py is")
     args = p.parse_args()
     if args.fps <= 0:
         p.error("--fps must be > 0")
+    if args.fingerprint and not normalize_fingerprint(args.fingerprint):
+        p.error("--fingerprint %r is not a SHA-256 fingerprint (64 hex digits)" % args.fingerprint)
     pb = load_link_pb2(args.proto_dir)
     try:
         return Bridge(args, pb).run()

@@ -6,8 +6,12 @@
 
 #include <boost/asio/ip/tcp.hpp>
 #include <boost/asio/post.hpp>
+#include <boost/asio/ssl/context.hpp>
+#include <boost/asio/ssl/stream.hpp>
 #include <boost/asio/steady_timer.hpp>
 #include <boost/asio/write.hpp>
+#include <boost/beast/core/detect_ssl.hpp>
+#include <boost/beast/core/flat_buffer.hpp>
 #include <chrono>
 #include <cmath>
 #include <condition_variable>
@@ -53,6 +57,8 @@ struct Session {
   Session(tcp::socket s, uint64_t session_id)
       : socket(std::move(s)), hello_timer(socket.get_executor()), id(session_id) {}
   tcp::socket socket;
+  std::unique_ptr<asio::ssl::stream<tcp::socket&>> tls;  // set once the robot speaks TLS
+  boost::beast::flat_buffer sniff{4096};  // the first bytes, read to tell TLS from plain
   asio::steady_timer hello_timer;
   wire::FrameDecoder decoder;
   std::array<uint8_t, 64 * 1024> buffer;
@@ -61,6 +67,7 @@ struct Session {
   bool closed = false;
   bool close_after_write = false;
   bool welcomed = false;
+  bool ready = false;  // plain, or the TLS handshake is done
   uint64_t id;
   std::string peer;
   std::string name;
@@ -68,7 +75,23 @@ struct Session {
   bool have_sequence = false;
   uint64_t last_sequence = 0;
   double last_time_s = 0.0;
+
+  // Calls `f` with the stream the session speaks: the TLS stream, else the socket.
+  template <typename F>
+  void WithStream(F&& f) {
+    if (tls) {
+      f(*tls);
+    } else {
+      f(socket);
+    }
+  }
 };
+
+bool IsLoopbackEndpoint(const tcp::endpoint& e) {
+  const auto a = e.address();
+  return a.is_loopback() ||
+         (a.is_v6() && a.to_v6().is_v4_mapped() && a.to_v6().to_v4().is_loopback());
+}
 
 class LinkRobot : public Robot, public SimulatorControl {
  public:
@@ -303,9 +326,16 @@ class LinkRobot : public Robot, public SimulatorControl {
             std::chrono::duration<double>(options_.timeout_s)));
         s->hello_timer.async_wait([this, s](const boost::system::error_code& tec) {
           if (!tec && !s->welcomed)
-            Drop(s, "no hello from " + s->peer + " within " + Seconds(options_.timeout_s), true);
+            Drop(s, "no hello from " + s->peer + " within " + Seconds(options_.timeout_s),
+                 /*tell=*/s->ready);
         });
-        Read(s);
+        if (options_.tls) {
+          const bool loopback = !e2 && IsLoopbackEndpoint(remote);
+          Detect(s, loopback);
+        } else {
+          s->ready = true;
+          Read(s);
+        }
       } else {
         std::cerr << "panolocd: link: accept failed: " << ec.message() << "\n";
       }
@@ -313,41 +343,88 @@ class LinkRobot : public Robot, public SimulatorControl {
     });
   }
 
-  void Read(const std::shared_ptr<Session>& s) {
-    s->socket.async_read_some(
-        asio::buffer(s->buffer), [this, s](const boost::system::error_code& ec, size_t n) {
-          if (s->closed || s->close_after_write) return;
-          if (ec) {
-            Drop(s,
-                 ec == asio::error::eof ? "the robot closed the connection"
-                                        : "connection error: " + ec.message(),
-                 false);
+  // Beyond loopback the link speaks TLS: the first bytes tell a ClientHello from a frame (a
+  // robot on loopback may speak plain).
+  void Detect(const std::shared_ptr<Session>& s, bool loopback) {
+    boost::beast::async_detect_ssl(
+        s->socket, s->sniff, [this, s, loopback](const boost::system::error_code& ec, bool tls) {
+          if (s->closed) return;
+          if (ec) return Drop(s, "connection error: " + ec.message(), false);
+          if (tls) {
+            s->tls = std::make_unique<asio::ssl::stream<tcp::socket&>>(s->socket, *options_.tls);
+            s->tls->async_handshake(asio::ssl::stream_base::server, s->sniff.data(),
+                                    [this, s](const boost::system::error_code& hec, size_t) {
+                                      if (s->closed) return;
+                                      if (hec) {
+                                        return Drop(s, "TLS handshake failed: " + hec.message(),
+                                                    false);
+                                      }
+                                      s->sniff.clear();
+                                      s->ready = true;
+                                      Read(s);
+                                    });
             return;
           }
-          size_t offset = 0;
-          while (offset < n && !s->closed) {
-            size_t used = 0;
-            const auto r = s->decoder.Feed(s->buffer.data() + offset, n - offset, &used);
-            offset += used;
-            if (r == wire::FrameDecoder::Result::kNeedMore) break;
-            if (r == wire::FrameDecoder::Result::kTooLarge) {
-              return Drop(s,
-                          "a message of " + std::to_string(s->decoder.announced()) +
-                              " bytes exceeds the link's limit of " +
-                              std::to_string(wire::kMaxFrameBytes) + " bytes",
-                          true);
-            }
-            if (r == wire::FrameDecoder::Result::kBadPrefix) {
-              return Drop(s, "malformed length prefix", true);
-            }
-            link::RobotMessage m;
-            if (!m.ParseFromString(s->decoder.payload())) {
-              return Drop(s, "malformed message (not a link RobotMessage)", true);
-            }
-            Handle(s, m);
+          s->ready = true;
+          if (!loopback) {
+            return Drop(s,
+                        "this link speaks TLS to robots beyond loopback: connect with the "
+                        "daemon's certificate fingerprint (printed by `panolocd token`)",
+                        true);
           }
-          if (!s->closed) Read(s);
+          const size_t n = std::min(s->sniff.size(), s->buffer.size());
+          asio::buffer_copy(asio::buffer(s->buffer), s->sniff.data(), n);
+          s->sniff.clear();
+          if (Process(s, n)) Read(s);
         });
+  }
+
+  void Read(const std::shared_ptr<Session>& s) {
+    s->WithStream([&](auto& stream) {
+      stream.async_read_some(
+          asio::buffer(s->buffer), [this, s](const boost::system::error_code& ec, size_t n) {
+            if (s->closed || s->close_after_write) return;
+            if (ec) {
+              Drop(s,
+                   ec == asio::error::eof || ec == asio::ssl::error::stream_truncated
+                       ? "the robot closed the connection"
+                       : "connection error: " + ec.message(),
+                   false);
+              return;
+            }
+            if (Process(s, n)) Read(s);
+          });
+    });
+  }
+
+  // Handles the first `n` bytes of the session's buffer; false when the session is done.
+  bool Process(const std::shared_ptr<Session>& s, size_t n) {
+    size_t offset = 0;
+    while (offset < n && !s->closed) {
+      size_t used = 0;
+      const auto r = s->decoder.Feed(s->buffer.data() + offset, n - offset, &used);
+      offset += used;
+      if (r == wire::FrameDecoder::Result::kNeedMore) break;
+      if (r == wire::FrameDecoder::Result::kTooLarge) {
+        Drop(s,
+             "a message of " + std::to_string(s->decoder.announced()) +
+                 " bytes exceeds the link's limit of " + std::to_string(wire::kMaxFrameBytes) +
+                 " bytes",
+             true);
+        return false;
+      }
+      if (r == wire::FrameDecoder::Result::kBadPrefix) {
+        Drop(s, "malformed length prefix", true);
+        return false;
+      }
+      link::RobotMessage m;
+      if (!m.ParseFromString(s->decoder.payload())) {
+        Drop(s, "malformed message (not a link RobotMessage)", true);
+        return false;
+      }
+      Handle(s, m);
+    }
+    return !s->closed;
   }
 
   void Send(const std::shared_ptr<Session>& s, std::string bytes) {
@@ -366,13 +443,17 @@ class LinkRobot : public Robot, public SimulatorControl {
       return;
     }
     s->writing = true;
-    asio::async_write(s->socket, asio::buffer(s->out.front()),
-                      [this, s](const boost::system::error_code& ec, size_t) {
-                        if (s->closed) return;
-                        s->out.pop_front();
-                        if (ec) return Drop(s, "cannot send to the robot: " + ec.message(), false);
-                        WriteNext(s);
-                      });
+    s->WithStream([&](auto& stream) {
+      asio::async_write(stream, asio::buffer(s->out.front()),
+                        [this, s](const boost::system::error_code& ec, size_t) {
+                          if (s->closed) return;
+                          s->out.pop_front();
+                          if (ec) {
+                            return Drop(s, "cannot send to the robot: " + ec.message(), false);
+                          }
+                          WriteNext(s);
+                        });
+    });
   }
 
   void Close(const std::shared_ptr<Session>& s) {
@@ -688,7 +769,8 @@ std::unique_ptr<Robot> MakeLinkRobot(const LinkRobotOptions& options, std::strin
 }
 
 std::unique_ptr<Robot> MakeExternalRobot(const std::string& spec, const std::string& token,
-                                         std::string* error) {
+                                         std::string* error,
+                                         std::shared_ptr<boost::asio::ssl::context> tls) {
   if (spec.rfind("replay:", 0) == 0) {
     if (spec.size() == 7) {
       *error = "--robot replay:FILE needs the recording's path";
@@ -701,7 +783,10 @@ std::unique_ptr<Robot> MakeExternalRobot(const std::string& spec, const std::str
     *error = e;
     return nullptr;
   }
-  if (!IsLoopbackAddress(options.address)) options.token = token;
+  if (!IsLoopbackAddress(options.address)) {
+    options.token = token;
+    options.tls = std::move(tls);
+  }
   return MakeLinkRobot(options, error);
 }
 

@@ -11,6 +11,10 @@
 #include "core/camera.h"
 #include "daemon/robot.h"
 
+namespace boost::asio::ssl {
+class context;
+}  // namespace boost::asio::ssl
+
 namespace panoloc::daemon {
 
 struct LinkRobotOptions {
@@ -24,6 +28,9 @@ struct LinkRobotOptions {
   double timeout_s = 5.0;
   // When not empty, a robot's Hello must carry this token.
   std::string token;
+  // When set, a robot beyond loopback must speak TLS with this context (one on loopback may
+  // speak plain); a plain one is refused, saying so.
+  std::shared_ptr<boost::asio::ssl::context> tls;
 };
 
 // Parses "link:ADDR:PORT[,width=W][,height=H][,hfov_deg=F][,timeout_s=T]". Error text, empty on
@@ -39,9 +46,11 @@ bool IsExternalRobotSpec(const std::string& spec);
 std::unique_ptr<Robot> MakeLinkRobot(const LinkRobotOptions& options, std::string* error);
 
 // The factory panolocd calls for such a spec; `token` is the API token
-// (required from the robot when the link listens on a non-loopback address). Null with `*error`.
+// (required from the robot when the link listens on a non-loopback address), `tls` the context
+// of a link beyond loopback (null: plain). Null with `*error`.
 std::unique_ptr<Robot> MakeExternalRobot(const std::string& spec, const std::string& token,
-                                         std::string* error);
+                                         std::string* error,
+                                         std::shared_ptr<boost::asio::ssl::context> tls = nullptr);
 
 }  // namespace panoloc::daemon
 

@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <boost/asio/io_context.hpp>
 #include <boost/asio/signal_set.hpp>
+#include <boost/asio/ssl/context.hpp>
 #include <boost/asio/steady_timer.hpp>
 #include <boost/program_options.hpp>
 #include <csignal>
@@ -83,8 +84,8 @@ int main(int argc, char** argv) {
       "runs, real time while only localizing)")(
       "require-token", "refuse clients without the token even on loopback")(
       "insecure",
-      "allow plain TCP (no TLS) on a listen address beyond loopback: the token and all "
-      "traffic cross the network in clear")(
+      "allow plain TCP (no TLS) beyond loopback, for the API, the web page and the robot "
+      "link: the token and all traffic cross the network in clear")(
       "record", po::value<std::string>(),
       "record every frame, joint state, odometry and command into FILE (MCAP with protobuf "
       "schemas; replay with --robot replay:FILE; docs/robots.md)")(
@@ -187,20 +188,16 @@ int main(int argc, char** argv) {
   const bool external_robot = daemon::IsExternalRobotSpec(settings.robot);
   if (!external_robot) {
     if (auto e = daemon::ParseRobotSpec(settings.robot, &settings.sim); !e.empty()) return Usage(e);
-  } else if (settings.robot.rfind("link:", 0) == 0) {
+  }
+  // The robot link listens beyond loopback: TLS as for the API (or plain with --insecure).
+  bool link_beyond_loopback = false;
+  if (external_robot && settings.robot.rfind("link:", 0) == 0) {
     daemon::LinkRobotOptions link;
     if (auto e = daemon::ParseLinkRobotSpec(settings.robot, &link); !e.empty()) return Usage(e);
-    if (!daemon::IsLoopbackAddress(link.address)) {
-      if (!vm.count("insecure")) {
-        std::cerr << "panolocd: the robot link has no TLS: listening for the robot on "
-                  << link.address
-                  << " (beyond loopback) needs --insecure, as its token and frames would cross "
-                     "the network in clear; or run the robot-side process on this machine, or "
-                     "tunnel it (docs/security.md, \"Transport security\")\n";
-        return kExitStartup;
-      }
+    link_beyond_loopback = !daemon::IsLoopbackAddress(link.address);
+    if (link_beyond_loopback && vm.count("insecure")) {
       std::cerr << "panolocd: warning: --insecure: the robot link on " << link.address
-                << " has no TLS; its token and frames cross the network in clear\n";
+                << " without TLS; its token and frames cross the network in clear\n";
     }
   }
   if (vm.count("log-level")) {
@@ -247,16 +244,19 @@ int main(int argc, char** argv) {
     std::cerr << "panolocd: " << error << "\n";
     return kExitStartup;
   }
+  std::shared_ptr<boost::asio::ssl::context> tls_context;
+  if ((beyond_loopback || link_beyond_loopback) && !vm.count("insecure")) {
+    tls_context = daemon::MakeTlsServerContext(tls_identity, &error);
+    if (!tls_context) {
+      std::cerr << "panolocd: " << error << "\n";
+      return kExitStartup;
+    }
+  }
   if (beyond_loopback && vm.count("insecure")) {
     std::cerr << "panolocd: warning: --insecure: listening on " << settings.server.address
               << " without TLS; the token and all traffic cross the network in clear\n";
   } else if (beyond_loopback) {
-    auto ctx = daemon::MakeTlsServerContext(tls_identity, &error);
-    if (!ctx) {
-      std::cerr << "panolocd: " << error << "\n";
-      return kExitStartup;
-    }
-    settings.server.tls = std::move(ctx);
+    settings.server.tls = tls_context;
   }
   const std::string db_path = settings.data_dir + "/models.db";
   auto store = storage::ModelStore::Open(db_path);
@@ -265,9 +265,9 @@ int main(int argc, char** argv) {
               << store.status().ToString() << "\n";
     return kExitStartup;
   }
-  auto robot = external_robot
-                   ? daemon::MakeExternalRobot(settings.robot, settings.server.token, &error)
-                   : daemon::MakeSimRobot(settings.sim, &error);
+  auto robot = external_robot ? daemon::MakeExternalRobot(settings.robot, settings.server.token,
+                                                          &error, tls_context)
+                              : daemon::MakeSimRobot(settings.sim, &error);
   if (robot && vm.count("record")) {
     daemon::RecordOptions record;
     record.path = vm["record"].as<std::string>();
@@ -368,8 +368,8 @@ int main(int argc, char** argv) {
   }
   std::cerr << "panolocd " << daemon::kDaemonVersion << ": robot " << settings.robot << ", data "
             << settings.data_dir << (settings.server.require_token ? ", token required" : "")
-            << (settings.server.tls ? ", TLS, certificate fingerprint " + tls_identity.fingerprint
-                                    : std::string())
+            << (tls_context ? ", TLS, certificate fingerprint " + tls_identity.fingerprint
+                            : std::string())
             << "\n";
   notifier.Ready("listening on " + FormatEndpoint(server.bound_address(), server.port()));
   io.run();

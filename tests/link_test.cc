@@ -22,6 +22,7 @@
 
 #include "client/client.h"
 #include "client/daemon_process.h"
+#include "client/fingerprint.h"
 #include "tests/test_support.h"
 
 namespace panoloc {
@@ -131,10 +132,11 @@ class LinkTest : public ::testing::Test {
 
   // Starts panolocd with the robot link on a port it picks, connects the client, and returns
   // the link's port as the status reports it.
-  std::string StartDaemon(const std::string& link_options = "") {
+  std::string StartDaemon(const std::string& link_options = "",
+                          const std::string& link_host = "127.0.0.1") {
     const std::vector<std::string> args = {"--data-dir", dir_,
                                            "--listen",   "127.0.0.1:0",
-                                           "--robot",    "link:127.0.0.1:0" + link_options,
+                                           "--robot",    "link:" + link_host + ":0" + link_options,
                                            "--config",   config_};
     auto s = DaemonProcess::Start(PANOLOCD_PATH, args, 30s, &daemon_, /*quiet=*/true,
                                   dir_ + "/panolocd.log");
@@ -181,6 +183,34 @@ class LinkTest : public ::testing::Test {
   std::unique_ptr<DaemonProcess> daemon_;
   std::unique_ptr<SocketClient> client_;
 };
+
+// A link beyond loopback (0.0.0.0, reached through 127.0.0.1 with the pin) speaks TLS: the
+// robot pins the daemon's certificate and refuses another.
+TEST_F(LinkTest, LinkBeyondLoopbackSpeaksTlsWithThePinnedCertificate) {
+  const std::string link = StartDaemon("", "0.0.0.0");
+  ASSERT_FALSE(link.empty());
+  std::string token = ReadFile(dir_ + "/token");
+  token = token.substr(0, token.find('\n'));
+  std::string error;
+  const std::string fingerprint = client::FingerprintOfPem(ReadFile(dir_ + "/tls.crt"), &error);
+  ASSERT_EQ(fingerprint.size(), 64u) << error;
+
+  const std::string wrong(64, 'd');
+  Simbot refused({"tiny", "--connect", link, "--token", token, "--fingerprint", wrong, "--once"},
+                 dir_ + "/refused.txt");
+  EXPECT_TRUE(
+      refused.WaitForLine("has SHA-256 fingerprint " + fingerprint + ", expected " + wrong, 30s))
+      << refused.lines();
+  EXPECT_EQ(refused.Wait(), 2);
+
+  auto bot = StartSimbot(link, {"--token", token, "--fingerprint", fingerprint}, "bot.txt");
+  uint64_t id = 0;
+  const proto::GoalInfo info = RunGoal(client_->StartCalibrate(&id), id);
+  EXPECT_EQ(info.state(), proto::GoalInfo::SUCCEEDED) << info.reason();
+  proto::GetStatusReply status;
+  ASSERT_TRUE(client_->GetStatus(&status).ok());
+  EXPECT_NE(status.robot().find("robot 'simbot'"), std::string::npos) << status.robot();
+}
 
 // The README demo with the fake robot in its own process: calibrate, learn four spots, memorise
 // a target, kidnap, walk back, all over the link. (Its final distance equals the in-process

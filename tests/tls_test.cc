@@ -1,7 +1,7 @@
 // Transport security of the real panolocd: TLS beyond loopback with a pinned certificate, the
 // key and certificate kept across restarts, a damaged key refused, plain TCP beyond loopback only
-// with --insecure, and the web gateway over HTTPS. "Beyond loopback" is a listener on 0.0.0.0,
-// reached through 127.0.0.1 (the fingerprint forces TLS there).
+// with --insecure, and the web gateway over HTTPS (the robot link: tests/link_test.cc). "Beyond
+// loopback" is a listener on 0.0.0.0, reached through 127.0.0.1 (the fingerprint forces TLS there).
 
 #include <gtest/gtest.h>
 #include <sys/stat.h>
@@ -289,15 +289,7 @@ TEST_F(TlsTest, DamagedKeyFileIsAClearErrorAndIsKept) {
   EXPECT_NE(lone.output.find("has no certificate"), std::string::npos) << lone.output;
 }
 
-TEST_F(TlsTest, PlainBeyondLoopbackOnlyWithInsecure) {
-  // The robot link has no TLS: beyond loopback it needs --insecure.
-  const std::string link = std::string(PANOLOCD_PATH) + " --data-dir " + dir_ +
-                           " --listen 127.0.0.1:0 --robot link:0.0.0.0:0";
-  const RunResult r = RunCommand(link);
-  EXPECT_EQ(r.exit_code, 2) << r.output;
-  EXPECT_NE(r.output.find("the robot link has no TLS"), std::string::npos) << r.output;
-  EXPECT_NE(r.output.find("needs --insecure"), std::string::npos) << r.output;
-
+TEST_F(TlsTest, InsecureKeepsPlainTcpBeyondLoopbackWithAWarning) {
   // --insecure: the API beyond loopback speaks plain TCP, with a warning.
   ASSERT_TRUE(Start({"--insecure"}).ok()) << ReadFile(log_);
   EXPECT_NE(ReadFile(log_).find("warning: --insecure"), std::string::npos) << ReadFile(log_);

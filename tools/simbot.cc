@@ -1,20 +1,27 @@
 // panoloc-simbot: the fake robot (sim::FakeRobot) in its own process, speaking the robot link
 // (proto/link.proto, docs/robots.md) to a panolocd started with --robot link:ADDR:PORT.
 
+#include <openssl/ssl.h>
+#include <openssl/x509.h>
+
 #include <boost/asio/connect.hpp>
 #include <boost/asio/io_context.hpp>
 #include <boost/asio/ip/tcp.hpp>
 #include <boost/asio/read.hpp>
 #include <boost/asio/signal_set.hpp>
+#include <boost/asio/ssl/context.hpp>
+#include <boost/asio/ssl/stream.hpp>
 #include <boost/asio/steady_timer.hpp>
 #include <boost/asio/write.hpp>
 #include <boost/program_options.hpp>
 #include <csignal>
+#include <cstdlib>
 #include <deque>
 #include <iostream>
 #include <memory>
 #include <string>
 
+#include "client/fingerprint.h"
 #include "daemon/config.h"
 #include "daemon/link_codec.h"
 #include "daemon/robot.h"
@@ -49,6 +56,8 @@ struct Settings {
   uint16_t port = 0;
   std::string name = "simbot";
   std::string token;
+  std::string fingerprint;  // 64 hex digits when the link is TLS with a pinned certificate
+  bool insecure = false;    // plain TCP to a link beyond loopback
   link::PixelFormat format = link::PIXEL_FORMAT_YCBCR444;
   int jpeg_quality = 90;
   bool free_run = false;
@@ -66,7 +75,12 @@ class SimBot {
         robot_(std::move(robot)),
         socket_(io),
         retry_(io),
-        frame_timer_(io) {}
+        frame_timer_(io),
+        tls_context_(asio::ssl::context::tls_client) {
+    SSL_CTX_set_min_proto_version(tls_context_.native_handle(), TLS1_3_VERSION);
+    // The daemon's certificate is self-signed: it is checked against the pinned fingerprint.
+    tls_context_.set_verify_mode(asio::ssl::verify_none);
+  }
 
   int exit_code() const { return exit_code_; }
 
@@ -75,15 +89,36 @@ class SimBot {
     boost::system::error_code ec;
     auto endpoints = resolver.resolve(s_.host, std::to_string(s_.port), ec);
     if (ec) return Lost("cannot resolve " + s_.host + ": " + ec.message());
-    asio::async_connect(socket_, endpoints,
-                        [this](const boost::system::error_code& cec, const tcp::endpoint&) {
-                          if (cec) return Lost("cannot connect: " + cec.message());
-                          boost::system::error_code ignored;
-                          socket_.set_option(tcp::no_delay(true), ignored);
-                          decoder_ = wire::FrameDecoder();
-                          SendHello();
-                          Read();
-                        });
+    asio::async_connect(
+        socket_, endpoints, [this](const boost::system::error_code& cec, const tcp::endpoint&) {
+          if (cec) return Lost("cannot connect: " + cec.message());
+          boost::system::error_code ignored;
+          socket_.set_option(tcp::no_delay(true), ignored);
+          decoder_ = wire::FrameDecoder();
+          // The last connection's TLS stream, kept until its aborted
+          // operations have completed.
+          retired_tls_ = std::move(tls_);
+          const auto remote = socket_.remote_endpoint(ignored);
+          const auto a = remote.address();
+          const bool loopback =
+              !ignored && (a.is_loopback() || (a.is_v6() && a.to_v6().is_v4_mapped() &&
+                                               a.to_v6().to_v4().is_loopback()));
+          if (s_.fingerprint.empty() && (loopback || s_.insecure)) {
+            SendHello();
+            Read();
+            return;
+          }
+          if (s_.fingerprint.empty()) {
+            std::cerr << "panoloc-simbot: " << s_.host << ":" << s_.port
+                      << " is beyond loopback, where the link speaks TLS: give "
+                         "--fingerprint (`panolocd token` on the daemon's "
+                         "machine prints it), or --insecure for a daemon started "
+                         "with --insecure\n";
+            exit_code_ = kExitUsage;
+            return Shutdown();
+          }
+          Handshake();
+        });
   }
 
   void Shutdown() {
@@ -97,6 +132,42 @@ class SimBot {
   }
 
  private:
+  template <typename F>
+  void WithStream(F&& f) {
+    if (tls_) {
+      f(*tls_);
+    } else {
+      f(socket_);
+    }
+  }
+
+  void Handshake() {
+    tls_ = std::make_unique<asio::ssl::stream<tcp::socket&>>(socket_, tls_context_);
+    tls_->async_handshake(
+        asio::ssl::stream_base::client, [this](const boost::system::error_code& ec) {
+          if (ec) return Lost("TLS handshake failed: " + ec.message());
+          std::string got;
+          if (X509* cert = SSL_get1_peer_certificate(tls_->native_handle())) {
+            unsigned char* der = nullptr;
+            const int n = i2d_X509(cert, &der);
+            if (n > 0) got = client::FingerprintOfDer(der, static_cast<size_t>(n));
+            OPENSSL_free(der);
+            X509_free(cert);
+          }
+          if (got != s_.fingerprint) {
+            std::cerr << "panoloc-simbot: the certificate of " << s_.host << ":" << s_.port
+                      << " has SHA-256 fingerprint " << (got.empty() ? "(none)" : got)
+                      << ", expected " << s_.fingerprint
+                      << ": not the daemon that was pinned, or its key was replaced; not "
+                         "connecting\n";
+            exit_code_ = kExitRefused;
+            return Shutdown();
+          }
+          SendHello();
+          Read();
+        });
+  }
+
   void Lost(const std::string& why) {
     if (stopping_) return;
     boost::system::error_code ignored;
@@ -179,20 +250,28 @@ class SimBot {
       return;
     }
     writing_ = true;
-    asio::async_write(socket_, asio::buffer(out_.front()),
-                      [this](const boost::system::error_code& ec, size_t) {
-                        if (ec) return Lost("link lost while sending: " + ec.message());
-                        out_.pop_front();
-                        WriteNext();
-                      });
+    WithStream([this](auto& stream) {
+      asio::async_write(stream, asio::buffer(out_.front()),
+                        [this](const boost::system::error_code& ec, size_t) {
+                          if (ec) return Lost("link lost while sending: " + ec.message());
+                          out_.pop_front();
+                          WriteNext();
+                        });
+    });
   }
 
   void Read() {
-    socket_.async_read_some(
+    WithStream([this](auto& stream) { ReadFrom(stream); });
+  }
+
+  template <typename Stream>
+  void ReadFrom(Stream& stream) {
+    stream.async_read_some(
         asio::buffer(buffer_), [this](const boost::system::error_code& ec, size_t n) {
           if (ec) {
-            return Lost(ec == asio::error::eof ? "panolocd closed the link"
-                                               : "link lost: " + ec.message());
+            return Lost(ec == asio::error::eof || ec == asio::ssl::error::stream_truncated
+                            ? "panolocd closed the link"
+                            : "link lost: " + ec.message());
           }
           size_t offset = 0;
           while (offset < n) {
@@ -307,6 +386,9 @@ class SimBot {
   tcp::socket socket_;
   asio::steady_timer retry_;
   asio::steady_timer frame_timer_;
+  asio::ssl::context tls_context_;
+  std::unique_ptr<asio::ssl::stream<tcp::socket&>> tls_;
+  std::unique_ptr<asio::ssl::stream<tcp::socket&>> retired_tls_;
   wire::FrameDecoder decoder_;
   std::array<uint8_t, 16 * 1024> buffer_;
   std::deque<std::string> out_;
@@ -340,6 +422,11 @@ int main(int argc, char** argv) {
       "with the daemon)")("name", po::value<std::string>(), "robot name (default simbot)")(
       "token", po::value<std::string>(),
       "API token, needed when the link listens on a non-loopback address")(
+      "fingerprint", po::value<std::string>(),
+      "SHA-256 fingerprint of the daemon's certificate (`panolocd token`; default "
+      "$PANOLOC_FINGERPRINT): the link is TLS and another certificate is refused. Needed for a "
+      "link beyond loopback")(
+      "insecure", "plain TCP to a link beyond loopback (a daemon started with --insecure)")(
       "once", "exit when the connection fails or drops instead of connecting again")(
       "log-commands", "print each command received on stdout, one line each")(
       "stall-after", po::value<int64_t>(),
@@ -402,6 +489,18 @@ int main(int argc, char** argv) {
   s.log_commands = vm.count("log-commands") > 0;
   if (vm.count("name")) s.name = vm["name"].as<std::string>();
   if (vm.count("token")) s.token = vm["token"].as<std::string>();
+  {
+    const char* env = std::getenv("PANOLOC_FINGERPRINT");
+    const std::string text =
+        vm.count("fingerprint") ? vm["fingerprint"].as<std::string>() : (env ? env : "");
+    if (!text.empty()) {
+      s.fingerprint = client::NormalizeFingerprint(text);
+      if (s.fingerprint.empty()) {
+        return Usage("--fingerprint '" + text + "' is not a SHA-256 fingerprint (64 hex digits)");
+      }
+    }
+  }
+  s.insecure = vm.count("insecure") > 0;
   if (vm.count("stall-after")) s.stall_after = vm["stall-after"].as<int64_t>();
   if (vm.count("bad-frame-after")) s.bad_frame_after = vm["bad-frame-after"].as<int64_t>();
 
