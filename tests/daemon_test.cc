@@ -567,8 +567,11 @@ TEST_F(DaemonTest, ProtocolRefusalsKeepTheDaemonUp) {
   ASSERT_GE(token.size(), 32u);
   EXPECT_EQ(fs::status(dirs_.back() + "/token").permissions() & fs::perms::all,
             fs::perms::owner_read | fs::perms::owner_write);
-  // The `token` command shows the same token.
+  // The `token` command shows the same token (alone with `token token`, for scripts).
   RunResult tr = RunCommand(std::string(PANOLOCD_PATH) + " token --data-dir " + dirs_.back());
+  EXPECT_EQ(tr.exit_code, 0);
+  EXPECT_EQ(tr.output.rfind("token        " + token + "\nfingerprint  ", 0), 0u) << tr.output;
+  tr = RunCommand(std::string(PANOLOCD_PATH) + " token token --data-dir " + dirs_.back());
   EXPECT_EQ(tr.exit_code, 0);
   EXPECT_EQ(tr.output, token + "\n");
 
