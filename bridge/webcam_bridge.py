@@ -97,7 +97,8 @@ class TlsLink:
         ctx.verify_mode = ssl.CERT_NONE
         self._in, self._out = ssl.MemoryBIO(), ssl.MemoryBIO()
         self._tls = ctx.wrap_bio(self._in, self._out, server_side=False)
-        self._lock = threading.Lock()
+        self._lock = threading.Lock()  # the SSL object
+        self._send_lock = threading.Lock()  # the socket's sending side, in order
         while True:
             try:
                 self._tls.do_handshake()
@@ -120,24 +121,46 @@ class TlsLink:
         if data:
             self.sock.sendall(data)
 
+    def _send_pending(self):
+        """With self._lock held: takes what TLS has to send and sends it after releasing the
+        lock (so that the reader can go on while the socket blocks), in order."""
+        data = self._out.read()
+        if not data:
+            self._lock.release()
+            return
+        self._send_lock.acquire()
+        self._lock.release()
+        try:
+            self.sock.sendall(data)
+        finally:
+            self._send_lock.release()
+
     def sendall(self, data):
-        with self._lock:
+        self._lock.acquire()
+        try:
             view = memoryview(data)
             while view:
                 view = view[self._tls.write(view):]
-            self._flush()
+        except BaseException:
+            self._lock.release()
+            raise
+        self._send_pending()
 
     def recv(self, n):
         while True:
-            with self._lock:
-                try:
-                    return self._tls.read(n)
-                except ssl.SSLWantReadError:
-                    pass
-                except ssl.SSLZeroReturnError:
-                    return b""
-                finally:
-                    self._flush()
+            self._lock.acquire()
+            try:
+                data = self._tls.read(n)
+            except ssl.SSLWantReadError:
+                data = None
+            except ssl.SSLZeroReturnError:
+                data = b""
+            except BaseException:
+                self._lock.release()
+                raise
+            self._send_pending()  # e.g. an answer to a key update
+            if data is not None:
+                return data
             data = self.sock.recv(65536)
             if not data:
                 return b""
