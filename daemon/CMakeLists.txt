@@ -1,15 +1,18 @@
 # panolocd: the server, sessions, framing, auth, the engine and the robot backends.
 find_package(Boost 1.74 REQUIRED COMPONENTS program_options)
+find_package(OpenSSL 3 REQUIRED)
 
 # The network front, independent of the engine (tests drive it with a fake Service).
 add_library(panoloc_daemon_net STATIC
   log.cc
   server.cc
   service.cc
+  tls.cc
   token.cc
 )
 target_include_directories(panoloc_daemon_net PUBLIC ${PROJECT_SOURCE_DIR})
-target_link_libraries(panoloc_daemon_net PUBLIC panoloc_proto Boost::headers Threads::Threads)
+target_link_libraries(panoloc_daemon_net PUBLIC panoloc_proto Boost::headers Threads::Threads
+                      panoloc_fingerprint OpenSSL::SSL OpenSSL::Crypto)
 
 
 # The robot link's codec (proto/link.proto), shared by the daemon and the robot-side programs.
@@ -93,4 +96,11 @@ include(${PROJECT_SOURCE_DIR}/deploy/install.cmake)
 if(PANOLOC_BUILD_BENCHMARKS)
   add_executable(panoloc_link_benchmark link_benchmark.cc)
   target_link_libraries(panoloc_link_benchmark PRIVATE panoloc_daemon benchmark::benchmark)
+endif()
+
+# What TLS adds to a status round trip and to a connect (plain against TLS, over loopback).
+if(PANOLOC_BUILD_BENCHMARKS AND "client" IN_LIST PANOLOC_MODULES)
+  add_executable(panoloc_tls_benchmark tls_benchmark.cc)
+  target_link_libraries(panoloc_tls_benchmark PRIVATE panoloc_daemon_net panoloc_client
+                        benchmark::benchmark)
 endif()
