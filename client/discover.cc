@@ -128,13 +128,22 @@ nlohmann::json RobotsToJson(const std::vector<FoundRobot>& robots) {
                         {"api_major", r.txt.api_major},
                         {"api_minor", r.txt.api_minor},
                         {"web_port", r.txt.web_port},
-                        {"web_url", r.txt.web_port == 0 ? std::string()
-                                                        : "http://" + r.host + ":" +
-                                                              std::to_string(r.txt.web_port) + "/"},
+                        {"web_url", WebUrl(r)},
                         {"daemon_instance_id", r.txt.instance_id}};
     out.push_back(std::move(j));
   }
   return out;
+}
+
+std::string WebUrl(const FoundRobot& r) {
+  if (r.txt.web_port == 0) return {};
+  const std::string port = std::to_string(r.txt.web_port);
+  const bool loopback = r.address.rfind("127.", 0) == 0 || r.address == "::1";
+  // Beyond loopback the daemon serves its page over TLS only (docs/security.md).
+  if (loopback) {
+    return "http://" + (r.ipv6 ? "[" + r.address + "]" : r.address) + ":" + port + "/";
+  }
+  return "https://" + r.host + ":" + port + "/";
 }
 
 std::string FormatRobots(const std::vector<FoundRobot>& robots, double waited_s) {
@@ -162,10 +171,7 @@ std::string FormatRobots(const std::vector<FoundRobot>& robots, double waited_s)
     out << std::setw(static_cast<int>(name_w)) << r.name << "  "
         << std::setw(static_cast<int>(host_w)) << r.host << "  "
         << std::setw(static_cast<int>(addr_w)) << ConnectString(r) << "  " << std::setw(5) << api
-        << "  "
-        << (r.txt.web_port == 0 ? std::string("-")
-                                : "http://" + r.host + ":" + std::to_string(r.txt.web_port) + "/")
-        << "\n";
+        << "  " << (r.txt.web_port == 0 ? std::string("-") : WebUrl(r)) << "\n";
   }
   return out.str();
 }

@@ -52,6 +52,9 @@ std::string ConnectString(const FoundRobot& robot);
 void SortAndDeduplicate(std::vector<FoundRobot>* robots);
 // The list as `discover --json` prints it: an array, `[]` when empty.
 nlohmann::json RobotsToJson(const std::vector<FoundRobot>& robots);
+// The robot's web page: http:// on a loopback address, https:// beyond it (where the daemon
+// speaks TLS only); empty without a web port.
+std::string WebUrl(const FoundRobot& robot);
 // The list as a table for a person; a line saying none were found when empty.
 std::string FormatRobots(const std::vector<FoundRobot>& robots, double waited_s);
 

@@ -115,7 +115,7 @@ TEST(DiscoverList, JsonHasEveryFieldWithNumbersAsNumbers) {
   EXPECT_EQ(r["api_major"], 1);
   EXPECT_EQ(r["api_minor"], 4);
   EXPECT_EQ(r["web_port"], 8080);
-  EXPECT_EQ(r["web_url"], "http://robot.local:8080/");
+  EXPECT_EQ(r["web_url"], "http://127.0.0.1:8080/");
   EXPECT_EQ(r["daemon_instance_id"], "0123456789abcdef");
 }
 
@@ -140,7 +140,12 @@ TEST(DiscoverList, TableShowsWhereToConnectAndThePage) {
   EXPECT_THAT(table, HasSubstr("kitchen"));
   EXPECT_THAT(table, HasSubstr("127.0.0.1:7878"));
   EXPECT_THAT(table, HasSubstr("1.4"));
-  EXPECT_THAT(table, HasSubstr("http://robot.local:8080/"));
+  EXPECT_THAT(table, HasSubstr("http://127.0.0.1:8080/"));
+}
+
+TEST(DiscoverList, ThePageBeyondLoopbackIsHttps) {
+  EXPECT_EQ(WebUrl(Robot("kitchen", "192.168.1.20", false)), "https://robot.local:8080/");
+  EXPECT_EQ(WebUrl(Robot("kitchen", "::1", true)), "http://[::1]:8080/");
 }
 
 }  // namespace
