@@ -242,6 +242,10 @@ struct EngineCore::Memorize {
   int frames = 0;
   int total = 0;
   int used = 0;
+  // The settling part is over: at least the first third of `total`, and with mcl until the
+  // position estimate is sure (go_to.mcl_settle_std_m, at most go_to.settle_max_s).
+  bool settled = false;
+  double start_s = 0.0;  // robot time of the first frame
   TargetConfidences sum;
   // mcl with localization.memorize_turn_rate_deg_s > 0: after the settling third the robot
   // turns once in place and the position estimate is kept per view direction.
@@ -1521,9 +1525,17 @@ void EngineCore::FinalApproachStep(const RobotFrame& frame) {
 
 void EngineCore::MemorizeStep(const RobotFrame& frame) {
   Memorize& m = *memorize_;
-  ++m.frames;
+  if (++m.frames == 1) m.start_s = frame.time_s;
   // The first third lets the sliding averages (and the filter) settle; the rest is averaged.
-  const bool settling = m.frames <= m.total / 3;
+  // A target is what later walks come back to, so with mcl the estimate must also have found
+  // the robot first: a robot carried to the target is not yet localized there, and a target
+  // memorized from the particles still on their way there is off by where they were.
+  if (!m.settled && m.frames > m.total / 3) {
+    const bool sure = options_.localization.position_method != "mcl" ||
+                      position_->PositionStdM() < options_.go_to.mcl_settle_std_m;
+    m.settled = sure || frame.time_s - m.start_s >= options_.go_to.settle_max_s;
+  }
+  const bool settling = !m.settled;
   if (!settling) {
     for (const auto& [name, c] : position_->CurrentConfidences()) m.sum[name] += c;
     ++m.used;
@@ -1548,7 +1560,7 @@ void EngineCore::MemorizeStep(const RobotFrame& frame) {
     robot_->SetBody(
         {0.0, turning && !settling ? options_.localization.memorize_turn_rate_deg_s * kDeg : 0.0});
   }
-  if (turning || m.frames < m.total) return;
+  if (turning || m.used < m.total - m.total / 3) return;
   const uint64_t rid = m.command.request.id();
   storage::Target target;
   target.name = m.name;

@@ -555,38 +555,54 @@ struct GotoOutcome {
 
 class EngineGotoTest : public EngineTest {
  protected:
-  GotoOutcome RunDemo(const std::string& go_to_extra) {
-    GotoOutcome out;
+  static constexpr double kSpotDistanceM = 0.5;
+
+  // Calibrates and learns the four spots, each `kSpotDistanceM` from the start pose (the map's
+  // origin), then carries the robot back to the start pose. Returns false on a setup failure.
+  bool LearnTheDemoSpots(const std::string& go_to_extra) {
     settings_ = DaemonSettings{};
     settings_.sim.world = "tiny";
     const std::string config =
         std::string(kFastConfig) + "go_to { timeout_s: 60 " + go_to_extra + "}\n";
     EXPECT_EQ(ApplyConfigText(config, "demo.conf", &settings_), "");
     settings_.engine.localization.position_method = "mcl";
-    if (!StartEngine(false)) return out;
-    const proto::SimPose start = TruePose();
-    const double h0 = start.heading_deg() * std::numbers::pi / 180.0;
-    auto carry_to = [&](double x, double y, double turn_deg = 0.0) {
-      Teleport(start.x_m() + std::cos(h0) * x - std::sin(h0) * y,
-               start.y_m() + std::sin(h0) * x + std::cos(h0) * y,
-               TruePose().heading_deg() + turn_deg);
-    };
+    if (!StartEngine(false)) return false;
+    start_ = TruePose();
     proto::StartGoalRequest calibrate;
     calibrate.mutable_calibrate();
     EXPECT_EQ(RunGoal(calibrate).state(), proto::GoalInfo::SUCCEEDED);
-    const double d = 0.5;
+    const double d = kSpotDistanceM;
     for (auto [name, x, y] : {std::tuple{"east", d, 0.0}, std::tuple{"north", 0.0, d},
                               std::tuple{"west", -d, 0.0}, std::tuple{"south", 0.0, -d}}) {
-      carry_to(x, y);
+      CarryTo(x, y);
       const proto::GoalInfo info = RunGoal(Learn(name, x, y));
       EXPECT_EQ(info.state(), proto::GoalInfo::SUCCEEDED) << name << ": " << info.reason();
     }
-    carry_to(0.0, 0.0);
-    const proto::SimPose centre = TruePose();
+    CarryTo(0.0, 0.0);
+    return !::testing::Test::HasFailure();
+  }
+
+  // Puts the robot at (x, y) of the map (the start pose's frame), turned by `turn_deg`.
+  void CarryTo(double x, double y, double turn_deg = 0.0) {
+    const double h0 = start_.heading_deg() * std::numbers::pi / 180.0;
+    Teleport(start_.x_m() + std::cos(h0) * x - std::sin(h0) * y,
+             start_.y_m() + std::sin(h0) * x + std::cos(h0) * y,
+             TruePose().heading_deg() + turn_deg);
+  }
+
+  proto::Reply MemorizeCentre() {
     proto::Request memorize;
     memorize.mutable_memorize_target()->set_name("centre");
-    EXPECT_EQ(CallStepping(memorize).status().code(), proto::Status::OK);
-    carry_to(0.6 * d, -0.4 * d, 120.0);
+    return CallStepping(memorize);
+  }
+
+  GotoOutcome RunDemo(const std::string& go_to_extra) {
+    GotoOutcome out;
+    if (!LearnTheDemoSpots(go_to_extra)) return out;
+    const proto::SimPose centre = TruePose();
+    EXPECT_EQ(MemorizeCentre().status().code(), proto::Status::OK);
+    const double d = kSpotDistanceM;
+    CarryTo(0.6 * d, -0.4 * d, 120.0);
     proto::StartGoalRequest go;
     go.mutable_go_to()->set_name("centre");
     out.info = RunGoal(go);
@@ -594,7 +610,41 @@ class EngineGotoTest : public EngineTest {
     out.true_distance_m = std::hypot(end.x_m() - centre.x_m(), end.y_m() - centre.y_m());
     return out;
   }
+
+  proto::SimPose start_;
 };
+
+// A robot carried to the target is not localized there yet: the particles are still where the
+// last spot's learn left them. Memorize waits until the position estimate is sure
+// (go_to.mcl_settle_std_m), at most go_to.settle_max_s, before it averages, so the stored target
+// is where the robot stands, not a mean over the particles' way there. With a bound no estimate
+// meets, the memorize takes settle_max_s longer than with one every estimate meets.
+TEST_F(EngineGotoTest, MemorizeWaitsForASurePosition) {
+  ASSERT_TRUE(LearnTheDemoSpots(""));
+  // Restarts the daemon on the learned spots with `go_to` on top of the fast configuration (the
+  // fake robot starts again at the map's origin) and memorizes there; returns the robot seconds
+  // the memorize took.
+  auto memorize_s = [&](const std::string& go_to) {
+    EXPECT_EQ(ApplyConfigText("go_to { " + go_to + " }", "settle.conf", &settings_), "");
+    if (!StartEngine(false)) return -1.0;
+    const double t0 = engine_->robot_time_s();
+    const proto::Reply reply = MemorizeCentre();
+    EXPECT_EQ(reply.status().code(), proto::Status::OK) << reply.status().message();
+    const proto::PoseEstimate& p = reply.target().pose();
+    EXPECT_TRUE(p.valid());
+    EXPECT_LT(std::hypot(p.x_m(), p.y_m()), 0.1)
+        << "target memorized at (" << p.x_m() << ", " << p.y_m() << "), the robot at (0, 0)";
+    proto::Request forget;
+    forget.mutable_forget_target()->set_name("centre");
+    EXPECT_EQ(Call(forget).status().code(), proto::Status::OK);
+    return engine_->robot_time_s() - t0;
+  };
+  const double sure = memorize_s("mcl_settle_std_m: 100 settle_max_s: 8");
+  const double never_sure = memorize_s("mcl_settle_std_m: 0.000001 settle_max_s: 8");
+  ASSERT_GT(sure, 0.0);
+  EXPECT_NEAR(never_sure - sure, 8.0, 0.5)
+      << "memorize took " << sure << " s and " << never_sure << " s";
+}
 
 // With the default method the go-to finds the kidnapped robot again and ends near the target,
 // after the final approach's dead-reckoned steps (at most go_to.final_steps).

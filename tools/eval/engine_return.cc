@@ -172,8 +172,19 @@ void RunReturnWithEngine(const EngineReturnSetup& s, const ProgressFn& progress,
   {
     proto::Request m;
     m.mutable_memorize_target()->set_name("target");
-    Driver::Check(d.Call(m), "memorize target");
-    if (progress) progress(s.method + ": memorised the target");
+    const proto::Reply reply = d.Call(m);
+    Driver::Check(reply, "memorize target");
+    if (progress) {
+      std::ostringstream line;
+      const proto::PoseEstimate& p = reply.target().pose();
+      line << s.method << ": memorised the target";
+      if (p.valid()) {
+        line << " at the estimate (" << p.x_m() << ", " << p.y_m() << ") over "
+             << reply.target().num_views() << " view directions (truth (" << s.target.x() << ", "
+             << s.target.y() << "))";
+      }
+      progress(line.str());
+    }
   }
 
   for (size_t t = 0; t < s.starts.size(); ++t) {
