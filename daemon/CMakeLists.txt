@@ -28,6 +28,7 @@ add_library(panoloc_daemon STATIC
   engine_core.cc
   particle_tap.cc
   position_estimator.cc
+  presets.cc
   request_checks.cc
   sim_robot.cc
   link_robot.cc

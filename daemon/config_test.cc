@@ -8,6 +8,7 @@
 #include <memory>
 #include <sstream>
 
+#include "daemon/presets.h"
 #include "proto/config.pb.h"
 
 namespace panoloc::daemon {
@@ -196,6 +197,33 @@ TEST(ConfigTest, PositionMethodIsMclByDefaultAndThePapersIsSelectable) {
   // Shared controller fields apply to both methods' controllers.
   EXPECT_DOUBLE_EQ(s.engine.go_to.mcl_controller.max_forward_speed_m_s, 0.1);
   EXPECT_DOUBLE_EQ(s.engine.go_to.controller.max_forward_speed_m_s, 0.1);
+}
+
+// Every preset applies cleanly and validates; "best" is the defaults; "paper" is the published
+// method; an unknown name is an error listing the presets.
+TEST(ConfigTest, PresetsAreConfigurationsOnTopOfTheDefaults) {
+  ASSERT_EQ(Presets().front().name, "best");
+  for (const Preset& p : Presets()) {
+    DaemonSettings s;
+    EXPECT_EQ(ApplyPreset(p.name, &s), "") << p.name;
+    EXPECT_EQ(s.engine.Validate(), "") << p.name;
+    EXPECT_FALSE(p.summary.empty()) << p.name;
+  }
+  DaemonSettings best;
+  ASSERT_EQ(ApplyPreset("best", &best), "");
+  EXPECT_EQ(best.engine.localization.position_method, "mcl");
+  EXPECT_TRUE(best.engine.localization.heading_filter);
+  DaemonSettings paper;
+  ASSERT_EQ(ApplyPreset("paper", &paper), "");
+  EXPECT_EQ(paper.engine.localization.position_method, "multi_spot");
+  EXPECT_FALSE(paper.engine.localization.localizer.match_all_spots);
+  EXPECT_DOUBLE_EQ(paper.engine.localization.localizer.multi_spot.smoothing, 0.2);
+  EXPECT_FALSE(paper.engine.localization.heading_filter);
+  EXPECT_FALSE(paper.engine.learning.drift_correction);
+  EXPECT_FALSE(paper.engine.learning.unseen_turn_check);
+  EXPECT_DOUBLE_EQ(paper.engine.go_to.controller.arrival_radius_m, 0.12);
+  DaemonSettings s;
+  EXPECT_EQ(ApplyPreset("fast", &s), "unknown preset 'fast' (presets: best, paper)");
 }
 
 TEST(ConfigTest, WrongPositionMethodNamesTheFieldAndTheAllowedValues) {

@@ -20,6 +20,7 @@
 #include "daemon/link_robot.h"
 #include "daemon/log.h"
 #include "daemon/particle_tap.h"
+#include "daemon/presets.h"
 #include "daemon/recorder.h"
 #include "daemon/request_checks.h"
 #include "daemon/server.h"
@@ -43,6 +44,7 @@ constexpr int kExitStartup = 2;  // data directory, store, robot or listening fa
 const char* kUsage =
     "Usage: panolocd [OPTIONS]\n"
     "       panolocd token [token|fingerprint] [--data-dir DIR]\n"
+    "       panolocd preset NAME\n"
     "\n"
     "The panoloc daemon: localizes the robot from the colour transitions of the room and serves\n"
     "the panoloc API (docs/protocol.md) over TCP.\n"
@@ -51,6 +53,7 @@ const char* kUsage =
     "  token                  print the API token and the SHA-256 fingerprint of the TLS\n"
     "                         certificate that clients pin (both created on first use), then\n"
     "                         exit; `token token` or `token fingerprint` prints one alone\n"
+    "  preset NAME            print a named configuration (best, paper) as --preset applies it\n"
     "\n";
 
 int Usage(const std::string& error) {
@@ -93,7 +96,11 @@ int main(int argc, char** argv) {
       "store recorded frames as JPEG of this quality 1..100 (default: lossless YCbCr 4:4:4)")(
       "config", po::value<std::string>(),
       "configuration file, protobuf text format (proto/config.proto); flags override it")(
-      "seed", po::value<int64_t>(), "seed of the fake robot's noise, 0..4294967295")(
+      "preset", po::value<std::string>(),
+      "a named configuration applied before --config: best (the defaults) or paper (the "
+      "method as published: equation (6), one spot per frame, no filters); panolocd "
+      "preset NAME prints it")("seed", po::value<int64_t>(),
+                               "seed of the fake robot's noise, 0..4294967295")(
       "web-port", po::value<uint16_t>(),
       "serve the web companion page and its HTTP/WebSocket API on this port of the listen "
       "address (0 picks a free port; docs/web.md)")(
@@ -136,6 +143,14 @@ int main(int argc, char** argv) {
       vm.count("data-dir") ? vm["data-dir"].as<std::string>() : daemon::DefaultDataDir();
   std::vector<std::string> commands;
   if (vm.count("command")) commands = vm["command"].as<std::vector<std::string>>();
+  if (!commands.empty() && commands[0] == "preset") {
+    if (commands.size() != 2) return Usage("preset takes one name: " + daemon::PresetNames());
+    const daemon::Preset* p = daemon::FindPreset(commands[1]);
+    if (!p) return Usage("unknown preset '" + commands[1] + "' (" + daemon::PresetNames() + ")");
+    std::cout << "# preset " << p->name << ": " << p->summary << "\n" << p->config_text;
+    if (p->config_text.empty()) std::cout << "# (the defaults: deploy/panolocd.conf)\n";
+    return kExitOk;
+  }
   if (!commands.empty()) {
     if (commands[0] != "token") return Usage("unknown command '" + commands[0] + "'");
     if (commands.size() > 2 ||
@@ -162,6 +177,12 @@ int main(int argc, char** argv) {
     return kExitOk;
   }
 
+  if (vm.count("preset")) {
+    if (auto e = daemon::ApplyPreset(vm["preset"].as<std::string>(), &settings); !e.empty()) {
+      std::cerr << "panolocd: " << e << "\n";
+      return kExitUsage;
+    }
+  }
   if (vm.count("config")) {
     if (auto e = daemon::LoadConfigFile(vm["config"].as<std::string>(), &settings); !e.empty()) {
       std::cerr << "panolocd: " << e << "\n";

@@ -169,6 +169,22 @@ TEST(ExperimentsTest, QuickReturnDrivesTheDaemonsEngine) {
   EXPECT_GE(k["heading_filter_restarts"].get<int>(), 0);
 }
 
+// return runs each method through the daemon's engine with the daemon preset of that name.
+TEST(ExperimentsTest, ReturnMethodsAreTheDaemonsPresets) {
+  ExperimentConfig c;
+  const daemon::EngineOptions paper = EngineOptionsFor(c, "paper");
+  EXPECT_EQ(paper.localization.position_method, "multi_spot");
+  EXPECT_FALSE(paper.localization.heading_filter);
+  EXPECT_FALSE(paper.localization.localizer.match_all_spots);
+  EXPECT_FALSE(paper.learning.drift_correction);
+  const daemon::EngineOptions best = EngineOptionsFor(c, "best");
+  EXPECT_EQ(best.localization.position_method,
+            daemon::EngineOptions{}.localization.position_method);
+  c.engine_by_method["paper"] = best;  // panoloc-eval's --config and flags land here
+  EXPECT_EQ(EngineOptionsFor(c, "paper").localization.position_method, "mcl");
+  EXPECT_THROW(EngineOptionsFor(c, "warp"), std::invalid_argument);
+}
+
 // The same seed gives the same samples: the engine is stepped frame by frame.
 TEST(ExperimentsTest, QuickReturnWithTheEngineIsDeterministic) {
   ExperimentConfig c;

@@ -5,12 +5,14 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <iostream>
 #include <sstream>
 #include <string>
 
 #include "core/illumination.h"
 #include "daemon/config.h"
+#include "daemon/presets.h"
 #include "tools/eval/experiments.h"
 #include "tools/eval/panoset.h"
 
@@ -37,16 +39,18 @@ options:
                       living_room rendered into a synthetic set)
   --seed N            seed of the fake robot and of the experiment (default 1)
   --method LIST       comma-separated methods to compare in one run (default paper):
-                      paper  the paper's method as published
+                      paper  the paper's method as published; return: the daemon with
+                             its preset "paper" (panolocd --preset paper)
                       best   heading experiments: refined bearings + heading filter on a
-                             drift-corrected spot model; return: the daemon itself (its engine
-                             in process, stepped frame by frame) with the daemon's defaults,
-                             or with the configuration --config gives
+                             drift-corrected spot model; return: the daemon with its
+                             defaults (preset "best")
+                      return runs every method through the daemon itself: its engine in
+                      process, stepped frame by frame, with the method's preset
                       warp   heading experiments: min-warping, a bearing that lets near
                              sectors move more than far ones after a step away from
                              the spot (core/parallax_bearing.h)
-  --config FILE       return, best: a panolocd configuration file (deploy/panolocd.conf's
-                      syntax) applied on top of the daemon's defaults
+  --config FILE       return: a panolocd configuration file (deploy/panolocd.conf's
+                      syntax) applied on top of each method's preset
   --look-around DEG   heading experiments: the head pans to +-DEG at each position before the
                       front-facing frames (default 90; 0: front-facing frames only)
   --axial-window N    heading experiments, best: the heading is fitted over the last N frames
@@ -245,6 +249,9 @@ int main(int argc, char** argv) {
   }
   ExperimentConfig config;
   bool plot = true;
+  // Engine options set by --config and single-field flags, applied in their order on top of
+  // each method's preset.
+  std::vector<std::function<void(panoloc::daemon::EngineOptions*)>> overrides;
   for (int i = 2; i < argc; ++i) {
     const std::string a = argv[i];
     auto value = [&]() -> std::string {
@@ -286,23 +293,31 @@ int main(int argc, char** argv) {
       config.trials = static_cast<int>(ParseDouble(a, value()));
     } else if (a == "--config") {
       config.engine_config = value();
-      panoloc::daemon::DaemonSettings settings;
-      settings.engine = config.engine;
-      if (std::string e = panoloc::daemon::LoadConfigFile(config.engine_config, &settings);
-          !e.empty()) {
-        Die(e);
-      }
-      config.engine = settings.engine;
+      const std::string path = config.engine_config;
+      overrides.push_back([path](panoloc::daemon::EngineOptions* e) {
+        panoloc::daemon::DaemonSettings settings;
+        settings.engine = *e;
+        if (std::string err = panoloc::daemon::LoadConfigFile(path, &settings); !err.empty()) {
+          Die(err);
+        }
+        *e = settings.engine;
+      });
     } else if (a == "--no-parallax-scale") {
-      config.engine.localization.mcl.parallax_scale = false;
+      overrides.push_back(
+          [](panoloc::daemon::EngineOptions* e) { e->localization.mcl.parallax_scale = false; });
     } else if (a == "--no-camera-offset") {
-      config.engine.localization.mcl.camera_offset = false;
+      overrides.push_back(
+          [](panoloc::daemon::EngineOptions* e) { e->localization.mcl.camera_offset = false; });
     } else if (a == "--confidence-spread") {
       const double m = ParseDouble(a, value());
       if (!(m >= 0.0)) Die("--confidence-spread must be >= 0");
-      config.engine.localization.mcl.mcl.parallax_confidence_above_spread_m = m;
+      overrides.push_back([m](panoloc::daemon::EngineOptions* e) {
+        e->localization.mcl.mcl.parallax_confidence_above_spread_m = m;
+      });
     } else if (a == "--alpha-fast") {
-      config.engine.localization.mcl.mcl.alpha_fast = ParseDouble(a, value());
+      const double rate = ParseDouble(a, value());
+      overrides.push_back(
+          [rate](panoloc::daemon::EngineOptions* e) { e->localization.mcl.mcl.alpha_fast = rate; });
     } else if (a == "--manifest") {
       config.manifest = value();
     } else if (a == "--illumination") {
@@ -310,7 +325,9 @@ int main(int argc, char** argv) {
       const auto mode = panoloc::core::ParseIlluminationMode(v);
       if (!mode) Die("--illumination must be off, frame or running, got '" + v + "'");
       config.runner.illumination.mode = *mode;
-      config.engine.calibration.illumination = *mode;  // return through the daemon's engine
+      const auto m = *mode;  // return through the daemon's engine
+      overrides.push_back(
+          [m](panoloc::daemon::EngineOptions* e) { e->calibration.illumination = m; });
     } else if (a == "--learn-at") {
       config.learn_at.clear();
       for (const std::string& item : Split(value())) {
@@ -350,7 +367,17 @@ int main(int argc, char** argv) {
       Die("unknown option '" + a + "' (try --help)");
     }
   }
-  if (std::string e = config.engine.Validate(); !e.empty()) Die(e);
+  auto engine_options = [&](const std::string& preset) {
+    panoloc::daemon::DaemonSettings settings;
+    if (std::string e = panoloc::daemon::ApplyPreset(preset, &settings); !e.empty()) Die(e);
+    for (const auto& apply : overrides) apply(&settings.engine);
+    if (std::string e = settings.engine.Validate(); !e.empty()) Die(e);
+    return settings.engine;
+  };
+  config.engine = engine_options("best");
+  for (const std::string& m : config.methods) {
+    if (panoloc::daemon::FindPreset(m)) config.engine_by_method[m] = engine_options(m);
+  }
   try {
     panoloc::eval::CheckMethods(config.methods);
   } catch (const std::exception& e) {

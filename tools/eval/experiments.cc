@@ -21,6 +21,7 @@
 #include "core/parallax_bearing.h"
 #include "core/spot_depth.h"
 #include "core/view_target.h"
+#include "daemon/presets.h"
 #include "sim/image_io.h"
 #include "sim/kinematics.h"
 #include "sim/renderer.h"
@@ -39,9 +40,6 @@ using core::WrapRad;  // (-pi, pi]
 // trial ends.
 constexpr double kRecoveredWithinM = 0.30;
 constexpr int kRecoveredHoldFrames = 30;
-// return, method "paper": after a kidnapping the robot looks around (the head sweeps) for this
-// many frames before it walks.
-constexpr int kStartLookFrames = 60;
 
 std::shared_ptr<const sim::World> LoadWorld(const std::string& name_or_path,
                                             const std::string& fallback) {
@@ -379,6 +377,18 @@ const std::vector<std::string>& KnownMethods() {
   return known;
 }
 
+daemon::EngineOptions EngineOptionsFor(const ExperimentConfig& config, const std::string& method) {
+  if (auto it = config.engine_by_method.find(method); it != config.engine_by_method.end()) {
+    return it->second;
+  }
+  if (method == "best") return config.engine;
+  daemon::DaemonSettings settings;
+  if (std::string e = daemon::ApplyPreset(method, &settings); !e.empty()) {
+    throw std::invalid_argument(e);
+  }
+  return settings.engine;
+}
+
 void CheckMethods(const std::vector<std::string>& methods) {
   if (methods.empty()) throw std::invalid_argument("no method given");
   for (const auto& m : methods) {
@@ -600,84 +610,19 @@ json RunReturn(const ExperimentConfig& config, const ProgressFn& progress) {
   }
   out["samples"] = json::array();
   for (const std::string& method : config.methods) {
-    if (method != "paper") {
-      // A daemon configuration: the daemon's own engine, stepped in process.
-      EngineReturnSetup setup;
-      setup.method = method;
-      setup.options = config.engine;
-      setup.world = config.world.empty() ? "robocup_field" : config.world;
-      setup.seed = config.seed;
-      setup.spots = spots;
-      setup.target = {c.x, c.y};
-      setup.starts = starts;
-      setup.trial_s = trial_s;
-      setup.recovered_within_m = kRecoveredWithinM;
-      setup.recovered_hold_frames = kRecoveredHoldFrames;
-      RunReturnWithEngine(setup, progress, &out["samples"]);
-      continue;
-    }
-    RunnerOptions ro = config.runner;
-    ro.robot.seed = config.seed;
-    Runner runner(world, ro, {spots[0].x(), spots[0].y(), 0.0});
-    runner.Calibrate();
-    std::vector<core::LocalizerSpot> learned;
-    for (size_t i = 0; i < spots.size(); ++i) {
-      runner.robot().Teleport({spots[i].x(), spots[i].y(), runner.robot().true_pose().heading});
-      const LearnedSpot ls = runner.LearnSpot();
-      learned.push_back({"spot" + std::to_string(i), spots[i], 1.0,
-                         std::make_shared<core::MatchModel>(ls.model, core::AlignmentOptions{}),
-                         nullptr});
-      if (progress) {
-        std::ostringstream m;
-        m << method << ": learned spot " << i + 1 << "/4";
-        progress(m.str());
-      }
-    }
-    core::Localizer localizer(core::LocalizerOptions{}, learned);
-    // Memorise the target: stand at the centre and look around; the paper imprints the spots'
-    // confidences.
-    runner.robot().Teleport({c.x, c.y, runner.robot().true_pose().heading});
-    const double limit = config.runner.scan.head_pan_limit_deg * kDeg;
-    for (int i = 0; i < 120; ++i) {
-      runner.robot().SetHeadTarget((i / 30) % 2 ? -limit : limit, 0, 0);
-      const sim::SimFrame& f = runner.Step();
-      localizer.Update(runner.Features(f), f.odometry.heading);
-    }
-    const std::vector<double> target = localizer.multi_spot().confidences();
-    for (int t = 0; t < trials; ++t) {
-      const sim::Pose2 start{starts[t][0], starts[t][1], starts[t][2]};
-      runner.robot().Teleport(start);
-      const double t0 = runner.last().time_s;
-      int frames_since_put_down = 0;
-      const core::GotoStatus status = runner.WalkTo(
-          [&](const sim::SimFrame& f) -> std::optional<std::pair<Eigen::Vector2d, double>> {
-            // Put down, the robot first looks around before it walks.
-            const bool looking = ++frames_since_put_down <= kStartLookFrames;
-            const core::LocalizationResult lr =
-                localizer.Update(runner.Features(f), f.odometry.heading);
-            const auto disp = localizer.multi_spot().DisplacementToTarget(target);
-            if (looking || !disp || !lr.heading_rad) return std::nullopt;
-            return std::make_pair(*disp, *lr.heading_rad);
-          },
-          trial_s, nullptr, 0.0);
-      const sim::Pose2 end = runner.robot().true_pose();
-      json s;
-      s["method"] = method;
-      s["trial"] = t;
-      s["start"] = {start.x, start.y, start.heading / kDeg};
-      s["final"] = {end.x, end.y};
-      s["final_distance_m"] = std::hypot(end.x - c.x, end.y - c.y);
-      s["start_distance_m"] = std::hypot(start.x - c.x, start.y - c.y);
-      s["status"] = core::GotoStatusName(status);
-      s["seconds"] = runner.last().time_s - t0;
-      out["samples"].push_back(s);
-      if (progress) {
-        std::ostringstream m;
-        m << method << ": trial " << t + 1 << "/" << trials << " " << core::GotoStatusName(status)
-          << ", stopped " << s["final_distance_m"].get<double>() << " m from the target";
-        progress(m.str());
-      }
-    }
+    // A daemon preset: the daemon's own engine, stepped in process.
+    EngineReturnSetup setup;
+    setup.method = method;
+    setup.options = EngineOptionsFor(config, method);
+    setup.world = config.world.empty() ? "robocup_field" : config.world;
+    setup.seed = config.seed;
+    setup.spots = spots;
+    setup.target = {c.x, c.y};
+    setup.starts = starts;
+    setup.trial_s = trial_s;
+    setup.recovered_within_m = kRecoveredWithinM;
+    setup.recovered_hold_frames = kRecoveredHoldFrames;
+    RunReturnWithEngine(setup, progress, &out["samples"]);
   }
   for (const auto& m : config.methods) {
     std::vector<double> dist, xs, ys, rec;

@@ -5,6 +5,7 @@
 // docs/eval.md): {experiment, world, seed, methods, config, samples[], summary{method: {...}}}.
 
 #include <cstdint>
+#include <map>
 #include <nlohmann/json.hpp>
 #include <string>
 #include <utility>
@@ -39,9 +40,13 @@ struct ExperimentConfig {
   int trials = 50;
   double spot_distance_m = 1.0;
   double kidnap_radius_m = 1.5;
-  // return, best: the daemon's engine options, its defaults unless --config FILE (or the flags
-  // that set single fields) changed them; engine_config names the file.
+  // return: every method is a daemon preset (daemon/presets.h) run through the daemon's engine
+  // (EngineOptionsFor): engine_by_method's options for it when given (panoloc-eval puts there
+  // the defaults, the method's preset, then --config FILE and the flags that set single
+  // fields); else `engine` for "best" and the preset on the defaults for the others.
+  // engine_config names the file.
   daemon::EngineOptions engine;
+  std::map<std::string, daemon::EngineOptions> engine_by_method;
   std::string engine_config;
   // panoset (tools/eval/panoset.h)
   std::string manifest;             // empty: a synthetic set rendered from `world`
@@ -72,6 +77,10 @@ nlohmann::json RunPanoset(const ExperimentConfig& config, const ProgressFn& prog
 const std::vector<std::string>& KnownMethods();
 // Throws std::invalid_argument for an unknown method.
 void CheckMethods(const std::vector<std::string>& methods);
+
+// The daemon's engine options return runs `method` with (ExperimentConfig::engine_by_method).
+// Throws std::invalid_argument for a method that is not a daemon preset.
+daemon::EngineOptions EngineOptionsFor(const ExperimentConfig& config, const std::string& method);
 
 // The heading methods learned at one place of a world, queried at others (panoset drives it;
 // tools/eval/panoset.h). Calibrates and learns on construction, in the world's light.
