@@ -20,6 +20,7 @@
 #include "client/discover.h"
 #include "client/fingerprint.h"
 #include "client/json.h"
+#include "proto/engine_state.h"
 
 namespace panoloc::cli {
 
@@ -350,25 +351,6 @@ bool ReadFileOrSay(const std::string& path, size_t max_bytes, std::string* out,
   return true;
 }
 
-const char* StateName(proto::EngineState s) {
-  switch (s) {
-    case proto::ENGINE_STATE_IDLE:
-      return "idle";
-    case proto::ENGINE_STATE_CALIBRATING:
-      return "calibrating";
-    case proto::ENGINE_STATE_LEARNING:
-      return "learning";
-    case proto::ENGINE_STATE_LOCALIZING:
-      return "localizing";
-    case proto::ENGINE_STATE_GOING_TO_TARGET:
-      return "going-to-target";
-    case proto::ENGINE_STATE_FAULT:
-      return "fault";
-    default:
-      return "unspecified";
-  }
-}
-
 std::string FormatPose(const proto::PoseEstimate& p) {
   std::ostringstream s;
   s << std::fixed << std::setprecision(2);
@@ -420,8 +402,9 @@ std::string FormatEvent(const proto::Event& e) {
       s << "pose: " << FormatPose(e.pose().pose());
       break;
     case proto::Event::kState:
-      s << "state: " << StateName(e.state().state()) << " (was " << StateName(e.state().previous())
-        << ")" << (e.state().reason().empty() ? "" : ": " + e.state().reason());
+      s << "state: " << proto::EngineStateName(e.state().state()) << " (was "
+        << proto::EngineStateName(e.state().previous()) << ")"
+        << (e.state().reason().empty() ? "" : ": " + e.state().reason());
       break;
     case proto::Event::kGoalProgress: {
       const auto& p = e.goal_progress();
@@ -517,7 +500,8 @@ std::vector<Command> Commands() {
            std::cout << Json(s) << "\n";
            return kExitOk;
          }
-         std::cout << std::fixed << std::setprecision(2) << "state:       " << StateName(s.state())
+         std::cout << std::fixed << std::setprecision(2)
+                   << "state:       " << proto::EngineStateName(s.state())
                    << (s.state_reason().empty() ? "" : " (" + s.state_reason() + ")")
                    << "\nrobot:       " << s.robot() << (s.realtime() ? ", real time" : "")
                    << "\ncalibrated:  " << (s.calibrated() ? "yes" : "no") << " (camera gain "

@@ -8,6 +8,7 @@
 
 #include "core/bearing_refinement.h"
 #include "core/horizon.h"
+#include "proto/engine_state.h"
 #include "storage/conversions.h"
 #include "storage/records.h"
 
@@ -62,25 +63,6 @@ proto::TargetInfo ToTargetInfo(const storage::Target& target) {
   info.set_created_time_us(target.created_time_us);
   info.set_num_views(static_cast<uint32_t>(target.views.size()));
   return info;
-}
-
-const char* StateName(proto::EngineState s) {
-  switch (s) {
-    case proto::ENGINE_STATE_IDLE:
-      return "idle";
-    case proto::ENGINE_STATE_CALIBRATING:
-      return "calibrating";
-    case proto::ENGINE_STATE_LEARNING:
-      return "learning";
-    case proto::ENGINE_STATE_LOCALIZING:
-      return "localizing";
-    case proto::ENGINE_STATE_GOING_TO_TARGET:
-      return "going to target";
-    case proto::ENGINE_STATE_FAULT:
-      return "fault";
-    default:
-      return "unspecified";
-  }
 }
 
 const char* KindName(proto::GoalInfo::Kind kind) {
@@ -1590,7 +1572,7 @@ void EngineCore::DoMemorizeTarget(Command& c) {
         MakeReply(rid, proto::Status::FAILED_PRECONDITION,
                   std::string("memorize target needs the localizing state; the engine "
                               "is ") +
-                      (memorize_ ? "memorizing another target" : StateName(state_)) +
+                      (memorize_ ? "memorizing another target" : proto::EngineStateName(state_)) +
                       (state_ == proto::ENGINE_STATE_IDLE ? " (" + state_reason_ + ")" : "")));
   }
   if (!req.overwrite()) {
@@ -1666,7 +1648,8 @@ std::string BusyForSpots(proto::EngineState state, bool memorizing) {
   if (memorizing) return "busy memorizing a target";
   if (state == proto::ENGINE_STATE_LEARNING || state == proto::ENGINE_STATE_GOING_TO_TARGET ||
       state == proto::ENGINE_STATE_CALIBRATING) {
-    return std::string("busy: the engine is ") + StateName(state) + "; cancel the goal first";
+    return std::string("busy: the engine is ") + proto::EngineStateName(state) +
+           "; cancel the goal first";
   }
   return {};
 }
@@ -1806,9 +1789,9 @@ void EngineCore::DoSimTruePose(Command& c) {
 
 void EngineCore::DoClearFault(Command& c) {
   if (state_ != proto::ENGINE_STATE_FAULT) {
-    return c.reply(
-        MakeReply(c.request.id(), proto::Status::FAILED_PRECONDITION,
-                  std::string("not in fault (the engine is ") + StateName(state_) + ")"));
+    return c.reply(MakeReply(
+        c.request.id(), proto::Status::FAILED_PRECONDITION,
+        std::string("not in fault (the engine is ") + proto::EngineStateName(state_) + ")"));
   }
   fault_reason_.clear();
   UpdateRestingState();
