@@ -15,6 +15,7 @@
 #include <functional>
 #include <iomanip>
 #include <iostream>
+#include <numbers>
 #include <sstream>
 
 #include "client/discover.h"
@@ -372,6 +373,39 @@ std::string FormatPose(const proto::PoseEstimate& p) {
   return s.str();
 }
 
+// A ParticlesEvent in one line: how many, their weighted mean pose and its spread (the weights
+// renormalised over the sample; equal weights when they sum to 0).
+std::string FormatParticles(const proto::ParticlesEvent& p) {
+  std::ostringstream s;
+  s << p.particles_size() << " of " << p.total();
+  if (p.particles_size() == 0) return s.str();
+  double sum = 0.0;
+  for (const auto& q : p.particles()) sum += std::max(0.0, q.weight());
+  const bool equal = !(sum > 0.0);
+  auto weight = [&](const proto::ParticlesEvent::Particle& q) {
+    return equal ? 1.0 / p.particles_size() : std::max(0.0, q.weight()) / sum;
+  };
+  double x = 0.0, y = 0.0, c = 0.0, sn = 0.0;
+  for (const auto& q : p.particles()) {
+    const double w = weight(q);
+    x += w * q.x_m();
+    y += w * q.y_m();
+    c += w * std::cos(q.heading_deg() * std::numbers::pi / 180.0);
+    sn += w * std::sin(q.heading_deg() * std::numbers::pi / 180.0);
+  }
+  double var = 0.0;
+  for (const auto& q : p.particles()) {
+    var += weight(q) * ((q.x_m() - x) * (q.x_m() - x) + (q.y_m() - y) * (q.y_m() - y));
+  }
+  // Circular spread: sqrt(-2 ln R) of the weighted mean resultant length R.
+  const double r = std::clamp(std::hypot(c, sn), 1e-12, 1.0);
+  const double heading_std_deg = std::sqrt(-2.0 * std::log(r)) * 180.0 / std::numbers::pi;
+  s << std::fixed << std::setprecision(2) << ", weighted mean x " << x << " m, y " << y
+    << " m, heading " << FormatDeg(std::atan2(sn, c) * 180.0 / std::numbers::pi) << "; spread "
+    << std::sqrt(var) << " m, " << FormatDeg(heading_std_deg);
+  return s.str();
+}
+
 std::string FormatEvent(const proto::Event& e) {
   std::ostringstream s;
   s << std::fixed << std::setprecision(2) << "t=" << e.time_s() << " ";
@@ -419,6 +453,9 @@ std::string FormatEvent(const proto::Event& e) {
     case proto::Event::kGoalResult:
       s << "goal " << e.goal_result().goal_id() << " "
         << proto::GoalInfo::State_Name(e.goal_result().state()) << ": " << e.goal_result().reason();
+      break;
+    case proto::Event::kParticles:
+      s << "particles: " << FormatParticles(e.particles());
       break;
     default:
       s << "(unknown event)";
@@ -783,16 +820,20 @@ std::vector<Command> Commands() {
       {"watch",
        "[--json] [--count N] [--topics LIST]",
        "Print live events: bearing (refined +- sigma), SNR and confidence per spot, the pose "
-       "with the filtered heading, state "
-       "changes and goals. LIST is a comma-separated subset of "
-       "bearing,pose,state,goals (default all). --json: one JSON document per event and line. "
-       "Ctrl-C stops.",
+       "with the filtered heading, state changes, goals, and Monte Carlo localization's "
+       "particles (a sample of at most 200 after every 5th pose while the position method is "
+       "mcl: how many, their weighted mean pose and its spread). LIST is a comma-separated "
+       "subset of bearing,pose,state,goals,particles (default all). --json: one JSON document "
+       "per event and line, numbers as numbers (a particles event lists every sampled "
+       "particle). --count N stops after N events. Ctrl-C stops; so does the global --timeout "
+       "SECONDS: exit 0, or 6 when --count N events did not come within it.",
        {{"json", 0}, {"count", 1}, {"topics", 1}},
        0,
        0,
-       [](client::Client* c, const Args& a, const GlobalOptions&) {
+       [](client::Client* c, const Args& a, const GlobalOptions& g) {
          std::vector<proto::SubscribeRequest::Topic> topics;
-         std::string list = a.has("topics") ? a.values("topics")[0] : "bearing,pose,state,goals";
+         std::string list =
+             a.has("topics") ? a.values("topics")[0] : "bearing,pose,state,goals,particles";
          std::stringstream ss(list);
          for (std::string t; std::getline(ss, t, ',');) {
            if (t == "bearing")
@@ -803,14 +844,25 @@ std::vector<Command> Commands() {
              topics.push_back(proto::SubscribeRequest::STATE);
            else if (t == "goals")
              topics.push_back(proto::SubscribeRequest::GOALS);
+           else if (t == "particles")
+             topics.push_back(proto::SubscribeRequest::PARTICLES);
            else
-             throw UsageError{"unknown topic '" + t + "'"};
+             throw UsageError{"unknown topic '" + t +
+                              "' (topics: bearing, pose, state, goals, particles)"};
          }
          const uint64_t count = a.has("count") ? ParseUint(a.values("count")[0], "N") : 0;
          auto s = c->Subscribe(topics);
          if (!s.ok()) return Refused("watch", s);
+         const auto deadline = std::chrono::steady_clock::now() +
+                               std::chrono::milliseconds(static_cast<int64_t>(g.timeout_s * 1000));
          uint64_t n = 0;
          while (!g_interrupted && (count == 0 || n < count)) {
+           if (g.timeout_given && std::chrono::steady_clock::now() >= deadline) {
+             if (count == 0) return kExitOk;
+             std::cerr << "panoloc: watch: " << n << " of " << count << " events within "
+                       << g.timeout_s << " s (--timeout)\n";
+             return kExitTimeout;
+           }
            proto::Event e;
            if (!c->NextEvent(&e, 250ms)) {
              if (!c->connected()) {
@@ -952,7 +1004,8 @@ const char* kMainUsage =
     "                       $PANOLOC_FINGERPRINT, else, for a daemon beyond loopback, the\n"
     "                       certificate in the data directory when readable)\n"
     "  --insecure           plain TCP to a daemon beyond loopback started with --insecure\n"
-    "  --timeout SECONDS    how long to wait for a goal (default 3600)\n"
+    "  --timeout SECONDS    how long to wait for a goal (default 3600); for watch, how long\n"
+    "                       to watch (default: until Ctrl-C or --count)\n"
     "  --help               this help; `panoloc COMMAND --help` for a command's\n"
     "\n"
     "Commands:\n";
@@ -965,7 +1018,8 @@ const char* kExitCodes =
     "  3  the daemon refused the request\n"
     "  4  the goal was aborted (demo: verdict FAILURE)\n"
     "  5  the goal was canceled\n"
-    "  6  timed out: --timeout ran out waiting for a goal, or no reply in time\n"
+    "  6  timed out: --timeout ran out waiting for a goal or for watch's --count events, or\n"
+    "     no reply in time\n"
     "  7  --instance names an earlier daemon run: the daemon restarted\n";
 
 void PrintMainUsage(std::ostream& out, const std::vector<Command>& cmds) {
@@ -1028,6 +1082,7 @@ int main(int argc, char** argv) {
           g.fingerprint = v;
         } else {
           g.timeout_s = ParseDouble(v, "--timeout");
+          g.timeout_given = true;
         }
         continue;
       }

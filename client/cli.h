@@ -32,10 +32,11 @@ int ExitCodeForGoal(proto::GoalInfo::State state);
 struct GlobalOptions {
   std::string host = "127.0.0.1";
   uint16_t port = client::kDefaultPort;
-  std::string token;          // empty: client::DefaultToken()
-  std::string fingerprint;    // empty: client::DefaultFingerprint()
-  bool insecure = false;      // plain TCP beyond loopback
-  double timeout_s = 3600.0;  // waiting for a goal
+  std::string token;           // empty: client::DefaultToken()
+  std::string fingerprint;     // empty: client::DefaultFingerprint()
+  bool insecure = false;       // plain TCP beyond loopback
+  double timeout_s = 3600.0;   // waiting for a goal
+  bool timeout_given = false;  // --timeout was on the command line (watch then stops after it)
 };
 
 // Thrown for a bad command line; main prints it with the command's usage and exits 1.

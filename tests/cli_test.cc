@@ -9,6 +9,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -285,6 +286,89 @@ TEST_F(CliTest, ExitCodesWithoutADaemon) {
   for (const char* code : {"  3  ", "  4  ", "  5  ", "  6  ", "  7  "}) {
     EXPECT_NE(help.out.find(code), std::string::npos) << help.out;
   }
+}
+
+// Monte Carlo localization's particles in `watch`: a daemon of its own with position method
+// "mcl" learns two spots, then `watch --topics particles --json --count 3` prints three
+// ParticlesEvents as JSON (numbers as numbers) and the human form one summary line each. The
+// global --timeout bounds the wait for them (exit 6 when they do not come).
+constexpr const char* kMclConfig = R"(
+calibration { sweep_frames: 60 body_turn_rate_deg_s: 90 em_max_iterations: 40 }
+learning { min_views_per_sector: 3 body_turn_rate_deg_s: 60 self_check_frames: 15 drift_correction: false }
+localization { position_method: "mcl" memorize_frames: 30 }
+)";
+
+TEST_F(CliTest, WatchPrintsTheParticles) {
+  const std::string dir = *dir_ + "/mcl";
+  fs::create_directories(dir);
+  std::ofstream(dir + "/mcl.conf") << kMclConfig;
+  std::unique_ptr<DaemonProcess> mcl;
+  auto s = DaemonProcess::Start(PANOLOCD_PATH,
+                                {"--data-dir", dir, "--listen", "127.0.0.1:0", "--robot",
+                                 "sim:tiny", "--config", dir + "/mcl.conf"},
+                                30s, &mcl, /*quiet=*/true, dir + "/panolocd.log");
+  ASSERT_TRUE(s.ok()) << s.ToString();
+  const std::string connect = "--connect " + mcl->host() + ":" + std::to_string(mcl->port());
+  auto cli = [&](const std::string& args) { return Cli(connect + " " + args, false); };
+
+  // No spots, no particles: --timeout ends the wait for them (exit 6).
+  CliRun r = cli("--timeout 1 watch --topics particles --count 1");
+  EXPECT_EXIT_CODE(r, kTimeout);
+  EXPECT_NE(r.err.find("0 of 1 events"), std::string::npos) << r.err;
+
+  ASSERT_EQ(cli("calibrate").exit_code, kOk);
+  EXPECT_EXIT_CODE(cli("sim teleport 0.7 1.0 0"), kOk);
+  EXPECT_EXIT_CODE(cli("learn-spot west --at -0.3 0"), kOk);
+  EXPECT_EXIT_CODE(cli("sim teleport 1.3 1.0 0"), kOk);
+  EXPECT_EXIT_CODE(cli("learn-spot east --at 0.3 0"), kOk);
+  r = cli("status --json");
+  EXPECT_EQ(r.Json()["position_method"], "mcl");
+
+  r = cli("--timeout 120 watch --topics particles --json --count 3");
+  ASSERT_EQ(r.exit_code, kOk) << r.err;
+  std::istringstream lines(r.out);
+  int events = 0;
+  for (std::string line; std::getline(lines, line);) {
+    const json e = json::parse(line);
+    ++events;
+    EXPECT_TRUE(e["sequence"].is_number_unsigned()) << line;
+    EXPECT_TRUE(e["time_s"].is_number()) << line;
+    ASSERT_TRUE(e.contains("particles")) << line;
+    const json& p = e["particles"];
+    ASSERT_TRUE(p["total"].is_number_unsigned()) << line;
+    ASSERT_TRUE(p["particles"].is_array()) << line;
+    const size_t n = p["particles"].size();
+    EXPECT_GT(n, 0u);
+    EXPECT_LE(n, 200u);
+    EXPECT_LE(n, p["total"].get<size_t>());
+    double weights = 0.0;
+    for (const json& q : p["particles"]) {
+      ASSERT_TRUE(q["x_m"].is_number() && q["y_m"].is_number() && q["heading_deg"].is_number() &&
+                  q["weight"].is_number())
+          << q.dump();
+      EXPECT_GE(q["weight"].get<double>(), 0.0);
+      EXPECT_LE(std::abs(q["heading_deg"].get<double>()), 180.0);
+      weights += q["weight"].get<double>();
+    }
+    EXPECT_LE(weights, 1.0 + 1e-9);  // a sample of a set whose weights sum to 1
+  }
+  EXPECT_EQ(events, 3);
+
+  // The human form: one line per event, the sample's size of the whole set's, the weighted mean
+  // and the spread.
+  r = cli("--timeout 120 watch --topics particles --count 2");
+  ASSERT_EQ(r.exit_code, kOk) << r.err;
+  std::istringstream human(r.out);
+  int summaries = 0;
+  for (std::string line; std::getline(human, line); ++summaries) {
+    EXPECT_NE(line.find(" particles: "), std::string::npos) << line;
+    EXPECT_NE(line.find(" of "), std::string::npos) << line;
+    EXPECT_NE(line.find("weighted mean x "), std::string::npos) << line;
+    EXPECT_NE(line.find("spread "), std::string::npos) << line;
+  }
+  EXPECT_EQ(summaries, 2);
+
+  EXPECT_EXIT_CODE(cli("watch --topics bogus"), kUsage);
 }
 
 // A layout that does not fit the room: FAILURE with the reason, exit 4.
