@@ -66,4 +66,39 @@ UnseenTurnVerdict UnseenTurnCheck::Decide(const UnseenTurnOptions& options) cons
   return v;
 }
 
+std::string ScanPlaceOptions::Validate() const {
+  std::ostringstream err;
+  if (!(min_distance_m > 0.0 && std::isfinite(min_distance_m))) {
+    err << "place_check_min_distance_m must be > 0, got " << min_distance_m;
+  } else if (!(min_agreement > 0.0 && min_agreement <= 1.0)) {
+    err << "place_check_min_agreement must be in (0, 1], got " << min_agreement;
+  }
+  return err.str();
+}
+
+void ScanPlaceCheck::Add(size_t spot, const AlignmentResult& alignment,
+                         const UnseenTurnOptions& turn) {
+  if (spot < checks_.size()) checks_[spot].Add(alignment, turn);
+}
+
+ScanPlaceVerdict ScanPlaceCheck::Decide(const UnseenTurnOptions& turn,
+                                        const ScanPlaceOptions& place) const {
+  ScanPlaceVerdict strongest, contradiction;
+  double strongest_fraction = -1.0, contradiction_fraction = -1.0;
+  for (size_t j = 0; j < checks_.size(); ++j) {
+    const UnseenTurnVerdict v = checks_[j].Decide(turn);
+    if (v.votes < turn.min_votes) continue;
+    const double fraction = static_cast<double>(v.agree_with_odometry) / v.votes;
+    const ScanPlaceVerdict here{static_cast<int>(j), v.votes, v.agree_with_odometry,
+                                distances_m_[j], false};
+    if (fraction > strongest_fraction) strongest_fraction = fraction, strongest = here;
+    if (distances_m_[j] >= place.min_distance_m && fraction >= place.min_agreement &&
+        fraction > contradiction_fraction) {
+      contradiction_fraction = fraction, contradiction = here;
+      contradiction.contradicts = true;
+    }
+  }
+  return contradiction.contradicts ? contradiction : strongest;
+}
+
 }  // namespace panoloc::core

@@ -18,6 +18,7 @@
 
 #include <array>
 #include <string>
+#include <vector>
 
 #include "core/alignment.h"
 #include "core/sector_features.h"
@@ -61,6 +62,57 @@ class UnseenTurnCheck {
  private:
   std::array<int, kNumSectors> histogram_{};  // votes per offset sector
   int votes_ = 0;
+};
+
+// The robot standing on a spot learned before while the learn places the new spot elsewhere (a
+// wrong position given, or the robot not carried where it was meant to be): the new model would
+// be that spot's place stored under another position, and every later position estimate near
+// either would be pulled towards the wrong one.
+//
+// The scan tells: seen from its own place, a spot's model agrees with every frame at rotation 0
+// (within UnseenTurnOptions::window_deg), whatever way the frame looks; seen from elsewhere, the
+// parallax of what is near shifts the frames' rotations by an amount that depends on the view
+// direction, and many fall outside that window. Measured (docs/daemon.md, "A scan that
+// contradicts its position"): on the spot, 100 % of the votes agree with rotation 0; 1-2 m
+// away, legitimately, at most 81 % (living room, 1 m). Nearer a spot the parallax can be small
+// (95 % agreed at 0.7 m in the living room), so only spots at least min_distance_m from the
+// new position count.
+struct ScanPlaceOptions {
+  // Spots learned before nearer the new spot's position than this are not checked, metres, > 0.
+  double min_distance_m = 1.0;
+  // A spot whose votes agree with rotation 0 in at least this fraction is where the robot
+  // stands, (0, 1].
+  double min_agreement = 0.95;
+  std::string Validate() const;
+};
+
+struct ScanPlaceVerdict {
+  // The spot (index as given to ScanPlaceCheck) the scan stands on, when it contradicts the
+  // position; else the spot whose votes agree with rotation 0 in the largest fraction, at any
+  // distance; -1 when no spot has min_votes votes.
+  int spot = -1;
+  int votes = 0;                // its frame matches counted
+  int agree_with_odometry = 0;  // its votes within window_deg of 0
+  double distance_m = 0.0;      // its distance from the new spot's position
+  bool contradicts = false;
+};
+
+// One UnseenTurnCheck per spot learned before, with each spot's distance from the new spot's
+// position.
+class ScanPlaceCheck {
+ public:
+  ScanPlaceCheck() = default;
+  explicit ScanPlaceCheck(std::vector<double> distances_m)
+      : distances_m_(std::move(distances_m)), checks_(distances_m_.size()) {}
+  // One frame's alignment against spot `spot` (ignored out of range).
+  void Add(size_t spot, const AlignmentResult& alignment, const UnseenTurnOptions& turn);
+  // A contradiction: the spot min_distance_m or farther (with min_votes votes or more) with the
+  // largest fraction of votes at rotation 0, when that fraction reaches min_agreement.
+  ScanPlaceVerdict Decide(const UnseenTurnOptions& turn, const ScanPlaceOptions& place) const;
+
+ private:
+  std::vector<double> distances_m_;
+  std::vector<UnseenTurnCheck> checks_;
 };
 
 }  // namespace panoloc::core

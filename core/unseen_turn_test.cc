@@ -140,5 +140,65 @@ TEST(UnseenTurnTest, FramesOfATurnedRobotFindTheTurn) {
   }
 }
 
+// Spot 0 seen as from its own place (every vote within a sector of 0), spot 1 from elsewhere
+// (half the votes spread by parallax), both `distance_m` from the new spot's position.
+ScanPlaceCheck Place(double distance_m, int votes = 200) {
+  const UnseenTurnOptions o;
+  ScanPlaceCheck check({distance_m, distance_m});
+  std::mt19937 rng(3);
+  std::uniform_int_distribution<int> on_spot(-1, 1), parallax(-10, 10);
+  for (int i = 0; i < votes; ++i) {
+    check.Add(0, Vote(on_spot(rng)), o);
+    check.Add(1, Vote(i % 2 ? on_spot(rng) : parallax(rng) + (parallax(rng) < 0 ? -8 : 8)), o);
+  }
+  check.Add(2, Vote(0), o);  // no such spot: ignored
+  return check;
+}
+
+TEST(ScanPlaceTest, AScanOnAnotherSpotsPlaceContradictsAFarPosition) {
+  const ScanPlaceVerdict v = Place(1.4).Decide(UnseenTurnOptions{}, ScanPlaceOptions{});
+  ASSERT_TRUE(v.contradicts);
+  EXPECT_EQ(v.spot, 0);
+  EXPECT_EQ(v.votes, 200);
+  EXPECT_EQ(v.agree_with_odometry, 200);
+  EXPECT_DOUBLE_EQ(v.distance_m, 1.4);
+}
+
+TEST(ScanPlaceTest, ParallaxOrANearSpotOrTooFewVotesDoNot) {
+  const UnseenTurnOptions turn;
+  const ScanPlaceOptions place;
+  // Nearer than min_distance_m the parallax may be too small to tell; the verdict still names the
+  // spot whose votes agree most.
+  const ScanPlaceVerdict near = Place(0.9).Decide(turn, place);
+  EXPECT_FALSE(near.contradicts);
+  EXPECT_EQ(near.spot, 0);
+  EXPECT_EQ(near.agree_with_odometry, 200);
+  // Fewer votes than min_votes decide nothing.
+  const ScanPlaceVerdict few = Place(1.4, turn.min_votes - 1).Decide(turn, place);
+  EXPECT_FALSE(few.contradicts);
+  EXPECT_EQ(few.spot, -1);
+  // Only spot 1 (its votes spread by parallax) checked: no contradiction.
+  ScanPlaceOptions loose = place;
+  loose.min_agreement = 0.8;
+  ScanPlaceCheck only_parallax({0.0, 1.4});
+  std::mt19937 rng(5);
+  std::uniform_int_distribution<int> spread(-12, 12);
+  for (int i = 0; i < 200; ++i) only_parallax.Add(1, Vote(spread(rng)), turn);
+  EXPECT_FALSE(only_parallax.Decide(turn, loose).contradicts);
+  EXPECT_TRUE(only_parallax.Decide(turn, ScanPlaceOptions{1.0, 0.1}).contradicts);
+  // Votes below the SNR floor are not counted.
+  ScanPlaceCheck weak({1.4});
+  for (int i = 0; i < 200; ++i) weak.Add(0, Vote(0, 1.0), turn);
+  EXPECT_FALSE(weak.Decide(turn, place).contradicts);
+}
+
+TEST(ScanPlaceTest, OptionsAreValidated) {
+  EXPECT_EQ(ScanPlaceOptions{}.Validate(), "");
+  EXPECT_NE(ScanPlaceOptions({0.0, 0.9}).Validate().find("place_check_min_distance_m"),
+            std::string::npos);
+  EXPECT_NE(ScanPlaceOptions({1.0, 1.5}).Validate().find("place_check_min_agreement"),
+            std::string::npos);
+}
+
 }  // namespace
 }  // namespace panoloc::core

@@ -230,6 +230,8 @@ std::string ApplyConfigText(const std::string& text, const std::string& filename
   PANOLOC_SET(l, unseen_turn_check, el.unseen_turn_check);
   PANOLOC_SET(l, reference_min_updates, el.reference_min_updates);
   PANOLOC_SET(l, reference_max_std_deg, el.reference_max_std_deg);
+  PANOLOC_SET(l, place_check_min_distance_m, el.place_check.min_distance_m);
+  PANOLOC_SET(l, place_check_min_agreement, el.place_check.min_agreement);
 
   const auto& z = config.localization();
   auto& ez = s->engine.localization;

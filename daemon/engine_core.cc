@@ -86,6 +86,25 @@ std::string Fixed(double v, int digits = 2) {
   return s.str();
 }
 
+// Why a learning scan at `position` contradicts that position (empty when it does not): it sees
+// a spot learned before as from that spot's own place.
+std::string ScanPlaceContradiction(const core::ScanPlaceVerdict& v,
+                                   const std::vector<core::LocalizerSpot>& before,
+                                   const Eigen::Vector2d& position) {
+  if (!v.contradicts || v.spot >= static_cast<int>(before.size())) return {};
+  const core::LocalizerSpot& spot = before[v.spot];
+  const std::string at = "(" + Fixed(position.x()) + ", " + Fixed(position.y()) + ")";
+  const std::string there = "(" + Fixed(spot.position.x()) + ", " + Fixed(spot.position.y()) + ")";
+  const std::string d = Fixed(v.distance_m);
+  return "the scan contradicts the position " + at + ": " + std::to_string(v.agree_with_odometry) +
+         " of " + std::to_string(v.votes) + " frame matches with spot '" + spot.name + "', " + d +
+         " m from there, agree with its model at rotation 0, as they do on that spot's own place " +
+         "(" + d + " m away the parallax would shift many of them): the robot stands at or near '" +
+         spot.name + "' " + there + ". Nothing stored. Carry the robot to " + at +
+         ", or give the position it stands at with --at, and learn again "
+         "(learning.place_check_min_agreement)";
+}
+
 }  // namespace
 
 // ---------------------------------------------------------------------------------------------
@@ -113,6 +132,7 @@ std::string EngineOptions::Validate() const {
   }
   if (learning.drift_buffer_bytes < 1) return "learning.drift_buffer_bytes must be >= 1";
   if (std::string e = learning.unseen_turn.Validate(); !e.empty()) return "learning." + e;
+  if (std::string e = learning.place_check.Validate(); !e.empty()) return "learning." + e;
   const auto& l = localization;
   if (std::string e = l.features.Validate(); !e.empty()) return "localization." + e;
   if (std::string e = l.localizer.Validate(); !e.empty()) return "localization." + e;
@@ -189,6 +209,9 @@ struct EngineCore::Goal {
   std::vector<ScanFrameMatches> heading_frames;  // for PositionEstimator::FitHeadingAt
   std::string turn_summary;
   double turn_correction_rad = 0.0;  // the heading fit's, added to the scan's headings
+  // The scan's frames against the spots learned before: the place it was taken at.
+  core::ScanPlaceCheck place_check;
+  std::string place_summary;
   double coverage = 0.0;
   bool self_check = false;
   std::shared_ptr<const core::MatchModel> self_model;
@@ -1009,16 +1032,24 @@ void EngineCore::LearnStep(const RobotFrame& frame) {
   if (!g.self_check) {
     g.learner.Add(features, reference);
     const int index = g.scan_frame_count++;
-    if (options_.learning.unseen_turn_check && localizer_) {
+    if (localizer_) {
+      const auto& before = localizer_->spots();
+      if (index == 0) {
+        std::vector<double> distances;
+        for (const auto& spot : before) distances.push_back((spot.position - g.position).norm());
+        g.place_check = core::ScanPlaceCheck(std::move(distances));
+      }
       // Every kHeadingFitEvery-th frame also keeps its matches (with the correlation matrices)
       // for the heading fit at the spot's position.
-      const bool keep =
-          options_.localization.position_method != "multi_spot" && index % kHeadingFitEvery == 0;
+      const bool turn_check = options_.learning.unseen_turn_check;
+      const bool keep = turn_check && options_.localization.position_method != "multi_spot" &&
+                        index % kHeadingFitEvery == 0;
       ScanFrameMatches kept{reference, frame.joints, {}};
-      for (const auto& spot : localizer_->spots()) {
-        core::AlignmentResult a =
-            core::Align(features, *spot.model, options_.localization.localizer.alignment, keep);
-        g.turn_check.Add(a, options_.learning.unseen_turn);
+      for (size_t j = 0; j < before.size(); ++j) {
+        core::AlignmentResult a = core::Align(features, *before[j].model,
+                                              options_.localization.localizer.alignment, keep);
+        g.place_check.Add(j, a, options_.learning.unseen_turn);
+        if (turn_check) g.turn_check.Add(a, options_.learning.unseen_turn);
         if (keep) kept.matches.push_back(std::move(a));
       }
       if (keep) g.heading_frames.push_back(std::move(kept));
@@ -1064,6 +1095,20 @@ void EngineCore::LearnStep(const RobotFrame& frame) {
                             " s (learning.scan.max_duration_s); nothing stored");
     }
     g.self_check = true;
+    if (localizer_) {
+      const core::ScanPlaceVerdict place =
+          g.place_check.Decide(options_.learning.unseen_turn, options_.learning.place_check);
+      const auto& before = localizer_->spots();
+      if (std::string err = ScanPlaceContradiction(place, before, g.position); !err.empty()) {
+        return FinishGoal(proto::GoalInfo::ABORTED, "learning spot '" + g.name + "': " + err);
+      }
+      if (place.spot >= 0 && place.spot < static_cast<int>(before.size())) {
+        g.place_summary = ", place check: " + std::to_string(place.agree_with_odometry) + " of " +
+                          std::to_string(place.votes) + " frame matches with '" +
+                          before[place.spot].name + "' (" + Fixed(place.distance_m) +
+                          " m away) at rotation 0, the most of the spots learned before";
+      }
+    }
     if (options_.learning.unseen_turn_check && localizer_) {
       if (std::string err = CheckUnseenTurn(g); !err.empty()) {
         return FinishGoal(proto::GoalInfo::ABORTED, "learning spot '" + g.name + "': " + err);
@@ -1154,10 +1199,11 @@ void EngineCore::LearnStep(const RobotFrame& frame) {
     return FinishGoal(proto::GoalInfo::ABORTED, err);
   }
   *g.result.mutable_spot() = ToSpotInfo(spot);
-  FinishGoal(proto::GoalInfo::SUCCEEDED,
-             "learned spot '" + spot.name + "' at (" + Fixed(g.position.x()) + ", " +
-                 Fixed(g.position.y()) + ") in " + Fixed(frame.time_s - g.start_time_s, 1) +
-                 " s, self confidence " + Fixed(self, 3) + g.turn_summary + g.drift_summary);
+  FinishGoal(proto::GoalInfo::SUCCEEDED, "learned spot '" + spot.name + "' at (" +
+                                             Fixed(g.position.x()) + ", " + Fixed(g.position.y()) +
+                                             ") in " + Fixed(frame.time_s - g.start_time_s, 1) +
+                                             " s, self confidence " + Fixed(self, 3) +
+                                             g.turn_summary + g.place_summary + g.drift_summary);
 }
 
 std::string EngineCore::CheckUnseenTurn(Goal& g) {

@@ -83,6 +83,11 @@ struct EngineOptions {
     // living room and 0.5 in "tiny" between spots 0.6 m apart, where the fit was wrong.
     double unseen_turn_fit_min_lead = 1.0;
     double unseen_turn_fit_min_deg = 15.0;
+    // A scan that contradicts its position (core::ScanPlaceCheck): the scan's frames match a
+    // spot learned before, place_check.min_distance_m or farther from the new spot's position,
+    // as from that spot's own place (place_check.min_agreement of them at rotation 0): the
+    // robot stands there, not where the learn says. Refused with nothing stored.
+    core::ScanPlaceOptions place_check;
     // The first learn in a run with spots learned before builds its model in the map heading
     // localization gives, and waits until that heading has settled: the heading filter's
     // estimate after it has run for at least reference_min_updates frames since its first

@@ -375,6 +375,33 @@ TEST_F(EngineTest, ForgettingEverySpotStartsANewMap) {
   EXPECT_LT(position_of("c").norm(), 1e-9);
 }
 
+// A learn whose scan contradicts its position: the robot still stands on spot b while the learn
+// says it is 1.04 m away. Every scan frame matches b's model at rotation 0, as on b's own place,
+// so the learn is refused naming the position and the spot, nothing is stored, and the same
+// learn with the robot carried there succeeds.
+TEST_F(EngineTest, LearnWhoseScanContradictsItsPositionIsRefused) {
+  ASSERT_TRUE(StartEngine(false));
+  CalibrateAndLearnAB();  // the robot stays on b, world (1.3, 1.0), map (0.3, 0)
+  const proto::GoalInfo refused = RunGoal(Learn("c", -0.7, 0.3));
+  RecordProperty("refused", refused.reason());
+  EXPECT_EQ(refused.state(), proto::GoalInfo::ABORTED) << refused.reason();
+  for (const char* part : {"learning spot 'c': the scan contradicts the position (-0.70, 0.30)",
+                           "frame matches with spot 'b', 1.04 m from there, agree with its model "
+                           "at rotation 0",
+                           "stands at or near 'b' (0.30, 0.00)", "Nothing stored"}) {
+    EXPECT_NE(refused.reason().find(part), std::string::npos) << refused.reason();
+  }
+  EXPECT_EQ(SpotNames(), (std::vector<std::string>{"a", "b"}));
+
+  Teleport(0.3, 1.3, 0.0);  // map (-0.7, 0.3)
+  const proto::GoalInfo learned = RunGoal(Learn("c", -0.7, 0.3));
+  RecordProperty("learned", learned.reason());
+  ASSERT_EQ(learned.state(), proto::GoalInfo::SUCCEEDED) << learned.reason();
+  EXPECT_NEAR(learned.spot().x_m(), -0.7, 1e-9);
+  EXPECT_NEAR(learned.spot().y_m(), 0.3, 1e-9);
+  EXPECT_EQ(SpotNames().size(), 3u);
+}
+
 // A learn after the robot was carried and turned by 90 degrees on the way, which its odometry
 // did not see, is refused with nothing stored; carried without the turn it is learned in the
 // map's frame (its own bearing is the true heading). The first learn after the restart takes
