@@ -22,6 +22,8 @@ _TOPICS = {
     "pose": api.SubscribeRequest.POSE,
     "state": api.SubscribeRequest.STATE,
     "goals": api.SubscribeRequest.GOALS,
+    # Monte Carlo localization's particles (ParticlesEvent), with position method "mcl".
+    "particles": api.SubscribeRequest.PARTICLES,
 }
 
 _FINAL_STATES = (api.GoalInfo.SUCCEEDED, api.GoalInfo.CANCELED, api.GoalInfo.ABORTED)
@@ -509,7 +511,8 @@ class Client:
         self._call(req, "clear_fault")
 
     def subscribe(self, topics):
-        """Replaces this session's subscriptions: names from bearing, pose, state, goals."""
+        """Replaces this session's subscriptions: names from bearing, pose, state, goals,
+        particles."""
         req = api.Request()
         req.subscribe.SetInParent()  # an empty list unsubscribes
         for t in topics:

@@ -111,6 +111,9 @@ class PythonClientTest(unittest.TestCase):
             if {"bearing", "pose"} <= kinds:
                 break
         self.assertLessEqual({"bearing", "pose"}, kinds)
+        c.subscribe(["particles"])  # accepted (none come with "multi_spot")
+        with self.assertRaises(ValueError):
+            c.subscribe(["particle"])
         c.subscribe([])
 
         # A target between the spots; kidnap the robot a little and walk back.
