@@ -77,7 +77,7 @@ if(TARGET config_test)
 endif()
 
 panoloc_test(position_estimator_test LIBS panoloc_daemon panoloc_core_testing)
-panoloc_test(engine_test LIBS panoloc_daemon)
+panoloc_test(engine_test LIBS panoloc_daemon TIMEOUT 600)  # 171 s alone on 2 cores
 panoloc_test(link_robot_test LIBS panoloc_daemon TIMEOUT 60)
 panoloc_test(systemd_notify_test LIBS panoloc_daemon)
 if(TARGET systemd_notify_test)  # it also runs the real panolocd
