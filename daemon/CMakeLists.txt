@@ -79,6 +79,14 @@ endif()
 
 panoloc_test(position_estimator_test LIBS panoloc_daemon panoloc_core_testing)
 panoloc_test(engine_test LIBS panoloc_daemon TIMEOUT 600)  # 171 s alone on 2 cores
+if(TARGET engine_test)
+  # The go-to demos are a second ctest entry, so that ctest -j runs them beside the rest.
+  get_test_property(engine_test TIMEOUT engine_test_timeout)
+  set_tests_properties(engine_test PROPERTIES ENVIRONMENT "GTEST_FILTER=-EngineGotoTest.*")
+  add_test(NAME engine_goto_test COMMAND engine_test)
+  set_tests_properties(engine_goto_test PROPERTIES ENVIRONMENT "GTEST_FILTER=EngineGotoTest.*"
+                       TIMEOUT ${engine_test_timeout})
+endif()
 panoloc_test(link_robot_test LIBS panoloc_daemon TIMEOUT 60)
 panoloc_test(systemd_notify_test LIBS panoloc_daemon)
 if(TARGET systemd_notify_test)  # it also runs the real panolocd
