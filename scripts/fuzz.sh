@@ -13,7 +13,8 @@ seconds=${1:-3600}
 shift || true
 targets=("$@")
 if [ ${#targets[@]} -eq 0 ]; then
-  targets=(frame_fuzzer spot_file_fuzzer config_fuzzer world_fuzzer)
+  targets=(frame_fuzzer spot_file_fuzzer config_fuzzer world_fuzzer link_fuzzer image_fuzzer
+           manifest_fuzzer)
 fi
 launcher=()
 if command -v ccache >/dev/null; then launcher=(-DCMAKE_CXX_COMPILER_LAUNCHER=ccache); fi
@@ -22,7 +23,7 @@ cmake -S . -B build-fuzz -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
   -DCMAKE_CXX_FLAGS="-fsanitize=fuzzer-no-link,address,undefined -fno-sanitize-recover=undefined" \
   -DCMAKE_EXE_LINKER_FLAGS="-fsanitize=address,undefined" \
   -DPANOLOC_BUILD_BENCHMARKS=OFF -DPANOLOC_BUILD_TESTS=OFF \
-  -DPANOLOC_MODULES="core;proto;storage;sim;daemon;fuzz"
+  -DPANOLOC_MODULES="core;proto;storage;sim;daemon;tools;fuzz"
 cmake --build build-fuzz -j"$(nproc)" --target "${targets[@]}"
 work=build-fuzz/fuzz-work
 mkdir -p "$work"

@@ -35,6 +35,11 @@ panoloc_test(renderer_test LIBS panoloc_sim)
 panoloc_test(fake_robot_test LIBS panoloc_sim)
 panoloc_test(panorama_test LIBS panoloc_sim PNG::PNG)
 panoloc_test(builtin_worlds_test LIBS panoloc_sim)
+panoloc_test(image_io_test LIBS panoloc_sim)
+if(TARGET image_io_test)
+  target_compile_definitions(image_io_test PRIVATE
+                             PANOLOC_FUZZ_CORPUS_DIR="${PROJECT_SOURCE_DIR}/fuzz/corpus")
+endif()
 
 if(PANOLOC_BUILD_BENCHMARKS)
   add_executable(panoloc_sim_benchmark render_benchmark.cc)

@@ -1,12 +1,18 @@
 add_executable(panorama_demo panorama_demo.cc)
 target_link_libraries(panorama_demo PRIVATE panoloc_core panoloc_core_testing)
 
+# The panorama manifest's parser alone (text in, rows out), for panoset and its fuzz target.
+if(TARGET panoloc_sim)
+  add_library(panoloc_panorama_manifest STATIC eval/panorama_manifest.cc)
+  target_link_libraries(panoloc_panorama_manifest PUBLIC panoloc_sim)
+endif()
+
 if(TARGET panoloc_sim AND TARGET panoloc_daemon)
   find_package(nlohmann_json 3 REQUIRED)
   add_library(panoloc_eval_lib STATIC eval/runner.cc eval/experiments.cc eval/panoset.cc
               eval/engine_return.cc)
   target_link_libraries(panoloc_eval_lib PUBLIC panoloc_core panoloc_sim panoloc_daemon
-                        nlohmann_json::nlohmann_json)
+                        panoloc_panorama_manifest nlohmann_json::nlohmann_json)
   add_executable(panoloc-eval panoloc_eval.cc)
   target_link_libraries(panoloc-eval PRIVATE panoloc_eval_lib)
   # The plotting script sits next to the binary.

@@ -12,59 +12,18 @@
 
 #include "core/alignment.h"
 #include "sim/image_io.h"
+#include "tools/eval/panorama_manifest.h"
 
 namespace panoloc::eval {
 namespace {
 
 using nlohmann::json;
 constexpr double kDeg = std::numbers::pi / 180.0;
-constexpr double kMaxPositionM = 1e4;
-constexpr double kMaxYawDeg = 720.0;
+// A manifest lists a few hundred photos at most; reading stops there (e.g. for /dev/zero).
+constexpr size_t kMaxManifestBytes = size_t{16} << 20;
 constexpr int kMinWidth = 64, kMinHeight = 32;
 
 std::string Where(const std::string& path, int line) { return path + ":" + std::to_string(line); }
-
-// Splits one CSV line into fields (RFC 4180: a field in double quotes may hold commas, and ""
-// inside it is one quote). Returns false with a message on an unterminated quote.
-bool SplitCsv(const std::string& line, std::vector<std::string>* cells, std::string* error) {
-  cells->clear();
-  std::string cell;
-  bool quoted = false, was_quoted = false;
-  for (size_t i = 0; i < line.size(); ++i) {
-    const char c = line[i];
-    if (quoted) {
-      if (c == '"' && i + 1 < line.size() && line[i + 1] == '"') {
-        cell += '"';
-        ++i;
-      } else if (c == '"') {
-        quoted = false;
-      } else {
-        cell += c;
-      }
-    } else if (c == '"' && std::all_of(cell.begin(), cell.end(),
-                                       [](char x) { return x == ' ' || x == '\t'; })) {
-      cell.clear();
-      quoted = was_quoted = true;
-    } else if (c == ',') {
-      cells->push_back(was_quoted ? cell : std::string(cell));
-      cell.clear();
-      was_quoted = false;
-    } else {
-      cell += c;
-    }
-  }
-  if (quoted) {
-    *error = "a quoted field has no closing quote";
-    return false;
-  }
-  cells->push_back(cell);
-  for (std::string& s : *cells) {
-    const auto b = s.find_first_not_of(" \t\r");
-    const auto e = s.find_last_not_of(" \t\r");
-    s = b == std::string::npos ? "" : s.substr(b, e - b + 1);
-  }
-  return true;
-}
 
 bool ParseNumber(const std::string& s, double* out) {
   if (s.empty()) return false;
@@ -224,80 +183,42 @@ std::shared_ptr<const sim::World> LoadPanoramaManifest(const std::string& path,
                                                        double vertical_fov_deg) {
   std::ifstream in(path, std::ios::binary);
   if (!in) throw sim::WorldError(path + ": cannot open the panorama manifest");
+  std::string text;
+  char buf[1 << 16];
+  while (in.read(buf, sizeof(buf)) || in.gcount() > 0) {
+    text.append(buf, static_cast<size_t>(in.gcount()));
+    if (text.size() > kMaxManifestBytes) {
+      throw sim::WorldError(path + ": larger than " + std::to_string(kMaxManifestBytes >> 20) +
+                            " MiB, too large for a panorama manifest");
+    }
+  }
+  ParsedManifest parsed = ParsePanoramaManifest(text, path);
   auto world = std::make_shared<sim::World>();
   world->kind = sim::World::Kind::kPanorama;
   world->name = std::filesystem::path(path).stem().string();
   const std::filesystem::path dir = std::filesystem::path(path).parent_path();
-  std::vector<std::string> errors;
-  std::string line;
-  int number = 0;
-  bool header = false;
-  while (std::getline(in, line)) {
-    ++number;
-    if (number == 1 && line.rfind("\xEF\xBB\xBF", 0) == 0) line = line.substr(3);
-    if (!line.empty() && line.back() == '\r') line.pop_back();
-    const auto first = line.find_first_not_of(" \t");
-    if (first == std::string::npos || line[first] == '#') continue;
-    const std::string where = Where(path, number) + ": ";
-    std::vector<std::string> cells;
+  // Row errors and image errors, in the order of the manifest's lines.
+  std::vector<std::pair<int, std::string>> errors = std::move(parsed.errors);
+  for (const ManifestRow& row : parsed.rows) {
+    const std::string where = Where(path, row.line) + ": ";
+    auto fail = [&](const std::string& message) { errors.emplace_back(row.line, message); };
     std::string err;
-    if (!SplitCsv(line, &cells, &err)) {
-      errors.push_back(where + err);
-      continue;
-    }
-    if (!header) {
-      header = true;
-      if (cells != std::vector<std::string>{"image", "x_m", "y_m", "yaw_deg"}) {
-        throw sim::WorldError(where + "the header must be \"image,x_m,y_m,yaw_deg\", got \"" +
-                              line + "\"");
-      }
-      continue;
-    }
-    if (cells.size() != 4) {
-      errors.push_back(where + "expected 4 columns (image,x_m,y_m,yaw_deg), got " +
-                       std::to_string(cells.size()));
-      continue;
-    }
-    sim::PanoramaCapture cap;
-    double v[3];
-    static const char* kNames[] = {"x_m", "y_m", "yaw_deg"};
-    bool ok = true;
-    for (int k = 0; k < 3; ++k) {
-      const double limit = k < 2 ? kMaxPositionM : kMaxYawDeg;
-      if (!ParseNumber(cells[k + 1], &v[k]) || !std::isfinite(v[k])) {
-        errors.push_back(where + kNames[k] + ": not a number: \"" + cells[k + 1] + "\"");
-        ok = false;
-      } else if (std::abs(v[k]) > limit) {
-        std::ostringstream m;
-        m << where << kNames[k] << ": " << cells[k + 1] << " is out of range (at most " << limit
-          << (k < 2 ? " m" : " degrees") << " either way)";
-        errors.push_back(m.str());
-        ok = false;
-      }
-    }
-    if (cells[0].empty()) {
-      errors.push_back(where + "image: empty");
-      ok = false;
-    }
-    if (!ok) continue;
-    const std::filesystem::path image_path = std::filesystem::path(cells[0]).is_absolute()
-                                                 ? std::filesystem::path(cells[0])
-                                                 : dir / cells[0];
+    const std::filesystem::path image_path = std::filesystem::path(row.image).is_absolute()
+                                                 ? std::filesystem::path(row.image)
+                                                 : dir / row.image;
     auto image = std::make_shared<sim::RgbImage>();
     if (!sim::LoadImageFile(image_path.string(), image.get(), &err)) {
-      errors.push_back(where + "image: cannot load " + image_path.string() + ": " + err);
+      fail(where + "image: cannot load " + image_path.string() + ": " + err);
       continue;
     }
     if (IsJpeg(image_path.string()) && !JpegIsComplete(image_path.string())) {
-      errors.push_back(where + "image: " + image_path.string() +
-                       " is truncated (no end-of-image marker)");
+      fail(where + "image: " + image_path.string() + " is truncated (no end-of-image marker)");
       continue;
     }
     if (image->width < kMinWidth || image->height < kMinHeight) {
-      errors.push_back(where + "image: " + image_path.string() + " is " +
-                       std::to_string(image->width) + " x " + std::to_string(image->height) +
-                       ", smaller than " + std::to_string(kMinWidth) + " x " +
-                       std::to_string(kMinHeight));
+      fail(where + "image: " + image_path.string() + " is " + std::to_string(image->width) + " x " +
+           std::to_string(image->height) + ", smaller than " + std::to_string(kMinWidth) + " x " +
+           std::to_string(kMinHeight));
       continue;
     }
     // The renderer spans 360 degrees across and 360 * height / width degrees top to bottom
@@ -311,7 +232,7 @@ std::shared_ptr<const sim::World> LoadPanoramaManifest(const std::string& path,
         m << "; give its vertical field of view (--vertical-fov; with square pixels it would "
              "be "
           << implied_fov << " degrees)";
-        errors.push_back(m.str());
+        fail(m.str());
         continue;
       }
       if (std::abs(vertical_fov_deg - implied_fov) > 1.0 || implied_fov > 180.0) {
@@ -319,21 +240,26 @@ std::shared_ptr<const sim::World> LoadPanoramaManifest(const std::string& path,
           << vertical_fov_deg
           << " given (only equirectangular images with square pixels, at "
              "most 180 degrees, are supported)";
-        errors.push_back(m.str());
+        fail(m.str());
         continue;
       }
     }
+    sim::PanoramaCapture cap;
     cap.image_path = image_path.string();
-    cap.x_m = v[0];
-    cap.y_m = v[1];
-    cap.yaw_rad = v[2] * kDeg;
+    cap.x_m = row.x_m;
+    cap.y_m = row.y_m;
+    cap.yaw_rad = row.yaw_deg * kDeg;
     cap.image = std::move(image);
     world->captures.push_back(std::move(cap));
   }
-  if (!header && errors.empty()) throw sim::WorldError(path + ": empty (no header line)");
+  if (!parsed.has_header && errors.empty()) {
+    throw sim::WorldError(path + ": empty (no header line)");
+  }
   if (!errors.empty()) {
+    std::stable_sort(errors.begin(), errors.end(),
+                     [](const auto& a, const auto& b) { return a.first < b.first; });
     std::string all;
-    for (const auto& e : errors) all += (all.empty() ? "" : "\n") + e;
+    for (const auto& e : errors) all += (all.empty() ? "" : "\n") + e.second;
     throw sim::WorldError(all);
   }
   if (world->captures.empty()) throw sim::WorldError(path + ": no captures in the manifest");
