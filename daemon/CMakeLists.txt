@@ -4,6 +4,7 @@ find_package(OpenSSL 3 REQUIRED)
 
 # The network front, independent of the engine (tests drive it with a fake Service).
 add_library(panoloc_daemon_net STATIC
+  access.cc
   log.cc
   server.cc
   service.cc

@@ -42,15 +42,17 @@ constexpr int kExitStartup = 2;  // data directory, store, robot or listening fa
 
 const char* kUsage =
     "Usage: panolocd [OPTIONS]\n"
-    "       panolocd token [token|fingerprint] [--data-dir DIR]\n"
+    "       panolocd token [token|fingerprint|watch-token] [--data-dir DIR]\n"
     "\n"
     "The panoloc daemon: localizes the robot from the colour transitions of the room and serves\n"
     "the panoloc API (docs/protocol.md) over TCP.\n"
     "\n"
     "Commands:\n"
-    "  token                  print the API token and the SHA-256 fingerprint of the TLS\n"
-    "                         certificate that clients pin (both created on first use), then\n"
-    "                         exit; `token token` or `token fingerprint` prints one alone\n"
+    "  token                  print the API token, the SHA-256 fingerprint of the TLS\n"
+    "                         certificate that clients pin and the watch token (read-only\n"
+    "                         requests only), all created on first use, then exit;\n"
+    "                         `token token`, `token fingerprint` or `token watch-token`\n"
+    "                         prints one alone\n"
     "\n";
 
 int Usage(const std::string& error) {
@@ -138,14 +140,19 @@ int main(int argc, char** argv) {
   if (vm.count("command")) commands = vm["command"].as<std::vector<std::string>>();
   if (!commands.empty()) {
     if (commands[0] != "token") return Usage("unknown command '" + commands[0] + "'");
-    if (commands.size() > 2 ||
-        (commands.size() == 2 && commands[1] != "token" && commands[1] != "fingerprint")) {
-      return Usage("token takes no argument, or one of: token, fingerprint");
+    if (commands.size() > 2 || (commands.size() == 2 && commands[1] != "token" &&
+                                commands[1] != "fingerprint" && commands[1] != "watch-token")) {
+      return Usage("token takes no argument, or one of: token, fingerprint, watch-token");
     }
     ::umask(077);
     std::string error;
     const std::string token = daemon::LoadOrCreateToken(settings.data_dir, &error);
     if (token.empty()) {
+      std::cerr << "panolocd: " << error << "\n";
+      return kExitStartup;
+    }
+    const std::string watch_token = daemon::LoadOrCreateWatchToken(settings.data_dir, &error);
+    if (watch_token.empty()) {
       std::cerr << "panolocd: " << error << "\n";
       return kExitStartup;
     }
@@ -155,9 +162,13 @@ int main(int argc, char** argv) {
       return kExitStartup;
     }
     if (commands.size() == 2) {
-      std::cout << (commands[1] == "token" ? token : identity.fingerprint) << "\n";
+      std::cout << (commands[1] == "token"         ? token
+                    : commands[1] == "watch-token" ? watch_token
+                                                   : identity.fingerprint)
+                << "\n";
     } else {
-      std::cout << "token        " << token << "\nfingerprint  " << identity.fingerprint << "\n";
+      std::cout << "token        " << token << "\nfingerprint  " << identity.fingerprint
+                << "\nwatch-token  " << watch_token << "\n";
     }
     return kExitOk;
   }
@@ -237,6 +248,11 @@ int main(int argc, char** argv) {
     std::cerr << "panolocd: " << error << "\n";
     return kExitStartup;
   }
+  settings.server.watch_token = daemon::LoadOrCreateWatchToken(settings.data_dir, &error);
+  if (settings.server.watch_token.empty()) {
+    std::cerr << "panolocd: " << error << "\n";
+    return kExitStartup;
+  }
   // The TLS key and certificate, made at the first start whatever the listen address, so that
   // the fingerprint stays the same when the daemon later listens beyond loopback.
   daemon::TlsIdentity tls_identity;
@@ -287,6 +303,7 @@ int main(int argc, char** argv) {
     wo.address = settings.server.address;
     wo.port = vm["web-port"].as<uint16_t>();
     wo.token = settings.server.token;
+    wo.watch_token = settings.server.watch_token;
     wo.require_token = settings.server.require_token;
     wo.tls = settings.server.tls;
     web = std::make_unique<daemon::WebGateway>(io, wo, nullptr);

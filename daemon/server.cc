@@ -16,6 +16,8 @@
 #include <mutex>
 #include <sstream>
 
+#include "daemon/access.h"
+
 namespace panoloc::daemon {
 
 namespace asio = boost::asio;
@@ -132,6 +134,9 @@ std::string ServerOptions::Validate() const {
   if (max_wrong_tokens < 1) return "server.max_wrong_tokens must be >= 1";
   if (handshake_timeout.count() <= 0) return "server.handshake_timeout must be > 0";
   if (require_token && token.empty()) return "server.require_token is set but the token is empty";
+  if (!watch_token.empty() && watch_token == token) {
+    return "server.watch_token must differ from the token";
+  }
   return {};
 }
 
@@ -477,6 +482,10 @@ class Session : public std::enable_shared_from_this<Session> {
       HandleHello(request);
       return;
     }
+    if (std::string why = CheckAccess(access_, request); !why.empty()) {
+      SendReply(MakeReply(rid, proto::Status::PERMISSION_DENIED, why));
+      return;
+    }
     switch (request.body_case()) {
       case proto::Request::kHello:
         SendReply(MakeReply(rid, proto::Status::FAILED_PRECONDITION, "already handshaken"));
@@ -548,11 +557,16 @@ class Session : public std::enable_shared_from_this<Session> {
                   true);
         return;
       }
-      if (expected.empty() || !TokenEquals(hello.token(), expected)) {
+      const std::string& watch = server_->options_.watch_token;
+      // Both compared, in constant time, whichever matches.
+      const bool full = !expected.empty() && TokenEquals(hello.token(), expected);
+      const bool watcher = !watch.empty() && TokenEquals(hello.token(), watch);
+      if (!full && !watcher) {
         server_->NoteWrongToken(peer_);
         SendReply(MakeReply(rid, proto::Status::UNAUTHENTICATED, "wrong token"), true);
         return;
       }
+      access_ = full ? Access::kFull : Access::kReadOnly;
     }
     if (!server_->MakeRoomFor(peer_, /*close_now=*/false)) {
       SendReply(
@@ -574,6 +588,7 @@ class Session : public std::enable_shared_from_this<Session> {
     hr->set_daemon_version(kDaemonVersion);
     hr->set_session_id(id_);
     hr->set_max_frame_bytes(static_cast<uint32_t>(server_->options_.max_frame_bytes));
+    hr->set_read_only(access_ == Access::kReadOnly);
     FillDaemonInstance(hr);
     SendReply(reply);
   }
@@ -638,6 +653,7 @@ class Session : public std::enable_shared_from_this<Session> {
   }
 
   Server* server_;
+  Access access_ = Access::kFull;  // by the token of the Hello
   tcp::socket socket_;
   std::unique_ptr<asio::ssl::stream<tcp::socket&>> tls_;  // set once the client speaks TLS
   boost::beast::flat_buffer sniff_{4096};  // the first bytes, read to tell TLS from plain

@@ -27,7 +27,10 @@ struct ServerOptions {
   std::string address = "127.0.0.1";  // numeric address or host name to bind
   uint16_t port = 7878;               // 0: an ephemeral port (see Server::port())
   std::string token;                  // the daemon's token; checked whenever a client sends one
-  bool require_token = false;         // refuse a Hello without the right token
+  // The watch token: a session that sends it may use only the requests that change nothing
+  // (daemon/access.h); the others are refused with PERMISSION_DENIED. Empty: none.
+  std::string watch_token;
+  bool require_token = false;  // refuse a Hello without the right token
   // TLS (docs/security.md, "Transport security"). When set, every connection from beyond
   // loopback must speak TLS (a plain one gets a refusal saying so); one from a loopback address
   // may speak TLS or plain, told apart by its first bytes.

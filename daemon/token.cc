@@ -32,12 +32,16 @@ std::string EnsureDataDir(const std::string& dir) {
   return {};
 }
 
-std::string LoadOrCreateToken(const std::string& data_dir, std::string* error) {
+namespace {
+
+// Reads the token of `name` in `data_dir`, creating it when missing (see LoadOrCreateToken).
+std::string LoadOrCreateTokenFile(const std::string& data_dir, const std::string& name,
+                                  std::string* error) {
   if (std::string err = EnsureDataDir(data_dir); !err.empty()) {
     *error = err;
     return {};
   }
-  const std::string path = data_dir + "/token";
+  const std::string path = data_dir + "/" + name;
   for (int attempt = 0; attempt < 2; ++attempt) {
     std::ifstream in(path);
     if (in) {
@@ -82,6 +86,16 @@ std::string LoadOrCreateToken(const std::string& data_dir, std::string* error) {
   }
   *error = "cannot read token file '" + path + "'";
   return {};
+}
+
+}  // namespace
+
+std::string LoadOrCreateToken(const std::string& data_dir, std::string* error) {
+  return LoadOrCreateTokenFile(data_dir, "token", error);
+}
+
+std::string LoadOrCreateWatchToken(const std::string& data_dir, std::string* error) {
+  return LoadOrCreateTokenFile(data_dir, "watch.token", error);
 }
 
 namespace {

@@ -16,6 +16,10 @@ std::string EnsureDataDir(const std::string& dir);
 // source, file mode 0600) when it does not exist. On failure returns empty and sets `*error`.
 std::string LoadOrCreateToken(const std::string& data_dir, std::string* error);
 
+// The same for the watch token, `data_dir`/watch.token: a second token that allows only the
+// requests that change nothing (daemon/access.h).
+std::string LoadOrCreateWatchToken(const std::string& data_dir, std::string* error);
+
 // Makes the data directory private: creates it when missing, sets the directory to 0700 and
 // every file in it to 0600 when they are more open (saying so on stderr). Error text (e.g. the
 // directory belongs to another user) or empty.

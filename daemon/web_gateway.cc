@@ -16,6 +16,7 @@
 #include <type_traits>
 
 #include "client/json.h"
+#include "daemon/access.h"
 #include "daemon/spot_picture.h"
 #include "daemon/web_assets.h"
 
@@ -121,8 +122,8 @@ class WebSessionBase {
 template <typename Stream>
 class WebSession : public WebSessionBase, public std::enable_shared_from_this<WebSession<Stream>> {
  public:
-  WebSession(WebGateway* gateway, Stream stream, uint64_t id)
-      : gateway_(gateway), ws_(std::move(stream)), id_(id) {}
+  WebSession(WebGateway* gateway, Stream stream, uint64_t id, Access access)
+      : gateway_(gateway), ws_(std::move(stream)), id_(id), access_(access) {}
   using std::enable_shared_from_this<WebSession<Stream>>::shared_from_this;
   using std::enable_shared_from_this<WebSession<Stream>>::weak_from_this;
 
@@ -195,6 +196,9 @@ class WebSession : public WebSessionBase, public std::enable_shared_from_this<We
       return Reply(MakeReply(0, proto::Status::INVALID_ARGUMENT, err));
     }
     const uint64_t rid = request.id();
+    if (std::string why = CheckAccess(access_, request); !why.empty()) {
+      return Reply(MakeReply(rid, proto::Status::PERMISSION_DENIED, why));
+    }
     switch (request.body_case()) {
       case proto::Request::kHello: {
         // The WebSocket was authorised when it opened; a Hello just says who the daemon is.
@@ -205,6 +209,7 @@ class WebSession : public WebSessionBase, public std::enable_shared_from_this<We
         hr->set_daemon_version(kDaemonVersion);
         hr->set_session_id(id_);
         hr->set_max_frame_bytes(static_cast<uint32_t>(gateway_->options_.max_message_bytes));
+        hr->set_read_only(access_ == Access::kReadOnly);
         FillDaemonInstance(hr);
         return Reply(reply);
       }
@@ -272,6 +277,7 @@ class WebSession : public WebSessionBase, public std::enable_shared_from_this<We
   websocket::stream<Stream> ws_;
   http::request<http::string_body> upgrade_;
   uint64_t id_;
+  Access access_;  // by the token the WebSocket opened with
   beast::flat_buffer buffer_;
   std::deque<Out> queue_;
   size_t queued_droppable_ = 0;
@@ -332,15 +338,21 @@ class HttpConnection : public std::enable_shared_from_this<HttpConnection<Stream
     });
   }
 
-  // Empty when the request may use the API, else why not.
-  std::string Authorize() const {
+  // Empty when the request may use the API, else why not. `*access`: what its token allows.
+  std::string Authorize(Access* access = nullptr) const {
+    if (access) *access = Access::kFull;
     std::string token =
         QueryValue(std::string_view(request_.target().data(), request_.target().size()), "token");
     const auto auth = request_[http::field::authorization];
     if (token.empty() && auth.substr(0, 7) == "Bearer ") token = std::string(auth.substr(7));
     const WebGatewayOptions& o = gateway_->options_;
     if (!token.empty()) {
-      return !o.token.empty() && TokenEquals(token, o.token) ? "" : "wrong token";
+      // Both compared, in constant time, whichever matches.
+      const bool full = !o.token.empty() && TokenEquals(token, o.token);
+      const bool watcher = !o.watch_token.empty() && TokenEquals(token, o.watch_token);
+      if (!full && !watcher) return "wrong token";
+      if (access && !full) *access = Access::kReadOnly;
+      return {};
     }
     if (o.require_token || !peer_loopback_) {
       return "this daemon requires a token (see `panolocd token`; open the page as "
@@ -380,7 +392,8 @@ class HttpConnection : public std::enable_shared_from_this<HttpConnection<Stream
       if (path != "/ws")
         return Respond(http::status::not_found, "application/json",
                        R"({"error":"the WebSocket is at /ws"})");
-      if (std::string why = Authorize(); !why.empty()) {
+      Access access = Access::kFull;
+      if (std::string why = Authorize(&access); !why.empty()) {
         return Respond(http::status::unauthorized, "application/json",
                        nlohmann::json{{"error", why}}.dump());
       }
@@ -390,7 +403,7 @@ class HttpConnection : public std::enable_shared_from_this<HttpConnection<Stream
       }
       const uint64_t id = gateway_->next_session_id_++;
       beast::get_lowest_layer(stream_).expires_never();
-      auto session = std::make_shared<WebSession<Stream>>(gateway_, std::move(stream_), id);
+      auto session = std::make_shared<WebSession<Stream>>(gateway_, std::move(stream_), id, access);
       session->Accept(std::move(request_));
       return;
     }
@@ -426,7 +439,8 @@ class HttpConnection : public std::enable_shared_from_this<HttpConnection<Stream
         return Respond(http::status::method_not_allowed, "application/json",
                        R"({"error":"POST a Request as JSON"})");
       }
-      if (std::string why = Authorize(); !why.empty()) {
+      Access access = Access::kFull;
+      if (std::string why = Authorize(&access); !why.empty()) {
         return Respond(http::status::unauthorized, "application/json",
                        nlohmann::json{{"error", why}}.dump());
       }
@@ -434,6 +448,11 @@ class HttpConnection : public std::enable_shared_from_this<HttpConnection<Stream
       if (std::string err = ParseRequest(request_.body(), &request); !err.empty()) {
         return Respond(http::status::bad_request, "application/json",
                        EnvelopeJson(MakeReply(0, proto::Status::INVALID_ARGUMENT, err)));
+      }
+      if (std::string why = CheckAccess(access, request); !why.empty()) {
+        return Respond(
+            http::status::forbidden, "application/json",
+            EnvelopeJson(MakeReply(request.id(), proto::Status::PERMISSION_DENIED, why)));
       }
       if (request.has_subscribe() || request.has_hello() ||
           request.body_case() == proto::Request::BODY_NOT_SET) {

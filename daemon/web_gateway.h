@@ -29,6 +29,9 @@ struct WebGatewayOptions {
   std::string address = "127.0.0.1";
   uint16_t port = 0;  // 0: an ephemeral port (see WebGateway::port())
   std::string token;
+  // The watch token: allows only the requests that change nothing (daemon/access.h); the others
+  // get PERMISSION_DENIED (HTTP 403 on /api/request). Empty: none.
+  std::string watch_token;
   bool require_token = false;
   // When set: HTTPS (and WSS) with this context; a plain request from beyond loopback gets a
   // page saying to use https://.

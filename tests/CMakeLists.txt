@@ -106,3 +106,11 @@ if(PANOLOC_BUILD_TESTS AND TARGET panolocd AND TARGET panoloc)
                              PANOLOC_PATH="$<TARGET_FILE:panoloc>")
   add_dependencies(tls_test panolocd panoloc)
 endif()
+
+# The watch token: read-only sessions on the TCP API and the web gateway, the token files.
+if(PANOLOC_BUILD_TESTS AND TARGET panolocd AND TARGET panoloc_web AND TARGET panoloc_client)
+  panoloc_test(watch_token_test LIBS panoloc_web panoloc_daemon_net panoloc_client
+               panoloc_test_support TIMEOUT 60)
+  target_compile_definitions(watch_token_test PRIVATE PANOLOCD_PATH="$<TARGET_FILE:panolocd>")
+  add_dependencies(watch_token_test panolocd)
+endif()
