@@ -23,7 +23,7 @@ cmake -S . -B build-fuzz -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
   -DCMAKE_CXX_FLAGS="-fsanitize=fuzzer-no-link,address,undefined -fno-sanitize-recover=undefined" \
   -DCMAKE_EXE_LINKER_FLAGS="-fsanitize=address,undefined" \
   -DPANOLOC_BUILD_BENCHMARKS=OFF -DPANOLOC_BUILD_TESTS=OFF \
-  -DPANOLOC_MODULES="core;proto;storage;sim;daemon;tools;fuzz"
+  -DPANOLOC_MODULES="core;proto;storage;sim;daemon;client;tools;fuzz"
 cmake --build build-fuzz -j"$(nproc)" --target "${targets[@]}"
 work=build-fuzz/fuzz-work
 mkdir -p "$work"

@@ -8,6 +8,7 @@
 #include <string>
 
 #include "sim/image_io.h"
+#include "tools/eval/panorama_manifest.h"
 
 namespace panoloc::eval {
 namespace {
@@ -94,6 +95,40 @@ TEST_F(PanosetManifestTest, RefusesABadHeaderAnUnclosedQuoteAndAWrongColumnCount
   EXPECT_THAT(e, HasSubstr("q.csv:3: expected 4 columns"));
   EXPECT_THAT(Error(Write("e.csv", "")), HasSubstr("e.csv: empty"));
   EXPECT_THAT(Error((dir_ / "missing.csv").string()), HasSubstr("cannot open"));
+}
+
+TEST(PanoramaManifestParseTest, ParsesTextWithoutReadingAnyImage) {
+  const ParsedManifest p = ParsePanoramaManifest(
+      "\xEF\xBB\xBFimage,x_m,y_m,yaw_deg\r\n# c\n\"a, b.jpg\",1.5,-2,30\nno-such.png,0,0,nan\n"
+      "last.jpg,0,0,-720",
+      "m.csv");
+  EXPECT_TRUE(p.has_header);
+  ASSERT_EQ(p.rows.size(), 2u);
+  EXPECT_EQ(p.rows[0].line, 3);
+  EXPECT_EQ(p.rows[0].image, "a, b.jpg");
+  EXPECT_DOUBLE_EQ(p.rows[0].x_m, 1.5);
+  EXPECT_DOUBLE_EQ(p.rows[0].yaw_deg, 30.0);
+  EXPECT_EQ(p.rows[1].line, 5);  // a last line without a newline
+  EXPECT_DOUBLE_EQ(p.rows[1].yaw_deg, -720.0);
+  ASSERT_EQ(p.errors.size(), 1u);
+  EXPECT_EQ(p.errors[0].first, 4);
+  EXPECT_THAT(p.errors[0].second, HasSubstr("m.csv:4: yaw_deg: not a number"));
+  EXPECT_FALSE(ParsePanoramaManifest("", "e.csv").has_header);
+  EXPECT_THROW(ParsePanoramaManifest("a,b\n", "h.csv"), sim::WorldError);
+}
+
+TEST_F(PanosetManifestTest, ImageAndRowErrorsComeInTheOrderOfTheLines) {
+  const std::string e = Error(Write("m.csv",
+                                    "image,x_m,y_m,yaw_deg\n"
+                                    "missing.jpg,0,0,0\n"
+                                    "lab.jpg,x,0,0\n"
+                                    "missing2.jpg,0,0,0\n"));
+  const size_t a = e.find("m.csv:2:"), b = e.find("m.csv:3:"), c = e.find("m.csv:4:");
+  ASSERT_NE(a, std::string::npos) << e;
+  ASSERT_NE(b, std::string::npos) << e;
+  ASSERT_NE(c, std::string::npos) << e;
+  EXPECT_LT(a, b);
+  EXPECT_LT(b, c);
 }
 
 TEST_F(PanosetManifestTest, RefusesATruncatedJpeg) {
