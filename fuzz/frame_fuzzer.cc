@@ -4,6 +4,8 @@
 // that carry files or names go through the storage checks behind it (spot file decoding, name
 // validation).
 
+#include <google/protobuf/stubs/logging.h>
+
 #include <cstddef>
 #include <cstdint>
 #include <string>
@@ -37,6 +39,9 @@ void HandleRequest(const panoloc::proto::Request& request) {
 }  // namespace
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
+  // protobuf's line about every string that is not UTF-8 (the daemon rate-limits them).
+  static const bool quiet = (google::protobuf::SetLogHandler(nullptr), true);
+  (void)quiet;
   panoloc::wire::FrameDecoder decoder(4096);
   size_t pos = 0;
   while (pos < size) {

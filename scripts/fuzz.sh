@@ -6,6 +6,9 @@
 #
 #   scripts/fuzz.sh [SECONDS] [TARGET...]     e.g. scripts/fuzz.sh 36000 frame_fuzzer
 #
+# FUZZ_RUNS=N also stops each target after N executions (whichever comes first). A target fails
+# when libFuzzer exits non-zero (a crash, a sanitizer report, a leak, a timeout, out of memory).
+#
 # Needs clang and libclang-rt-14-dev (scripts/bootstrap.sh installs them).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -31,11 +34,17 @@ for t in "${targets[@]}"; do
   corpus=${t%_fuzzer}
   mkdir -p "$work/$corpus"
   cp -n fuzz/corpus/"$corpus"/* "$work/$corpus/" 2>/dev/null || true
-  echo "fuzz.sh: $t for $seconds s (corpus $work/$corpus)"
-  (cd "$work" && "../fuzz/$t" -max_total_time="$seconds" -print_final_stats=1 \
-      -artifact_prefix="$t-" "$corpus") 2>&1 | tee "$work/$t.log" | grep -E "stat::|Done|ERROR|crash" || true
-  if grep -q "ERROR\|crash-" "$work/$t.log"; then
-    echo "fuzz.sh: $t found a problem; see $work/$t.log" >&2
+  runs=()
+  if [ -n "${FUZZ_RUNS:-}" ]; then runs=(-runs="$FUZZ_RUNS"); fi
+  echo "fuzz.sh: $t for $seconds s${FUZZ_RUNS:+ or $FUZZ_RUNS runs} (corpus $work/$corpus)"
+  status=0
+  (cd "$work" && "../fuzz/$t" -max_total_time="$seconds" "${runs[@]}" -print_final_stats=1 \
+      -artifact_prefix="$t-" "$corpus") > "$work/$t.log" 2>&1 || status=$?
+  # libFuzzer's and the sanitizers' lines (not protobuf's own about a peer's bad UTF-8).
+  grep -E "stat::|Done|==ERROR|ERROR: libFuzzer|runtime error|SUMMARY|crash-|leak-|timeout-|oom-" \
+      "$work/$t.log" | grep -v libprotobuf || true
+  if [ "$status" -ne 0 ]; then
+    echo "fuzz.sh: $t found a problem (exit status $status); see $work/$t.log" >&2
     exit 1
   fi
 done
