@@ -24,7 +24,7 @@ namespace panoloc::client {
 
 // API version this client speaks.
 inline constexpr uint32_t kApiMajor = 1;
-inline constexpr uint32_t kApiMinor = 5;
+inline constexpr uint32_t kApiMinor = 6;
 inline constexpr uint16_t kDefaultPort = 7878;
 
 using Duration = std::chrono::milliseconds;

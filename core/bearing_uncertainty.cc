@@ -47,15 +47,30 @@ BearingUncertainty MeasureBearingUncertainty(std::span<const double> offset_log_
   if (offset_log_likelihood.size() != static_cast<size_t>(kNumSectors)) return u;
   std::vector<BearingMode> modes;
   BearingModes(offset_log_likelihood, snr, options.bearing, &modes);
-  if (modes.empty()) return u;
-  // Heaviest first.
-  const BearingMode& best = modes.front();
+  return SummarizeBearingModes(modes, options);
+}
+
+BearingUncertainty SummarizeBearingModes(std::span<const BearingMode> modes,
+                                         const BearingUncertaintyOptions& options) {
+  if (const std::string e = options.Validate(); !e.empty()) {
+    throw std::invalid_argument("SummarizeBearingModes: " + e);
+  }
+  BearingUncertainty u;
+  const BearingMode* heaviest = nullptr;
+  for (const BearingMode& m : modes) {
+    if (m.weight > 0 && std::isfinite(m.weight) && (!heaviest || m.weight > heaviest->weight)) {
+      heaviest = &m;
+    }
+  }
+  if (!heaviest) return u;
+  const BearingMode& best = *heaviest;
   u.valid = true;
   u.modes = static_cast<int>(modes.size());
   u.rotation_deg = WrapDeg(best.rotation_rad / kDeg);
   u.mode_sigma_deg = best.sigma_rad / kDeg;
   double total = 0.0, second2 = 0.0, heaviest_alternative = 0.0;
   for (const BearingMode& m : modes) {
+    if (!(m.weight > 0 && std::isfinite(m.weight))) continue;
     const double d = std::abs(WrapRad(m.rotation_rad - best.rotation_rad)) / kDeg;
     const double s = m.sigma_rad / kDeg;
     total += m.weight;
@@ -68,10 +83,8 @@ BearingUncertainty MeasureBearingUncertainty(std::span<const double> offset_log_
       }
     }
   }
-  if (total > 0) {
-    second2 /= total;
-    u.alternative_weight /= total;
-  }
+  second2 /= total;
+  u.alternative_weight /= total;
   u.sigma_deg = std::sqrt(second2 + options.sigma_floor_deg * options.sigma_floor_deg);
   u.ambiguous = u.alternative_weight >= options.ambiguous_weight;
   u.likely_flip = u.ambiguous && heaviest_alternative > 0 &&

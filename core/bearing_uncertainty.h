@@ -54,6 +54,11 @@ BearingUncertainty MeasureBearingUncertainty(const AlignmentResult& alignment,
 BearingUncertainty MeasureBearingUncertainty(std::span<const double> offset_log_likelihood,
                                              std::optional<double> snr,
                                              const BearingUncertaintyOptions& options);
+// The same from modes already computed (BearingModes' output, perhaps widened, perhaps the
+// mixture of several spots' modes with their weights scaled): the heaviest mode is b above, the
+// weights need not sum to 1. No modes (or no positive weight): valid = false.
+BearingUncertainty SummarizeBearingModes(std::span<const BearingMode> modes,
+                                         const BearingUncertaintyOptions& options);
 
 }  // namespace panoloc::core
 

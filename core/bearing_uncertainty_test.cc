@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <numbers>
 #include <vector>
 
 #include "core/localizer.h"
@@ -45,6 +46,33 @@ TEST(BearingUncertaintyTest, TwoEqualPeaksHalfATurnApartAreALikelyFlip) {
   EXPECT_NEAR(u.alternative_weight, 0.5, 0.05);
   // The spread about either peak of two half a turn apart: about 180 / sqrt(2) degrees.
   EXPECT_GT(u.sigma_deg, 100.0);
+}
+
+// Modes already computed (e.g. two spots' mixtures, weights scaled) summarise as the curve's do:
+// the same answer as MeasureBearingUncertainty on the curve, and a mixture of one spot's sharp
+// peak with another spot's peak half a turn away is a likely flip.
+TEST(BearingUncertaintyTest, ModesOfSeveralSpotsSummariseAsOneCurve) {
+  const BearingUncertaintyOptions o;
+  const std::vector<double> curve = Curve({{10, 400.0}, {30, 380.0}});
+  std::vector<BearingMode> modes;
+  BearingModes(curve, 1.5, o.bearing, &modes);
+  const BearingUncertainty a = MeasureBearingUncertainty(curve, 1.5, o);
+  const BearingUncertainty b = SummarizeBearingModes(modes, o);
+  EXPECT_EQ(a.valid, b.valid);
+  EXPECT_DOUBLE_EQ(a.sigma_deg, b.sigma_deg);
+  EXPECT_DOUBLE_EQ(a.alternative_weight, b.alternative_weight);
+  EXPECT_EQ(a.ambiguous, b.ambiguous);
+
+  std::vector<BearingMode> two = {{0.0, 0.02, 0.7}, {std::numbers::pi, 0.02, 0.3}};
+  const BearingUncertainty u = SummarizeBearingModes(two, o);
+  ASSERT_TRUE(u.valid);
+  EXPECT_NEAR(u.rotation_deg, 0.0, 1e-9);
+  EXPECT_TRUE(u.ambiguous);
+  EXPECT_TRUE(u.likely_flip);
+  EXPECT_NEAR(u.alternative_weight, 0.3, 1e-9);
+  EXPECT_NEAR(std::abs(u.alternative_rotation_deg), 180.0, 1e-9);
+  EXPECT_GT(u.sigma_deg, 90.0);  // sqrt(0.3) * 180
+  EXPECT_FALSE(SummarizeBearingModes({}, o).valid);
 }
 
 TEST(BearingUncertaintyTest, ASecondPeakAQuarterTurnAwayIsAmbiguousButNoFlip) {

@@ -417,6 +417,26 @@ PANOLOC_STAGE(paper_frame_20, PaperFrame(20));
 PANOLOC_STAGE(daemon_localization_1, Daemon(1).Step());
 PANOLOC_STAGE(daemon_localization_4, Daemon(4).Step());
 PANOLOC_STAGE(daemon_localization_20, Daemon(20).Step());
+// localization.bearing "warp": what it adds to the daemon's frame, one ParallaxBearingTracker
+// per spot fed the frame (the daemon fixture's frames, in turn; 13 sectors each, pooled).
+void WarpFrame(int n) {
+  static std::map<int, std::vector<ParallaxBearingTracker>> trackers;
+  static std::map<int, size_t> next;
+  DaemonFixture& d = Daemon(n);
+  auto& t = trackers[n];
+  if (t.empty()) t.assign(d.at.size(), ParallaxBearingTracker(ParallaxBearingOptions{}));
+  const size_t i = next[n];
+  next[n] = (i + 1) % d.frames.size();
+  for (size_t j = 0; j < t.size(); ++j) {
+    benchmark::DoNotOptimize(t[j].Update(d.frames[i], *d.localizer->spots()[j].model));
+  }
+}
+void BM_WarpFrame(benchmark::State& state) {
+  for (auto _ : state) WarpFrame(static_cast<int>(state.range(0)));
+}
+BENCHMARK(BM_WarpFrame)->Arg(1)->Arg(4)->Unit(benchmark::kMicrosecond);
+PANOLOC_STAGE(warp_frame_1, WarpFrame(1));
+PANOLOC_STAGE(warp_frame_4, WarpFrame(4));
 PANOLOC_STAGE(daemon_frame_1, DaemonFrame(1));
 PANOLOC_STAGE(daemon_frame_4, DaemonFrame(4));
 PANOLOC_STAGE(daemon_frame_20, DaemonFrame(20));

@@ -159,18 +159,26 @@ double HeadingFilter::ModesLikelihood(std::span<const BearingMode> modes, double
 }
 
 bool HeadingFilter::UpdateWithModes(std::span<const BearingMode> modes, double odom_heading_rad,
-                                    std::optional<double> outlier_weight) {
+                                    std::optional<double> outlier_weight, double frame_weight) {
   if (modes.empty()) return false;
   const double w = outlier_weight.value_or(options_.outlier_weight);
   if (!(w >= 0.0 && w < 1.0)) {
     throw std::invalid_argument("HeadingFilter::UpdateWithModes: outlier_weight must be in [0, 1)");
   }
+  if (!(frame_weight >= 0.0 && frame_weight <= 1.0)) {
+    throw std::invalid_argument("HeadingFilter::UpdateWithModes: frame_weight must be in [0, 1]");
+  }
+  if (frame_weight == 0.0) return false;
   const int n = options_.num_bins;
   const double total = ModesLikelihood(modes, odom_heading_rad);
   if (!(total > 0.0)) return false;
   const double scale = (1.0 - w) / total;
   const double floor = w / n;
-  for (int b = 0; b < n; ++b) belief_[b] *= scale * scratch_[b] + floor;
+  if (frame_weight == 1.0) {
+    for (int b = 0; b < n; ++b) belief_[b] *= scale * scratch_[b] + floor;
+  } else {
+    for (int b = 0; b < n; ++b) belief_[b] *= std::pow(scale * scratch_[b] + floor, frame_weight);
+  }
   Normalize();
   return true;
 }

@@ -72,8 +72,12 @@ class HeadingFilter {
               std::optional<double> snr = std::nullopt);
   // The same with modes already computed (and perhaps widened, e.g. by an appearance model's
   // bearing sigma at the robot's distance from the spot). Empty modes: unchanged, false.
+  // `frame_weight` in [0, 1] tempers the frame: the belief is multiplied by p_b^frame_weight
+  // (1: Bayes' rule; 0.25: a frame whose every bin ratio counts a quarter in log terms, e.g. an
+  // ambiguous one, so that it cannot move the belief confidently; 0: unchanged, false).
   bool UpdateWithModes(std::span<const BearingMode> modes, double odom_heading_rad,
-                       std::optional<double> outlier_weight = std::nullopt);
+                       std::optional<double> outlier_weight = std::nullopt,
+                       double frame_weight = 1.0);
 
   // How much better than a uniform belief the current belief predicts this frame:
   // num_bins * sum_b belief_b l_b, with l the frame's likelihood as Update computes it (before the

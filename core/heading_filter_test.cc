@@ -146,6 +146,33 @@ TEST(HeadingFilterTest, ASymmetricRoomKeepsBothHypothesesUntilOdometryAndAFrameR
   EXPECT_NEAR(WrapDeg(f.Estimate().heading_rad / kDeg - (truth + 40.0)), 0.0, 1.5);
 }
 
+// A tempered frame (frame_weight < 1, the engine's weight for an ambiguous one) moves a belief
+// less than the same frame at full weight: its log-likelihood counts at that fraction.
+TEST(HeadingFilterTest, ATemperedFrameMovesTheBeliefLess) {
+  auto after = [](double weight) {
+    HeadingFilter f;
+    f.ResetTo(40.0 * kDeg, 10.0 * kDeg);
+    BearingRefinementOptions b;
+    b.temperature = kTemperature;
+    std::vector<BearingMode> modes;
+    // A frame that puts the heading 20 degrees from the belief.
+    BearingModes(Curve({60.0}), std::nullopt, b, &modes);
+    EXPECT_EQ(f.UpdateWithModes(modes, 0.0, std::nullopt, weight), weight > 0);
+    return f;
+  };
+  const double full = MassNear(after(1.0), 60.0, 5.0);
+  const double quarter = MassNear(after(0.25), 60.0, 5.0);
+  const double none = MassNear(after(0.0), 60.0, 5.0);
+  EXPECT_GT(full, 0.9);
+  EXPECT_LT(quarter, full);
+  EXPECT_GT(quarter, none);
+  EXPECT_NEAR(after(0.0).Estimate().heading_rad / kDeg, 40.0, 0.5);  // unchanged
+  HeadingFilter f;
+  std::vector<BearingMode> one = {{0.0, 0.1, 1.0}};
+  EXPECT_THROW(f.UpdateWithModes(one, 0.0, std::nullopt, 1.5), std::invalid_argument);
+  EXPECT_THROW(f.UpdateWithModes(one, 0.0, std::nullopt, -0.1), std::invalid_argument);
+}
+
 TEST(HeadingFilterTest, PredictShiftsTheBelief) {
   HeadingFilterOptions o;
   HeadingFilter f(o);

@@ -186,6 +186,19 @@ ParallaxBearing EstimateParallaxBearing(
   out.warp_gain_nats = best_score - *std::max_element(rigid.begin(), rigid.end());
   out.uncertainty =
       MeasureBearingUncertainty(out.marginal_log_likelihood, std::nullopt, options.uncertainty);
+  // The rigid alignment half a turn (or at least separation_deg) away: one of the two is wrong,
+  // and the frame does not say which as far as the curve knows.
+  const double dispute = std::abs(WrapDeg(out.rotation_deg - out.rigid_rotation_deg));
+  if (rb.valid && out.uncertainty.valid && dispute >= options.uncertainty.separation_deg) {
+    BearingUncertainty& u = out.uncertainty;
+    if (u.alternative_weight < options.uncertainty.ambiguous_weight) {
+      u.alternative_weight = options.uncertainty.ambiguous_weight;
+      u.alternative_rotation_deg = out.rigid_rotation_deg;
+    }
+    u.ambiguous = true;
+    u.likely_flip = std::abs(std::abs(WrapDeg(u.alternative_rotation_deg - u.rotation_deg)) -
+                             180.0) <= options.uncertainty.flip_window_deg;
+  }
   out.parallax_sigma_deg = std::hypot(
       options.disagreement_weight * std::abs(WrapDeg(out.rotation_deg - out.rigid_rotation_deg)),
       options.shift_sigma_weight * out.mean_shift_sectors * kSectorWidthDeg);

@@ -65,7 +65,10 @@ struct ParallaxBearing {
   // The rotation's curve (max over alpha) and the marginal over alpha, kNumSectors values each.
   std::vector<double> rotation_log_likelihood;
   std::vector<double> marginal_log_likelihood;
-  // The marginal curve's modes: ambiguity and flips (its sigma_deg is the curve's part).
+  // The marginal curve's modes: ambiguity and flips (its sigma_deg is the curve's part). When
+  // the rigid rotation lies at least uncertainty.separation_deg from the warped one, it is an
+  // alternative too: `ambiguous`, its weight at least ambiguous_weight, and `likely_flip` when
+  // it lies within flip_window_deg of half a turn away.
   BearingUncertainty uncertainty;
   // disagreement_weight * |rotation - rigid rotation| and shift_sigma_weight * the mean warp
   // in degrees, in quadrature.

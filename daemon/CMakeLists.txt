@@ -78,6 +78,7 @@ endif()
 
 panoloc_test(position_estimator_test LIBS panoloc_daemon panoloc_core_testing)
 panoloc_test(engine_test LIBS panoloc_daemon)
+panoloc_test(engine_heading_test LIBS panoloc_daemon)
 panoloc_test(link_robot_test LIBS panoloc_daemon TIMEOUT 60)
 panoloc_test(systemd_notify_test LIBS panoloc_daemon)
 if(TARGET systemd_notify_test)  # it also runs the real panolocd

@@ -256,6 +256,8 @@ std::string ApplyConfigText(const std::string& text, const std::string& filename
   PANOLOC_SET(z, max_elevation_deg, ez.features.max_elevation_deg);
   PANOLOC_SET(z, heading_filter, ez.heading_filter);
   PANOLOC_SET(z, memorize_turn_rate_deg_s, ez.memorize_turn_rate_deg_s);
+  PANOLOC_SET(z, bearing, ez.bearing);
+  PANOLOC_SET(z, ambiguous_frame_weight, ez.ambiguous_frame_weight);
   const auto& mc = z.mcl();
   PANOLOC_SET(mc, num_particles, ez.mcl.mcl.num_particles);
   PANOLOC_SET(mc, seed, ez.mcl.mcl.seed);

@@ -154,6 +154,15 @@ std::string EngineOptions::Validate() const {
   if (!(l.heading_kidnap_ratio >= 0 && l.heading_kidnap_ratio < 1)) {
     return "localization.heading_kidnap_ratio must be in [0, 1)";
   }
+  if (l.bearing != "rigid" && l.bearing != "warp") {
+    return "localization.bearing must be \"rigid\" (the paper's alignment, the default) or "
+           "\"warp\" (min-warping), got \"" +
+           l.bearing + "\"";
+  }
+  if (std::string e = l.warp.Validate(); !e.empty()) return "localization." + e;
+  if (!(l.ambiguous_frame_weight >= 0 && l.ambiguous_frame_weight <= 1)) {
+    return "localization.ambiguous_frame_weight must be in [0, 1]";
+  }
   if (std::string e = go_to.controller.Validate(); !e.empty()) return "go_to." + e;
   if (std::string e = go_to.mcl_controller.Validate(); !e.empty()) return "go_to.mcl " + e;
   if (!(go_to.mcl_settle_std_m > 0)) return "go_to.mcl_settle_std_m must be > 0";
@@ -585,6 +594,21 @@ proto::PoseEstimate EngineCore::PoseNow() const {
     pose.set_xy_covariance_m2(cov(0, 1));
   }
   pose.set_method(position_->method());
+  pose.set_bearing_method(options_.localization.bearing);
+  if (last_measurement_) {
+    const core::BearingUncertainty& u = last_measurement_->uncertainty;
+    const double odom_deg = last_measurement_->odom_heading_rad / kDeg;
+    pose.set_measured_heading_valid(true);
+    pose.set_measured_heading_deg(core::WrapDeg(u.rotation_deg + odom_deg));
+    pose.set_measured_heading_sigma_deg(u.sigma_deg);
+    pose.set_measured_heading_ambiguous(u.ambiguous);
+    pose.set_measured_heading_likely_flip(u.likely_flip);
+    pose.set_measured_heading_alternative_weight(u.alternative_weight);
+    if (u.alternative_weight > 0) {
+      pose.set_measured_heading_alternative_deg(
+          core::WrapDeg(u.alternative_rotation_deg + odom_deg));
+    }
+  }
   if (heading_filter_) {
     pose.set_heading_filter_restarts(heading_filter_restarts_);
     if (heading_filter_updates_ > 0) {
@@ -652,6 +676,10 @@ void EngineCore::ResetMapFrame() {
 
 void EngineCore::RebuildLocalizer() {
   last_localization_.reset();
+  last_measurement_.reset();
+  warp_trackers_.clear();
+  warp_last_.clear();
+  warp_offsets_rad_.clear();
   if (spots_.empty()) {
     localizer_.reset();
     position_->SetSpots({});
@@ -676,6 +704,12 @@ void EngineCore::RebuildLocalizer() {
       lo.keep_sector_correlation && options_.localization.mcl.parallax_scale;
   lo.features = options_.localization.features;
   localizer_ = std::make_unique<core::Localizer>(lo, std::move(spots));
+  if (options_.localization.bearing == "warp") {
+    warp_trackers_.assign(localizer_->spots().size(),
+                          core::ParallaxBearingTracker(options_.localization.warp));
+    warp_last_.assign(localizer_->spots().size(), core::ParallaxBearing{});
+    warp_offsets_rad_.assign(localizer_->spots().size(), std::nullopt);
+  }
 }
 
 proto::GoalInfo* EngineCore::FindGoal(uint64_t goal_id) {
@@ -1232,6 +1266,7 @@ std::string EngineCore::CheckUnseenTurn(Goal& g) {
 void EngineCore::LocalizeStep(const RobotFrame& frame) {
   const core::FrameFeatures features = Features(frame, frame.odometry.heading);
   core::LocalizationResult r = localizer_->Update(features, frame.odometry.heading);
+  if (!warp_trackers_.empty()) ApplyWarp(features, frame, &r);
   position_->Update(r, localizer_->multi_spot().confidences(), frame.odometry, frame.joints);
   if (r.heading_rad) {
     map_offset_rad_ = WrapRad(*r.heading_rad - frame.odometry.heading);
@@ -1259,8 +1294,22 @@ void EngineCore::LocalizeStep(const RobotFrame& frame) {
     sb->set_confidence(m.confidence);
     sb->set_average_confidence(m.smoothed_confidence);
     if (m.valid) {
-      const core::RefinedBearing rb = core::RefineBearing(
+      sb->set_frame_sigma_deg(m.uncertainty.sigma_deg);
+      sb->set_ambiguous(m.uncertainty.ambiguous);
+      sb->set_likely_flip(m.uncertainty.likely_flip);
+      if (m.uncertainty.alternative_weight > 0) {
+        sb->set_alternative_bearing_deg(
+            core::WrapDeg(m.uncertainty.alternative_rotation_deg + frame.odometry.heading / kDeg));
+      }
+      core::RefinedBearing rb = core::RefineBearing(
           m.offset_log_likelihood, m.snr, options_.localization.heading_filter_options.bearing);
+      if (!warp_last_.empty() && warp_last_[m.spot].valid) {
+        // The warped bearing is refined with each sector's match held fixed; its sigma counts
+        // the parallax model's disagreement with the rigid alignment.
+        rb.valid = true;
+        rb.rotation_deg = warp_last_[m.spot].rotation_deg;
+        rb.sigma_deg = warp_last_[m.spot].sigma_deg;
+      }
       if (rb.valid) {
         // The same conversion as bearing_deg: rotation (odometry -> spot = map frame) plus the
         // odometry heading.
@@ -1279,6 +1328,7 @@ void EngineCore::LocalizeStep(const RobotFrame& frame) {
       }
     }
   }
+  MeasureFrameHeading(r, frame);
   HeadingFilterStep(r, frame);
   // Frames with a filtered heading since the filter's first update after its (re)start.
   heading_filter_frames_ =
@@ -1293,6 +1343,89 @@ void EngineCore::LocalizeStep(const RobotFrame& frame) {
   Publish(std::move(pe));
 }
 
+void EngineCore::ApplyWarp(const core::FrameFeatures& features, const RobotFrame& frame,
+                           core::LocalizationResult* r) {
+  const double odom = frame.odometry.heading;
+  for (auto& m : r->matches) {
+    if (m.spot < 0 || m.spot >= static_cast<int>(warp_trackers_.size())) continue;
+    // Every frame goes into the spot's pool, matched or not: a sweep's frames make one view.
+    core::ParallaxBearing& pb = warp_last_[m.spot];
+    pb = warp_trackers_[m.spot].Update(features, *localizer_->spots()[m.spot].model);
+    if (!m.valid || !pb.valid || !pb.uncertainty.valid) {
+      pb.valid = false;
+      continue;
+    }
+    m.offset_log_likelihood = pb.marginal_log_likelihood;
+    m.offset_deg = pb.rotation_deg;
+    m.heading_deg = core::WrapDeg(pb.rotation_deg + odom / kDeg);
+    m.uncertainty = pb.uncertainty;
+    m.uncertainty.rotation_deg = pb.rotation_deg;
+    m.uncertainty.sigma_deg = pb.sigma_deg;
+    warp_offsets_rad_[m.spot] = pb.rotation_deg * kDeg;
+  }
+  // The localizer's heading (equation 6's companion): the confidence-weighted circular mean
+  // of the spots' last warped headings.
+  const auto& confs = localizer_->multi_spot().confidences();
+  std::vector<double> headings, weights;
+  for (size_t i = 0; i < warp_offsets_rad_.size() && i < confs.size(); ++i) {
+    if (!warp_offsets_rad_[i]) continue;
+    headings.push_back(*warp_offsets_rad_[i] + odom);
+    weights.push_back(confs[i]);
+  }
+  if (auto h = core::CircularMean(headings, weights)) r->heading_rad = *h;
+}
+
+void EngineCore::MeasureFrameHeading(const core::LocalizationResult& r, const RobotFrame& frame) {
+  // The frame's likelihood over the map heading: the mixture of the matched spots' bearing
+  // modes (spot frame = map frame), each spot weighted by its frame confidence. A mixture, not
+  // a product: away from a spot parallax puts the spots' peaks degrees apart, and a product of
+  // narrow peaks would leave nothing between them.
+  frame_modes_.clear();
+  last_measurement_.reset();
+  const auto& bearing = options_.localization.heading_filter_options.bearing;
+  double total = 0.0;
+  for (const auto& m : r.matches) {
+    if (m.valid && m.confidence > 0) total += m.confidence;
+  }
+  if (!(total > 0)) return;
+  for (const auto& m : r.matches) {
+    if (!m.valid || !(m.confidence > 0)) continue;
+    const double w = m.confidence / total;
+    core::BearingModes(m.offset_log_likelihood, m.snr, bearing, &spot_modes_);
+    // With warp: what the parallax model cannot resolve widens every mode.
+    const double extra_rad = !warp_last_.empty() && warp_last_[m.spot].valid
+                                 ? warp_last_[m.spot].parallax_sigma_deg * kDeg
+                                 : 0.0;
+    for (auto mode : spot_modes_) {
+      mode.weight *= w;
+      mode.sigma_rad = std::hypot(mode.sigma_rad, extra_rad);
+      frame_modes_.push_back(mode);
+    }
+  }
+  core::BearingUncertainty u =
+      core::SummarizeBearingModes(frame_modes_, options_.localization.localizer.uncertainty);
+  if (!u.valid) return;
+  // Spots whose own measurement is ambiguous (with "warp" also when the rigid alignment
+  // disputes it by half a turn) make the frame ambiguous when they hold at least half of the
+  // confidence.
+  double ambiguous_share = 0.0, flip_share = 0.0, heaviest = 0.0;
+  const core::BearingUncertainty* alternative = nullptr;
+  for (const auto& m : r.matches) {
+    if (!m.valid || !(m.confidence > 0) || !m.uncertainty.ambiguous) continue;
+    const double w = m.confidence / total;
+    ambiguous_share += w;
+    if (m.uncertainty.likely_flip) flip_share += w;
+    if (w > heaviest) heaviest = w, alternative = &m.uncertainty;
+  }
+  if (!u.ambiguous && ambiguous_share >= 0.5 && alternative) {
+    u.ambiguous = true;
+    u.likely_flip = flip_share >= 0.5;
+    u.alternative_weight = std::max(u.alternative_weight, alternative->alternative_weight);
+    u.alternative_rotation_deg = alternative->alternative_rotation_deg;
+  }
+  last_measurement_ = HeadingMeasurement{u, frame.odometry.heading};
+}
+
 void EngineCore::HeadingFilterStep(const core::LocalizationResult& r, const RobotFrame& frame) {
   if (!heading_filter_) return;
   core::HeadingFilter& f = *heading_filter_;
@@ -1300,41 +1433,37 @@ void EngineCore::HeadingFilterStep(const core::LocalizationResult& r, const Robo
   // Learning and goals in between are part of the odometry's change since the last frame.
   if (heading_filter_last_odom_) f.Predict(WrapRad(odom - *heading_filter_last_odom_));
   heading_filter_last_odom_ = odom;
-  // The frame's likelihood over the map heading: the mixture of the matched spots' bearing
-  // modes (spot frame = map frame), each spot weighted by its frame confidence. A mixture, not
-  // a product: away from a spot parallax puts the spots' peaks degrees apart, and a product of
-  // narrow peaks would leave nothing between them.
+  if (frame_modes_.empty()) return;
   const auto& bearing = f.options().bearing;
   double total = 0.0;
   for (const auto& m : r.matches) {
     if (m.valid && m.confidence > 0) total += m.confidence;
   }
-  if (!(total > 0)) return;
-  frame_modes_.clear();
   double ratio = 0.0;
-  for (const auto& m : r.matches) {
-    if (!m.valid || !(m.confidence > 0)) continue;
-    const double w = m.confidence / total;
-    // The predictive ratio is linear in the normalised likelihood, so the mixture's is the
-    // weighted mean of the spots'.
-    if (heading_filter_updates_ > 0) {
-      ratio += w * f.PredictiveRatio(m.offset_log_likelihood, odom, bearing.temperature, m.snr);
-    }
-    core::BearingModes(m.offset_log_likelihood, m.snr, bearing, &spot_modes_);
-    for (auto mode : spot_modes_) {
-      mode.weight *= w;
-      frame_modes_.push_back(mode);
+  if (heading_filter_updates_ > 0) {
+    for (const auto& m : r.matches) {
+      if (!m.valid || !(m.confidence > 0)) continue;
+      // The predictive ratio is linear in the normalised likelihood, so the mixture's is the
+      // weighted mean of the spots'.
+      ratio += m.confidence / total *
+               f.PredictiveRatio(m.offset_log_likelihood, odom, bearing.temperature, m.snr);
     }
   }
-  if (frame_modes_.empty()) return;
   if (heading_filter_updates_ > 0 && ratio < options_.localization.heading_kidnap_ratio) {
     // A kidnapping the odometry did not see (core/heading_filter.h, docs/eval.md): start over.
     f.Reset();
     heading_filter_updates_ = 0;
     heading_filter_frames_ = 0;
     ++heading_filter_restarts_;
+    // The warp's pooled sectors were seen before the kidnapping, elsewhere.
+    for (auto& t : warp_trackers_) t.Reset();
   }
-  if (f.UpdateWithModes(frame_modes_, odom)) ++heading_filter_updates_;
+  // An ambiguous frame (two peaks, a likely flip) counts for less: it cannot move the belief
+  // confidently toward either peak.
+  const double weight = last_measurement_ && last_measurement_->uncertainty.ambiguous
+                            ? options_.localization.ambiguous_frame_weight
+                            : 1.0;
+  if (f.UpdateWithModes(frame_modes_, odom, std::nullopt, weight)) ++heading_filter_updates_;
 }
 
 void EngineCore::GotoStep(const RobotFrame& frame) {

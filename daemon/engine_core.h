@@ -19,6 +19,7 @@
 #include "core/heading_filter.h"
 #include "core/illumination.h"
 #include "core/localizer.h"
+#include "core/parallax_bearing.h"
 #include "core/scan_planner.h"
 #include "core/sector_features.h"
 #include "core/unseen_turn.h"
@@ -133,6 +134,21 @@ struct EngineOptions {
     // weighted mean of the spots' HeadingFilter::PredictiveRatio) below this restarts the
     // filter from uniform (the value of core's heading experiments, docs/eval.md).
     double heading_kidnap_ratio = 0.1;
+    // The per-spot bearing measurement (docs/daemon.md, "Bearing measurement"): "rigid" (the
+    // paper's alignment, equation 4: one rotation for every sector) or "warp" (min-warping,
+    // core/parallax_bearing.h: one core::ParallaxBearingTracker per spot pools the last frames'
+    // sectors and lets each shift as a step away from the spot and its own depth would shift
+    // it). The measurement's curve and uncertainty feed the heading filter, the MCL's bearing
+    // term, the localizer's heading (multi_spot) and BearingEvent; the MCL's parallax term
+    // reads the sector correlations either way.
+    std::string bearing = "rigid";
+    core::ParallaxBearingOptions warp;
+    // A frame whose heading measurement is ambiguous (PoseEstimate.measured_heading_ambiguous:
+    // another peak, or a likely 180-degree flip, holds at least
+    // localizer.uncertainty.ambiguous_weight of the mixture) updates the heading filter with its
+    // likelihood raised to this power (core::HeadingFilter::UpdateWithModes' frame_weight), so
+    // that it cannot move the filter confidently. In [0, 1]; 1: as any other frame.
+    double ambiguous_frame_weight = 0.25;
     // Per spot, the heading fitted over the last frames' refined bearings with the parallax of a
     // step along the body's axis removed (core/axial_parallax.h, docs/daemon.md "Fitted
     // bearing"): BearingEvent.SpotBearing.fitted_bearing_*. Not in the config file.
@@ -288,7 +304,16 @@ class EngineCore {
   // Returns the reason to refuse the spot, or empty (and the verdict in g.turn_summary).
   std::string CheckUnseenTurn(Goal& g);
   void LocalizeStep(const RobotFrame& frame);
-  // Predicts and updates the heading filter with one localized frame.
+  // localization.bearing "warp": each spot's min-warping bearing replaces its rigid one in `r`
+  // (curve, rotation, heading, uncertainty), and the localizer's heading is recomputed from
+  // them.
+  void ApplyWarp(const core::FrameFeatures& features, const RobotFrame& frame,
+                 core::LocalizationResult* r);
+  // The frame's heading measurement: the mixture of the matched spots' bearing modes (each
+  // spot weighted by its frame confidence, each mode widened by what the spot's measurement
+  // knows it cannot resolve) into frame_modes_, and its summary into last_measurement_.
+  void MeasureFrameHeading(const core::LocalizationResult& r, const RobotFrame& frame);
+  // Predicts and updates the heading filter with one localized frame (frame_modes_).
   void HeadingFilterStep(const core::LocalizationResult& r, const RobotFrame& frame);
   void GotoStep(const RobotFrame& frame);
   // The final approach of a go-to with "mcl" (Goto::final_steps).
@@ -359,6 +384,18 @@ class EngineCore {
   uint64_t heading_filter_frames_ = 0;    // localized frames since its first update
   uint32_t heading_filter_restarts_ = 0;  // kidnappings detected in this run
   std::vector<core::BearingMode> frame_modes_, spot_modes_;  // scratch
+  // localization.bearing "warp": one tracker per localizer spot (same order), the last frame's
+  // bearing per spot, and each spot's last valid rotation (odometry -> map frame).
+  std::vector<core::ParallaxBearingTracker> warp_trackers_;
+  std::vector<core::ParallaxBearing> warp_last_;
+  std::vector<std::optional<double>> warp_offsets_rad_;
+  // The last localized frame's heading measurement (MeasureFrameHeading) and the odometry
+  // heading it was taken at; empty when no spot matched.
+  struct HeadingMeasurement {
+    core::BearingUncertainty uncertainty;  // rotation odometry -> map frame
+    double odom_heading_rad = 0.0;
+  };
+  std::optional<HeadingMeasurement> last_measurement_;
   // Per spot name: the axial-parallax fit of its refined bearings (emptied when spots reload).
   std::map<std::string, core::AxialParallaxFit> axial_fits_;
   // The spot learned in this run that anchors odometry-based spot positions.
