@@ -198,6 +198,26 @@ TEST(ConfigTest, PositionMethodIsMclByDefaultAndThePapersIsSelectable) {
   EXPECT_DOUBLE_EQ(s.engine.go_to.controller.max_forward_speed_m_s, 0.1);
 }
 
+TEST(ConfigTest, BearingMethodIsRigidByDefaultAndWarpIsSelectable) {
+  DaemonSettings s;
+  EXPECT_EQ(s.engine.localization.bearing, "rigid");
+  ASSERT_EQ(ApplyConfigText(R"(localization { bearing: "warp" ambiguous_frame_weight: 0.5 })",
+                            "b.conf", &s),
+            "");
+  EXPECT_EQ(s.engine.localization.bearing, "warp");
+  EXPECT_DOUBLE_EQ(s.engine.localization.ambiguous_frame_weight, 0.5);
+  DaemonSettings t;
+  std::string err = ApplyConfigText("localization { bearing: \"bent\" }\n", "b.conf", &t);
+  EXPECT_NE(err.find("b.conf: localization.bearing must be one of \"rigid\", \"warp\""),
+            std::string::npos)
+      << err;
+  EXPECT_NE(err.find("bent"), std::string::npos) << err;
+  err = ApplyConfigText("localization { ambiguous_frame_weight: 1.5 }\n", "b.conf", &t);
+  EXPECT_NE(err.find("localization.ambiguous_frame_weight must be in [0, 1], got 1.5"),
+            std::string::npos)
+      << err;
+}
+
 TEST(ConfigTest, WrongPositionMethodNamesTheFieldAndTheAllowedValues) {
   DaemonSettings s;
   const std::string err =
@@ -252,6 +272,9 @@ TEST(ConfigTest, TheExampleConfigParsesSetsEveryFieldAndKeepsTheDefaults) {
   EXPECT_FALSE(s.server.require_token);
   EXPECT_EQ(s.robot, d.robot);
   EXPECT_EQ(s.engine.localization.position_method, d.engine.localization.position_method);
+  EXPECT_EQ(s.engine.localization.bearing, d.engine.localization.bearing);
+  EXPECT_DOUBLE_EQ(s.engine.localization.ambiguous_frame_weight,
+                   d.engine.localization.ambiguous_frame_weight);
   const auto& a = s.engine;
   const auto& b = d.engine;
   EXPECT_EQ(a.calibration.procedure.sweep_frames, b.calibration.procedure.sweep_frames);

@@ -1277,6 +1277,7 @@ void EngineCore::LocalizeStep(const RobotFrame& frame) {
   while (static_cast<int>(recent_offsets_.size()) > options_.learning.reference_min_updates) {
     recent_offsets_.pop_front();
   }
+  frame_extra_sigma_rad_.assign(localizer_->spots().size(), 0.0);
   proto::Event ev;
   auto* b = ev.mutable_bearing();
   std::vector<int> seen;
@@ -1320,6 +1321,17 @@ void EngineCore::LocalizeStep(const RobotFrame& frame) {
         fit.Add(rb.rotation_deg * kDeg + frame.odometry.heading, frame.odometry.heading,
                 view_azimuth, rb.sigma_deg * kDeg);
         if (const core::AxialParallaxEstimate e = fit.Fit(frame.odometry.heading); e.valid) {
+          if (warp_last_.empty()) {
+            // What the rigid curve cannot see: this frame's distance from the spot's fitted,
+            // parallax-free heading (a sweeping head's views off the spot are off by the
+            // parallax, one way on the left and the other on the right), and the fit's own
+            // sigma.
+            const double off =
+                std::abs(WrapRad(rb.rotation_deg * kDeg + frame.odometry.heading - e.heading_rad));
+            frame_extra_sigma_rad_[m.spot] = std::hypot(off, e.sigma_rad);
+            sb->set_frame_sigma_deg(
+                std::hypot(m.uncertainty.sigma_deg, frame_extra_sigma_rad_[m.spot] / kDeg));
+          }
           sb->set_fitted_bearing_valid(true);
           sb->set_fitted_bearing_deg(core::WrapDeg(e.heading_rad / kDeg));
           sb->set_fitted_bearing_std_deg(e.sigma_rad / kDeg);
@@ -1392,10 +1404,14 @@ void EngineCore::MeasureFrameHeading(const core::LocalizationResult& r, const Ro
     if (!m.valid || !(m.confidence > 0)) continue;
     const double w = m.confidence / total;
     core::BearingModes(m.offset_log_likelihood, m.snr, bearing, &spot_modes_);
-    // With warp: what the parallax model cannot resolve widens every mode.
-    const double extra_rad = !warp_last_.empty() && warp_last_[m.spot].valid
-                                 ? warp_last_[m.spot].parallax_sigma_deg * kDeg
-                                 : 0.0;
+    // What the spot's measurement knows it cannot resolve widens every mode: with warp the
+    // parallax part of its sigma, rigid the frame's distance from the spot's axial-parallax fit.
+    double extra_rad = 0.0;
+    if (!warp_last_.empty()) {
+      if (warp_last_[m.spot].valid) extra_rad = warp_last_[m.spot].parallax_sigma_deg * kDeg;
+    } else if (m.spot >= 0 && m.spot < static_cast<int>(frame_extra_sigma_rad_.size())) {
+      extra_rad = frame_extra_sigma_rad_[m.spot];
+    }
     for (auto mode : spot_modes_) {
       mode.weight *= w;
       mode.sigma_rad = std::hypot(mode.sigma_rad, extra_rad);

@@ -389,6 +389,9 @@ class EngineCore {
   std::vector<core::ParallaxBearingTracker> warp_trackers_;
   std::vector<core::ParallaxBearing> warp_last_;
   std::vector<std::optional<double>> warp_offsets_rad_;
+  // Per localizer spot, this frame's widening of the rigid bearing's modes (radians; 0 until
+  // the spot's axial-parallax fit is valid).
+  std::vector<double> frame_extra_sigma_rad_;
   // The last localized frame's heading measurement (MeasureFrameHeading) and the odometry
   // heading it was taken at; empty when no spot matched.
   struct HeadingMeasurement {

@@ -5,8 +5,9 @@
 // flips, instead of giving a confident heading. The synchronous engine core is stepped frame by
 // frame: the same seed gives the same result however loaded the machine.
 //
-// PANOLOC_HEADING_AWAY=1 also runs HeadingsAwayFromTheSpot's living-room measurement (one spot
-// at the room's centre, queries 1-2 m from it) and prints its figures per method.
+// PANOLOC_HEADING_AWAY=1 (or rigid, or warp) also runs HeadingsAwayFromTheSpot's living-room
+// measurement (one spot at the room's centre, queries 1-1.5 m from it) and prints its figures
+// per method.
 
 #include <gtest/gtest.h>
 
@@ -381,8 +382,12 @@ INSTANTIATE_TEST_SUITE_P(Bearing, EngineHeadingMethodTest, ::testing::Values("ri
 // measurement, run with PANOLOC_HEADING_AWAY=1 (about 10 minutes for both methods).
 TEST_F(EngineHeadingTest, HeadingsAwayFromTheSpot) {
   const char* env = std::getenv("PANOLOC_HEADING_AWAY");
-  if (!env || std::string(env) != "1") GTEST_SKIP() << "set PANOLOC_HEADING_AWAY=1 to run";
+  const std::string which = env ? env : "";
+  if (which != "1" && which != "rigid" && which != "warp") {
+    GTEST_SKIP() << "set PANOLOC_HEADING_AWAY=1 (both methods), rigid or warp to run";
+  }
   for (const std::string method : {"rigid", "warp"}) {
+    if (which != "1" && which != method) continue;
     ASSERT_NO_FATAL_FAILURE(Start("living_room", method));
     const double map_from_world = CalibrateAndLearn({{3.5, 2.2}});
     const std::vector<Place> near = {{3.5, 2.2}, {3.8, 2.2}, {3.5, 2.5}, {3.2, 2.0}};

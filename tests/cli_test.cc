@@ -130,6 +130,10 @@ TEST_F(CliTest, AScriptDrivesTheDaemon) {
   json status = r.Json();
   EXPECT_TRUE(status["frames"].is_number_unsigned()) << status.dump();
   EXPECT_EQ(status["state"], "ENGINE_STATE_IDLE");
+  // The pose carries the frame's heading measurement with its sigma and flags.
+  EXPECT_EQ(status["pose"]["bearing_method"], "rigid") << status.dump();
+  EXPECT_TRUE(status["pose"]["measured_heading_sigma_deg"].is_number()) << status.dump();
+  EXPECT_EQ(status["pose"]["measured_heading_ambiguous"], false) << status.dump();
 
   // A goal with --json: the result as one document.
   r = Cli("calibrate --json");
