@@ -1393,6 +1393,7 @@ void EngineCore::MeasureFrameHeading(const core::LocalizationResult& r, const Ro
   // a product: away from a spot parallax puts the spots' peaks degrees apart, and a product of
   // narrow peaks would leave nothing between them.
   frame_modes_.clear();
+  measured_modes_.clear();
   last_measurement_.reset();
   const auto& bearing = options_.localization.heading_filter_options.bearing;
   double total = 0.0;
@@ -1412,14 +1413,19 @@ void EngineCore::MeasureFrameHeading(const core::LocalizationResult& r, const Ro
     } else if (m.spot >= 0 && m.spot < static_cast<int>(frame_extra_sigma_rad_.size())) {
       extra_rad = frame_extra_sigma_rad_[m.spot];
     }
+    // The heading filter takes the warp's widened modes; the rigid ones as the curve gives them
+    // (widened, the filter's mode std stayed above learning.reference_max_std_deg in "tiny" and
+    // followed a kidnapping more slowly), the measurement reported with their widening.
     for (auto mode : spot_modes_) {
       mode.weight *= w;
-      mode.sigma_rad = std::hypot(mode.sigma_rad, extra_rad);
-      frame_modes_.push_back(mode);
+      auto widened = mode;
+      widened.sigma_rad = std::hypot(mode.sigma_rad, extra_rad);
+      frame_modes_.push_back(warp_last_.empty() ? mode : widened);
+      measured_modes_.push_back(widened);
     }
   }
   core::BearingUncertainty u =
-      core::SummarizeBearingModes(frame_modes_, options_.localization.localizer.uncertainty);
+      core::SummarizeBearingModes(measured_modes_, options_.localization.localizer.uncertainty);
   if (!u.valid) return;
   // Spots whose own measurement is ambiguous (with "warp" also when the rigid alignment
   // disputes it by half a turn) make the frame ambiguous when they hold at least half of the

@@ -310,8 +310,9 @@ class EngineCore {
   void ApplyWarp(const core::FrameFeatures& features, const RobotFrame& frame,
                  core::LocalizationResult* r);
   // The frame's heading measurement: the mixture of the matched spots' bearing modes (each
-  // spot weighted by its frame confidence, each mode widened by what the spot's measurement
-  // knows it cannot resolve) into frame_modes_, and its summary into last_measurement_.
+  // spot weighted by its frame confidence) into frame_modes_ for the heading filter (with warp
+  // each mode widened by what the spot's measurement knows it cannot resolve), and the summary
+  // of the widened mixture (rigid too) into last_measurement_.
   void MeasureFrameHeading(const core::LocalizationResult& r, const RobotFrame& frame);
   // Predicts and updates the heading filter with one localized frame (frame_modes_).
   void HeadingFilterStep(const core::LocalizationResult& r, const RobotFrame& frame);
@@ -383,7 +384,7 @@ class EngineCore {
   uint64_t heading_filter_updates_ = 0;   // since the last (re)start
   uint64_t heading_filter_frames_ = 0;    // localized frames since its first update
   uint32_t heading_filter_restarts_ = 0;  // kidnappings detected in this run
-  std::vector<core::BearingMode> frame_modes_, spot_modes_;  // scratch
+  std::vector<core::BearingMode> frame_modes_, spot_modes_, measured_modes_;  // scratch
   // localization.bearing "warp": one tracker per localizer spot (same order), the last frame's
   // bearing per spot, and each spot's last valid rotation (odometry -> map frame).
   std::vector<core::ParallaxBearingTracker> warp_trackers_;
