@@ -88,6 +88,7 @@ if(TARGET engine_test)
   set_tests_properties(engine_goto_test PROPERTIES ENVIRONMENT "GTEST_FILTER=EngineGotoTest.*"
                        TIMEOUT ${engine_test_timeout})
 endif()
+panoloc_test(engine_heading_test LIBS panoloc_daemon)
 panoloc_test(link_robot_test LIBS panoloc_daemon TIMEOUT 60)
 panoloc_test(systemd_notify_test LIBS panoloc_daemon)
 if(TARGET systemd_notify_test)  # it also runs the real panolocd
