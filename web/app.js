@@ -4,6 +4,7 @@
 
 const $ = (id) => document.getElementById(id);
 const token = new URLSearchParams(location.hash.slice(1)).get("token") || "";
+let readOnly = false;  // the session was opened with the watch token
 const COLORS = ["#1565c0", "#2e7d32", "#6a1b9a", "#ef6c00", "#00838f", "#ad1457", "#5d4037"];
 
 let ws = null;
@@ -53,6 +54,12 @@ function connect() {
     const hello = await call({ hello: { api_major: 1, client_name: "panoloc-web" } });
     $("daemon").textContent = "panolocd " + hello.hello.daemon_version + ", instance " +
                               hello.hello.daemon_instance_id;
+    // A watch token opens a session that may only watch: the actions would be refused.
+    readOnly = Boolean(hello.hello.read_only);
+    for (const el of $("controls").querySelectorAll("button, input, select")) {
+      el.disabled = readOnly || (el.id === "cancel" && !activeGoal);
+    }
+    if (readOnly) $("daemon").textContent += " (watch only: this token cannot change anything)";
     await call({ subscribe: { topics: ["BEARING", "POSE", "STATE", "GOALS", "PARTICLES"] } });
     await refresh();
   };
@@ -95,7 +102,7 @@ function showStatus(st) {
                            (st.calibrated ? "" : " (not calibrated)");
   if (st.pose) pose = st.pose;
   activeGoal = st.active_goal_id;
-  $("cancel").disabled = !activeGoal;
+  $("cancel").disabled = readOnly || !activeGoal;
   showPose();
 }
 
@@ -210,7 +217,7 @@ function onEvent(e) {
   } else if (e.goal_progress) {
     const p = e.goal_progress;
     activeGoal = p.goal_id;
-    $("cancel").disabled = false;
+    $("cancel").disabled = readOnly;
     $("progress").value = p.fraction;
     // How many progress events the current goal has shown (read by the page test).
     $("progress").dataset.events = Number($("progress").dataset.events || 0) + 1;
@@ -220,7 +227,7 @@ function onEvent(e) {
   } else if (e.goal_result) {
     const g = e.goal_result;
     if (g.goal_id === activeGoal) activeGoal = 0;
-    $("cancel").disabled = !activeGoal;
+    $("cancel").disabled = readOnly || !activeGoal;
     if (g.state === "SUCCEEDED") $("progress").value = 1;
     $("progress-text").textContent = `goal ${g.goal_id}: finished`;
     $("result").textContent = `goal ${g.goal_id} ${g.kind.toLowerCase()}` +
