@@ -13,6 +13,8 @@ namespace {
 constexpr double kMaxPositionM = 1e4;
 constexpr double kMaxYawDeg = 720.0;
 
+}  // namespace
+
 bool ParseNumber(const std::string& s, double* out) {
   if (s.empty()) return false;
   std::istringstream in(s);
@@ -20,8 +22,6 @@ bool ParseNumber(const std::string& s, double* out) {
   in >> *out;
   return in && in.peek() == std::char_traits<char>::eof();
 }
-
-}  // namespace
 
 bool SplitCsvLine(const std::string& line, std::vector<std::string>* cells, std::string* error) {
   cells->clear();

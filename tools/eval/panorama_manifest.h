@@ -40,6 +40,9 @@ ParsedManifest ParsePanoramaManifest(std::string_view text, const std::string& p
 // message on an unterminated quote.
 bool SplitCsvLine(const std::string& line, std::vector<std::string>* cells, std::string* error);
 
+// A whole string as a number in the C locale ("1.5", "-2e3"); false for anything else.
+bool ParseNumber(const std::string& s, double* out);
+
 }  // namespace panoloc::eval
 
 #endif  // PANOLOC_TOOLS_EVAL_PANORAMA_MANIFEST_H_

@@ -25,14 +25,6 @@ constexpr int kMinWidth = 64, kMinHeight = 32;
 
 std::string Where(const std::string& path, int line) { return path + ":" + std::to_string(line); }
 
-bool ParseNumber(const std::string& s, double* out) {
-  if (s.empty()) return false;
-  std::istringstream in(s);
-  in.imbue(std::locale::classic());
-  in >> *out;
-  return in && in.peek() == std::char_traits<char>::eof();
-}
-
 // A JPEG ends with the EOI marker (FF D9), possibly followed by padding; libjpeg decodes a
 // truncated file with a warning and grey rows, so it is checked here.
 bool JpegIsComplete(const std::string& path) {
