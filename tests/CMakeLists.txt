@@ -112,5 +112,11 @@ if(PANOLOC_BUILD_TESTS AND TARGET panolocd AND TARGET panoloc_web AND TARGET pan
   panoloc_test(watch_token_test LIBS panoloc_web panoloc_daemon_net panoloc_client
                panoloc_test_support TIMEOUT 60)
   target_compile_definitions(watch_token_test PRIVATE PANOLOCD_PATH="$<TARGET_FILE:panolocd>")
+  # Boost.Beast's HTTP response parser trips GCC 12's maybe-uninitialized on boost::optional
+  # (a false positive in /usr/include/boost/beast/http/impl/basic_parser.hpp) at -O2 with the
+  # sanitizers; the test reads HTTP responses with it.
+  if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+    target_compile_options(watch_token_test PRIVATE -Wno-maybe-uninitialized)
+  endif()
   add_dependencies(watch_token_test panolocd)
 endif()
