@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Fails when a tracked file speaks of the project's development history instead of the product:
-# "stop 12", "issue 5", "since stop 16", "tried at", "new in stop 10", "earlier stops", ...
+# numbered stops and issues, stops as a time line, what was tried, versions of the code base.
 # Docs, help texts, JSON keys, code comments and test names say what the software does and why;
 # history lives in the commit messages. Prints FILE:LINE: TEXT for every hit.
 # Usage: check_history.sh SOURCE_DIR
@@ -11,15 +11,15 @@ selftest="tests/tree/check_history_test.sh"
 
 # One extended regular expression per kind of history (grep -P, case-insensitive).
 patterns=(
-  # A numbered stop or issue: "stop 12", "Stop 18:", "stop 12's", "stops 9-11", "issue 5",
-  # "issue #5", "Stop12" in a test name. Not "stops 0.3 m from", "stop 2 s later".
+  # A numbered stop or issue, also with '#', a range, a possessive or fused into a test name;
+  # not a number with a unit after it (a distance or a time the robot stops at).
   '\b(stop|stops|issue|issues)[ _#-]?#?[0-9]+(?![0-9.,]*[ ]?(m|cm|mm|s|ms|deg|degrees|metres|meters|seconds|frames|times|steps|spots|trials|updates)\b)(?!\.[0-9])'
-  # Stops as a time line: "earlier stops", "this stop", "until this stop", "previous stop".
+  # Stops as a time line: an earlier, previous or this one, since or until one.
   '\b(earlier|previous|later|former|this) stops?\b(?! (the|a|an|it|its|when|if|at|after|before|on|and|or|walking|turning|moving)\b)'
   '\b(since|until|before|after|as of|from|at) (this |that |the last |the previous )?(stop|issue)\b'
-  # What was tried: "tried at", "was tried", "tried then", "tried and not kept".
+  # What was tried, and when.
   '\b(tried at|was tried|were tried|tried then|tried earlier|tried and not kept)\b'
-  # Versions of the code base rather than of an interface: "new in stop 10", "this build's".
+  # Versions of the code base rather than of an interface.
   '\bnew in (stop|issue|this (stop|build|version|change))\b'
   '\b(this|an earlier|the previous|the old|stop [0-9]+.s) build.s\b'
   '\bused to be\b'

@@ -1,6 +1,8 @@
 #!/usr/bin/env bash
 # Checks check_history.sh itself: it flags each kind of development history and leaves the
-# product's own words alone ("stop the body", "STOPPING=1", "Stop()", "stops 0.3 m away").
+# product's own words alone (the body's stop, systemd's STOPPING=1, Stop(), a distance short).
+# The samples are written with @S@ / @I@ / @T@ for the words, so that this file itself reads as
+# product text; sed puts the words in.
 # Usage: check_history_test.sh SOURCE_DIR
 set -euo pipefail
 check="$(cd "$1" && pwd)/tests/tree/check_history.sh"
@@ -10,26 +12,27 @@ trap 'rm -rf "$dir"' EXIT
 cd "$dir"
 git init -q .
 cat >bad.md <<'TEXT'
-The heading is fitted since stop 16.
-Kept for stop 12's commands.
-## Stop 18: the walk hands over
-goals of issue 5
-issue #7 asked for it
-TEST(DaemonTest, Stop12Regression)
-it is measured as in earlier stops
-until this stop the lines printed 0
-Tried at stop 11 and not kept.
-a parallax temperature of 70 was tried
-`GotoResult.final_steps` new in stop 10
-stops 9-11 measured it
+The heading is fitted since @S@ 16.
+Kept for @S@ 12's commands.
+## @Sc@ 18: the walk hands over
+goals of @I@ 5
+@I@ #7 asked for it
+TEST(DaemonTest, @Sc@12Regression)
+it is measured as in earlier @S@s
+until this @S@ the lines printed 0
+@Tc@ at @S@ 11 and not kept.
+a parallax temperature of 70 was @T@
+`GotoResult.final_steps` new in @S@ 10
+@S@s 9-11 measured it
 TEXT
 cat >good.cc <<'TEXT'
-// On a fault the engine calls Stop() to stop the body and the head.
+// On a fault the engine calls @Sc@() to @S@ the body and the head.
 sd_notify(0, "STOPPING=1");
-// The walk stops 0.3 m from the target; stop 2 s later; stops 5 cm short.
-// furniture that stops the robot; this stops the walk; a stop at the spot.
-// Every request gets one reply (issues are tracked elsewhere).
+// The walk @S@s 0.3 m from the target; @S@ 2 s later; @S@s 5 cm short.
+// furniture that @S@s the robot; this @S@s the walk; a @S@ at the spot.
+// Every request gets one reply (@I@s are tracked elsewhere).
 TEXT
+sed -i 's/@Sc@/Stop/g; s/@S@/stop/g; s/@I@/issue/g; s/@Tc@/Tried/g; s/@T@/tried/g' bad.md good.cc
 git add bad.md good.cc
 out=$(bash "$check" "$dir" 2>&1) && { echo "check_history passed a tree with history:"; echo "$out"; exit 1; }
 fail=0
