@@ -101,7 +101,7 @@ endif()
 
 # Transport security: TLS with a pinned certificate, the key kept across restarts, --insecure.
 if(PANOLOC_BUILD_TESTS AND TARGET panolocd AND TARGET panoloc)
-  panoloc_test(tls_test LIBS panoloc_client TIMEOUT 240 LABELS integration)
+  panoloc_test(tls_test LIBS panoloc_client panoloc_test_support TIMEOUT 240 LABELS integration)
   target_compile_definitions(tls_test PRIVATE PANOLOCD_PATH="$<TARGET_FILE:panolocd>"
                              PANOLOC_PATH="$<TARGET_FILE:panoloc>")
   add_dependencies(tls_test panolocd panoloc)

@@ -25,6 +25,7 @@
 #include "client/client.h"
 #include "client/daemon_process.h"
 #include "client/fingerprint.h"
+#include "tests/test_support.h"
 
 namespace panoloc {
 namespace {
@@ -42,29 +43,9 @@ learning { min_views_per_sector: 3 body_turn_rate_deg_s: 60 self_check_frames: 1
 localization { position_method: "multi_spot" }
 )";
 
-struct RunResult {
-  int exit_code = -1;
-  std::string output;
-};
-
-RunResult RunCommand(const std::string& command) {
-  RunResult r;
-  FILE* p = ::popen((command + " 2>&1").c_str(), "r");
-  if (!p) return r;
-  char buf[4096];
-  size_t n;
-  while ((n = fread(buf, 1, sizeof(buf), p)) > 0) r.output.append(buf, n);
-  const int status = ::pclose(p);
-  r.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  return r;
-}
-
-std::string ReadFile(const std::string& path) {
-  std::ifstream in(path);
-  std::stringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
+using tests::ReadFile;
+using tests::RunCommand;
+using tests::RunResult;
 
 mode_t ModeOf(const std::string& path) {
   struct stat st {};
