@@ -179,9 +179,9 @@ struct EngineOptions {
       o.progress_min_m = 0.02;
       return o;
     }();
-    // With "mcl" the settle period also lasts until the estimate's position_std_m is below this
-    // (metres), at most settle_max_s robot seconds: after a kidnapping the filter first has to
-    // find the robot again.
+    // With "mcl" the settle period (of a go-to, and of MemorizeTarget) also lasts until the
+    // estimate's position_std_m is below this (metres), at most settle_max_s robot seconds:
+    // after a kidnapping the filter first has to find the robot again.
     double mcl_settle_std_m = 0.15;
     double settle_max_s = 10.0;
     // With "mcl", the final approach (core::FinalApproachOptions, as panoloc-eval's best): once
