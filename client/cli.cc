@@ -953,10 +953,12 @@ std::vector<Command> Commands() {
                     return kExitOk;
                   }});
   cmds.push_back({"sim",
-                  "teleport X Y HEADING_DEG | pose  [--json]",
+                  "teleport X Y HEADING_DEG | advance SECONDS | pose  [--json]",
                   "Fake robot only: move the robot without telling its odometry (the paper's "
-                  "kidnapping), or print its true pose (world frame). A pose outside the room "
-                  "or inside furniture is refused.",
+                  "kidnapping), let SECONDS of robot time pass (the daemon localizing as "
+                  "usual; with panolocd --lockstep the only way time passes between goals), "
+                  "or print its true pose (world frame). A pose outside the room or inside "
+                  "furniture is refused.",
                   {{"json", 0}},
                   1,
                   4,
@@ -968,6 +970,18 @@ std::vector<Command> Commands() {
                       auto s = c->SimTeleport(ParseDouble(p[1], "X"), ParseDouble(p[2], "Y"),
                                               ParseDouble(p[3], "HEADING_DEG"));
                       if (!s.ok()) return Refused("sim teleport", s);
+                    } else if (p[0] == "advance") {
+                      a.ExpectPositional(2, 2);
+                      const double seconds = ParseDouble(p[1], "SECONDS");
+                      if (!(seconds > 0 && seconds <= 3600)) {
+                        throw UsageError{"SECONDS must be in (0, 3600]"};
+                      }
+                      // At least the robot's real time, with room for a slow machine.
+                      const auto wait =
+                          std::max(c->default_timeout(),
+                                   client::Duration(static_cast<int64_t>(seconds * 10000) + 10000));
+                      auto s = c->SimAdvance(seconds, wait);
+                      if (!s.ok()) return Refused("sim advance", s);
                     } else if (p[0] != "pose") {
                       throw UsageError{"unknown sim command '" + p[0] + "'"};
                     } else {

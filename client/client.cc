@@ -207,6 +207,15 @@ Status Client::SimTruePose(proto::SimPose* out) {
   return s;
 }
 
+Status Client::SimAdvance(double seconds, Duration timeout, proto::SimPose* out) {
+  proto::Reply reply;
+  Status s =
+      Call(WithBody([&](proto::Request* r) { r->mutable_sim_advance()->set_seconds(seconds); }),
+           &reply, timeout);
+  if (s.ok() && out) *out = reply.sim_pose();
+  return s;
+}
+
 Status Client::ClearFault() {
   return Call(WithBody([](proto::Request* r) { r->mutable_clear_fault(); }), nullptr,
               default_timeout_);

@@ -24,7 +24,7 @@ namespace panoloc::client {
 
 // API version this client speaks.
 inline constexpr uint32_t kApiMajor = 1;
-inline constexpr uint32_t kApiMinor = 6;
+inline constexpr uint32_t kApiMinor = 7;
 inline constexpr uint16_t kDefaultPort = 7878;
 
 using Duration = std::chrono::milliseconds;
@@ -95,6 +95,8 @@ class Client {
   Status ImportSpot(const std::string& file, const std::string& name, proto::SpotInfo* out);
   Status SimTeleport(double x_m, double y_m, double heading_deg);
   Status SimTruePose(proto::SimPose* out);
+  // Lets `seconds` of robot time pass (SimAdvanceRequest); waits for it at most `timeout`.
+  Status SimAdvance(double seconds, Duration timeout, proto::SimPose* out = nullptr);
   Status ClearFault();
 
   // ---- events ----

@@ -24,6 +24,7 @@ RequestClass ClassOf(proto::Request::BodyCase body) {
     case R::kMemorizeTarget:
     case R::kImportSpot:
     case R::kSimTeleport:
+    case R::kSimAdvance:
     case R::kClearFault:
       return RequestClass::kMutating;
     case R::BODY_NOT_SET:

@@ -201,6 +201,7 @@ std::string ApplyConfigText(const std::string& text, const std::string& filename
   PANOLOC_SET(config, realtime, s->engine.realtime);
   PANOLOC_SET(config, require_token, s->server.require_token);
   PANOLOC_SET(config, idle_time_factor, s->engine.idle_time_factor);
+  PANOLOC_SET(config, lockstep, s->engine.lockstep);
 
   const auto& c = config.calibration();
   auto& ec = s->engine.calibration;

@@ -68,7 +68,7 @@ void Engine::Run() {
       std::unique_lock<std::mutex> lock(mutex_);
       auto ready = [&] { return stop_ || !commands_.empty(); };
       if (!ready()) {
-        if (!core_.WantsFrames()) {
+        if (!core_.WantsFrames() || (options_.lockstep && !core_.Busy())) {
           pace_wall_anchor_.reset();
           cv_.wait(lock, ready);
         } else {

@@ -21,8 +21,9 @@ namespace panoloc::daemon {
 // The daemon's thread shell around EngineCore: requests arrive through Service::Handle from the
 // server's threads and are queued; one engine thread executes them between frames and steps the
 // core, pacing the frames to the wall clock (real time with --realtime, idle_time_factor while
-// only localizing, unpaced while a goal or a memorize runs). Everything the engine decides is
-// the core's; the shell holds the only thread, lock and clock.
+// only localizing, unpaced while a goal or a memorize runs; in lockstep no frame while neither
+// runs). Everything the engine decides is the core's; the shell holds the only thread, lock
+// and clock.
 class Engine : public Service {
  public:
   // `sink` receives the events (may be null); it must outlive the engine.

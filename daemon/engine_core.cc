@@ -320,7 +320,7 @@ void EngineCore::Execute(uint64_t session_id, const proto::Request& request, Rep
 
 bool EngineCore::WantsFrames() const {
   if (state_ == proto::ENGINE_STATE_FAULT) return false;
-  if (goal_ || memorize_) return true;
+  if (goal_ || memorize_ || advance_) return true;
   return calibration_.has_value() && localizer_ != nullptr;
 }
 
@@ -341,12 +341,14 @@ bool EngineCore::Step() {
     if (goal_) FinishGoal(proto::GoalInfo::ABORTED, std::string("internal error: ") + e.what());
     if (memorize_) AbortMemorize(proto::Status::INTERNAL, e.what());
   }
+  if (advance_ && frame.time_s >= advance_->until_s) FinishAdvance();
   return true;
 }
 
 void EngineCore::Shutdown(const std::string& reason) {
   if (goal_) FinishGoal(proto::GoalInfo::ABORTED, reason);
   if (memorize_) AbortMemorize(proto::Status::UNAVAILABLE, reason);
+  if (advance_) FinishAdvance(proto::Status::UNAVAILABLE, reason);
   try {
     robot_->SetBody({});
   } catch (const std::exception&) {
@@ -443,6 +445,8 @@ void EngineCore::Execute(Command& c) {
       return DoSimTeleport(c);
     case proto::Request::kSimTruePose:
       return DoSimTruePose(c);
+    case proto::Request::kSimAdvance:
+      return DoSimAdvance(c);
     case proto::Request::kClearFault:
       return DoClearFault(c);
     default:
@@ -513,6 +517,7 @@ void EngineCore::EnterFault(const std::string& reason) {
   fault_reason_ = reason;
   if (goal_) FinishGoal(proto::GoalInfo::ABORTED, reason);
   if (memorize_) AbortMemorize(proto::Status::ABORTED, reason);
+  if (advance_) FinishAdvance(proto::Status::UNAVAILABLE, reason);
   UpdateRestingState();
 }
 
@@ -1994,6 +1999,37 @@ void EngineCore::DoSimTruePose(Command& c) {
   sp->set_heading_deg(core::WrapDeg(p.heading / kDeg));
   sp->set_time_s(have_frame_ ? last_frame_.time_s : 0.0);
   c.reply(std::move(reply));
+}
+
+void EngineCore::DoSimAdvance(Command& c) {
+  const uint64_t rid = c.request.id();
+  if (!robot_->simulator()) {
+    return c.reply(MakeReply(rid, proto::Status::FAILED_PRECONDITION,
+                             "advancing time needs the fake robot; this is " + robot_->Describe()));
+  }
+  const double seconds = c.request.sim_advance().seconds();
+  if (!(seconds > 0 && seconds <= 3600)) {
+    return c.reply(MakeReply(rid, proto::Status::INVALID_ARGUMENT,
+                             "sim_advance.seconds must be in (0, 3600], got " + Fixed(seconds, 3)));
+  }
+  if (state_ == proto::ENGINE_STATE_FAULT) {
+    return c.reply(MakeReply(rid, proto::Status::FAILED_PRECONDITION,
+                             "the engine is in fault (" + fault_reason_ + "): clear it first"));
+  }
+  if (advance_) {
+    return c.reply(MakeReply(
+        rid, proto::Status::FAILED_PRECONDITION,
+        "another sim_advance is running (until robot time " + Fixed(advance_->until_s, 3) + " s)"));
+  }
+  const double now = have_frame_ ? last_frame_.time_s : 0.0;
+  advance_ = Advance{std::move(c), now + seconds};
+}
+
+void EngineCore::FinishAdvance(proto::Status::Code code, const std::string& reason) {
+  Command c = std::move(advance_->command);
+  advance_.reset();
+  if (code != proto::Status::OK) return c.reply(MakeReply(c.request.id(), code, reason));
+  DoSimTruePose(c);
 }
 
 void EngineCore::DoClearFault(Command& c) {

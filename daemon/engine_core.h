@@ -215,6 +215,11 @@ struct EngineOptions {
   bool realtime = false;
   // Robot seconds per wall second while localizing with nothing else to do (0: unpaced).
   double idle_time_factor = 1.0;
+  // Lockstep (--lockstep): no frame is taken while no goal or memorize runs, so each request
+  // lands on the frame its predecessors determine, not on one the wall clock picks. With the
+  // fake robot a scripted session is then reproducible under any load; the robot does not
+  // localize between goals. Not for a robot over the link, whose time is its own.
+  bool lockstep = false;
   // Recent goals kept for GetGoalResult.
   int recent_goals = 64;
 
@@ -245,10 +250,11 @@ class EngineCore {
   // Runs one request. `reply` is called exactly once: before Execute returns, or for
   // MemorizeTarget at the frame that ends it.
   void Execute(uint64_t session_id, const proto::Request& request, ReplyFn reply);
-  // Whether there is work for frames: a goal, a memorize, or localizing (calibrated, spots).
+  // Whether there is work for frames: a goal, a memorize, a SimAdvance, or localizing
+  // (calibrated, spots).
   bool WantsFrames() const;
-  // A goal or a memorize is running (the shell runs these unpaced).
-  bool Busy() const { return goal_ != nullptr || memorize_ != nullptr; }
+  // A goal, a memorize or a SimAdvance is running (the shell runs these unpaced).
+  bool Busy() const { return goal_ != nullptr || memorize_ != nullptr || advance_.has_value(); }
   // Takes the robot's next frame and runs the jobs on it. Returns false (and takes no frame)
   // when nothing wants frames. A robot failure enters the fault state.
   bool Step();
@@ -300,6 +306,10 @@ class EngineCore {
   void DoImportSpot(Command& c);
   void DoSimTeleport(Command& c);
   void DoSimTruePose(Command& c);
+  void DoSimAdvance(Command& c);
+  // Answers a pending SimAdvance: with the true pose once its time has passed, or with `code`
+  // and `reason` when it cannot finish.
+  void FinishAdvance(proto::Status::Code code = proto::Status::OK, const std::string& reason = {});
   void DoClearFault(Command& c);
 
   // Jobs, one frame at a time.
@@ -426,6 +436,12 @@ class EngineCore {
   double drift_sigma_rad_ = 0.0;
   std::unique_ptr<Goal> goal_;
   std::unique_ptr<Memorize> memorize_;
+  // A SimAdvance waiting for the robot time `until_s` (its reply is sent then).
+  struct Advance {
+    Command command;
+    double until_s = 0.0;
+  };
+  std::optional<Advance> advance_;
   std::deque<proto::GoalInfo> recent_goals_;
   uint64_t next_goal_id_ = 1;
   RobotFrame last_frame_;

@@ -87,6 +87,10 @@ int main(int argc, char** argv) {
       "realtime",
       "pace the fake robot to real time (default: as fast as possible while a goal "
       "runs, real time while only localizing)")(
+      "lockstep",
+      "advance the fake robot's time only while a goal or a memorize runs: a scripted "
+      "session gives the same result however loaded the machine is (no localization "
+      "between goals; not with a robot over the link)")(
       "require-token", "refuse clients without the token even on loopback")(
       "insecure",
       "allow plain TCP (no TLS) beyond loopback, for the API, the web page and the robot "
@@ -209,6 +213,7 @@ int main(int argc, char** argv) {
   }
   if (vm.count("robot")) settings.robot = vm["robot"].as<std::string>();
   if (vm.count("realtime")) settings.engine.realtime = true;
+  if (vm.count("lockstep")) settings.engine.lockstep = true;
   if (vm.count("require-token")) settings.server.require_token = true;
   if (vm.count("seed")) {
     const int64_t seed = vm["seed"].as<int64_t>();
@@ -223,6 +228,10 @@ int main(int argc, char** argv) {
   }
   // The robot link listens beyond loopback: TLS as for the API (or plain with --insecure).
   bool link_beyond_loopback = false;
+  if (external_robot && settings.robot.rfind("link:", 0) == 0 && settings.engine.lockstep) {
+    return Usage("lockstep needs the fake robot or a replay: a robot over the link (" +
+                 settings.robot + ") runs in its own time");
+  }
   if (external_robot && settings.robot.rfind("link:", 0) == 0) {
     daemon::LinkRobotOptions link;
     if (auto e = daemon::ParseLinkRobotSpec(settings.robot, &link); !e.empty()) return Usage(e);

@@ -110,6 +110,13 @@ std::string CheckRequest(const proto::Request& request) {
       if (auto e = CheckCoordinate(t.y_m(), "sim_teleport.y_m"); !e.empty()) return e;
       return CheckHeadingDeg(t.heading_deg(), "sim_teleport.heading_deg");
     }
+    case proto::Request::kSimAdvance: {
+      const double s = request.sim_advance().seconds();
+      if (!(s > 0 && s <= 3600)) {
+        return "sim_advance.seconds must be in (0, 3600], got " + std::to_string(s);
+      }
+      return {};
+    }
     default:
       return {};
   }

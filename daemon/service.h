@@ -11,7 +11,7 @@ namespace panoloc::daemon {
 
 // API version this daemon speaks (docs/protocol.md, "Versions").
 inline constexpr uint32_t kApiMajor = 1;
-inline constexpr uint32_t kApiMinor = 6;
+inline constexpr uint32_t kApiMinor = 7;
 inline constexpr const char* kDaemonVersion = "0.1.0";
 
 // Called exactly once with the reply to one request, from any thread.

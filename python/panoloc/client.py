@@ -12,7 +12,7 @@ import time
 from panoloc._proto import api_pb2 as api
 
 API_MAJOR = 1
-API_MINOR = 6
+API_MINOR = 7
 DEFAULT_PORT = 7878
 # The daemon refuses frames over 1 MiB; the client refuses to read larger ones too.
 MAX_FRAME_BYTES = 1 << 20
@@ -498,6 +498,16 @@ class Client:
         req.sim_teleport.y_m = float(y_m)
         req.sim_teleport.heading_deg = float(heading_deg)
         return self._call(req, "sim_teleport").sim_pose
+
+    def sim_advance(self, seconds, timeout=None):
+        """Fake robot only: lets ``seconds`` of robot time pass (the daemon localizing as
+        usual; with ``panolocd --lockstep`` the only way time passes between goals) and
+        returns the true pose then. ``timeout`` (wall seconds) defaults to 10 s plus ten
+        times ``seconds``."""
+        req = api.Request()
+        req.sim_advance.seconds = float(seconds)
+        wait = timeout if timeout is not None else 10.0 + 10.0 * float(seconds)
+        return self._call(req, "sim_advance", timeout=wait).sim_pose
 
     def sim_pose(self):
         """Fake robot only: the true pose (world frame)."""
