@@ -30,7 +30,9 @@ const char* const kDemoUsage =
     "in the world 'tiny') from the start position along the axes; memorises a target at the\n"
     "start position; kidnaps the robot (teleport by DX DY metres and DHEADING degrees, default\n"
     "0.6*SPACING -0.4*SPACING 120); walks back to the target and prints how far from it the\n"
-    "robot stopped, as the fake robot's true pose tells.\n"
+    "robot stopped, as the fake robot's true pose tells. The daemon it starts runs in\n"
+    "lockstep (panolocd --lockstep): the same world, configuration and seed give the same\n"
+    "demo on any machine load.\n"
     "\n"
     "The verdict is FAILURE (exit 4) when the walk back fails or ends more than half the kidnap\n"
     "distance from the target, when the layout does not fit the room (a spot, the centre or\n"
@@ -166,6 +168,9 @@ int RunDemo(const std::vector<std::string>& argv, const GlobalOptions& g) {
     if (robot_link) args.back() = "link:127.0.0.1:0";
     if (!config.empty()) args.insert(args.end(), {"--config", config});
     args.push_back("--no-announce");  // the demo's own daemon is not for the network
+    // The fake robot in process advances only while a goal runs: the same world, config and
+    // seed give the same demo however loaded the machine is.
+    if (!robot_link) args.push_back("--lockstep");
     out << "demo: starting " << daemon_path << " (world '" << world << "', data " << data_dir << ")"
         << std::endl;
     const std::string log = data_dir + "/panolocd.log";

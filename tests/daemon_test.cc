@@ -11,6 +11,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <iomanip>
 #include <iostream>
 #include <memory>
 #include <sstream>
@@ -97,9 +98,12 @@ class DaemonTest : public ::testing::Test {
     for (const auto& d : dirs_) fs::remove_all(d, ec);
   }
 
+  // `lockstep` false: the robot's time runs on between requests (for a CLI command that waits
+  // for events, e.g. watch).
   static client::Status StartDaemon(const std::string& dir, std::vector<std::string> extra,
                                     std::unique_ptr<DaemonProcess>* out,
-                                    const std::string& localization_extra = "") {
+                                    const std::string& localization_extra = "",
+                                    bool lockstep = true) {
     std::string config = WriteConfig(dir);
     if (!localization_extra.empty()) {
       // Into the fast configuration's localization block (a block may not be given twice).
@@ -113,8 +117,11 @@ class DaemonTest : public ::testing::Test {
       config = dir + "/extra.conf";
       std::ofstream(config) << text;
     }
+    // In lockstep: robot time passes only in goals and in Advance, so every test here gives
+    // the same figures on an idle machine and on a loaded one.
     std::vector<std::string> args = {"--data-dir", dir,        "--listen", "127.0.0.1:0",
                                      "--robot",    "sim:tiny", "--config", config};
+    if (lockstep) args.push_back("--lockstep");
     args.insert(args.end(), extra.begin(), extra.end());
     return DaemonProcess::Start(PANOLOCD_PATH, args, 30s, out, /*quiet=*/true,
                                 dir + "/panolocd.log");
@@ -142,9 +149,9 @@ class DaemonTest : public ::testing::Test {
   }
 
   DaemonProcess* Start(const std::string& dir, std::vector<std::string> extra = {},
-                       const std::string& localization_extra = "") {
+                       const std::string& localization_extra = "", bool lockstep = true) {
     std::unique_ptr<DaemonProcess> d;
-    auto s = StartDaemon(dir, std::move(extra), &d, localization_extra);
+    auto s = StartDaemon(dir, std::move(extra), &d, localization_extra, lockstep);
     EXPECT_TRUE(s.ok()) << s.ToString();
     if (!s.ok()) return nullptr;
     daemons_.push_back(std::move(d));
@@ -160,6 +167,12 @@ class DaemonTest : public ::testing::Test {
     return clients_.back().get();
   }
 
+  // Lets `seconds` of robot time pass, the daemon localizing (its only frames between goals).
+  static void Advance(SocketClient* c, double seconds) {
+    client::Status s = c->SimAdvance(seconds, 120s);
+    ASSERT_TRUE(s.ok()) << s.ToString();
+  }
+
   // Waits until the daemon has a heading estimate against the spots it loaded: a learn before
   // that is refused. Subscribes `c` to POSE.
   // Until the heading filter has settled (15 frames with a filtered heading of at most 5
@@ -167,6 +180,7 @@ class DaemonTest : public ::testing::Test {
   // in a row with such a heading leave a margin.
   static void WaitForHeading(SocketClient* c) {
     ASSERT_TRUE(c->Subscribe({proto::SubscribeRequest::POSE}).ok());
+    Advance(c, 4.0);
     int settled = 0;
     ASSERT_TRUE(c->WaitForEvent(
         [&](const proto::Event& ev) {
@@ -193,6 +207,14 @@ class DaemonTest : public ::testing::Test {
 
 std::string* DaemonTest::template_dir_ = nullptr;
 double DaemonTest::map_from_world_deg_ = 0.0;
+
+// Records a figure of the test in its XML report (--gtest_output=xml), at full precision: runs
+// on an idle and on a loaded machine can be compared figure by figure.
+void Figure(const std::string& key, double value) {
+  std::ostringstream s;
+  s << std::setprecision(17) << value;
+  ::testing::Test::RecordProperty(key, s.str());
+}
 
 // a - b wrapped into (-180, 180], degrees.
 double AngleDiffDeg(double a, double b) { return std::remainder(a - b, 360.0); }
@@ -255,6 +277,7 @@ TEST_F(DaemonTest, DemoWithTheShippedDefaults) {
   EXPECT_NE(out.find("demo: verdict: SUCCESS"), std::string::npos) << out;
   ASSERT_FALSE(std::isnan(d.distance)) << out;
   EXPECT_LT(d.distance, 0.15) << out;
+  Figure("final_distance_m", d.distance);
 }
 
 // The paper's method (the fast config's): the imprinted-target rule walks the robot back toward
@@ -275,6 +298,7 @@ TEST_F(DaemonTest, DemoWithThePapersMultiSpotMethod) {
   EXPECT_NE(out.find("goto centre: succeeded"), std::string::npos) << out;
   ASSERT_FALSE(std::isnan(d.distance)) << out;
   EXPECT_LT(d.distance, 0.75 * d.kidnapped) << out;
+  Figure("final_distance_m", d.distance);
 }
 
 TEST_F(DaemonTest, RestartKeepsSpotsColourTableAndTargets) {
@@ -286,6 +310,7 @@ TEST_F(DaemonTest, RestartKeepsSpotsColourTableAndTargets) {
     ASSERT_TRUE(c);
     ASSERT_TRUE(c->Subscribe({proto::SubscribeRequest::BEARING}).ok());
     // Localizing right away: bearings for both spots.
+    Advance(c, 0.5);
     proto::Event e;
     ASSERT_TRUE(c->WaitForEvent([](const proto::Event& ev) { return ev.has_bearing(); }, 30s, &e));
     ASSERT_EQ(e.bearing().spots_size(), 2);
@@ -318,6 +343,7 @@ TEST_F(DaemonTest, RestartKeepsSpotsColourTableAndTargets) {
   EXPECT_EQ(targets[0].name(), "home");
   // And it localizes against them.
   ASSERT_TRUE(c->Subscribe({proto::SubscribeRequest::POSE}).ok());
+  Advance(c, 0.5);
   proto::Event e;
   ASSERT_TRUE(c->WaitForEvent(
       [](const proto::Event& ev) { return ev.has_pose() && ev.pose().pose().valid(); }, 30s, &e));
@@ -332,6 +358,8 @@ TEST_F(DaemonTest, RestartKeepsSpotsColourTableAndTargets) {
   EXPECT_GE(pose.heading_std_deg(), 0.0);
   EXPECT_TRUE(std::isfinite(pose.heading_std_deg()));
   EXPECT_NEAR(pose.position_std_m(), std::hypot(pose.x_std_m(), pose.y_std_m()), 1e-9);
+  Figure("x_std_m", pose.x_std_m());
+  Figure("heading_deg", pose.heading_deg());
   EXPECT_LE(std::abs(pose.xy_covariance_m2()), pose.x_std_m() * pose.y_std_m() + 1e-12);
   ASSERT_TRUE(c->GetStatus(&s).ok());
   EXPECT_GT(s.frames(), 0u);
@@ -351,6 +379,7 @@ TEST_F(DaemonTest, FilteredHeadingFollowsTruthAndAKidnapping) {
   SocketClient* c = Connect(d);
   ASSERT_TRUE(c);
   ASSERT_TRUE(c->Subscribe({proto::SubscribeRequest::BEARING, proto::SubscribeRequest::POSE}).ok());
+  Advance(c, 1.0);
   ASSERT_TRUE(c->WaitForEvent([](const proto::Event& ev) { return ev.has_pose(); }, 30s));
 
   // Teleports the robot onto spot a (world 0.7, 1.0) facing `world_heading_deg` and returns the
@@ -367,6 +396,7 @@ TEST_F(DaemonTest, FilteredHeadingFollowsTruthAndAKidnapping) {
   };
   // The next `n` frames after robot time `after` (bearing and pose of each).
   auto frames = [&](double after, int n) {
+    Advance(c, n / 30.0 + 1.0);  // the fake robot's 30 frames a second, and a margin
     std::vector<Frame> out;
     Frame f;
     bool have_bearing = false;
@@ -397,6 +427,7 @@ TEST_F(DaemonTest, FilteredHeadingFollowsTruthAndAKidnapping) {
   const Frame& last = settled.back();
   ASSERT_TRUE(last.pose.filtered_heading_valid());
   const double err1 = AngleDiffDeg(last.pose.filtered_heading_deg(), truth1);
+  Figure("filtered_heading_error_deg", err1);
   EXPECT_LT(std::abs(err1), 2.0) << "filtered " << last.pose.filtered_heading_deg() << " truth "
                                  << truth1;
   EXPECT_GT(last.pose.filtered_heading_std_deg(), 0.0);
@@ -463,6 +494,8 @@ TEST_F(DaemonTest, FilteredHeadingFollowsTruthAndAKidnapping) {
   for (const auto& f : after) trace << " " << f.pose.filtered_heading_deg();
   EXPECT_GE(followed_at, 0) << "truth " << truth2 << ", filtered:" << trace.str();
   EXPECT_LE(followed_at, 15) << "truth " << truth2 << ", filtered:" << trace.str();
+  Figure("followed_at_frame", followed_at);
+  Figure("after_kidnap_filtered_heading_deg", after.back().pose.filtered_heading_deg());
   EXPECT_GT(after.back().pose.heading_filter_restarts(), restarts);
   EXPECT_LT(std::abs(AngleDiffDeg(after.back().pose.filtered_heading_deg(), truth2)), kFollowDeg);
   // The fit's 40-frame window holds only frames after the kidnapping by then: the truth again
@@ -481,6 +514,7 @@ TEST_F(DaemonTest, HeadingFilterSwitchedOff) {
   SocketClient* c = Connect(d);
   ASSERT_TRUE(c);
   ASSERT_TRUE(c->Subscribe({proto::SubscribeRequest::BEARING, proto::SubscribeRequest::POSE}).ok());
+  Advance(c, 2.0);
   proto::Event e;
   ASSERT_TRUE(c->WaitForEvent(
       [](const proto::Event& ev) { return ev.has_pose() && ev.pose().pose().heading_valid(); }, 30s,
@@ -493,6 +527,7 @@ TEST_F(DaemonTest, HeadingFilterSwitchedOff) {
       },
       30s, &e));
   EXPECT_GT(e.bearing().spots(0).bearing_sigma_deg(), 0.0);
+  Figure("bearing_sigma_deg", e.bearing().spots(0).bearing_sigma_deg());
 }
 
 // ---- refusals ----
@@ -680,12 +715,14 @@ TEST_F(DaemonTest, TwoClientsAtOnce) {
   proto::GoalInfo info;
   ASSERT_TRUE(driver->WaitGoal(id, 60s, nullptr, &info).ok());
   EXPECT_EQ(info.state(), proto::GoalInfo::SUCCEEDED) << info.reason();
+  Advance(driver, 0.5);
   ASSERT_TRUE(watcher->WaitForEvent(
       [](const proto::Event& e) { return IsState(e, proto::ENGINE_STATE_LOCALIZING); }, 30s));
   proto::Event e;
   ASSERT_TRUE(
       watcher->WaitForEvent([](const proto::Event& ev) { return ev.has_bearing(); }, 30s, &e));
   EXPECT_EQ(e.bearing().spots_size(), 3);  // every spot matched every frame
+  Figure("bearing_deg", e.bearing().spots(0).bearing_deg());
 }
 
 TEST_F(DaemonTest, GotoSpotMemorizedTargetExportImportRename) {
@@ -710,6 +747,8 @@ TEST_F(DaemonTest, GotoSpotMemorizedTargetExportImportRename) {
   EXPECT_EQ(info.reason().find("final-approach"), std::string::npos) << info.reason();
   EXPECT_EQ(info.go_to().final_steps(), 0);
   EXPECT_GT(progress, 0);
+  Figure("goto_progress_events", progress);
+  Figure("goto_end_time_s", info.end_time_s());
   // Export, forget, import under another name.
   std::string file;
   ASSERT_TRUE(c->ExportSpot("a", &file).ok());
@@ -769,6 +808,8 @@ TEST_F(DaemonTest, MemorizeWithMclTurnsOnceAndKeepsTheViewDirections) {
     // 12 view directions times 2 head sweep directions; a full turn with the head sweeping
     // fills most of them.
     EXPECT_GE(t.num_views(), 16u);
+    Figure("memorized_views", t.num_views());
+    Figure("memorized_x_m", t.pose().x_m());
     EXPECT_LE(t.num_views(), 24u);
   }
   daemons_.clear();
@@ -814,7 +855,8 @@ TEST_F(DaemonTest, CliExitCodes) {
   EXPECT_EQ(RunCommand(cli + " bogus").exit_code, 1);
   EXPECT_EQ(RunCommand(cli + " learn-spot").exit_code, 1);
   EXPECT_EQ(RunCommand(cli + " --connect 127.0.0.1:1 status").exit_code, 2);
-  DaemonProcess* d = Start(NewDir(true));
+  // Not in lockstep: `watch` waits for the events of frames the daemon takes on its own.
+  DaemonProcess* d = Start(NewDir(true), {}, "", /*lockstep=*/false);
   ASSERT_TRUE(d);
   RunResult r = RunCommand(Cli(d) + " status");
   EXPECT_EQ(r.exit_code, 0) << r.output;
@@ -859,6 +901,46 @@ TEST_F(DaemonTest, DaemonRejectsBadFlagsAndConfig) {
   r = RunCommand(daemon + " --data-dir " + dir + " --robot sim:atlantis --listen 127.0.0.1:0");
   EXPECT_EQ(r.exit_code, 2);
   EXPECT_NE(r.output.find("atlantis"), std::string::npos) << r.output;
+  // A robot over the link runs in its own time.
+  r = RunCommand(daemon + " --data-dir " + dir + " --robot link:127.0.0.1:0 --lockstep");
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_NE(r.output.find("lockstep"), std::string::npos) << r.output;
+}
+
+// In lockstep the robot's time stands still between goals and passes only in goals and in
+// SimAdvance: requests in between all land on the same frame.
+TEST_F(DaemonTest, LockstepTimePassesOnlyInGoalsAndAdvance) {
+  DaemonProcess* d = Start(NewDir(true));
+  ASSERT_TRUE(d);
+  SocketClient* c = Connect(d);
+  ASSERT_TRUE(c);
+  proto::GetStatusReply before, after;
+  ASSERT_TRUE(c->GetStatus(&before).ok());
+  for (int i = 0; i < 20; ++i) {
+    std::vector<proto::SpotInfo> spots;
+    ASSERT_TRUE(c->ListSpots(&spots).ok());
+  }
+  ASSERT_TRUE(c->GetStatus(&after).ok());
+  EXPECT_EQ(after.frames(), before.frames());
+  EXPECT_EQ(after.robot_time_s(), before.robot_time_s());
+  // Two robot seconds: 60 frames of the fake robot, each localized.
+  proto::SimPose pose;
+  ASSERT_TRUE(c->SimAdvance(2.0, 120s, &pose).ok());
+  ASSERT_TRUE(c->GetStatus(&after).ok());
+  EXPECT_GE(after.robot_time_s() - before.robot_time_s(), 2.0);
+  EXPECT_LT(after.robot_time_s() - before.robot_time_s(), 2.0 + 0.05);
+  EXPECT_NEAR(pose.time_s(), after.robot_time_s(), 1e-9);
+  EXPECT_GE(after.frames() - before.frames(), 60u);
+  Figure("advance_frames", after.frames() - before.frames());
+  Figure("advanced_x_m", after.pose().x_m());
+  EXPECT_TRUE(after.pose().valid());
+  // Refused: no time, or more than an hour.
+  EXPECT_EQ(c->SimAdvance(0.0, 10s).code, proto::Status::INVALID_ARGUMENT);
+  EXPECT_EQ(c->SimAdvance(4000.0, 10s).code, proto::Status::INVALID_ARGUMENT);
+  // The CLI's form.
+  const RunResult r = RunCommand(Cli(d) + " sim advance 0.5");
+  EXPECT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("true pose"), std::string::npos) << r.output;
 }
 
 }  // namespace
