@@ -125,6 +125,8 @@ class PythonClientTest(unittest.TestCase):
             c.memorize("middle")
         self.assertEqual(e.exception.code, api.Status.ALREADY_EXISTS)
         c.sim_teleport(1.15, 1.1, 20.0)
+        before = c.sim_pose().time_s
+        self.assertGreaterEqual(c.sim_advance(0.5).time_s - before, 0.5)
         goal = c.goto("middle")
         progress = list(goal.progress(timeout=120))
         self.assertTrue(progress)
