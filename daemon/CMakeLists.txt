@@ -96,6 +96,7 @@ if(TARGET systemd_notify_test)  # it also runs the real panolocd
   add_dependencies(systemd_notify_test panolocd)
 endif()
 panoloc_test(log_test LIBS panoloc_daemon_net)
+panoloc_test(access_test LIBS panoloc_daemon_net)
 panoloc_test(recorder_test LIBS panoloc_daemon)
 panoloc_test(particle_tap_test LIBS panoloc_daemon panoloc_core_testing)
 panoloc_test(spot_picture_test LIBS panoloc_web PNG::PNG)

@@ -3,9 +3,13 @@
 
 // What a client may ask, by the token it authenticated with (docs/security.md, "The watch
 // token"): the full token (or none, on loopback) allows every request; the watch token only
-// the requests that change nothing. The one classification of every request type is here.
+// the requests that change nothing. The one classification of every request type is here, and
+// the checks the TCP API and the web gateway share: whether a peer is on loopback and what a
+// presented token allows.
 
+#include <boost/asio/ip/address.hpp>
 #include <string>
+#include <string_view>
 
 #include "proto/api.pb.h"
 
@@ -34,6 +38,30 @@ std::string RequestName(proto::Request::BodyCase body);
 // unknown bodies are allowed here (they are answered by the handshake and the unknown-type
 // reply).
 std::string CheckAccess(Access access, const proto::Request& request);
+
+// Whether a connection's peer address is on loopback: 127.0.0.0/8, ::1, or an IPv4-mapped
+// ::ffff:127.x.y.z. Only numeric addresses: a name (even "localhost") is not resolved and is not
+// loopback.
+bool IsLoopbackPeer(const boost::asio::ip::address& address);
+bool IsLoopbackPeer(const std::string& numeric_address);
+
+// Constant-time comparison, so that a wrong token does not leak how much of it was right (the
+// time depends only on the lengths).
+bool TokenEquals(std::string_view a, std::string_view b);
+
+// What a client's token gets it.
+enum class TokenCheck {
+  kFull,          // the token, or no token where none is required
+  kReadOnly,      // the watch token
+  kMissingToken,  // no token where one is required
+  kWrongToken,    // a token that is neither
+};
+
+// The one token rule of the API and the web gateway: a presented token is always checked,
+// against `token` and `watch_token` (both compared, whichever matches; an empty one matches
+// nothing); without one the client has full access unless `token_required`.
+TokenCheck CheckToken(std::string_view presented, std::string_view token,
+                      std::string_view watch_token, bool token_required);
 
 }  // namespace panoloc::daemon
 

@@ -26,24 +26,6 @@ using boost::system::error_code;
 
 namespace {
 
-bool IsLoopbackPeer(const std::string& peer) {
-  boost::system::error_code ec;
-  const auto a = asio::ip::make_address(peer, ec);
-  if (ec) return false;
-  if (a.is_v6() && a.to_v6().is_v4_mapped()) {
-    return a.to_v6().to_v4().is_loopback();
-  }
-  return a.is_loopback();
-}
-
-// Constant-time comparison, so that a wrong token does not leak how much of it was right.
-bool TokenEquals(const std::string& a, const std::string& b) {
-  if (a.size() != b.size()) return false;
-  unsigned char diff = 0;
-  for (size_t i = 0; i < a.size(); ++i) diff |= static_cast<unsigned char>(a[i] ^ b[i]);
-  return diff == 0;
-}
-
 proto::SubscribeRequest::Topic TopicOf(const proto::Event& event) {
   switch (event.body_case()) {
     case proto::Event::kBearing:
@@ -550,23 +532,23 @@ class Session : public std::enable_shared_from_this<Session> {
                 true);
       return;
     }
-    if (!hello.token().empty() || server_->options_.require_token) {
-      if (hello.token().empty()) {
+    switch (CheckToken(hello.token(), expected, server_->options_.watch_token,
+                       server_->options_.require_token)) {
+      case TokenCheck::kMissingToken:
         SendReply(MakeReply(rid, proto::Status::UNAUTHENTICATED,
                             "this daemon requires a token (see `panolocd token`)"),
                   true);
         return;
-      }
-      const std::string& watch = server_->options_.watch_token;
-      // Both compared, in constant time, whichever matches.
-      const bool full = !expected.empty() && TokenEquals(hello.token(), expected);
-      const bool watcher = !watch.empty() && TokenEquals(hello.token(), watch);
-      if (!full && !watcher) {
+      case TokenCheck::kWrongToken:
         server_->NoteWrongToken(peer_);
         SendReply(MakeReply(rid, proto::Status::UNAUTHENTICATED, "wrong token"), true);
         return;
-      }
-      access_ = full ? Access::kFull : Access::kReadOnly;
+      case TokenCheck::kReadOnly:
+        access_ = Access::kReadOnly;
+        break;
+      case TokenCheck::kFull:
+        access_ = Access::kFull;
+        break;
     }
     if (!server_->MakeRoomFor(peer_, /*close_now=*/false)) {
       SendReply(
@@ -770,10 +752,7 @@ bool Server::MakeRoomFor(const std::string& peer, bool close_now) {
   for (auto& [id, session] : sessions_) {
     if (session->active() && session->peer() == peer) ++from_peer;
   }
-  boost::system::error_code ec;
-  const auto address = asio::ip::make_address(peer, ec);
-  const bool limited =
-      !peer.empty() && (options_.limit_loopback_peers || ec || !address.is_loopback());
+  const bool limited = !peer.empty() && (options_.limit_loopback_peers || !IsLoopbackPeer(peer));
   const bool peer_full = limited && from_peer >= options_.max_sessions_per_peer;
   const bool full = handshaken_sessions_.load() >= options_.max_sessions;
   if (!peer_full && !full && !peer.empty()) return true;

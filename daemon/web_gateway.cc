@@ -33,18 +33,6 @@ using TlsStream = beast::ssl_stream<beast::tcp_stream>;
 
 namespace {
 
-bool IsLoopback(const asio::ip::address& a) {
-  return a.is_loopback() ||
-         (a.is_v6() && a.to_v6().is_v4_mapped() && a.to_v6().to_v4().is_loopback());
-}
-
-bool TokenEquals(const std::string& a, const std::string& b) {
-  if (a.size() != b.size()) return false;
-  unsigned char diff = 0;
-  for (size_t i = 0; i < a.size(); ++i) diff |= static_cast<unsigned char>(a[i] ^ b[i]);
-  return diff == 0;
-}
-
 bool IsDroppable(const proto::Event& event) {
   return event.body_case() != proto::Event::kState &&
          event.body_case() != proto::Event::kGoalResult;
@@ -297,7 +285,7 @@ class HttpConnection : public std::enable_shared_from_this<HttpConnection<Stream
       : gateway_(gateway), stream_(std::move(stream)), buffer_(std::move(buffer)) {
     error_code ec;
     const auto peer = beast::get_lowest_layer(stream_).socket().remote_endpoint(ec).address();
-    peer_loopback_ = !ec && IsLoopback(peer);
+    peer_loopback_ = !ec && IsLoopbackPeer(peer);
   }
   using std::enable_shared_from_this<HttpConnection<Stream>>::shared_from_this;
 
@@ -346,17 +334,18 @@ class HttpConnection : public std::enable_shared_from_this<HttpConnection<Stream
     const auto auth = request_[http::field::authorization];
     if (token.empty() && auth.substr(0, 7) == "Bearer ") token = std::string(auth.substr(7));
     const WebGatewayOptions& o = gateway_->options_;
-    if (!token.empty()) {
-      // Both compared, in constant time, whichever matches.
-      const bool full = !o.token.empty() && TokenEquals(token, o.token);
-      const bool watcher = !o.watch_token.empty() && TokenEquals(token, o.watch_token);
-      if (!full && !watcher) return "wrong token";
-      if (access && !full) *access = Access::kReadOnly;
-      return {};
-    }
-    if (o.require_token || !peer_loopback_) {
-      return "this daemon requires a token (see `panolocd token`; open the page as "
-             "http://HOST:PORT/#token=TOKEN)";
+    switch (CheckToken(token, o.token, o.watch_token, o.require_token || !peer_loopback_)) {
+      case TokenCheck::kWrongToken:
+        return "wrong token";
+      case TokenCheck::kMissingToken:
+        return "this daemon requires a token (see `panolocd token`; open the page as "
+               "http://HOST:PORT/#token=TOKEN)";
+      case TokenCheck::kReadOnly:
+        if (access) *access = Access::kReadOnly;
+        return {};
+      case TokenCheck::kFull:
+        if (!token.empty()) return {};
+        break;
     }
     // The free access on loopback is not for pages of other sites the browser has open, nor
     // for a name that resolves to loopback only for a while (DNS rebinding).
@@ -525,7 +514,7 @@ void DetectAndServe(WebGateway* gateway, tcp::socket socket, asio::ssl::context*
     const auto peer = d->stream.socket().remote_endpoint(peer_ec).address();
     auto conn = std::make_shared<HttpConnection<PlainStream>>(gateway, std::move(d->stream),
                                                               std::move(d->buffer));
-    if (peer_ec || !IsLoopback(peer)) conn->set_refuse_plain();
+    if (peer_ec || !IsLoopbackPeer(peer)) conn->set_refuse_plain();
     conn->Start();
   });
 }
