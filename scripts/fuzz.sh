@@ -16,8 +16,8 @@ seconds=${1:-3600}
 shift || true
 targets=("$@")
 if [ ${#targets[@]} -eq 0 ]; then
-  targets=(frame_fuzzer spot_file_fuzzer config_fuzzer world_fuzzer link_fuzzer image_fuzzer
-           manifest_fuzzer)
+  targets=(frame_fuzzer request_fuzzer spot_file_fuzzer config_fuzzer world_fuzzer link_fuzzer
+           image_fuzzer manifest_fuzzer)
 fi
 launcher=()
 if command -v ccache >/dev/null; then launcher=(-DCMAKE_CXX_COMPILER_LAUNCHER=ccache); fi
