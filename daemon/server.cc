@@ -524,7 +524,12 @@ class Session : public std::enable_shared_from_this<Session> {
       return;
     }
     const std::string& expected = server_->options_.token;
-    if (const auto left = server_->TokenBlockLeft(peer_); left.count() > 0) {
+    // The block stops guessing; a Hello without a token guesses nothing (on loopback it gets
+    // in without one, elsewhere it is refused below), so that sending wrong tokens from
+    // 127.0.0.1, the address every local client shares, does not lock the local clients out.
+    if (const auto left = hello.token().empty() ? std::chrono::steady_clock::duration{}
+                                                : server_->TokenBlockLeft(peer_);
+        left.count() > 0) {
       const auto seconds = std::chrono::ceil<std::chrono::seconds>(left).count();
       SendReply(MakeReply(rid, proto::Status::UNAUTHENTICATED,
                           "too many wrong tokens from " + peer_ + "; try again in " +

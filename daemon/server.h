@@ -55,8 +55,8 @@ struct ServerOptions {
   // A handshaken session without subscriptions or requests in flight that sends nothing for this
   // long is closed.
   std::chrono::milliseconds idle_timeout{600000};
-  // After this many wrong tokens from one address within token_block, every Hello from it is
-  // refused for token_block.
+  // After this many wrong tokens from one address within token_block, every Hello with a token
+  // from it is refused for token_block (one without a token guesses nothing and is not).
   int max_wrong_tokens = 5;
   std::chrono::milliseconds token_block{60000};
   // Pause of the accept loop after a failed accept (e.g. out of file descriptors).

@@ -422,6 +422,25 @@ TEST_F(ServerLimitsTest, WrongTokensFromOneAddressAreRateLimited) {
       << r->status().message();
 }
 
+TEST_F(ServerLimitsTest, WrongTokensDoNotLockOutAClientThatSendsNoToken) {
+  // Every local client shares 127.0.0.1: a local process that sends wrong tokens must not lock
+  // out the clients that use the loopback access without a token.
+  StartServer();
+  for (int i = 0; i < 6; ++i) {
+    FdConnection c(port_);
+    proto::Request hello = HelloRequest();
+    hello.mutable_hello()->set_token("wrong-token-wrong-token");
+    ASSERT_TRUE(c.Send(Frame(hello)));
+    ASSERT_TRUE(c.ReadReply().has_value());
+  }
+  FdConnection c(port_);
+  ASSERT_TRUE(c.Send(Frame(HelloRequest())));
+  auto r = c.ReadReply();
+  ASSERT_TRUE(r.has_value());
+  EXPECT_EQ(r->status().code(), proto::Status::OK) << r->status().message();
+  LegitimateStatus("6 wrong tokens from the same address");
+}
+
 TEST_F(ServerLimitsTest, ProtobufLogLinesAreRateLimited) {
   StartServer();
   FdConnection c(port_);
