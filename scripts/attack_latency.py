@@ -7,7 +7,7 @@ while the attack holds, connects a legitimate client that handshakes and asks fo
 (five times; the median and the slowest are printed, connect to reply). Prints the daemon's
 resident memory after each attack and checks that the daemon is still up at the end.
 
-    scripts/attack_latency.py [--bin build/bin] [--only NAME ...]
+    scripts/attack_latency.py [--bin build/bin] [--only NAME ...] [--export-sessions N]
 
 Needs only the Python standard library; speaks the wire format (docs/protocol.md) itself.
 """
@@ -317,6 +317,8 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--bin", default="build/bin", help="where panolocd and panoloc are")
     parser.add_argument("--only", nargs="*", help="run only these attacks")
+    parser.add_argument("--export-sessions", type=int, default=32,
+                        help="sessions of the pipelined_exports attack (default 32)")
     args = parser.parse_args()
     soft, hard = resource.getrlimit(resource.RLIMIT_NOFILE)
     resource.setrlimit(resource.RLIMIT_NOFILE, (hard, hard))
@@ -343,7 +345,10 @@ def main():
                 os.mkdir(fd_dir, 0o700)
                 target = Daemon(args.bin, fd_dir, nofile=nofile)
                 daemons.append(target)
-            conns, what = attack(target.port)
+            if name == "pipelined_exports":
+                conns, what = attack(target.port, sessions=args.export_sessions)
+            else:
+                conns, what = attack(target.port)
             times = [legitimate_status(target.port) for _ in range(5)]
             extra = ""
             if name == "bad_utf8":
