@@ -7,17 +7,18 @@
 // parsed, each request classed and refused as the server does (CheckAccess, Subscribe's
 // topics, unknown bodies), and every other request handed to the chain panolocd runs
 // (CheckedService -> TeleportGuard -> the engine core) on the fake robot in the world "tiny"
-// and a store in a temporary directory (in /dev/shm where it exists) that holds a colour table, the
-// spot "home" and the target "desk". Between requests the engine takes a few frames (a goal started
-// by the input runs for at most kFramesPerInput frames); at the end of the input the engine shuts
-// down, which aborts what is still running.
+// and a store in a temporary directory (in /dev/shm where it exists) that holds a colour
+// table, the spot "home" and the target "desk". After each request the engine takes frames:
+// up to kFramesPerRequest while a goal or a memorize runs, at most kFramesPerInput in all, of
+// which at most kLocalizingFramesPerInput of plain localizing. At the end of the input the
+// engine shuts down, which aborts what is still running.
 //
 // Every input starts from the same state: the store is a copy of the one made at the first
-// input (calibrating and learning on the fake robot, about a second), and the robot and the
-// engine are made anew. Checked after each input, aborting on failure: every request got
-// exactly one reply, with its id; the store passes SQLite's integrity_check and lists every
-// record intact; and when no request that changes the library succeeded, the database file
-// is byte for byte what it was.
+// input (calibrating, learning and memorizing on the fake robot, about a second), and the
+// robot and the engine are made anew. Checked after each input, aborting on failure: every
+// request got exactly one reply, with its id; the store passes SQLite's integrity_check and
+// lists every record intact; and when no request that changes the library succeeded, the
+// database file is byte for byte what it was.
 //
 // PANOLOC_REQUEST_FUZZER_TRACE=1 prints each request and its reply. With
 // PANOLOC_REQUEST_CORPUS=DIR in the environment, the first input also writes the seed
@@ -72,6 +73,7 @@ localization { memorize_frames: 30 memorize_turn_rate_deg_s: 0 }
 )";
 constexpr int kFramesPerRequest = 2;
 constexpr int kFramesPerInput = 8;
+constexpr int kLocalizingFramesPerInput = 2;
 constexpr int kRequestsPerInput = 64;
 const std::string kToken(64, 'a');
 const std::string kWatchToken(64, 'b');
@@ -540,6 +542,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
     panoloc::wire::FrameDecoder decoder(session.handshaken() ? panoloc::wire::kMaxFrameBytes
                                                              : 4096);
     int frames = 0;
+    int localizing_frames = 0;
     int requests = 0;
     size_t pos = 1;
     while (pos < size && !session.closed() && requests < kRequestsPerInput) {
@@ -562,10 +565,16 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
       if (!was_handshaken && session.handshaken()) {
         decoder.set_max_frame_bytes(panoloc::wire::kMaxFrameBytes);
       }
-      for (int i = 0;
-           i < kFramesPerRequest && frames < kFramesPerInput && engine.core->WantsFrames();
-           ++i, ++frames) {
+      // A running goal or memorize gets kFramesPerRequest frames; plain localizing (which only
+      // the learn's reference heading needs from an input) kLocalizingFramesPerInput in all.
+      for (int i = 0; i < kFramesPerRequest && frames < kFramesPerInput; ++i) {
+        if (!engine.core->Busy() &&
+            (localizing_frames >= kLocalizingFramesPerInput || !engine.core->WantsFrames())) {
+          break;
+        }
+        if (!engine.core->Busy()) ++localizing_frames;
         engine.core->Step();
+        ++frames;
       }
     }
     engine.core->Shutdown("end of the fuzz input");
