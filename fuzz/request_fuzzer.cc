@@ -307,7 +307,9 @@ struct Fixture {
     sqlite3_finalize(stmt);
     sqlite3_close(db);
     if (result != "ok") Fail("integrity_check: " + result);
-    auto store = panoloc::storage::ModelStore::Open(db_path);
+    panoloc::storage::ModelStore::Options store_options;
+    store_options.reserve_bytes = 0;
+    auto store = panoloc::storage::ModelStore::Open(db_path, store_options);
     if (!store.ok()) Fail("the store does not reopen: " + store.status().ToString());
     auto spots = (*store)->ListSpots();
     auto targets = (*store)->ListTargets();
