@@ -518,6 +518,9 @@ void WriteSeedCorpus(const fs::path& dir, const std::string& spot_file) {
          }),
          make([](Request& r) { r.mutable_sim_true_pose(); }),
          make([](Request& r) { r.mutable_clear_fault(); }), status()});
+  write("sim_advance", 1,
+        {make([](Request& r) { r.mutable_sim_advance()->set_seconds(0.05); }),
+         make([](Request& r) { r.mutable_sim_advance()->set_seconds(10); })});
   write("watch_token_session", 2,
         {status(), make([](Request& r) { r.mutable_export_spot()->set_name("home"); }),
          make([](Request& r) { r.mutable_start_goal()->mutable_calibrate(); }),
