@@ -190,7 +190,16 @@ void BM_RefineSpotFrames(benchmark::State& state) {
   const DepthFixture& f = Depths(static_cast<int>(state.range(0)));
   for (auto _ : state) benchmark::DoNotOptimize(RefineSpotFrames(f.views));
 }
-BENCHMARK(BM_RefineSpotFrames)->Arg(4)->Arg(12)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_RefineSpotFrames)->Arg(4)->Arg(12)->Arg(20)->Unit(benchmark::kMillisecond);
+
+// The incremental refinement when the N-th spot is added: the others hold their frames.
+void BM_RefineSpotFramesAddingOne(benchmark::State& state) {
+  const DepthFixture& f = Depths(static_cast<int>(state.range(0)));
+  std::vector<SpotView> views = f.views;
+  for (size_t j = 0; j + 1 < views.size(); ++j) views[j].hold_frame = true;
+  for (auto _ : state) benchmark::DoNotOptimize(RefineSpotFrames(views));
+}
+BENCHMARK(BM_RefineSpotFramesAddingOne)->Arg(9)->Arg(20)->Unit(benchmark::kMillisecond);
 
 // Work done once at the end of a learning scan (method best): the loop closure alone (arg 0)
 // and with the smoother (arg 1), on a scan shaped like the fake robot's: 30 frames a second

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <functional>
 #include <numbers>
 #include <sstream>
 #include <stdexcept>
@@ -85,8 +86,9 @@ struct SweepInputs {
   std::vector<std::vector<double>> sim;
 };
 
+// With `stop` given and returning true between two pairs, returns early (in.n = -1).
 SweepInputs PrepareSweep(std::span<const SpotView> spots, const SpotDepthOptions& options,
-                         const char* caller) {
+                         const char* caller, const std::function<bool()>& stop = nullptr) {
   if (const std::string e = options.Validate(); !e.empty()) {
     throw std::invalid_argument(std::string(caller) + ": " + e);
   }
@@ -104,9 +106,28 @@ SweepInputs PrepareSweep(std::span<const SpotView> spots, const SpotDepthOptions
     in.depths[i] = 1.0 / (inv_near + (inv_far - inv_near) * i / (options.num_depths - 1));
   }
   in.sim.resize(static_cast<size_t>(in.n) * in.n);
+  // Each sector's non-zero probabilities (most bins are empty): the dot products below skip
+  // the zero terms, which add exactly nothing, in the same order.
+  std::vector<int> nz_index;
+  std::vector<double> nz_value;
+  std::vector<size_t> nz_begin(kNumSectors + 1);
   for (int a = 0; a < in.n; ++a) {
+    nz_index.clear();
+    nz_value.clear();
+    for (int i = 0; i < kNumSectors; ++i) {
+      nz_begin[i] = nz_index.size();
+      const double* pa = &in.tables[a].p[static_cast<size_t>(i) * kRow];
+      for (int k = 0; k < kRow; ++k) {
+        if (pa[k] != 0.0) nz_index.push_back(k), nz_value.push_back(pa[k]);
+      }
+    }
+    nz_begin[kNumSectors] = nz_index.size();
     for (int b = 0; b < in.n; ++b) {
       if (b == a || (spots[b].position - spots[a].position).norm() < 1e-6) continue;
+      if (stop && stop()) {
+        in.n = -1;
+        return in;
+      }
       std::vector<double>& sim = in.sim[static_cast<size_t>(a) * in.n + b];
       sim.resize(static_cast<size_t>(kNumSectors) * kNumSectors);
       // S_AB, each row relative to its best column.
@@ -117,9 +138,10 @@ SweepInputs PrepareSweep(std::span<const SpotView> spots, const SpotDepthOptions
         for (int j = 0; j < kNumSectors; ++j) {
           double s = 0.0;
           if (ta.seen[i] && tb.seen[j]) {
-            const double* pa = &ta.p[static_cast<size_t>(i) * kRow];
             const double* lb = &tb.log_p[static_cast<size_t>(j) * kRow];
-            for (int k = 0; k < kRow; ++k) s += pa[k] * lb[k];
+            for (size_t z = nz_begin[i]; z < nz_begin[i + 1]; ++z) {
+              s += nz_value[z] * lb[nz_index[z]];
+            }
           } else {
             s = -1e300;
           }
@@ -291,18 +313,30 @@ std::string SpotFrameOptions::Validate() const {
 }
 
 SpotFrameResult RefineSpotFrames(std::span<const SpotView> spots, const SpotFrameOptions& options,
-                                 const SpotDepthOptions& depth_options) {
+                                 const SpotDepthOptions& depth_options,
+                                 const std::function<bool()>& stop) {
   if (const std::string e = options.Validate(); !e.empty()) {
     throw std::invalid_argument("RefineSpotFrames: " + e);
   }
-  const SweepInputs in = PrepareSweep(spots, depth_options, "RefineSpotFrames");
-  const int n = in.n;
-  const int nd = static_cast<int>(in.depths.size());
-  const size_t block = static_cast<size_t>(kNumSectors) * nd;
   SpotFrameResult r;
+  const int n = static_cast<int>(spots.size());
   r.frame_rad.resize(n);
   for (int a = 0; a < n; ++a) r.frame_rad[a] = spots[a].frame_rad;
   r.correction_rad.assign(n, 0.0);
+  const SweepInputs in = PrepareSweep(spots, depth_options, "RefineSpotFrames", stop);
+  if (in.n < 0) {
+    r.stopped = true;
+    return r;
+  }
+  const int nd = static_cast<int>(in.depths.size());
+  const size_t block = static_cast<size_t>(kNumSectors) * nd;
+  // The spots whose frames are searched: those not held, or all but the first when none is.
+  std::vector<int> free;
+  const bool any_held =
+      std::any_of(spots.begin(), spots.end(), [](const SpotView& v) { return v.hold_frame; });
+  for (int a = 0; a < n; ++a) {
+    if (any_held ? !spots[a].hold_frame : a > 0) free.push_back(a);
+  }
   // Every pair's sweep contribution and every spot's sum of them: changing one spot's frame
   // changes only the pairs it is in, 2 (n - 1) of the n (n - 1).
   std::vector<std::array<int, kNumSectors>> voters(n);
@@ -350,16 +384,20 @@ SpotFrameResult RefineSpotFrames(std::span<const SpotView> spots, const SpotFram
     }
     return v;
   };
-  // Coordinate ascent over every spot but the first (which fixes the map frame), each round
-  // over the whole range around the original frame.
-  for (int round = 0; round < options.rounds; ++round) {
+  // Coordinate ascent over the free spots, each round over the whole range around the original
+  // frame.
+  for (int round = 0; round < options.rounds && !free.empty(); ++round) {
     bool changed = false;
-    for (int a = 1; a < n; ++a) {
+    for (const int a : free) {
       const double original = spots[a].frame_rad;
       int best_k = static_cast<int>(std::lround(r.correction_rad[a] / (options.step_deg * kDeg)));
       double best = r.consistency;
       auto try_step = [&](int k) {
-        if (k < -steps || k > steps || k == best_k) return;
+        if (k < -steps || k > steps || k == best_k || r.stopped) return;
+        if (stop && stop()) {
+          r.stopped = true;
+          return;
+        }
         r.frame_rad[a] = original + k * options.step_deg * kDeg;
         const double v = candidate(a);
         if (v > best) best = v, best_k = k;
@@ -368,6 +406,7 @@ SpotFrameResult RefineSpotFrames(std::span<const SpotView> spots, const SpotFram
       for (int k = -steps; k <= steps; k += 4) try_step(k);
       const int coarse = best_k;
       for (int k = coarse - 3; k <= coarse + 3; ++k) try_step(k);
+      if (r.stopped) return r;
       const double best_c = best_k * options.step_deg * kDeg;
       r.frame_rad[a] = original + best_c;
       if (best_c != r.correction_rad[a]) changed = true;

@@ -4,6 +4,7 @@
 #include <Eigen/Core>
 #include <array>
 #include <cmath>
+#include <functional>
 #include <span>
 #include <string>
 #include <vector>
@@ -45,6 +46,9 @@ struct SpotView {
   Eigen::Vector2d position = Eigen::Vector2d::Zero();  // map frame, metres
   double frame_rad = 0.0;  // the spot frame's orientation in the map frame
   const PanoramaModel* model = nullptr;
+  // RefineSpotFrames keeps this spot's frame as given (a frame refined before, with the spots
+  // it was refined against).
+  bool hold_frame = false;
 };
 
 // Per sector of one spot (index = the model's sector, in the spot's frame).
@@ -70,13 +74,16 @@ std::vector<SectorDepths> EstimateSectorDepths(std::span<const SpotView> spots,
 // error move the parallax measurement's best position by 0.1-0.3 m. The plane sweep tells how
 // well the models agree about the scene at the given positions: with three or more spots a
 // rotation of one spot's frame cannot be absorbed by the depths, so the frames that make the
-// models agree best are the right ones. Coordinate ascent: every spot but the first (which
-// fixes the map frame) in turn, over corrections in [-max_correction_deg, max_correction_deg]
-// in steps of step_deg (every 4th step, then the 3 either side of the best), maximising the sum
-// over every spot's seen sectors of the best depth's score; repeated until no correction
-// changes or `rounds` rounds. A rotation of all the models together against the positions is
-// not found this way (in the textured test room such a 3-degree error moved the objective's
-// best by 0.5 degrees only).
+// models agree best are the right ones. Coordinate ascent: every free spot in turn, over
+// corrections in [-max_correction_deg, max_correction_deg] in steps of step_deg (every 4th
+// step, then the 3 either side of the best), maximising the sum over every spot's seen sectors
+// of the best depth's score; repeated until no correction changes or `rounds` rounds. The free
+// spots are those without SpotView::hold_frame, or, when no spot holds its frame, every spot
+// but the first (which fixes the map frame). Holding the frames refined before and freeing a
+// new spot is the incremental refinement: one spot's search costs what one spot's turn in a
+// full refinement does, a 1 / (n - 1) of its rounds. A rotation of all the models together
+// against the positions is not found this way (in the textured test room such a 3-degree error
+// moved the objective's best by 0.5 degrees only).
 struct SpotFrameOptions {
   double max_correction_deg = 8.0;  // (0, 45]
   double step_deg = 0.25;           // (0, max_correction_deg]
@@ -93,13 +100,18 @@ struct SpotFrameResult {
   // EstimateSectorDepths at the refined frames, from the same similarity matrices (the costly
   // part of both), so a caller need not run the sweep's preparation twice.
   std::vector<SectorDepths> depths;
+  // `stop` returned true: the result is incomplete (frames as far as they got, no depths).
+  bool stopped = false;
 };
 
 // Throws std::invalid_argument for invalid options or a null model. With fewer than three
-// spots the frames are returned unchanged.
+// spots the frames are returned unchanged. `stop`, when given, is asked between the steps of
+// the work (each pair's similarity matrix, each candidate frame): true abandons it (a caller
+// whose spots changed again no longer needs the result).
 SpotFrameResult RefineSpotFrames(std::span<const SpotView> spots,
                                  const SpotFrameOptions& options = {},
-                                 const SpotDepthOptions& depth_options = {});
+                                 const SpotDepthOptions& depth_options = {},
+                                 const std::function<bool()>& stop = nullptr);
 
 // The depth of `depths` at a spot-frame azimuth (radians, any range), interpolated linearly
 // between sector centres. Inline: MCL's parallax measurement calls it for every particle.

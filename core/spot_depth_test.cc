@@ -422,6 +422,56 @@ TEST(SpotFramesTest, FindsTheRotationErrorsOfTheModels) {
   }
 }
 
+// Incremental: the frames refined before are held, and only the new spot's is searched.
+TEST(SpotFramesTest, HeldFramesStayAndTheNewSpotsErrorIsFound) {
+  const TexturedRoom room = TexturedRoom::Irregular();
+  const std::vector<double> truth = {0.0, 0.3, -0.2, 0.5};
+  Learned l = Learn(room, SpotPositions(), truth);
+  // Spots 0-2 hold frames refined before (one of them a degree off, as a refinement leaves
+  // it); spot 3 is new, 4 degrees off.
+  const std::vector<double> given_deg = {0.0, 1.0, 0.0, 4.0};
+  for (size_t j = 0; j < truth.size(); ++j) {
+    l.views[j].frame_rad = truth[j] + given_deg[j] * kDeg;
+    l.views[j].hold_frame = j < 3;
+  }
+  const SpotFrameResult r = RefineSpotFrames(l.views);
+  for (size_t j = 0; j < 3; ++j) {
+    EXPECT_EQ(r.frame_rad[j], l.views[j].frame_rad) << j;
+    EXPECT_EQ(r.correction_rad[j], 0.0) << j;
+  }
+  EXPECT_NEAR(r.correction_rad[3] / kDeg, -given_deg[3], 0.75);
+  EXPECT_GT(r.consistency, r.initial_consistency);
+  EXPECT_FALSE(r.stopped);
+  // The same as the whole refinement finds for it from the same start (its other spots' errors
+  // are small), within a step or two.
+  for (auto& v : l.views) v.hold_frame = false;
+  const SpotFrameResult whole = RefineSpotFrames(l.views);
+  EXPECT_NEAR(r.frame_rad[3], whole.frame_rad[3], 0.5 * kDeg + 1e-9);
+  // Every frame held: nothing is searched, the depths are those at the given frames.
+  for (auto& v : l.views) v.hold_frame = true;
+  const SpotFrameResult none = RefineSpotFrames(l.views);
+  EXPECT_EQ(none.rounds, 0);
+  const std::vector<SectorDepths> expected = EstimateSectorDepths(l.views);
+  ASSERT_EQ(none.depths.size(), expected.size());
+  for (size_t j = 0; j < truth.size(); ++j) EXPECT_EQ(none.depths[j].depth_m, expected[j].depth_m);
+}
+
+TEST(SpotFramesTest, StopAbandonsTheWork) {
+  const TexturedRoom room = TexturedRoom::Irregular();
+  Learned l = Learn(room, SpotPositions(), {0.0, 0.0, 0.0, 0.0});
+  int asked = 0;
+  const SpotFrameResult early = RefineSpotFrames(l.views, {}, {}, [&] { return true; });
+  EXPECT_TRUE(early.stopped);
+  EXPECT_TRUE(early.depths.empty());
+  // Asked again and again through the work: stopping after the 20th question.
+  const SpotFrameResult later = RefineSpotFrames(l.views, {}, {}, [&] { return ++asked > 20; });
+  EXPECT_TRUE(later.stopped);
+  EXPECT_EQ(asked, 21);
+  const SpotFrameResult done = RefineSpotFrames(l.views, {}, {}, [] { return false; });
+  EXPECT_FALSE(done.stopped);
+  EXPECT_EQ(done.depths.size(), 4u);
+}
+
 // Two spots: a rotation of one trades against the depths, so nothing is changed.
 TEST(SpotFramesTest, LeavesTwoSpotsAlone) {
   const TexturedRoom room = TexturedRoom::Irregular();
