@@ -115,3 +115,9 @@ if(PANOLOC_BUILD_BENCHMARKS AND "client" IN_LIST PANOLOC_MODULES)
   target_link_libraries(panoloc_tls_benchmark PRIVATE panoloc_daemon_net panoloc_client
                         benchmark::benchmark)
 endif()
+
+# The engine's longest answer time while the spot set changes (daemon/stall_benchmark.cc).
+if(PANOLOC_BUILD_BENCHMARKS)
+  add_executable(panoloc_stall_benchmark stall_benchmark.cc)
+  target_link_libraries(panoloc_stall_benchmark PRIVATE panoloc_daemon)
+endif()

@@ -274,6 +274,8 @@ std::string ApplyConfigText(const std::string& text, const std::string& filename
   PANOLOC_SET(mc, parallax_temperature, ez.mcl.mcl.parallax_temperature);
   PANOLOC_SET(mc, max_random_fraction, ez.mcl.mcl.max_random_fraction);
   PANOLOC_SET(mc, refine_spot_frames, ez.mcl.refine_spot_frames);
+  PANOLOC_SET(mc, model_install_frames, ez.mcl.model_install_frames);
+  PANOLOC_SET(mc, refine_whole_max_spots, ez.mcl.refine_whole_max_spots);
   PANOLOC_SET(mc, parallax_scale, ez.mcl.parallax_scale);
   PANOLOC_SET(mc, camera_offset, ez.mcl.camera_offset);
   PANOLOC_SET(mc, parallax_confidence_above_spread_m,

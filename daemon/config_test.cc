@@ -330,6 +330,8 @@ TEST(ConfigTest, TheExampleConfigParsesSetsEveryFieldAndKeepsTheDefaults) {
   EXPECT_DOUBLE_EQ(a.localization.mcl.mcl.max_random_fraction,
                    b.localization.mcl.mcl.max_random_fraction);
   EXPECT_EQ(a.localization.mcl.refine_spot_frames, b.localization.mcl.refine_spot_frames);
+  EXPECT_EQ(a.localization.mcl.refine_whole_max_spots, b.localization.mcl.refine_whole_max_spots);
+  EXPECT_EQ(a.localization.mcl.model_install_frames, b.localization.mcl.model_install_frames);
   EXPECT_DOUBLE_EQ(a.localization.memorize_turn_rate_deg_s,
                    b.localization.memorize_turn_rate_deg_s);
   EXPECT_DOUBLE_EQ(a.go_to.controller.arrival_radius_m, b.go_to.controller.arrival_radius_m);

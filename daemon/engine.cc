@@ -19,9 +19,22 @@ Engine::Engine(const EngineOptions& options, std::unique_ptr<Robot> robot,
     : options_(options),
       core_(options, std::move(robot), std::move(store), sink, SystemUnixMicros) {
   core_.set_rate_source([this](double* fps, double* factor) { return Rate(fps, factor); });
+  // Frames wait for a late spot model here, where requests are still answered; in lockstep
+  // inside the step, so that every request still lands on the frame its predecessors leave.
+  core_.set_wait_for_model(options.lockstep);
+  core_.set_model_ready_callback([this] {
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      model_ready_ = true;
+    }
+    cv_.notify_all();
+  });
 }
 
-Engine::~Engine() { Stop(); }
+Engine::~Engine() {
+  Stop();
+  core_.set_model_ready_callback(nullptr);  // the job's thread no longer touches mutex_, cv_
+}
 
 std::string Engine::Start() {
   if (std::string err = core_.Load(); !err.empty()) return err;
@@ -62,13 +75,20 @@ void Engine::Handle(uint64_t session_id, const proto::Request& request, ReplyFn 
 
 void Engine::Run() {
   using Clock = std::chrono::steady_clock;
+  bool after_commands = false;  // requests ran since the last step
   while (true) {
     std::deque<Command> batch;
     {
       std::unique_lock<std::mutex> lock(mutex_);
       auto ready = [&] { return stop_ || !commands_.empty(); };
       if (!ready()) {
-        if (!core_.WantsFrames() || (options_.lockstep && !core_.Busy())) {
+        if (core_.WaitingForModel() && !after_commands) {
+          // The frame waits for the spot model: until a request comes or the job is done (its
+          // callback). The timeout only bounds a lost wake-up; the robot time stands still.
+          pace_wall_anchor_.reset();
+          cv_.wait_for(lock, std::chrono::seconds(1), [&] { return ready() || model_ready_; });
+          model_ready_ = false;
+        } else if (!core_.WantsFrames() || (options_.lockstep && !core_.Busy())) {
           pace_wall_anchor_.reset();
           cv_.wait(lock, ready);
         } else {
@@ -104,8 +124,10 @@ void Engine::Run() {
     }
     if (!batch.empty()) {
       for (auto& c : batch) core_.Execute(c.session, c.request, std::move(c.reply));
+      after_commands = true;
       continue;  // a request may have changed what to do
     }
+    after_commands = false;
     if (core_.Step()) SampleRate();
   }
   core_.Shutdown("the daemon is shutting down");

@@ -60,6 +60,7 @@ class Engine : public Service {
   std::condition_variable cv_;
   std::deque<Command> commands_;
   bool stop_ = false;
+  bool model_ready_ = false;  // a spot model job finished since the engine thread last looked
   std::thread thread_;
 
   // Engine-thread state: frame-rate statistics and pacing (wall clock).

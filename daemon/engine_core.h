@@ -256,8 +256,21 @@ class EngineCore {
   // A goal, a memorize or a SimAdvance is running (the shell runs these unpaced).
   bool Busy() const { return goal_ != nullptr || memorize_ != nullptr || advance_.has_value(); }
   // Takes the robot's next frame and runs the jobs on it. Returns false (and takes no frame)
-  // when nothing wants frames. A robot failure enters the fault state.
+  // when nothing wants frames, or when the frame waits for the spot model (below). A robot
+  // failure enters the fault state.
   bool Step();
+  // The spot model (the MCL's spot frames and sector depths) is computed beside the frames
+  // whenever the spots change and installed at a fixed frame after the change
+  // (PositionEstimator::BeginFrame, docs/daemon.md "Spot model jobs"). When that frame comes
+  // before the job is done, Step waits for it (the default: stepped runs stay deterministic),
+  // or with set_wait_for_model(false) returns false at once without taking a frame, and
+  // WaitingForModel() is true until a Step takes one; the callback of
+  // set_model_ready_callback (called on the job's thread) says when to try again.
+  void set_wait_for_model(bool wait) { wait_for_model_ = wait; }
+  bool WaitingForModel() const { return waiting_for_model_; }
+  void set_model_ready_callback(std::function<void()> callback) {
+    position_->SetModelReadyCallback(std::move(callback));
+  }
   // Aborts the running goal and memorize with `reason` and stops the body.
   void Shutdown(const std::string& reason);
 
@@ -448,6 +461,8 @@ class EngineCore {
   bool have_frame_ = false;
   uint64_t frames_ = 0;
   double head_sweep_direction_ = 1.0;
+  bool wait_for_model_ = true;
+  bool waiting_for_model_ = false;
 };
 
 }  // namespace panoloc::daemon

@@ -3,14 +3,19 @@
 // request lands on a known frame, so the same seed gives the same result however loaded the
 // machine. No thread, no clock, no waits.
 
+#include "daemon/engine.h"
+
 #include <gtest/gtest.h>
 
 #include <algorithm>
 #include <atomic>
 #include <cmath>
+#include <condition_variable>
 #include <cstdlib>
 #include <filesystem>
 #include <functional>
+#include <future>
+#include <mutex>
 #include <numbers>
 #include <optional>
 #include <string>
@@ -310,6 +315,78 @@ TEST_F(EngineTest, LearnBeforeAnyHeadingAfterARestartIsRefused) {
 // (a table built from normalised frames cannot read raw ones); the next calibration takes the
 // configured mode. (In the simulated rooms normalisation does not help the bearing; on real
 // photos it does: docs/real-photos.md.)
+// The daemon's thread shell (Engine) keeps answering while the frames wait for the spot model:
+// here the model job of the restart is held back by a test hook past its install frame.
+TEST_F(EngineTest, TheThreadedEngineAnswersWhileTheFramesWaitForTheSpotModel) {
+  settings_.engine.localization.position_method = "mcl";
+  ASSERT_TRUE(StartEngine(false));
+  CalibrateAndLearnAB();
+  engine_.reset();
+
+  struct Gate {
+    std::mutex mutex;
+    std::condition_variable cv;
+    bool open = false;
+  };
+  auto gate = std::make_shared<Gate>();
+  EngineOptions options = settings_.engine;
+  options.localization.mcl.model_install_frames = 10;
+  options.localization.mcl.before_model_job = [gate] {
+    std::unique_lock<std::mutex> lock(gate->mutex);
+    gate->cv.wait(lock, [&] { return gate->open; });
+  };
+  auto release = [gate] {
+    {
+      std::lock_guard<std::mutex> lock(gate->mutex);
+      gate->open = true;
+    }
+    gate->cv.notify_all();
+  };
+  std::string error;
+  auto robot = MakeSimRobot(settings_.sim, &error);
+  ASSERT_TRUE(robot) << error;
+  auto store = storage::ModelStore::Open(dir_ + "/models.db");
+  ASSERT_TRUE(store.ok()) << store.status().ToString();
+  Engine engine(options, std::move(robot), std::move(store).value(), nullptr);
+  ASSERT_EQ(engine.Start(), "");
+  // A status request and its reply; the bound is only against a hang, not a timing assertion.
+  auto status = [&engine, this] {
+    auto promise = std::make_shared<std::promise<proto::Reply>>();
+    std::future<proto::Reply> reply = promise->get_future();
+    proto::Request r;
+    r.set_id(++next_id_);
+    r.mutable_get_status();
+    engine.Handle(1, r, [promise](proto::Reply x) { promise->set_value(std::move(x)); });
+    EXPECT_EQ(reply.wait_for(std::chrono::seconds(60)), std::future_status::ready);
+    return reply.get().get_status();
+  };
+  const std::string kWaiting = "frames wait for the spot model";
+  proto::GetStatusReply s = status();
+  // Localizing, the engine reaches the model's install frame and holds there, answering. (The
+  // deadline only guards against a hang.)
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::minutes(2);
+  const uint64_t install = options.localization.mcl.model_install_frames;
+  while (s.state_reason().find(kWaiting) == std::string::npos && s.frames() <= install &&
+         std::chrono::steady_clock::now() < deadline) {
+    EXPECT_EQ(s.num_spots(), 2u);
+    s = status();
+  }
+  ASSERT_NE(s.state_reason().find(kWaiting), std::string::npos) << s.state_reason();
+  const uint64_t held = s.frames();
+  EXPECT_EQ(held, install);
+  for (int i = 0; i < 5; ++i) {
+    const proto::GetStatusReply again = status();
+    EXPECT_EQ(again.frames(), held);
+    EXPECT_NE(again.state_reason().find(kWaiting), std::string::npos);
+  }
+  release();
+  // The job runs; the engine takes frames again.
+  while (s.frames() == held && std::chrono::steady_clock::now() < deadline) s = status();
+  EXPECT_GT(s.frames(), held);
+  EXPECT_EQ(s.state_reason().find(kWaiting), std::string::npos) << s.state_reason();
+  engine.Stop();
+}
+
 TEST_F(EngineTest, TheCalibrationKeepsTheIlluminationModeItWasMadeWith) {
   auto status_mode = [&] {
     proto::Request r;

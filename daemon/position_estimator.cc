@@ -1,11 +1,15 @@
 #include "daemon/position_estimator.h"
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
-#include <future>
+#include <condition_variable>
+#include <cstring>
 #include <limits>
+#include <mutex>
 #include <numbers>
 #include <sstream>
+#include <thread>
 
 #include "daemon/particle_tap.h"
 
@@ -98,6 +102,148 @@ class MultiSpotPositionEstimator : public PositionEstimator {
   std::vector<double> confidences_;
 };
 
+// A model job's input: the spots (SetSpots order) with the frames they start from, and which
+// of them hold their frame (refined before).
+struct ModelJob {
+  std::vector<std::shared_ptr<const core::PanoramaModel>> models;
+  std::vector<Eigen::Vector2d> positions;
+  std::vector<double> frames;
+  std::vector<bool> hold;
+  bool refine = true;
+  core::SpotDepthOptions depth;
+  std::function<void()> before;
+};
+
+struct ModelResult {
+  std::vector<double> frames;
+  bool refined = false;  // the frames were refined (three spots or more)
+  std::vector<core::SectorDepths> depths;
+};
+
+// One worker thread that runs the model jobs, the last submitted one only: a job still running
+// when the next is submitted is abandoned (core::RefineSpotFrames's stop), one queued is
+// replaced.
+class ModelWorker {
+ public:
+  ModelWorker() = default;
+  ModelWorker(const ModelWorker&) = delete;
+  ModelWorker& operator=(const ModelWorker&) = delete;
+  ~ModelWorker() {
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      stopping_ = true;
+    }
+    cv_.notify_all();
+    if (thread_.joinable()) thread_.join();
+  }
+
+  // Queues `job`; returns its id (> 0).
+  uint64_t Submit(ModelJob job) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    const uint64_t id = latest_.load() + 1;
+    latest_ = id;
+    queued_ = std::move(job);
+    result_.reset();
+    if (!thread_.joinable()) thread_ = std::thread([this] { Run(); });
+    cv_.notify_all();
+    return id;
+  }
+
+  // Abandons the running job and drops the queued one and any result.
+  void Cancel() {
+    std::lock_guard<std::mutex> lock(mutex_);
+    latest_ = latest_.load() + 1;
+    queued_.reset();
+    result_.reset();
+  }
+
+  // Job `id`'s result once it is finished (waiting for it with `wait`), else nothing.
+  std::optional<ModelResult> Take(uint64_t id, bool wait) {
+    std::unique_lock<std::mutex> lock(mutex_);
+    auto done = [&] { return result_ && result_id_ == id; };
+    if (wait) done_cv_.wait(lock, done);
+    if (!done()) return std::nullopt;
+    std::optional<ModelResult> r = std::move(result_);
+    result_.reset();
+    return r;
+  }
+
+  void SetCallback(std::function<void()> callback) {
+    std::lock_guard<std::mutex> lock(callback_mutex_);
+    callback_ = std::move(callback);
+  }
+
+ private:
+  void Run() {
+    std::unique_lock<std::mutex> lock(mutex_);
+    while (true) {
+      cv_.wait(lock, [&] { return stopping_ || queued_.has_value(); });
+      if (stopping_) return;
+      ModelJob job = std::move(*queued_);
+      queued_.reset();
+      const uint64_t id = latest_.load();
+      lock.unlock();
+      if (job.before) job.before();
+      auto stale = [this, id] {
+        std::lock_guard<std::mutex> l(mutex_);
+        return stopping_ || latest_.load() != id;
+      };
+      std::optional<ModelResult> r = Compute(job, stale);
+      lock.lock();
+      const bool current = r.has_value() && latest_.load() == id && !stopping_;
+      if (current) {
+        result_ = std::move(r);
+        result_id_ = id;
+      }
+      lock.unlock();
+      if (current) {
+        done_cv_.notify_all();
+        std::lock_guard<std::mutex> l(callback_mutex_);
+        if (callback_) callback_();
+      }
+      lock.lock();
+    }
+  }
+
+  static std::optional<ModelResult> Compute(const ModelJob& job,
+                                            const std::function<bool()>& stale) {
+    std::vector<core::SpotView> views;
+    for (size_t i = 0; i < job.models.size(); ++i) {
+      views.push_back({job.positions[i], job.frames[i], job.models[i].get(), job.hold[i]});
+    }
+    ModelResult r;
+    r.frames = job.frames;
+    try {
+      if (job.refine && views.size() >= 3) {
+        // The models carry the odometry heading error left between their scans
+        // (core::RefineSpotFrames). It gives the depths at the refined frames too.
+        core::SpotFrameResult fr = core::RefineSpotFrames(views, {}, job.depth, stale);
+        if (fr.stopped) return std::nullopt;
+        r.frames = fr.frame_rad;
+        r.depths = std::move(fr.depths);
+        r.refined = true;
+      } else {
+        r.depths = core::EstimateSectorDepths(views, job.depth);
+      }
+    } catch (const std::exception&) {
+      // Invalid options are refused at load; nothing else throws. No depths: no parallax.
+      r.depths.clear();
+    }
+    return r;
+  }
+
+  std::mutex mutex_;
+  std::condition_variable cv_, done_cv_;
+  std::thread thread_;
+  bool stopping_ = false;
+  std::atomic<uint64_t> latest_{0};  // the last submitted job (written under mutex_)
+  std::optional<ModelJob> queued_;
+  std::optional<ModelResult> result_;  // of job result_id_
+  uint64_t result_id_ = 0;
+  std::mutex callback_mutex_;
+  std::function<void()> callback_;
+};
+
 class MclPositionEstimator : public PositionEstimator {
  public:
   MclPositionEstimator(const MclEstimatorOptions& options, const core::MultiSpotOptions& multi)
@@ -116,47 +262,44 @@ class MclPositionEstimator : public PositionEstimator {
                           [&](const core::LocalizerSpot& s) { return s.name == entry.first; });
     });
     appearance_dirty_ = true;
-    depths_.clear();
-    frames_.assign(spots.size(), 0.0);  // the daemon builds every model in the map frame
-    pending_depths_ = {};  // waits for a job still running for the previous spots, drops it
-    if (options_.parallax && spots.size() >= 2) {
-      std::vector<std::shared_ptr<const core::PanoramaModel>> models;
-      std::vector<Eigen::Vector2d> positions;
-      for (const auto& s : spots) {
-        if (!s.panorama) break;
-        models.push_back(s.panorama);
-        positions.push_back(s.position);
+    // The previous model, matched to the new spots by model and position; a spot new to the
+    // set starts in its learned frame (the daemon builds every model in the map frame), without
+    // depths and not refined.
+    std::vector<uint64_t> keys;
+    for (const auto& s : spots) keys.push_back(SpotKey(s));
+    std::vector<SpotModel> carried(spots.size());
+    for (size_t i = 0; i < spots.size(); ++i) {
+      carried[i].key = keys[i];
+      for (const SpotModel& old : model_) {
+        if (old.key == keys[i]) {
+          carried[i] = old;
+          break;
+        }
       }
-      if (models.size() == spots.size()) {
-        // The refinement takes 0.24 s with 4 spots (docs/results.md, "Speed"): it runs on a
-        // worker thread, and the first Update after this installs its result (waiting for it
-        // only if it is not done yet), so the estimates are the same as if it ran here.
-        const bool refine = options_.refine_spot_frames &&
-                            static_cast<int>(models.size()) <= options_.refine_max_spots;
-        pending_depths_ = std::async(std::launch::async, [models, positions, refine,
-                                                          depth = options_.depth] {
-          std::vector<core::SpotView> views;
-          for (size_t i = 0; i < models.size(); ++i) {
-            views.push_back({positions[i], 0.0, models[i].get()});  // models are in the map frame
-          }
-          SpotDepthJob job;
-          if (refine) {
-            // The models carry the odometry heading error left between their scans
-            // (core::RefineSpotFrames; a no-op with fewer than 3 spots). It gives the depths at
-            // the refined frames too.
-            core::SpotFrameResult fr = core::RefineSpotFrames(views, {}, depth);
-            job.frames = fr.frame_rad;
-            job.depths = std::move(fr.depths);
-          } else {
-            job.frames.assign(views.size(), 0.0);
-            job.depths = core::EstimateSectorDepths(views, depth);
-          }
-          int measured = 0;
-          for (const auto& d : job.depths) measured += d.num_measured;
-          if (measured == 0) job.depths.clear();  // e.g. all spots learned at one place
-          return job;
-        });
+    }
+    model_ = std::move(carried);
+    job_id_ = 0;
+    job_frames_ = 0;
+    if (options_.parallax && spots.size() >= 2 &&
+        std::all_of(spots.begin(), spots.end(), [](const auto& s) { return s.panorama; })) {
+      // Up to refine_whole_max_spots spots the whole set is refined from the learned frames;
+      // beyond, the frames refined before are held and only the new spots' are searched.
+      const bool whole = static_cast<int>(spots.size()) <= options_.refine_whole_max_spots;
+      ModelJob job;
+      for (size_t i = 0; i < spots.size(); ++i) {
+        job.models.push_back(spots[i].panorama);
+        job.positions.push_back(spots[i].position);
+        job.frames.push_back(whole ? 0.0 : model_[i].frame_rad);
+        job.hold.push_back(!whole && model_[i].refined);
       }
+      job.refine = options_.refine_spot_frames;
+      job.depth = options_.depth;
+      job.before = options_.before_model_job;
+      job_id_ = worker_->Submit(std::move(job));
+    } else {
+      // Fewer than two spots (or no parallax): no depths.
+      worker_->Cancel();
+      for (SpotModel& m : model_) m.depths.reset();
     }
     if (spots_.empty()) {
       have_estimate_ = false;
@@ -188,7 +331,6 @@ class MclPositionEstimator : public PositionEstimator {
   void Update(const core::LocalizationResult& result, const std::vector<double>& smoothed,
               const Odometry& odometry, const core::JointState& joints) override {
     multi_->Update(result, smoothed, odometry, joints);
-    TakePendingDepths();
     if (spots_.empty() || !mcl_.initialized()) return;
     const Eigen::Vector3d odom(odometry.x, odometry.y, odometry.heading);
     if (last_odom_) mcl_.Predict(core::OdometryDelta(*last_odom_, odom));
@@ -225,8 +367,9 @@ class MclPositionEstimator : public PositionEstimator {
 
   std::optional<HeadingFit> FitHeadingAt(const Eigen::Vector2d& position,
                                          const std::vector<ScanFrameMatches>& frames) override {
-    TakePendingDepths();
-    if (depths_.empty() || depths_.size() != spots_.size()) return std::nullopt;
+    if (std::none_of(model_.begin(), model_.end(), [](const SpotModel& m) { return m.depths; })) {
+      return std::nullopt;
+    }
     if (appearance_dirty_) RebuildAppearance();
     constexpr int kCandidates = 360;  // corrections every degree
     std::vector<double> score(kCandidates, 0.0);
@@ -345,28 +488,77 @@ class MclPositionEstimator : public PositionEstimator {
                                    const Eigen::Vector2d& camera) const {
     core::MclMeasurement z;
     z.spot_position = spots_[spot].position;
-    z.spot_frame_rad = frames_[spot];
+    z.spot_frame_rad = model_[spot].frame_rad;
     z.offset_log_likelihood = curve;
     if (std::isfinite(snr)) z.snr = snr;
     z.odom_heading_rad = odom_heading_rad;
     z.confidence = confidence;
     z.appearance = &appearance_[spot];
-    if (!depths_.empty() && correlation.cols() == core::kNumSectors) {
+    if (model_[spot].depths && correlation.cols() == core::kNumSectors) {
       z.sector_correlation = &correlation;
       z.observed_sectors = observed_sectors;
-      z.depths = &depths_[spot];
+      z.depths = &*model_[spot].depths;
       if (options_.parallax_scale) z.scaled_correlation = scaled;
       z.camera_in_body = camera;
     }
     return z;
   }
 
-  // Installs the spot frames and depths of the last SetSpots once computed (waiting for them).
-  void TakePendingDepths() {
-    if (!pending_depths_.valid()) return;
-    SpotDepthJob job = pending_depths_.get();
-    frames_ = std::move(job.frames);
-    depths_ = std::move(job.depths);
+  bool BeginFrame(bool wait) override {
+    if (job_id_ != 0 && job_frames_ >= options_.model_install_frames) {
+      std::optional<ModelResult> r = worker_->Take(job_id_, wait);
+      if (!r) return false;
+      Install(std::move(*r));
+    }
+    ++job_frames_;
+    return true;
+  }
+
+  bool ModelPending() const override { return job_id_ != 0; }
+
+  void SetModelReadyCallback(std::function<void()> callback) override {
+    worker_->SetCallback(std::move(callback));
+  }
+
+  // The job's frames and depths replace the spots' (same spots, same order: a job is dropped
+  // when the spots change again).
+  void Install(ModelResult r) {
+    job_id_ = 0;
+    int measured = 0;
+    for (const auto& d : r.depths) measured += d.num_measured;
+    for (size_t i = 0; i < model_.size(); ++i) {
+      model_[i].frame_rad = r.frames[i];
+      // (A frame refined in a larger set stays refined in a set too small to refine.)
+      model_[i].refined = model_[i].refined || r.refined;
+      // No depths at all (e.g. every spot learned at one place): no parallax measurement.
+      if (measured > 0 && i < r.depths.size()) {
+        model_[i].depths = r.depths[i];
+      } else {
+        model_[i].depths.reset();
+      }
+    }
+  }
+
+  // A spot's identity for matching models across spot sets: its position and learned counts
+  // (FNV-1a), not its name, so that a renamed spot keeps its frame and depths.
+  static uint64_t SpotKey(const core::LocalizerSpot& s) {
+    uint64_t h = 1469598103934665603ull;
+    auto mix = [&h](uint64_t v) {
+      for (int b = 0; b < 8; ++b) {
+        h ^= (v >> (8 * b)) & 0xff;
+        h *= 1099511628211ull;
+      }
+    };
+    uint64_t bits;
+    for (int k = 0; k < 2; ++k) {
+      const double c = s.position[k];
+      std::memcpy(&bits, &c, sizeof bits);
+      mix(bits);
+    }
+    if (s.panorama) {
+      for (uint16_t c : s.panorama->counts()) mix(c);
+    }
+    return h;
   }
 
   void RebuildAppearance() {
@@ -388,15 +580,18 @@ class MclPositionEstimator : public PositionEstimator {
   core::MonteCarloLocalizer mcl_;
   std::vector<Spot> spots_;
   std::vector<core::AppearanceModel> appearance_;  // one per spot; measurements point here
-  std::vector<core::SectorDepths> depths_;  // one per spot, or empty: no parallax measurement
-  std::vector<double> frames_;  // per spot: its model's frame in the map frame (refined or 0)
-  // The spots' frames and depths being computed for the last SetSpots, until an Update takes
-  // them.
-  struct SpotDepthJob {
-    std::vector<double> frames;
-    std::vector<core::SectorDepths> depths;
+  // Per spot (SetSpots order): the model in use, installed by a job or carried over from the
+  // previous spot set.
+  struct SpotModel {
+    uint64_t key = 0;        // SpotKey
+    double frame_rad = 0.0;  // the spot's model's frame in the map frame (refined or 0)
+    bool refined = false;    // frame_rad was refined against the other spots
+    std::optional<core::SectorDepths> depths;  // none: no parallax measurement for the spot
   };
-  std::future<SpotDepthJob> pending_depths_;
+  std::vector<SpotModel> model_;
+  std::unique_ptr<ModelWorker> worker_ = std::make_unique<ModelWorker>();
+  uint64_t job_id_ = 0;  // the job of the last SetSpots, 0: none (or installed)
+  int job_frames_ = 0;   // frames begun since the last SetSpots
   bool appearance_dirty_ = true;
   std::map<std::string, std::vector<core::AppearanceSample>> samples_;
   std::vector<core::MclMeasurement> measurements_;
@@ -414,7 +609,8 @@ std::string MclEstimatorOptions::Validate() const {
     return "localization.mcl.bounds_margin_m must be > 0";
   }
   if (update_every_frames < 1) return "localization.mcl.update_every_frames must be >= 1";
-  if (refine_max_spots < 3) return "localization.mcl.refine_max_spots must be >= 3";
+  if (model_install_frames < 0) return "localization.mcl.model_install_frames must be >= 0";
+  if (refine_whole_max_spots < 0) return "localization.mcl.refine_whole_max_spots must be >= 0";
   if (!(std::isfinite(reinit_position_std_m) && reinit_position_std_m > 0)) {
     return "localization.mcl.reinit_position_std_m must be > 0";
   }

@@ -6,6 +6,7 @@
 // are chosen by `localization.position_method` (docs/daemon.md, "Localize").
 
 #include <Eigen/Core>
+#include <functional>
 #include <map>
 #include <memory>
 #include <optional>
@@ -104,6 +105,22 @@ class PositionEstimator {
                                                  const std::vector<ScanFrameMatches>& frames) {
     return std::nullopt;
   }
+
+  // Model jobs (docs/daemon.md, "Spot model jobs"). A method with a per-spot model computed
+  // from all the spots (the MCL's spot frames and sector depths) computes it beside
+  // localization after SetSpots and installs it at a fixed point in robot time, the frame
+  // model_install_frames frames after SetSpots, so that a run gives the same estimates however
+  // long the job took. The engine calls BeginFrame before it takes each frame: it installs a
+  // finished job whose frame has come and counts the frame (true). When the frame has come and
+  // the job is not finished it waits for it with `wait` (then true), and without returns false
+  // at once: the caller must not take a frame and calls again later (the frame is not counted).
+  virtual bool BeginFrame(bool wait) { return true; }
+  // A job's result is not installed yet.
+  virtual bool ModelPending() const { return false; }
+  // Called on the job's thread whenever a job finishes (an engine waiting in BeginFrame(false)
+  // is woken by it); empty: nothing. Safe to call while a job runs; after it returns the old
+  // callback is not called any more.
+  virtual void SetModelReadyCallback(std::function<void()> callback) {}
 };
 
 // The paper's method (section 2.3, equation 6): the confidence-weighted mean of the spots'
@@ -156,13 +173,30 @@ struct MclEstimatorOptions {
   core::HeadGeometry head;
   core::SpotDepthOptions depth;
   // With three or more spots, refine the spots' frames by how well their models agree
-  // (core::RefineSpotFrames) before the depths are estimated; the measurements use them. It
-  // runs on a worker thread whenever the spots change (the first Update after the change takes
-  // its result, waiting for it if need be), and its cost grows with the square of the spots
-  // (benchmark: 0.24 s for 4, 3.0 s for 12), so with more than refine_max_spots spots the
-  // frames are left as learned.
+  // (core::RefineSpotFrames) before the depths are estimated; the measurements use them.
+  // Up to refine_whole_max_spots spots the whole set is refined from the learned frames
+  // whenever the spots change (its cost grows with the square of the spots: 0.13 s of CPU for
+  // 4, 1.6 s for 12, docs/performance.md "Spot model jobs"). Beyond, incrementally: the frames
+  // of the spots refined before are held (matched by their model and position, so a renamed
+  // spot keeps its frame) and only the spots new to the set are searched (0.5 s for the 20th);
+  // a set with no refined frame yet (a restart) is refined whole. Whole refinement of small
+  // sets kept the return experiment's figures (panoloc-eval return, robocup_field, seed 1: the
+  // 4th spot refined incrementally ended a median 0.114 m from the target against 0.089 m).
   bool refine_spot_frames = true;
-  int refine_max_spots = 8;
+  int refine_whole_max_spots = 8;
+  // The frames and depths are computed on a worker thread whenever the spots change (a model
+  // job, docs/daemon.md "Spot model jobs"); localization meanwhile keeps the previous ones,
+  // matched to the spots by their model and position (a spot new to the set is measured by its
+  // bearing curve until then). The job's result is installed before the frame this many frames
+  // after the change; a job not finished by then holds the frames back until it is. 0 (the
+  // default): the first frame after the change waits for the job, and the estimates are those
+  // of a computation in place. With 30, panoloc-eval's return (robocup_field, seed 1, 20 trials)
+  // ended a median 0.106 m from the target (p95 0.234 m, recovery at most 16.1 s) against
+  // 0.089 m (0.190 m, 30.7 s) with 0 (docs/daemon.md, "Spot model jobs").
+  int model_install_frames = 0;
+  // Called on the worker thread as a job starts, before any work (tests hold a job back with
+  // it). Not a configuration key.
+  std::function<void()> before_model_job;
   // The map bounds (where particles live, and recovery particles are drawn) are the spots'
   // bounding box grown by this much on every side, metres.
   double bounds_margin_m = 0.5;
