@@ -1816,11 +1816,10 @@ void EngineCore::DoGetStatus(Command& c) {
   proto::Reply reply = OkReply(c.request.id());
   auto* s = reply.mutable_get_status();
   s->set_state(state_);
-  s->set_state_reason(waiting_for_model_
-                          ? state_reason_ +
-                                "; frames wait for the spot model (sector depths and "
-                                "spot frames) being computed"
-                          : state_reason_);
+  s->set_state_reason(WaitingForModel() ? state_reason_ +
+                                              "; frames wait for the spot model (sector depths and "
+                                              "spot frames) being computed"
+                                        : state_reason_);
   s->set_calibrated(calibration_.has_value());
   if (calibration_) s->set_illumination(core::IlluminationModeName(calibration_->illumination));
   s->mutable_camera()->set_gain(camera_.gain);

@@ -267,7 +267,9 @@ class EngineCore {
   // WaitingForModel() is true until a Step takes one; the callback of
   // set_model_ready_callback (called on the job's thread) says when to try again.
   void set_wait_for_model(bool wait) { wait_for_model_ = wait; }
-  bool WaitingForModel() const { return waiting_for_model_; }
+  bool WaitingForModel() const {
+    return waiting_for_model_ && position_->ModelPending() && WantsFrames();
+  }
   void set_model_ready_callback(std::function<void()> callback) {
     position_->SetModelReadyCallback(std::move(callback));
   }
