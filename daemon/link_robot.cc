@@ -23,6 +23,7 @@
 #include <stdexcept>
 #include <thread>
 
+#include "daemon/access.h"
 #include "daemon/config.h"
 #include "daemon/link_codec.h"
 #include "daemon/recorder.h"
@@ -86,12 +87,6 @@ struct Session {
     }
   }
 };
-
-bool IsLoopbackEndpoint(const tcp::endpoint& e) {
-  const auto a = e.address();
-  return a.is_loopback() ||
-         (a.is_v6() && a.to_v6().is_v4_mapped() && a.to_v6().to_v4().is_loopback());
-}
 
 class LinkRobot : public Robot, public SimulatorControl {
  public:
@@ -330,7 +325,7 @@ class LinkRobot : public Robot, public SimulatorControl {
                  /*tell=*/s->ready);
         });
         if (options_.tls) {
-          const bool loopback = !e2 && IsLoopbackEndpoint(remote);
+          const bool loopback = !e2 && IsLoopbackPeer(remote.address());
           Detect(s, loopback);
         } else {
           s->ready = true;
