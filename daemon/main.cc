@@ -1,5 +1,6 @@
 // panolocd: the panoloc daemon (docs/daemon.md).
 
+#include <malloc.h>
 #include <sys/stat.h>
 
 #include <algorithm>
@@ -70,7 +71,24 @@ std::string FormatEndpoint(const std::string& address, uint16_t port) {
 
 }  // namespace
 
+// The allocator's settings for a long-running daemon whose frames and learn scans allocate
+// buffers of 100 KB and more. glibc raises its mmap threshold to the largest block freed, after
+// which such buffers come from the heap and their pages stay resident once freed; and it keeps
+// one heap (arena) per thread that has allocated, each holding its own freed pages. A fixed
+// threshold of 128 KB returns those buffers to the system when they are freed, and one arena
+// keeps the engine's, the spot model job's and the server's freed memory in one place.
+// Measured with scripts/daemon_memory.py (docs/performance.md, "Memory").
+namespace {
+void ConfigureAllocator() {
+#ifdef __GLIBC__
+  mallopt(M_MMAP_THRESHOLD, 128 * 1024);
+  mallopt(M_ARENA_MAX, 1);
+#endif
+}
+}  // namespace
+
 int main(int argc, char** argv) {
+  ConfigureAllocator();
   po::options_description opts("Options");
   opts.add_options()("help,h", "show this help and exit")("version", "print the version and exit")(
       "data-dir", po::value<std::string>(),
