@@ -190,8 +190,9 @@ class Bench {
   std::vector<std::string> SpotNames() {
     proto::Request r;
     r.mutable_list_spots();
+    const proto::Reply reply = Call(r);  // kept: the loop below reads into it
     std::vector<std::string> names;
-    for (const auto& s : Call(r).spots().spots()) names.push_back(s.name());
+    for (const auto& s : reply.spots().spots()) names.push_back(s.name());
     return names;
   }
 
