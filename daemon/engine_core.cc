@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <condition_variable>
 #include <iostream>
 #include <numbers>
 #include <sstream>
@@ -287,7 +288,10 @@ EngineCore::EngineCore(const EngineOptions& options, std::unique_ptr<Robot> robo
                                              options_.localization.localizer.multi_spot);
 }
 
-EngineCore::~EngineCore() = default;
+EngineCore::~EngineCore() {
+  // The scan end reads the position estimator and calls the ready callback.
+  if (scan_end_thread_.joinable()) scan_end_thread_.join();
+}
 
 std::string EngineCore::Load() {
   if (std::string err = options_.Validate(); !err.empty()) return err;
@@ -326,6 +330,11 @@ bool EngineCore::WantsFrames() const {
 
 bool EngineCore::Step() {
   if (!WantsFrames()) return false;
+  if (scan_end_) {
+    waiting_for_model_ = !FinishScanEnd(wait_for_model_);
+    if (waiting_for_model_) return false;
+    if (!WantsFrames()) return false;
+  }
   waiting_for_model_ = !position_->BeginFrame(wait_for_model_);
   if (waiting_for_model_) return false;
   RobotFrame frame;
@@ -1154,51 +1163,7 @@ void EngineCore::LearnStep(const RobotFrame& frame) {
                           " m away) at rotation 0, the most of the spots learned before";
       }
     }
-    if (options_.learning.unseen_turn_check && localizer_) {
-      if (std::string err = CheckUnseenTurn(g); !err.empty()) {
-        return FinishGoal(proto::GoalInfo::ABORTED, "learning spot '" + g.name + "': " + err);
-      }
-    }
-    if (g.turn_correction_rad != 0.0) {
-      for (core::ScanFrame& f : g.scan_frames) {
-        f.odom_heading_rad = WrapRad(f.odom_heading_rad + g.turn_correction_rad);
-      }
-      g.ref_offset_rad = WrapRad(g.ref_offset_rad + g.turn_correction_rad);
-    }
-    if (options_.learning.drift_correction && !g.scan_frames.empty()) {
-      // The frames' headings are the map headings by dead reckoning (odometry + ref_offset_rad),
-      // whose error at the scan's start is 0 by definition of ref_offset_rad; the scan's drift
-      // is then the error at its end, removed from ref_offset_rad for the self-check, the anchor
-      // and the map offset (panoloc-eval starts its calibration walk at odometry minus error).
-      const core::ScanGeometry geometry{intrinsics_, robot_->readout_time_s(),
-                                        options_.localization.features};
-      core::DriftCorrectionResult dc = core::CorrectScanDrift(
-          g.scan_frames, geometry, 0.0, drift_sigma_rad_, options_.learning.drift);
-      g.scan_frames = {};
-      if (dc.fitted || g.turn_correction_rad != 0.0) {
-        // Not fitted, but turned: the kept frames at the fitted heading, without drift removed.
-        g.corrected_model = std::move(dc.model);
-      }
-      if (dc.fitted) {
-        g.ref_offset_rad = WrapRad(g.ref_offset_rad - dc.error_rad);
-        drift_error_rad_ = WrapRad(drift_error_rad_ + dc.error_rad);
-        drift_sigma_rad_ = dc.error_sigma_rad;
-        g.drift_summary = ", odometry drift corrected by " + Fixed(dc.error_rad / kDeg, 1) +
-                          " deg (" + std::to_string(dc.corrections) +
-                          " loop-closure frames; estimated odometry heading error " +
-                          Fixed(drift_error_rad_ / kDeg, 1) + " +- " +
-                          Fixed(drift_sigma_rad_ / kDeg, 1) + " deg)";
-      } else {
-        g.drift_summary = ", odometry drift not corrected (the scan did not close its loop: " +
-                          std::to_string(dc.corrections) + " loop-closure frames, fewer than " +
-                          std::to_string(options_.learning.drift.min_corrections) + ")";
-      }
-    }
-    g.self_model = std::make_shared<core::MatchModel>(
-        g.corrected_model ? *g.corrected_model : g.learner.model(),
-        options_.localization.localizer.alignment);
-    PublishProgress("self-check", 0.95, g.coverage);
-    return;
+    return StartScanEnd(g);
   }
   // Self-check: align frames taken on the spot against the fresh model.
   SweepHead(frame, options_.localization.head_sweep_limit_deg);
@@ -1251,53 +1216,212 @@ void EngineCore::LearnStep(const RobotFrame& frame) {
                                              g.turn_summary + g.place_summary + g.drift_summary);
 }
 
-std::string EngineCore::CheckUnseenTurn(Goal& g) {
-  const std::optional<HeadingFit> fit = position_->FitHeadingAt(g.position, g.heading_frames);
-  g.heading_frames = {};
-  const size_t n = localizer_->spots().size();
+namespace {
+
+// The verdict on a turn the odometry did not see, from the heading fit at the spot's position
+// (`fit`, when the MCL's sector depths allowed one) or else from the scan's frame votes.
+struct UnseenTurnVerdictText {
+  std::string error;  // the reason to refuse the spot; empty: keep it
+  std::string summary;
+  double correction_rad = 0.0;  // the fitted heading, to add to the scan's headings
+};
+
+UnseenTurnVerdictText DecideUnseenTurn(const std::optional<HeadingFit>& fit,
+                                       const core::UnseenTurnCheck& votes, size_t n,
+                                       const Eigen::Vector2d& position, bool have_frames,
+                                       const EngineOptions::Learning& o) {
+  UnseenTurnVerdictText out;
   const std::string spots = std::to_string(n) + (n == 1 ? " spot" : " spots") + " learned before";
-  if (fit && fit->lead >= options_.learning.unseen_turn_fit_min_lead * fit->frames) {
+  if (fit && fit->lead >= o.unseen_turn_fit_min_lead * fit->frames) {
     const double deg = fit->correction_rad / kDeg;
-    const std::string where = "the heading fit at (" + Fixed(g.position.x()) + ", " +
-                              Fixed(g.position.y()) + ") over " + std::to_string(fit->frames) +
+    const std::string where = "the heading fit at (" + Fixed(position.x()) + ", " +
+                              Fixed(position.y()) + ") over " + std::to_string(fit->frames) +
                               " frames against the " + spots;
-    if (std::abs(deg) < options_.learning.unseen_turn_fit_min_deg) {
-      g.turn_summary =
+    if (std::abs(deg) < o.unseen_turn_fit_min_deg) {
+      out.summary =
           ", heading check: " + where + " is " + Fixed(deg, 0) + " deg from the odometry's";
-      return {};
+      return out;
     }
-    if (!g.scan_frames.empty()) {
+    if (have_frames) {
       // The drift correction rebuilds the model from its kept frames at the fitted heading.
-      g.turn_correction_rad = fit->correction_rad;
-      g.turn_summary = ", heading corrected by " + Fixed(deg, 0) +
-                       " deg: the robot was turned since the last spot without the odometry "
-                       "seeing it (carried?), by " +
-                       where;
-      return {};
+      out.correction_rad = fit->correction_rad;
+      out.summary = ", heading corrected by " + Fixed(deg, 0) +
+                    " deg: the robot was turned since the last spot without the odometry "
+                    "seeing it (carried?), by " +
+                    where;
+      return out;
     }
-    return "the robot was turned by about " + Fixed(deg, 0) +
-           " deg since the last spot without the odometry seeing it (carried?), by " + where +
-           ". Without learning.drift_correction no frames are kept to rebuild the model at that "
-           "heading; nothing stored. Turn the robot back, or enable the drift correction, and "
-           "learn again (learning.unseen_turn_check)";
+    out.error =
+        "the robot was turned by about " + Fixed(deg, 0) +
+        " deg since the last spot without the odometry seeing it (carried?), by " + where +
+        ". Without learning.drift_correction no frames are kept to rebuild the model at that "
+        "heading; nothing stored. Turn the robot back, or enable the drift correction, and "
+        "learn again (learning.unseen_turn_check)";
+    return out;
   }
-  const core::UnseenTurnVerdict v = g.turn_check.Decide(options_.learning.unseen_turn);
-  const std::string votes = std::to_string(v.votes) + " frame matches with the " + spots;
+  const core::UnseenTurnVerdict v = votes.Decide(o.unseen_turn);
+  const std::string count = std::to_string(v.votes) + " frame matches with the " + spots;
   if (!v.turned) {
-    g.turn_summary = ", heading check: " + std::to_string(v.agree_with_odometry) + " of " + votes +
-                     " agree with the odometry";
-    return {};
+    out.summary = ", heading check: " + std::to_string(v.agree_with_odometry) + " of " + count +
+                  " agree with the odometry";
+    return out;
   }
   // The votes' rotation is off by the parallax between the spots (27-48 degrees off in the living
   // room, docs/daemon.md), too far to turn the model by it: refuse rather than store a model turned
   // against the map.
-  return "the robot was turned by about " + Fixed(v.turn_deg, 0) +
-         " deg since the last spot without the odometry seeing it (carried?): " +
-         std::to_string(v.agree_with_turn) + " of " + votes + " say so, " +
-         std::to_string(v.agree_with_odometry) +
-         " agree with the odometry. The new model would be turned against the map; nothing "
-         "stored. Carry the robot without turning it (or let it walk), turn it back, and learn "
-         "again (learning.unseen_turn_check)";
+  out.error = "the robot was turned by about " + Fixed(v.turn_deg, 0) +
+              " deg since the last spot without the odometry seeing it (carried?): " +
+              std::to_string(v.agree_with_turn) + " of " + count + " say so, " +
+              std::to_string(v.agree_with_odometry) +
+              " agree with the odometry. The new model would be turned against the map; nothing "
+              "stored. Carry the robot without turning it (or let it walk), turn it back, and "
+              "learn again (learning.unseen_turn_check)";
+  return out;
+}
+
+}  // namespace
+
+// The end of a learn's scan, computed on its own thread from what the learn hands over. The
+// engine thread takes no frame meanwhile (Step applies it first), and refuses changes of the
+// spots (BusySpots), so the position estimator it fits the heading with stays as it was.
+struct EngineCore::ScanEnd {
+  // Input.
+  uint64_t goal_id = 0;
+  PositionEstimator* estimator = nullptr;  // the heading fit; null: none
+  size_t spots_before = 0;
+  Eigen::Vector2d position = Eigen::Vector2d::Zero();
+  std::vector<ScanFrameMatches> heading_frames;
+  core::UnseenTurnCheck turn_check;
+  std::vector<core::ScanFrame> scan_frames;
+  bool drift_correction = false;
+  core::ScanGeometry geometry;
+  double drift_sigma_rad = 0.0;
+  core::PanoramaModel model;  // the scan's model as learned
+  EngineOptions::Learning learning;
+  core::AlignmentOptions alignment;
+  // Output.
+  bool checked_turn = false;
+  UnseenTurnVerdictText turn;
+  std::optional<core::DriftCorrectionResult> drift;
+  std::shared_ptr<const core::MatchModel> self_model;
+  std::string failure;  // an exception's message
+  // Done, under mutex.
+  std::mutex mutex;
+  std::condition_variable done_cv;
+  bool done = false;
+
+  void Compute() {
+    if (learning.before_scan_end) learning.before_scan_end();
+    try {
+      if (estimator) {
+        checked_turn = true;
+        const std::optional<HeadingFit> fit = estimator->FitHeadingAt(position, heading_frames);
+        turn = DecideUnseenTurn(fit, turn_check, spots_before, position, !scan_frames.empty(),
+                                learning);
+        if (!turn.error.empty()) return;
+      }
+      heading_frames = {};
+      if (turn.correction_rad != 0.0) {
+        for (core::ScanFrame& f : scan_frames) {
+          f.odom_heading_rad = WrapRad(f.odom_heading_rad + turn.correction_rad);
+        }
+      }
+      if (drift_correction && !scan_frames.empty()) {
+        drift = core::CorrectScanDrift(scan_frames, geometry, 0.0, drift_sigma_rad, learning.drift);
+      }
+      scan_frames = {};
+      // Not fitted, but turned: the kept frames at the fitted heading, without drift removed.
+      const bool corrected = drift && (drift->fitted || turn.correction_rad != 0.0);
+      self_model = std::make_shared<core::MatchModel>(corrected ? drift->model : model, alignment);
+    } catch (const std::exception& e) {
+      failure = e.what();
+    }
+  }
+};
+
+void EngineCore::StartScanEnd(Goal& g) {
+  auto job = std::make_shared<ScanEnd>();
+  job->goal_id = g.id;
+  if (options_.learning.unseen_turn_check && localizer_) {
+    job->estimator = position_.get();
+    job->spots_before = localizer_->spots().size();
+  }
+  job->position = g.position;
+  job->heading_frames = std::move(g.heading_frames);
+  job->turn_check = g.turn_check;
+  job->scan_frames = std::move(g.scan_frames);
+  g.heading_frames = {};
+  g.scan_frames = {};
+  job->drift_correction = options_.learning.drift_correction;
+  job->geometry = {intrinsics_, robot_->readout_time_s(), options_.localization.features};
+  job->drift_sigma_rad = drift_sigma_rad_;
+  job->model = g.learner.model();
+  job->learning = options_.learning;
+  job->alignment = options_.localization.localizer.alignment;
+  scan_end_ = job;
+  scan_end_thread_ = std::thread([this, job] {
+    job->Compute();
+    {
+      std::lock_guard<std::mutex> lock(job->mutex);
+      job->done = true;
+    }
+    job->done_cv.notify_all();
+    std::lock_guard<std::mutex> lock(ready_mutex_);
+    if (ready_callback_) ready_callback_();
+  });
+}
+
+bool EngineCore::FinishScanEnd(bool wait) {
+  {
+    std::unique_lock<std::mutex> lock(scan_end_->mutex);
+    if (!scan_end_->done && !wait) return false;
+    scan_end_->done_cv.wait(lock, [&] { return scan_end_->done; });
+  }
+  scan_end_thread_.join();
+  const std::shared_ptr<ScanEnd> job = std::move(scan_end_);
+  scan_end_.reset();
+  if (!goal_ || goal_->id != job->goal_id) return true;  // the learn was canceled meanwhile
+  Goal& g = *goal_;
+  if (!job->failure.empty()) {
+    std::cerr << "panolocd: error at the end of a learn's scan: " << job->failure << "\n";
+    FinishGoal(proto::GoalInfo::ABORTED, "internal error: " + job->failure);
+    return true;
+  }
+  if (job->checked_turn) {
+    if (!job->turn.error.empty()) {
+      FinishGoal(proto::GoalInfo::ABORTED, "learning spot '" + g.name + "': " + job->turn.error);
+      return true;
+    }
+    g.turn_summary = job->turn.summary;
+    g.turn_correction_rad = job->turn.correction_rad;
+  }
+  if (g.turn_correction_rad != 0.0)
+    g.ref_offset_rad = WrapRad(g.ref_offset_rad + g.turn_correction_rad);
+  if (job->drift) {
+    // The frames' headings are the map headings by dead reckoning (odometry + ref_offset_rad),
+    // whose error at the scan's start is 0 by definition of ref_offset_rad; the scan's drift
+    // is then the error at its end, removed from ref_offset_rad for the self-check, the anchor
+    // and the map offset (panoloc-eval starts its calibration walk at odometry minus error).
+    core::DriftCorrectionResult& dc = *job->drift;
+    if (dc.fitted || g.turn_correction_rad != 0.0) g.corrected_model = std::move(dc.model);
+    if (dc.fitted) {
+      g.ref_offset_rad = WrapRad(g.ref_offset_rad - dc.error_rad);
+      drift_error_rad_ = WrapRad(drift_error_rad_ + dc.error_rad);
+      drift_sigma_rad_ = dc.error_sigma_rad;
+      g.drift_summary = ", odometry drift corrected by " + Fixed(dc.error_rad / kDeg, 1) +
+                        " deg (" + std::to_string(dc.corrections) +
+                        " loop-closure frames; estimated odometry heading error " +
+                        Fixed(drift_error_rad_ / kDeg, 1) + " +- " +
+                        Fixed(drift_sigma_rad_ / kDeg, 1) + " deg)";
+    } else {
+      g.drift_summary = ", odometry drift not corrected (the scan did not close its loop: " +
+                        std::to_string(dc.corrections) + " loop-closure frames, fewer than " +
+                        std::to_string(options_.learning.drift.min_corrections) + ")";
+    }
+  }
+  g.self_model = job->self_model;
+  PublishProgress("self-check", 0.95, g.coverage);
+  return true;
 }
 
 // ---- localize, go to, memorize ----
@@ -1816,10 +1940,17 @@ void EngineCore::DoGetStatus(Command& c) {
   proto::Reply reply = OkReply(c.request.id());
   auto* s = reply.mutable_get_status();
   s->set_state(state_);
-  s->set_state_reason(WaitingForModel() ? state_reason_ +
-                                              "; frames wait for the spot model (sector depths and "
-                                              "spot frames) being computed"
-                                        : state_reason_);
+  if (!WaitingForModel()) {
+    s->set_state_reason(state_reason_);
+  } else if (scan_end_) {
+    s->set_state_reason(state_reason_ +
+                        "; frames wait for the end of the learn's scan (heading fit, drift "
+                        "correction, model) being computed");
+  } else {
+    s->set_state_reason(state_reason_ +
+                        "; frames wait for the spot model (sector depths and spot frames) being "
+                        "computed");
+  }
   s->set_calibrated(calibration_.has_value());
   if (calibration_) s->set_illumination(core::IlluminationModeName(calibration_->illumination));
   s->mutable_camera()->set_gain(camera_.gain);
@@ -1863,8 +1994,11 @@ void EngineCore::DoListSpots(Command& c) {
 
 namespace {
 // Changing the spot set while a job uses it would pull the rug from under it.
-std::string BusyForSpots(proto::EngineState state, bool memorizing) {
+std::string BusyForSpots(proto::EngineState state, bool memorizing, bool finishing_scan) {
   if (memorizing) return "busy memorizing a target";
+  // A learn canceled while the end of its scan is computed: that computation reads the spots.
+  if (finishing_scan)
+    return "busy: the end of a canceled learn's scan is being computed; try again";
   if (state == proto::ENGINE_STATE_LEARNING || state == proto::ENGINE_STATE_GOING_TO_TARGET ||
       state == proto::ENGINE_STATE_CALIBRATING) {
     return std::string("busy: the engine is ") + proto::EngineStateName(state) +
@@ -1877,7 +2011,7 @@ std::string BusyForSpots(proto::EngineState state, bool memorizing) {
 void EngineCore::DoRenameSpot(Command& c) {
   const uint64_t rid = c.request.id();
   const auto& req = c.request.rename_spot();
-  if (auto busy = BusyForSpots(state_, memorize_ != nullptr); !busy.empty()) {
+  if (auto busy = BusyForSpots(state_, memorize_ != nullptr, scan_end_ != nullptr); !busy.empty()) {
     return c.reply(MakeReply(rid, proto::Status::FAILED_PRECONDITION, busy));
   }
   if (auto s = store_->RenameSpot(req.name(), req.new_name()); !s.ok()) {
@@ -1893,7 +2027,7 @@ void EngineCore::DoRenameSpot(Command& c) {
 
 void EngineCore::DoForgetSpot(Command& c) {
   const uint64_t rid = c.request.id();
-  if (auto busy = BusyForSpots(state_, memorize_ != nullptr); !busy.empty()) {
+  if (auto busy = BusyForSpots(state_, memorize_ != nullptr, scan_end_ != nullptr); !busy.empty()) {
     return c.reply(MakeReply(rid, proto::Status::FAILED_PRECONDITION, busy));
   }
   if (auto s = store_->ForgetSpot(c.request.forget_spot().name()); !s.ok()) {
@@ -1957,7 +2091,7 @@ void EngineCore::DoExportSpot(Command& c) {
 void EngineCore::DoImportSpot(Command& c) {
   const uint64_t rid = c.request.id();
   const auto& req = c.request.import_spot();
-  if (auto busy = BusyForSpots(state_, memorize_ != nullptr); !busy.empty()) {
+  if (auto busy = BusyForSpots(state_, memorize_ != nullptr, scan_end_ != nullptr); !busy.empty()) {
     return c.reply(MakeReply(rid, proto::Status::FAILED_PRECONDITION, busy));
   }
   std::optional<std::string> name;

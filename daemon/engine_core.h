@@ -6,8 +6,10 @@
 #include <functional>
 #include <map>
 #include <memory>
+#include <mutex>
 #include <optional>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "core/alignment.h"
@@ -77,6 +79,9 @@ struct EngineOptions {
     // refused with nothing stored.
     bool unseen_turn_check = true;
     core::UnseenTurnOptions unseen_turn;
+    // Test hook: called on the scan end's thread before it computes (docs/daemon.md, "The end
+    // of a learn's scan"); empty: nothing.
+    std::function<void()> before_scan_end;
     // The fit counts only when it leads every heading more than 15 degrees from its best by
     // unseen_turn_fit_min_lead nats per frame (else the check above decides); it corrects at
     // unseen_turn_fit_min_deg from the dead-reckoned heading or more. Measured (docs/daemon.md):
@@ -267,10 +272,18 @@ class EngineCore {
   // WaitingForModel() is true until a Step takes one; the callback of
   // set_model_ready_callback (called on the job's thread) says when to try again.
   void set_wait_for_model(bool wait) { wait_for_model_ = wait; }
+  // The end of a learn's scan (the heading fit against the spots learned before, the drift
+  // correction and the new model) is computed the same way on a thread of its own: the next
+  // Step applies it before it takes a frame, waiting for it as for the spot model.
   bool WaitingForModel() const {
-    return waiting_for_model_ && position_->ModelPending() && WantsFrames();
+    return waiting_for_model_ && (scan_end_ != nullptr || position_->ModelPending()) &&
+           WantsFrames();
   }
   void set_model_ready_callback(std::function<void()> callback) {
+    {
+      std::lock_guard<std::mutex> lock(ready_mutex_);
+      ready_callback_ = callback;
+    }
     position_->SetModelReadyCallback(std::move(callback));
   }
   // Aborts the running goal and memorize with `reason` and stops the body.
@@ -330,9 +343,12 @@ class EngineCore {
   // Jobs, one frame at a time.
   void CalibrateStep(const RobotFrame& frame);
   void LearnStep(const RobotFrame& frame);
-  // At the end of a learn's scan: the verdict of its frames on a turn the odometry did not see.
-  // Returns the reason to refuse the spot, or empty (and the verdict in g.turn_summary).
-  std::string CheckUnseenTurn(Goal& g);
+  // At the end of a learn's scan: starts its computation on scan_end_thread_ (the heading fit
+  // of a turn the odometry did not see, the drift correction, the new model).
+  void StartScanEnd(Goal& g);
+  // Applies the finished scan end to its learn, when that is still the goal (a refusal ends
+  // it). Without `wait` returns false at once while it is being computed.
+  bool FinishScanEnd(bool wait);
   void LocalizeStep(const RobotFrame& frame);
   // localization.bearing "warp": each spot's min-warping bearing replaces its rigid one in `r`
   // (curve, rotation, heading, uncertainty), and the localizer's heading is recomputed from
@@ -450,6 +466,12 @@ class EngineCore {
   double drift_error_rad_ = 0.0;
   double drift_sigma_rad_ = 0.0;
   std::unique_ptr<Goal> goal_;
+  // The scan end being computed (StartScanEnd) and its thread; null when none.
+  struct ScanEnd;
+  std::shared_ptr<ScanEnd> scan_end_;
+  std::thread scan_end_thread_;
+  std::mutex ready_mutex_;
+  std::function<void()> ready_callback_;  // set_model_ready_callback's, under ready_mutex_
   std::unique_ptr<Memorize> memorize_;
   // A SimAdvance waiting for the robot time `until_s` (its reply is sent then).
   struct Advance {

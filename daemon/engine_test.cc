@@ -387,6 +387,120 @@ TEST_F(EngineTest, TheThreadedEngineAnswersWhileTheFramesWaitForTheSpotModel) {
   engine.Stop();
 }
 
+// The end of a learn's scan (heading fit, drift correction, model) is computed beside the
+// engine thread, which answers requests meanwhile and takes no frame; held here by a test hook.
+// The spots cannot change meanwhile, and a learn canceled then stores nothing.
+TEST_F(EngineTest, RequestsAreAnsweredWhileTheEndOfALearnsScanIsComputed) {
+  struct Gate {
+    std::mutex mutex;
+    std::condition_variable cv;
+    bool closed = false;
+    int entered = 0;   // scan ends that reached the hook
+    int finished = 0;  // ready callbacks
+  };
+  auto gate = std::make_shared<Gate>();
+  settings_.engine.learning.before_scan_end = [gate] {
+    std::unique_lock<std::mutex> lock(gate->mutex);
+    ++gate->entered;
+    gate->cv.notify_all();
+    gate->cv.wait(lock, [&] { return !gate->closed; });
+  };
+  auto set_closed = [gate](bool closed) {
+    {
+      std::lock_guard<std::mutex> lock(gate->mutex);
+      gate->closed = closed;
+    }
+    gate->cv.notify_all();
+  };
+  ASSERT_TRUE(StartEngine(false));
+  engine_->set_model_ready_callback([gate] {
+    std::lock_guard<std::mutex> lock(gate->mutex);
+    ++gate->finished;
+    gate->cv.notify_all();
+  });
+  CalibrateAndLearnAB();
+  ASSERT_EQ(gate->entered, 2);  // the two learns' scan ends, waited for in the step
+  auto status = [&] {
+    proto::Request r;
+    r.mutable_get_status();
+    return Call(r).get_status();
+  };
+  const std::string kScanEnd = "frames wait for the end of the learn's scan";
+
+  // A learn between a and b; the engine no longer waits inside the step, as the daemon's.
+  engine_->set_wait_for_model(false);
+  set_closed(true);
+  Teleport(1.0, 1.0, 0.0);
+  proto::Request start;
+  *start.mutable_start_goal() = Learn("c", 0.0, 0.0);
+  const proto::Reply started = Call(start);
+  ASSERT_EQ(started.status().code(), proto::Status::OK) << started.status().message();
+  const uint64_t id = started.start_goal().goal_id();
+  int frames = 0;
+  while (engine_->Step() && frames < 30 * 60) ++frames;  // until the scan's end holds the frames
+  ASSERT_LT(frames, 30 * 60) << "the scan did not end";
+  EXPECT_TRUE(engine_->WaitingForModel());
+  const proto::GetStatusReply held = status();
+  EXPECT_NE(held.state_reason().find(kScanEnd), std::string::npos) << held.state_reason();
+  for (int i = 0; i < 5; ++i) {
+    EXPECT_FALSE(engine_->Step());
+    EXPECT_EQ(status().frames(), held.frames());
+  }
+  // The spots cannot change meanwhile; a cancel takes effect at the next frame, after it.
+  proto::Request forget;
+  forget.mutable_forget_spot()->set_name("a");
+  EXPECT_EQ(Call(forget).status().code(), proto::Status::FAILED_PRECONDITION);
+  proto::Request cancel;
+  cancel.mutable_cancel_goal()->set_goal_id(id);
+  EXPECT_EQ(Call(cancel).status().code(), proto::Status::OK);
+  proto::Request result;
+  result.mutable_get_goal_result()->set_goal_id(id);
+  EXPECT_EQ(Call(result).goal().state(), proto::GoalInfo::CANCELING);
+  EXPECT_FALSE(engine_->Step());
+  set_closed(false);
+  engine_->set_wait_for_model(true);  // the next step waits for it
+  EXPECT_TRUE(engine_->Step());
+  EXPECT_EQ(status().state_reason().find(kScanEnd), std::string::npos);
+  EXPECT_EQ(Call(result).goal().state(), proto::GoalInfo::CANCELED);
+  EXPECT_EQ(SpotNames(), (std::vector<std::string>{"a", "b"}));
+
+  // The same learn again, held until its scan has ended, then let go: the step after it is
+  // done applies it, and the spot is stored.
+  engine_->set_wait_for_model(false);
+  set_closed(true);
+  const int entered = gate->entered;
+  const proto::Reply again = Call(start);
+  ASSERT_EQ(again.status().code(), proto::Status::OK) << again.status().message();
+  const uint64_t id2 = again.start_goal().goal_id();
+  frames = 0;
+  while (engine_->Step() && frames < 30 * 60) ++frames;
+  ASSERT_LT(frames, 30 * 60) << "the scan did not end";
+  {
+    std::unique_lock<std::mutex> lock(gate->mutex);
+    ASSERT_TRUE(
+        gate->cv.wait_for(lock, std::chrono::minutes(2), [&] { return gate->entered > entered; }));
+  }
+  const int finished = gate->finished;
+  set_closed(false);
+  {
+    std::unique_lock<std::mutex> lock(gate->mutex);
+    ASSERT_TRUE(gate->cv.wait_for(lock, std::chrono::minutes(2),
+                                  [&] { return gate->finished > finished; }));
+  }
+  EXPECT_TRUE(engine_->Step());  // done: applied without waiting
+  engine_->set_wait_for_model(true);
+  std::optional<proto::GoalInfo> info;
+  for (int f = 0; f < 30 * 60 && !info; ++f) {
+    ASSERT_TRUE(engine_->Step());
+    for (const proto::Event& e : sink_->events()) {
+      if (e.has_goal_result() && e.goal_result().goal_id() == id2) info = e.goal_result();
+    }
+  }
+  ASSERT_TRUE(info) << "no result for the second learn";
+  EXPECT_EQ(info->state(), proto::GoalInfo::SUCCEEDED) << info->reason();
+  EXPECT_EQ(SpotNames(), (std::vector<std::string>{"a", "b", "c"}));
+}
+
 TEST_F(EngineTest, TheCalibrationKeepsTheIlluminationModeItWasMadeWith) {
   auto status_mode = [&] {
     proto::Request r;

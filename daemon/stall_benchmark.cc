@@ -136,11 +136,20 @@ class Bench {
     return reply.get();
   }
 
-  // Starts a goal and waits for its result; exits with a message when it does not succeed.
+  // Starts a goal and waits for its result; exits with a message when it does not succeed. A
+  // learn refused because the heading has not settled yet (after a start on kept spots, whose
+  // model job runs first) is asked again after each second of localization, for up to 2 minutes.
   void RunGoal(const proto::StartGoalRequest& goal, const std::string& what) {
     proto::Request r;
     *r.mutable_start_goal() = goal;
-    const proto::Reply reply = Call(r);
+    proto::Reply reply = Call(r);
+    for (int tries = 0;
+         tries < 120 && reply.status().code() == proto::Status::FAILED_PRECONDITION &&
+         reply.status().message().find("no settled heading") != std::string::npos;
+         ++tries) {
+      Localize(1.0);
+      reply = Call(r);
+    }
     if (reply.status().code() != proto::Status::OK) Fail(what, reply.status().message());
     const proto::GoalInfo info = sink_->Wait(reply.start_goal().goal_id());
     if (info.state() != proto::GoalInfo::SUCCEEDED) Fail(what, info.reason());
