@@ -716,9 +716,22 @@ void EngineCore::RebuildLocalizer() {
     ls.name = s.name;
     ls.position = s.learned.position;
     ls.self_confidence = s.learned.self_confidence;
-    ls.model =
-        std::make_shared<core::MatchModel>(s.model, options_.localization.localizer.alignment);
-    ls.panorama = std::make_shared<core::PanoramaModel>(s.model);
+    // A spot whose name and model are unchanged keeps its match model (a learn or forget of
+    // another spot builds only what changed: a match model is 40,000 logarithms).
+    if (localizer_) {
+      for (const core::LocalizerSpot& old : localizer_->spots()) {
+        if (old.name == s.name && old.panorama && old.model && *old.panorama == s.model) {
+          ls.model = old.model;
+          ls.panorama = old.panorama;
+          break;
+        }
+      }
+    }
+    if (!ls.model) {
+      ls.model =
+          std::make_shared<core::MatchModel>(s.model, options_.localization.localizer.alignment);
+      ls.panorama = std::make_shared<core::PanoramaModel>(s.model);
+    }
     spots.push_back(std::move(ls));
   }
   position_->SetSpots(spots);
