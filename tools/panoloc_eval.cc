@@ -75,7 +75,9 @@ options:
                       over the last 30 frames)
   --manifest CSV      panoset: a panorama set "image,x_m,y_m,yaw_deg" (testdata/panoramas/)
   --learn-at LIST     panoset: the capture points to learn at, comma-separated indices of the
-                      manifest's rows from 0 (default 0); each is learned and queried apart
+                      manifest's rows from 0 (default 0); each is learned and queried apart,
+                      and with several the daemon's engine learns them all as spots and
+                      scores its position estimate at every capture point
   --yaw-step DEG      panoset: query headings every DEG degrees at each capture (default 5)
   --light LIST        panoset: after learning, query again under each light change of a
                       ';'-separated list: "gain=G,gamma=Y,cast=R:G:B", "warm", "cool", or
@@ -153,6 +155,20 @@ void PrintSummary(const json& r) {
         if (!s.contains(part)) continue;
         for (auto& [k, v] : s[part].items()) row(k, v);
       }
+    }
+    if (r.contains("positions")) {
+      const json& p = r["positions"]["summary"];
+      std::printf("\nposition estimate of the daemon's engine, every learn point a spot (%s):\n",
+                  r["positions"]["learned_at"].dump().c_str());
+      std::printf("  queries %d, with an estimate %d", p["queries"].get<int>(),
+                  p["valid"].get<int>());
+      if (p.contains("median_position_error_m")) {
+        std::printf(", error median %s m, max %s m, within 0.3 m %d, 3 sigma covers %s %%",
+                    Fmt(p["median_position_error_m"], 3).c_str(),
+                    Fmt(p["max_position_error_m"], 3).c_str(), p["within_0.3_m"].get<int>(),
+                    Fmt(100.0 * p["coverage_3_sigma"].get<double>(), 0).c_str());
+      }
+      std::printf("\n");
     }
     return;
   }

@@ -180,6 +180,22 @@ TEST_F(PanosetManifestTest, RunRefusesAWorldWithAManifestAndABadLearnPointBefore
   } catch (const std::invalid_argument& e) {
     EXPECT_THAT(e.what(), HasSubstr("--learn-at 3"));
   }
+  c.learn_at = {0, 0};
+  try {
+    RunPanoset(c, nullptr);
+    ADD_FAILURE() << "a learn point given twice was accepted";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_THAT(e.what(), HasSubstr("capture 0 twice"));
+  }
+  c.learn_at = {0, 1};
+  c.vertical_fov_deg = 90.0;
+  try {
+    RunPanoset(c, nullptr);
+    ADD_FAILURE() << "position scoring was accepted with --vertical-fov";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_THAT(e.what(), HasSubstr("--vertical-fov is not supported"));
+  }
+  c.vertical_fov_deg = 0.0;
   c.learn_at = {0};
   c.light_spec = "gain=0";
   try {
@@ -230,6 +246,35 @@ TEST_F(PanosetManifestTest, WarpFollowsTheParallaxOfAStepAwayFromTheSpot) {
       << warp.dump();
   const auto& at_spot = r["summary"]["warp"]["by_distance"]["learn point"];
   EXPECT_LT(at_spot["max_abs_error_deg"].get<double>(), 3.0) << at_spot.dump();
+}
+
+// With several learn points the daemon's engine learns them all as spots and is queried at
+// every capture point: here three captures of the living room, two of them learned.
+TEST_F(PanosetManifestTest, SeveralLearnPointsScoreTheEnginesPositionEstimate) {
+  ExperimentConfig c;
+  c.methods = {"best"};
+  c.quick = true;  // one heading per capture, 10 s of localization each
+  c.capture_offsets = {{0.0, 0.0}, {0.5, 0.0}, {0.0, 0.5}};
+  c.learn_at = {0, 1};
+  c.out_dir = dir_.string();
+  const nlohmann::json r = RunPanoset(c, nullptr);
+  ASSERT_TRUE(r.contains("positions")) << r.dump();
+  const auto& p = r["positions"];
+  EXPECT_EQ(p["learned_at"], (std::vector<int>{0, 1}));
+  EXPECT_EQ(p["summary"]["queries"], 3);
+  ASSERT_EQ(p["samples"].size(), 3u);
+  for (const auto& s : p["samples"]) {
+    const int ci = s["capture"];
+    EXPECT_EQ(s["image"], "capture" + std::to_string(ci) + ".png");
+    ASSERT_TRUE(s["valid"].get<bool>()) << s.dump();
+    // On a learned spot the estimate is there; the third capture is 0.5 m from both.
+    if (ci < 2) {
+      EXPECT_EQ(s["nearest_spot_m"], 0.0);
+      EXPECT_LT(s["position_error_m"].get<double>(), 0.15) << s.dump();
+    } else {
+      EXPECT_NEAR(s["nearest_spot_m"].get<double>(), 0.5, 1e-9);
+    }
+  }
 }
 
 TEST(PanosetLightTest, ParsesChangesNamesAndTheSweep) {

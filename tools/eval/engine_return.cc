@@ -48,20 +48,22 @@ class TempDir {
 
 class Driver {
  public:
-  Driver(const EngineReturnSetup& s, daemon::EventSink* sink) {
+  // The fake robot in `world` starts on the first spot, facing world heading 0.
+  Driver(const daemon::EngineOptions& options, const std::string& world, uint32_t seed,
+         const Eigen::Vector2d& start, daemon::EventSink* sink) {
     daemon::SimRobotOptions so;
-    so.world = s.world;
-    so.seed = s.seed;
+    so.world = world;
+    so.seed = seed;
     so.has_start = true;
-    so.start_x = s.spots.at(0).x();
-    so.start_y = s.spots.at(0).y();
+    so.start_x = start.x();
+    so.start_y = start.y();
     std::string error;
     auto robot = daemon::MakeSimRobot(so, &error);
     if (!robot) throw std::runtime_error(error);
     sim_ = robot->simulator();
     auto store = storage::ModelStore::Open(dir_.path() + "/models.db");
     if (!store.ok()) throw std::runtime_error(store.status().ToString());
-    core_ = std::make_unique<daemon::EngineCore>(s.options, std::move(robot),
+    core_ = std::make_unique<daemon::EngineCore>(options, std::move(robot),
                                                  std::move(store).value(), sink);
     if (std::string e = core_->Load(); !e.empty()) throw std::runtime_error(e);
   }
@@ -129,7 +131,7 @@ void RunReturnWithEngine(const EngineReturnSetup& s, const ProgressFn& progress,
     if (e.has_goal_result() && e.goal_result().goal_id() == waiting_for) result = e.goal_result();
     if (e.has_pose() && on_pose) on_pose(e.pose().pose(), e.time_s());
   };
-  Driver d(s, &sink);
+  Driver d(s.options, s.world, s.seed, s.spots.at(0), &sink);
   // Steps until the goal's result.
   auto run_goal = [&](const proto::StartGoalRequest& goal, const std::string& what,
                       double max_s) -> proto::GoalInfo {
@@ -243,6 +245,81 @@ void RunReturnWithEngine(const EngineReturnSetup& s, const ProgressFn& progress,
         << sample["status"].get<std::string>() << ", stopped "
         << sample["final_distance_m"].get<double>() << " m from the target, recovered "
         << sample["recovered_s"].dump() << " s";
+      progress(m.str());
+    }
+  }
+}
+
+void RunPositionsWithEngine(const EnginePositionSetup& s, const ProgressFn& progress,
+                            json* samples) {
+  if (s.spots.empty()) throw std::invalid_argument("no spots to learn");
+  CallbackSink sink;
+  std::optional<proto::GoalInfo> result;
+  uint64_t waiting_for = 0;
+  sink.on_event = [&](const proto::Event& e) {
+    if (e.has_goal_result() && e.goal_result().goal_id() == waiting_for) result = e.goal_result();
+  };
+  Driver d(s.options, s.world, s.seed, s.spots[0], &sink);
+  auto run_goal = [&](const proto::StartGoalRequest& goal, const std::string& what) {
+    result.reset();
+    waiting_for = d.Start(goal, what);
+    while (!result && d.core().Step()) {
+    }
+    if (!result) throw std::runtime_error(what + ": no result");
+    if (result->state() != proto::GoalInfo::SUCCEEDED) {
+      throw std::runtime_error(what + " did not succeed: " + result->reason());
+    }
+    if (progress) progress("positions: " + what + ": " + result->reason());
+  };
+  proto::StartGoalRequest calibrate;
+  calibrate.mutable_calibrate();
+  run_goal(calibrate, "calibrate");
+  for (size_t i = 0; i < s.spots.size(); ++i) {
+    d.Teleport(s.spots[i].x(), s.spots[i].y(), d.TruePose().heading);
+    proto::StartGoalRequest learn;
+    auto* l = learn.mutable_learn_spot();
+    l->set_name("spot" + std::to_string(i));
+    l->mutable_position()->set_x_m(s.spots[i].x());
+    l->mutable_position()->set_y_m(s.spots[i].y());
+    run_goal(learn, "learn spot " + std::to_string(i + 1) + "/" + std::to_string(s.spots.size()));
+  }
+  for (size_t q = 0; q < s.queries.size(); ++q) {
+    const auto& at = s.queries[q];
+    d.Teleport(at[0], at[1], at[2]);
+    proto::Request advance;
+    advance.mutable_sim_advance()->set_seconds(s.localize_s);
+    Driver::Check(d.Call(advance), "let the robot localize");
+    proto::Request status;
+    status.mutable_get_status();
+    const proto::Reply reply = d.Call(status);
+    Driver::Check(reply, "status");
+    const proto::PoseEstimate& p = reply.get_status().pose();
+    const daemon::TruePose truth = d.TruePose();
+    json sample;
+    sample["query"] = q;
+    sample["true"] = {{"x_m", truth.x}, {"y_m", truth.y}, {"heading_deg", truth.heading / kDeg}};
+    sample["valid"] = p.valid();
+    if (p.valid()) {
+      sample["x_m"] = p.x_m();
+      sample["y_m"] = p.y_m();
+      sample["position_std_m"] = p.position_std_m();
+      sample["position_error_m"] = std::hypot(p.x_m() - truth.x, p.y_m() - truth.y);
+    }
+    if (p.heading_valid()) {
+      sample["heading_deg"] = p.heading_deg();
+      sample["heading_std_deg"] = p.heading_std_deg();
+      sample["heading_error_deg"] = std::remainder(p.heading_deg() - truth.heading / kDeg, 360.0);
+    }
+    samples->push_back(sample);
+    if (progress) {
+      std::ostringstream m;
+      m << "positions: query " << q + 1 << "/" << s.queries.size();
+      if (p.valid()) {
+        m << ": " << sample["position_error_m"].get<double>() << " m off (std "
+          << p.position_std_m() << " m)";
+      } else {
+        m << ": no position estimate";
+      }
       progress(m.str());
     }
   }

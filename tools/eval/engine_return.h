@@ -7,6 +7,7 @@
 // its figures are what panolocd does with that configuration.
 
 #include <Eigen/Core>
+#include <array>
 #include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
@@ -34,6 +35,27 @@ struct EngineReturnSetup {
 // std::runtime_error when the engine refuses a step of the setup (naming it).
 void RunReturnWithEngine(const EngineReturnSetup& setup, const ProgressFn& progress,
                          nlohmann::json* samples);
+
+// The position estimate from several learned spots, through the same engine: calibrate at the
+// first spot, learn every spot (the robot carried there keeping its heading, so that odometry
+// sees no turn), then carry the robot to each query pose (a kidnapping) and let it localize for
+// localize_s robot seconds.
+struct EnginePositionSetup {
+  daemon::EngineOptions options;
+  std::string world;  // as daemon::SimRobotOptions::world
+  uint32_t seed = 1;
+  std::vector<Eigen::Vector2d> spots;          // world = map coordinates
+  std::vector<std::array<double, 3>> queries;  // x, y (m), heading (rad)
+  double localize_s = 20.0;
+};
+
+// Appends one sample per query to `samples`: the true pose, the estimate (`valid`, `x_m`,
+// `y_m`, `heading_deg`, `position_std_m`, `heading_std_deg`), `position_error_m` and
+// `heading_error_deg` (against the world heading: it includes the map frame's own rotation,
+// the odometry's heading error when the first spot was learned). Throws std::runtime_error
+// when the engine refuses a step of the setup.
+void RunPositionsWithEngine(const EnginePositionSetup& setup, const ProgressFn& progress,
+                            nlohmann::json* samples);
 
 }  // namespace panoloc::eval
 

@@ -12,6 +12,7 @@
 
 #include "core/alignment.h"
 #include "sim/image_io.h"
+#include "tools/eval/engine_return.h"
 #include "tools/eval/panorama_manifest.h"
 
 namespace panoloc::eval {
@@ -344,6 +345,90 @@ std::vector<std::pair<std::string, sim::LightChange>> ParseLightList(const std::
   return out;
 }
 
+// A text format string literal.
+std::string Quoted(const std::string& text) {
+  std::string out = "\"";
+  for (char c : text) {
+    if (c == '"' || c == '\\') out += '\\';
+    out += c;
+  }
+  return out + "\"";
+}
+
+// The position estimate from all the learn points together, through the daemon's engine: a world
+// file holding the set's captures (written to `dir`), every learn point learned as a spot, then
+// every capture point queried at headings 90 degrees apart (quick: 0 only).
+json RunPanosetPositions(const ExperimentConfig& config, const sim::World& world,
+                         const std::string& dir, const ProgressFn& progress) {
+  std::filesystem::create_directories(dir);
+  const std::string world_path = (std::filesystem::path(dir) / "positions.textproto").string();
+  {
+    std::ofstream f(world_path);
+    f << "name: " << Quoted(world.name) << "\npanorama {\n";
+    for (const auto& c : world.captures) {
+      f << "  capture { image: " << Quoted(std::filesystem::absolute(c.image_path).string())
+        << " x_m: " << c.x_m << " y_m: " << c.y_m << " yaw_deg: " << c.yaw_rad / kDeg << " }\n";
+    }
+    f << "}\n";
+    if (!f) throw std::runtime_error("cannot write " + world_path);
+  }
+  EnginePositionSetup setup;
+  setup.options = config.engine;
+  setup.options.calibration.illumination = config.runner.illumination.mode;
+  setup.world = world_path;
+  setup.seed = config.seed;
+  for (const int li : config.learn_at) {
+    setup.spots.emplace_back(world.captures[li].x_m, world.captures[li].y_m);
+  }
+  const double step = config.quick ? 360.0 : 90.0;
+  std::vector<int> capture_of;
+  for (size_t ci = 0; ci < world.captures.size(); ++ci) {
+    for (double yaw = 0; yaw < 360.0 - 1e-9; yaw += step) {
+      setup.queries.push_back({world.captures[ci].x_m, world.captures[ci].y_m, yaw * kDeg});
+      capture_of.push_back(static_cast<int>(ci));
+    }
+  }
+  setup.localize_s = config.quick ? 10.0 : 20.0;
+  json samples = json::array();
+  RunPositionsWithEngine(setup, progress, &samples);
+  std::vector<double> errors;
+  int valid = 0, covered = 0, within = 0;
+  for (size_t q = 0; q < samples.size(); ++q) {
+    json& j = samples[q];
+    const int ci = capture_of[q];
+    j["capture"] = ci;
+    j["image"] = std::filesystem::path(world.captures[ci].image_path).filename().string();
+    double nearest = 1e300;
+    for (const auto& spot : setup.spots) {
+      nearest = std::min(nearest, std::hypot(spot.x() - world.captures[ci].x_m,
+                                             spot.y() - world.captures[ci].y_m));
+    }
+    j["nearest_spot_m"] = nearest;
+    if (!j["valid"].get<bool>()) continue;
+    ++valid;
+    const double e = j["position_error_m"];
+    errors.push_back(e);
+    if (e <= 3.0 * j["position_std_m"].get<double>()) ++covered;
+    if (e <= 0.3) ++within;
+  }
+  json summary;
+  summary["queries"] = samples.size();
+  summary["valid"] = valid;
+  summary["localize_s"] = setup.localize_s;
+  if (!errors.empty()) {
+    std::sort(errors.begin(), errors.end());
+    summary["median_position_error_m"] = Median(errors);
+    summary["max_position_error_m"] = errors.back();
+    summary["within_0.3_m"] = within;
+    summary["coverage_3_sigma"] = static_cast<double>(covered) / valid;
+  }
+  json out;
+  out["learned_at"] = config.learn_at;
+  out["samples"] = samples;
+  out["summary"] = summary;
+  return out;
+}
+
 json RunPanoset(const ExperimentConfig& config, const ProgressFn& progress) {
   CheckMethods(config.methods);
   if (!config.manifest.empty() && !config.world.empty()) {
@@ -366,6 +451,19 @@ json RunPanoset(const ExperimentConfig& config, const ProgressFn& progress) {
   std::shared_ptr<const sim::World> world;
   if (!manifest.empty()) world = LoadPanoramaManifest(manifest, config.vertical_fov_deg);
   if (config.learn_at.empty()) throw std::invalid_argument("--learn-at needs a capture index");
+  if (config.learn_at.size() > 1 && config.vertical_fov_deg != 0.0) {
+    throw std::invalid_argument(
+        "several --learn-at points score the position estimate, which needs full-sphere (2:1) "
+        "panoramas: --vertical-fov is not supported with it");
+  }
+  for (size_t i = 0; i < config.learn_at.size(); ++i) {
+    for (size_t k = 0; k < i; ++k) {
+      if (config.learn_at[i] == config.learn_at[k]) {
+        throw std::invalid_argument("--learn-at names capture " +
+                                    std::to_string(config.learn_at[i]) + " twice");
+      }
+    }
+  }
   if (!manifest.empty()) {
     for (const int li : config.learn_at) {
       if (li < 0 || li >= static_cast<int>(world->captures.size())) {
@@ -446,6 +544,10 @@ json RunPanoset(const ExperimentConfig& config, const ProgressFn& progress) {
       }
     }
     session.robot().SetLightChange({});
+  }
+  if (config.learn_at.size() > 1) {
+    out["positions"] = RunPanosetPositions(
+        config, *world, (std::filesystem::path(config.out_dir) / "panoset").string(), progress);
   }
   // Summaries: per method overall (every sample), and split by learn point, capture, distance
   // band and light.
