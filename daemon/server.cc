@@ -15,6 +15,7 @@
 #include <iostream>
 #include <mutex>
 #include <sstream>
+#include <tuple>
 
 #include "daemon/access.h"
 
@@ -50,6 +51,21 @@ proto::SubscribeRequest::Topic TopicOf(const proto::Event& event) {
 bool IsDroppable(const proto::Event& event) {
   return event.body_case() != proto::Event::kState &&
          event.body_case() != proto::Event::kGoalResult;
+}
+
+// Requests the engine answers at once at a small, fixed cost: they go to the engine before the
+// others waiting (Server::Dispatch), so that a status or a cancel does not wait its turn behind
+// other sessions' exports and imports.
+bool IsCheap(const proto::Request& request) {
+  switch (request.body_case()) {
+    case proto::Request::kGetStatus:
+    case proto::Request::kGetGoalResult:
+    case proto::Request::kCancelGoal:
+    case proto::Request::kSimTruePose:
+      return true;
+    default:
+      return false;
+  }
 }
 
 // Names the field numbers of a request body this daemon does not know.
@@ -106,6 +122,8 @@ std::string ServerOptions::Validate() const {
   if (max_queued_events < 1) return "server.max_queued_events must be >= 1";
   if (max_queued_replies < 1) return "server.max_queued_replies must be >= 1";
   if (max_in_flight < 1) return "server.max_in_flight must be >= 1";
+  // A MemorizeTarget and a SimAdvance each hold their place until they end (seconds).
+  if (max_engine_in_flight < 4) return "server.max_engine_in_flight must be >= 4";
   if (max_sessions < 1) return "server.max_sessions must be >= 1";
   if (max_sessions_per_peer < 1) return "server.max_sessions_per_peer must be >= 1";
   if (max_pending < 1) return "server.max_pending must be >= 1";
@@ -142,6 +160,35 @@ class Session : public std::enable_shared_from_this<Session> {
   bool active() const { return handshaken_ && !released_ && !closed_ && !closing_; }
   const std::string& peer() const { return peer_; }
   size_t in_flight() const { return in_flight_; }
+  // Has a request at the service, or one waiting for a place there that it would get (not
+  // held back by its own unread replies): such a session is not closed as idle.
+  bool busy() const { return at_engine_ > 0 || (!waiting_.empty() && !RepliesFull()); }
+  // Has a request waiting that may go to the service now.
+  bool ready() const { return !waiting_.empty() && !closed_ && !closing_ && !RepliesFull(); }
+  size_t at_engine() const { return at_engine_; }
+  bool next_is_cheap() const { return !waiting_.empty() && IsCheap(waiting_.front()); }
+  uint64_t last_dispatch() const { return last_dispatch_; }
+
+  // Passes the oldest waiting request to the service.
+  void DispatchOne() {
+    proto::Request request = std::move(waiting_.front());
+    waiting_.pop_front();
+    server_->requests_waiting_--;
+    ++at_engine_;
+    server_->engine_in_flight_++;
+    last_dispatch_ = ++server_->dispatch_ticket_;
+    std::weak_ptr<Session> weak = weak_from_this();
+    std::weak_ptr<int> alive = server_->alive_;
+    Server* server = server_;
+    server_->service_->Handle(id_, request, [weak, alive, server](proto::Reply reply) {
+      asio::post(server->io_, [weak, alive, server, reply = std::move(reply)]() mutable {
+        if (alive.expired()) return;
+        server->engine_in_flight_--;
+        if (auto self = weak.lock()) self->OnServiceReply(std::move(reply));
+        server->Dispatch();
+      });
+    });
+  }
   std::chrono::steady_clock::time_point last_activity() const { return last_activity_; }
 
   // Closes the session to make room for another, telling the client why.
@@ -195,6 +242,8 @@ class Session : public std::enable_shared_from_this<Session> {
       server_->handshaken_sessions_--;
     }
     AddQueuedBytes(-static_cast<int64_t>(queued_bytes_));
+    server_->requests_waiting_ -= waiting_.size();
+    waiting_.clear();
     error_code ec;
     timer_.cancel();
     sniff_.clear();
@@ -355,10 +404,12 @@ class Session : public std::enable_shared_from_this<Session> {
 
   // Reading pauses while the client has this much to collect (it resumes as replies are
   // written), so that pipelined requests cannot make the queue grow without bound.
-  bool Paused() const {
+  bool Paused() const { return in_flight_ >= server_->options_.max_in_flight || RepliesFull(); }
+
+  // The client has this much to collect: until it reads, its waiting requests stay waiting.
+  bool RepliesFull() const {
     const ServerOptions& o = server_->options_;
-    return in_flight_ >= o.max_in_flight || queued_replies_ >= o.max_queued_replies ||
-           queued_bytes_ >= o.max_queued_bytes;
+    return queued_replies_ >= o.max_queued_replies || queued_bytes_ >= o.max_queued_bytes;
   }
 
   void MaybeResume() {
@@ -373,7 +424,7 @@ class Session : public std::enable_shared_from_this<Session> {
       if (ec || self->closed_ || self->closing_) return;
       const auto timeout = self->server_->options_.idle_timeout;
       const auto idle = std::chrono::steady_clock::now() - self->last_activity_;
-      if (!self->topics_.empty() || self->in_flight_ > 0 || idle < timeout) {
+      if (!self->topics_.empty() || self->busy() || idle < timeout) {
         self->ArmIdleTimer(idle < timeout ? timeout - idle : timeout);
         return;
       }
@@ -503,13 +554,9 @@ class Session : public std::enable_shared_from_this<Session> {
       return;
     }
     ++in_flight_;
-    std::weak_ptr<Session> weak = weak_from_this();
-    asio::io_context* io = &server_->io_;
-    server_->service_->Handle(id_, request, [weak, io](proto::Reply reply) {
-      asio::post(*io, [weak, reply = std::move(reply)]() mutable {
-        if (auto self = weak.lock()) self->OnServiceReply(std::move(reply));
-      });
-    });
+    waiting_.push_back(request);
+    server_->requests_waiting_++;
+    server_->Dispatch();
   }
 
   void HandleHello(const proto::Request& request) {
@@ -582,6 +629,7 @@ class Session : public std::enable_shared_from_this<Session> {
 
   void OnServiceReply(proto::Reply reply) {
     --in_flight_;
+    --at_engine_;
     if (reply.body_case() == proto::Reply::kGetStatus) {
       reply.mutable_get_status()->set_sessions(
           static_cast<uint32_t>(server_->handshaken_sessions_.load()));
@@ -637,6 +685,7 @@ class Session : public std::enable_shared_from_this<Session> {
     batch_ = 0;
     DoWrite();
     MaybeResume();
+    if (ready()) server_->Dispatch();  // written replies may have made room for its requests
   }
 
   Server* server_;
@@ -669,7 +718,11 @@ class Session : public std::enable_shared_from_this<Session> {
   bool writing_ = false;
   size_t queued_droppable_ = 0;
   size_t queued_replies_ = 0;
-  size_t in_flight_ = 0;
+  size_t in_flight_ = 0;  // read and not answered: waiting_ and at the service
+  // Requests read, waiting for a place at the service (Server::Dispatch), oldest first.
+  std::deque<proto::Request> waiting_;
+  size_t at_engine_ = 0;        // passed to the service, not answered yet
+  uint64_t last_dispatch_ = 0;  // the server's dispatch_ticket_ at this session's last request
   uint64_t event_sequence_ = 0;
   uint64_t last_sent_sequence_ = 0;
 };
@@ -764,7 +817,7 @@ bool Server::MakeRoomFor(const std::string& peer, bool close_now) {
   // Close the session idle the longest: of this peer when it is at its own limit, else of all.
   std::shared_ptr<Session> victim;
   for (auto& [id, session] : sessions_) {
-    if (!session->active() || session->in_flight() > 0) continue;
+    if (!session->active() || session->busy()) continue;
     if (peer_full && session->peer() != peer) continue;
     if (!victim || session->last_activity() < victim->last_activity()) victim = session;
   }
@@ -819,6 +872,31 @@ void Server::Stop() {
 }
 
 void Server::RemoveSession(uint64_t id) { sessions_.erase(id); }
+
+void Server::Dispatch() {
+  if (dispatching_ || stopped_) return;
+  dispatching_ = true;
+  while (engine_in_flight_.load() < options_.max_engine_in_flight) {
+    // A session whose next request is cheap first; then the one with the fewest requests at
+    // the service; among equals, the one served the longest ago (never served: the oldest).
+    // A scan: there are at most max_sessions + max_pending sessions.
+    Session* next = nullptr;
+    for (auto& [id, session] : sessions_) {
+      if (!session->ready()) continue;
+      if (!next) {
+        next = session.get();
+        continue;
+      }
+      const auto key = [](const Session& s) {
+        return std::make_tuple(!s.next_is_cheap(), s.at_engine(), s.last_dispatch());
+      };
+      if (key(*session) < key(*next)) next = session.get();
+    }
+    if (!next) break;
+    next->DispatchOne();
+  }
+  dispatching_ = false;
+}
 
 void Server::Publish(proto::Event event, uint64_t owner_session) {
   // Bound the backlog between the engine thread and the io thread: when the io thread falls

@@ -44,8 +44,17 @@ struct ServerOptions {
   size_t max_queued_replies = 1024;
   size_t max_queued_bytes = 1 << 20;
   size_t max_in_flight = 64;  // requests per session awaiting a reply
+  // Requests passed to the service (the engine) and not answered yet, over all sessions. The
+  // others wait at the server, one queue per session, in order; each free place goes to a
+  // session whose next request is cheap (GetStatus, GetGoalResult, CancelGoal, SimTruePose),
+  // else to the one with the fewest requests at the engine (the longest unserved among equals).
+  // So a status waits behind at most this many other requests (and other sessions' cheap ones),
+  // however many sessions pipeline. A session whose queued replies are at their bound gets no
+  // place until its client reads.
+  size_t max_engine_in_flight = 16;
   // Handshaken sessions. When full, a new Hello closes the session idle the longest (that has no
-  // request in flight); a peer address at its own limit closes its own longest idle instead.
+  // request in flight, not counting requests held back because its client does not read its
+  // replies); a peer address at its own limit closes its own longest idle instead.
   size_t max_sessions = 64;
   size_t max_sessions_per_peer = 16;  // addresses beyond loopback (see limit_loopback_peers)
   bool limit_loopback_peers = false;  // also apply max_sessions_per_peer to loopback clients
@@ -106,12 +115,18 @@ class Server : public EventSink {
   uint64_t accept_errors() const { return accept_errors_.load(); }
   uint64_t sessions_evicted() const { return sessions_evicted_.load(); }
   int64_t queued_bytes() const { return queued_bytes_.load(); }
+  // Requests at the service not answered yet, and requests read but waiting at the server for a
+  // place there, over all sessions (thread-safe).
+  size_t engine_in_flight() const { return engine_in_flight_.load(); }
+  size_t requests_waiting() const { return requests_waiting_.load(); }
 
  private:
   friend class Session;
   void DoAccept();
   void Fanout(const proto::Event& event, uint64_t owner_session);
   void RemoveSession(uint64_t id);
+  // Passes waiting requests to the service while it has fewer than max_engine_in_flight.
+  void Dispatch();
   // Closes the oldest connection not handshaken yet; false when there is none.
   bool EvictOldestPending();
   // Makes room for a new session of `peer`: true when there is room (possibly after closing
@@ -142,6 +157,13 @@ class Server : public EventSink {
   std::atomic<uint64_t> accept_errors_{0};
   std::atomic<uint64_t> sessions_evicted_{0};
   std::atomic<int64_t> queued_bytes_{0};
+  std::atomic<size_t> engine_in_flight_{0};
+  std::atomic<size_t> requests_waiting_{0};
+  uint64_t dispatch_ticket_ = 0;  // counts the requests passed to the service
+  bool dispatching_ = false;
+  // Replies posted to the io thread check it, so that one arriving after the server is gone
+  // does nothing.
+  std::shared_ptr<int> alive_ = std::make_shared<int>(0);
   boost::asio::steady_timer accept_timer_;
   bool stopped_ = false;
 };

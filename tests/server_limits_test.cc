@@ -16,6 +16,7 @@
 #include <boost/asio/post.hpp>
 #include <chrono>
 #include <condition_variable>
+#include <deque>
 #include <filesystem>
 #include <fstream>
 #include <future>
@@ -56,6 +57,60 @@ class FakeService : public daemon::Service {
   std::mutex mu;
   std::condition_variable cv;
   int exports = 0;
+};
+
+// A scripted engine that holds every request until the test answers it, oldest first (the
+// engine answers in order, too). Records which session sent each request it was given.
+class HeldService : public daemon::Service {
+ public:
+  struct Held {
+    uint64_t session;
+    proto::Request request;
+    daemon::ReplyFn reply;
+  };
+  void Handle(uint64_t session, const proto::Request& request, daemon::ReplyFn reply) override {
+    std::lock_guard<std::mutex> lock(mu_);
+    held_.push_back({session, request, std::move(reply)});
+    given_.push_back(session);
+    cv_.notify_all();
+  }
+  // Waits until `n` requests are held; false on timeout.
+  bool WaitHeld(size_t n) {
+    std::unique_lock<std::mutex> lock(mu_);
+    return cv_.wait_for(lock, 10s, [&] { return held_.size() == n; });
+  }
+  size_t held() {
+    std::lock_guard<std::mutex> lock(mu_);
+    return held_.size();
+  }
+  // Answers the oldest held request (OK; a status body for GetStatus) and returns it.
+  proto::Request AnswerOldest() {
+    Held h;
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      h = std::move(held_.front());
+      held_.pop_front();
+    }
+    proto::Reply r = daemon::OkReply(h.request.id());
+    if (h.request.has_get_status()) r.mutable_get_status()->set_state(proto::ENGINE_STATE_IDLE);
+    h.reply(std::move(r));
+    return h.request;
+  }
+  // The session of every request given so far, in the order given.
+  std::vector<uint64_t> given() {
+    std::lock_guard<std::mutex> lock(mu_);
+    return given_;
+  }
+  // Answers what is still held (the server must see one reply per request it passed on).
+  void AnswerAll() {
+    while (held() > 0) AnswerOldest();
+  }
+
+ private:
+  std::mutex mu_;
+  std::condition_variable cv_;
+  std::deque<Held> held_;
+  std::vector<uint64_t> given_;
 };
 
 // A connection through the socket API alone (one file descriptor, no io_context).
@@ -141,11 +196,11 @@ long RssKb() {
 
 class ServerLimitsTest : public ::testing::Test {
  protected:
-  void StartServer(daemon::ServerOptions options = {}) {
+  void StartServer(daemon::ServerOptions options = {}, daemon::Service* service = nullptr) {
     options.address = "127.0.0.1";
     options.port = 0;
     options.token = "0123456789abcdef0123456789abcdef";
-    server_ = std::make_unique<daemon::Server>(io_, options, &service_);
+    server_ = std::make_unique<daemon::Server>(io_, options, service ? service : &service_);
     ASSERT_EQ(server_->Start(), "");
     port_ = server_->port();
     thread_ = std::thread([this] { io_.run(); });
@@ -160,6 +215,16 @@ class ServerLimitsTest : public ::testing::Test {
     std::promise<void> done;
     boost::asio::post(io_, [&] { done.set_value(); });
     ASSERT_EQ(done.get_future().wait_for(10s), std::future_status::ready);
+  }
+  // Waits until the io thread has handled what it has read and `done` holds; false after 10 s.
+  template <typename F>
+  bool WaitForServer(F done) {
+    const auto deadline = Clock::now() + 10s;
+    while (Clock::now() < deadline) {
+      SyncWithServer();
+      if (done()) return true;
+    }
+    return false;
   }
   // The legitimate client: connect, handshake, status. Returns the milliseconds it took and
   // prints them; fails the test when the status does not come within the client's timeout.
@@ -182,6 +247,7 @@ class ServerLimitsTest : public ::testing::Test {
 
   boost::asio::io_context io_;
   FakeService service_;
+  HeldService held_;
   std::unique_ptr<daemon::Server> server_;
   std::thread thread_;
   uint16_t port_ = 0;
@@ -317,6 +383,151 @@ TEST_F(ServerLimitsTest, ClientThatDoesNotReadStopsBeingServed) {
   std::cout << "[ measure  ] " << exports << " of " << kRequests << " requests served, "
             << server_->queued_bytes() / 1024 << " KiB queued\n";
   EXPECT_LT(exports, kRequests / 2);
+}
+
+proto::Request ExportRequest(uint64_t id) {
+  proto::Request r;
+  r.set_id(id);
+  r.mutable_export_spot()->set_name("a");
+  return r;
+}
+
+// Sessions that pipeline slow requests: a new session's status is passed to the engine at the
+// next free place and answered after at most max_engine_in_flight other requests, however many
+// requests the others have queued; the places go round the sessions.
+TEST_F(ServerLimitsTest, StatusWaitsBehindABoundedNumberOfRequestsWhileSessionsPipeline) {
+  constexpr size_t kSessions = 8;
+  constexpr size_t kAtEngine = 4;
+  daemon::ServerOptions options;
+  options.max_engine_in_flight = kAtEngine;
+  StartServer(options, &held_);
+  std::vector<std::unique_ptr<FdConnection>> pipeliners;
+  std::string bytes;
+  for (int i = 0; i < 100; ++i) bytes += Frame(ExportRequest(10 + i));  // > max_in_flight
+  for (size_t i = 0; i < kSessions; ++i) {
+    pipeliners.push_back(std::make_unique<FdConnection>(port_));
+    ASSERT_TRUE(pipeliners.back()->Send(Frame(HelloRequest())));
+    ASSERT_TRUE(pipeliners.back()->ReadReply().has_value());
+    ASSERT_TRUE(pipeliners.back()->Send(bytes));
+  }
+  // Each session is read up to its 64 requests in flight; the engine holds kAtEngine of them.
+  const size_t queued = kSessions * options.max_in_flight - kAtEngine;
+  ASSERT_TRUE(WaitForServer([&] { return server_->requests_waiting() == queued; }))
+      << server_->requests_waiting() << " requests waiting";
+  ASSERT_TRUE(held_.WaitHeld(kAtEngine));
+  EXPECT_EQ(server_->engine_in_flight(), kAtEngine);
+
+  FdConnection legit(port_);
+  ASSERT_TRUE(legit.Send(Frame(HelloRequest())));
+  ASSERT_TRUE(legit.ReadReply().has_value());  // the server answers Hello itself
+  ASSERT_TRUE(legit.Send(Frame(StatusRequest(2))));
+  ASSERT_TRUE(WaitForServer([&] { return server_->requests_waiting() == queued + 1; }));
+
+  // The engine answers in order, one at a time; each answer frees a place for another request.
+  size_t answered_before = 0;
+  while (true) {
+    const proto::Request r = held_.AnswerOldest();
+    if (r.has_get_status()) break;
+    ++answered_before;
+    ASSERT_LE(answered_before, kSessions * options.max_in_flight) << "the status never came";
+    ASSERT_TRUE(held_.WaitHeld(kAtEngine));  // the freed place is taken again
+  }
+  auto status = legit.ReadReply();
+  ASSERT_TRUE(status.has_value());
+  EXPECT_EQ(status->id(), 2u);
+  EXPECT_EQ(status->status().code(), proto::Status::OK);
+  std::cout << "[ measure  ] status answered after " << answered_before << " of the "
+            << kSessions * options.max_in_flight << " pipelined requests\n";
+  EXPECT_LE(answered_before, kAtEngine);
+
+  // An export of the new session waits its turn: behind what the engine holds, and at most one
+  // request of each other session.
+  ASSERT_TRUE(held_.WaitHeld(kAtEngine));
+  ASSERT_TRUE(legit.Send(Frame(ExportRequest(3))));
+  ASSERT_TRUE(WaitForServer([&] { return server_->requests_waiting() == queued + 1; }));
+  answered_before = 0;
+  while (true) {
+    const proto::Request r = held_.AnswerOldest();
+    if (r.id() == 3) break;
+    ++answered_before;
+    ASSERT_LE(answered_before, kSessions * options.max_in_flight) << "the export never came";
+    ASSERT_TRUE(held_.WaitHeld(kAtEngine));
+  }
+  auto exported = legit.ReadReply();
+  ASSERT_TRUE(exported.has_value());
+  EXPECT_EQ(exported->id(), 3u);
+  std::cout << "[ measure  ] export answered after " << answered_before << " others\n";
+  EXPECT_LE(answered_before, kAtEngine + kSessions);
+
+  // Round the sessions: over the next rounds every pipelining session got its share.
+  ASSERT_TRUE(held_.WaitHeld(kAtEngine));
+  const size_t start = held_.given().size();
+  for (size_t i = 0; i < 5 * kSessions; ++i) {
+    held_.AnswerOldest();
+    ASSERT_TRUE(held_.WaitHeld(kAtEngine));
+  }
+  const std::vector<uint64_t> given = held_.given();
+  std::map<uint64_t, int> per_session;
+  for (size_t i = start; i < given.size(); ++i) ++per_session[given[i]];
+  EXPECT_EQ(per_session.size(), kSessions);
+  for (const auto& [session, n] : per_session) {
+    EXPECT_GE(n, 4) << "session " << session;
+    EXPECT_LE(n, 6) << "session " << session;
+  }
+  held_.AnswerAll();
+}
+
+// A session whose replies are not read gets no place at the engine once its queued replies are
+// at their bound: its requests wait at the server, it is not disconnected, and once it reads
+// it gets every reply, in order.
+TEST_F(ServerLimitsTest, SessionThatDoesNotReadIsThrottledNotDisconnected) {
+  StartServer();
+  FdConnection c(port_);
+  ASSERT_TRUE(c.Send(Frame(HelloRequest())));
+  ASSERT_TRUE(c.ReadReply().has_value());
+  constexpr int kRequests = 100;  // 25 MiB of replies: more than the socket buffers take
+  std::string bytes;
+  for (int i = 0; i < kRequests; ++i) bytes += Frame(ExportRequest(10 + i));
+  ASSERT_TRUE(c.Send(bytes));
+  // Held back: requests wait while nothing of it is at the engine.
+  ASSERT_TRUE(WaitForServer([&] {
+    return server_->requests_waiting() > 0 && server_->engine_in_flight() == 0;
+  })) << server_->requests_waiting()
+      << " waiting, " << server_->engine_in_flight() << " at the engine";
+  EXPECT_GE(static_cast<size_t>(server_->queued_bytes()), daemon::ServerOptions{}.max_queued_bytes);
+  int served;
+  {
+    std::lock_guard<std::mutex> lock(service_.mu);
+    served = service_.exports;
+  }
+  std::cout << "[ measure  ] " << served << " of " << kRequests
+            << " requests served while the client did not read\n";
+  EXPECT_LT(served, kRequests);
+  LegitimateStatus("a session held back by its unread replies");
+  for (int i = 0; i < kRequests; ++i) {
+    auto r = c.ReadReply();
+    ASSERT_TRUE(r.has_value()) << "reply " << i;
+    ASSERT_EQ(r->id(), static_cast<uint64_t>(10 + i));
+    ASSERT_EQ(r->status().code(), proto::Status::OK);
+  }
+}
+
+// A session whose requests wait only because its client does not read its replies counts as
+// idle: it can be closed to make room for a new session.
+TEST_F(ServerLimitsTest, SessionHeldBackByItsUnreadRepliesCanBeClosedToMakeRoom) {
+  daemon::ServerOptions options;
+  options.max_sessions = 1;
+  StartServer(options);
+  FdConnection c(port_);
+  ASSERT_TRUE(c.Send(Frame(HelloRequest())));
+  ASSERT_TRUE(c.ReadReply().has_value());
+  std::string bytes;
+  for (int i = 0; i < 100; ++i) bytes += Frame(ExportRequest(10 + i));
+  ASSERT_TRUE(c.Send(bytes));
+  ASSERT_TRUE(WaitForServer(
+      [&] { return server_->requests_waiting() > 0 && server_->engine_in_flight() == 0; }));
+  LegitimateStatus("the only session place held by a client that does not read");
+  EXPECT_EQ(server_->sessions_evicted(), 1u);
 }
 
 TEST_F(ServerLimitsTest, AcceptBacksOffAndFreesADescriptorWhenOutOfThem) {
