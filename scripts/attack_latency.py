@@ -262,6 +262,69 @@ def attack_pipelined_exports(port, sessions=32, requests=2000):
                                                                                  requests)
 
 
+class ReadingPipeliners:
+    """Sessions that pipeline requests and read every reply, so that the engine never idles.
+
+    Each session has a writer thread (sends the batch as the daemon reads it) and a reader
+    thread (reads and discards); close() stops both."""
+
+    def __init__(self, port, sessions, batch):
+        self.stop = threading.Event()
+        self.read_bytes = 0
+        self.lock = threading.Lock()
+        self.conns = [handshaken(port) for _ in range(sessions)]
+        self.threads = []
+        for c in self.conns:
+            c.sock.settimeout(0.5)
+            self.threads.append(threading.Thread(target=self._write, args=(c, batch)))
+            self.threads.append(threading.Thread(target=self._read, args=(c,)))
+        for t in self.threads:
+            t.start()
+
+    def _write(self, c, batch):
+        view = memoryview(batch)
+        while view and not self.stop.is_set():
+            try:
+                n = c.sock.send(view)
+            except socket.timeout:
+                continue
+            except OSError:
+                return
+            view = view[n:]
+
+    def _read(self, c):
+        while not self.stop.is_set():
+            try:
+                chunk = c.sock.recv(1 << 20)
+            except socket.timeout:
+                continue
+            except OSError:
+                return
+            if not chunk:
+                return
+            with self.lock:
+                self.read_bytes += len(chunk)
+
+    def close(self):
+        self.stop.set()
+        for t in self.threads:
+            t.join()
+        for c in self.conns:
+            c.close()
+
+
+def attack_pipelined_exports_reading(port, sessions=32, requests=2000):
+    body = field_bytes(1, b"home")
+    batch = b"".join(request(10 + i, EXPORT_SPOT, body) for i in range(requests))
+    attackers = ReadingPipeliners(port, sessions, batch)
+    time.sleep(0.5)  # let the engine get busy with them (the attack, not a wait for a result)
+    with attackers.lock:
+        before = attackers.read_bytes
+    return [attackers], "%d sessions pipelining %d ExportSpot each and reading the replies" % (
+        sessions, requests), lambda: "; %.0f MiB of replies read during the measurement" % (
+            (attackers.read_bytes - before) / (1 << 20))
+
+
 def attack_idle_connections(port, n=256):
     return [Conn(port) for _ in range(n)], "%d idle connections (no bytes sent)" % n
 
@@ -273,6 +336,7 @@ ATTACKS = [
     ("fd_limit", attack_idle_connections, 128),  # on a daemon started with 128 descriptors
     ("bad_utf8", attack_bad_utf8, None),
     ("pipelined_exports", attack_pipelined_exports, None),
+    ("pipelined_exports_reading", attack_pipelined_exports_reading, None),
     ("wrong_tokens", attack_wrong_tokens, None),
 ]
 
@@ -318,7 +382,7 @@ def main():
     parser.add_argument("--bin", default="build/bin", help="where panolocd and panoloc are")
     parser.add_argument("--only", nargs="*", help="run only these attacks")
     parser.add_argument("--export-sessions", type=int, default=32,
-                        help="sessions of the pipelined_exports attack (default 32)")
+                        help="sessions of the pipelined_exports attacks (default 32)")
     args = parser.parse_args()
     soft, hard = resource.getrlimit(resource.RLIMIT_NOFILE)
     resource.setrlimit(resource.RLIMIT_NOFILE, (hard, hard))
@@ -345,15 +409,16 @@ def main():
                 os.mkdir(fd_dir, 0o700)
                 target = Daemon(args.bin, fd_dir, nofile=nofile)
                 daemons.append(target)
-            if name == "pipelined_exports":
-                conns, what = attack(target.port, sessions=args.export_sessions)
+            if name.startswith("pipelined_exports"):
+                result = attack(target.port, sessions=args.export_sessions)
             else:
-                conns, what = attack(target.port)
+                result = attack(target.port)
+            conns, what = result[0], result[1]
             times = [legitimate_status(target.port) for _ in range(5)]
-            extra = ""
+            extra = result[2]() if len(result) > 2 else ""
             if name == "bad_utf8":
                 extra = ", %d protobuf log lines" % target.protobuf_log_lines()
-            print("%-20s %s: status median %.1f ms, slowest %.1f ms; RSS %d KiB%s" %
+            print("%-25s %s: status median %.1f ms, slowest %.1f ms; RSS %d KiB%s" %
                   (name, what, 1000 * statistics.median(times), 1000 * max(times),
                    rss_kib(target.proc.pid), extra))
             sys.stdout.flush()
