@@ -2,7 +2,8 @@
 // Service in place of the engine: idle sessions, watchers, connections that never handshake,
 // pipelining without reading, running out of file descriptors, log flooding. After each attack
 // a legitimate client asks for the status; the test prints how long that took (the figure is
-// measured, not asserted beyond a generous liveness bound: the client's timeout).
+// measured, not asserted beyond a generous liveness bound: the client's timeout). The fair bound
+// on requests at the engine is asserted by count, with an engine the test answers by hand.
 
 #include <fcntl.h>
 #include <gtest/gtest.h>
@@ -470,6 +471,9 @@ TEST_F(ServerLimitsTest, StatusWaitsBehindABoundedNumberOfRequestsWhileSessionsP
   std::map<uint64_t, int> per_session;
   for (size_t i = start; i < given.size(); ++i) ++per_session[given[i]];
   EXPECT_EQ(per_session.size(), kSessions);
+  std::cout << "[ measure  ] places over " << given.size() - start << " answers:";
+  for (const auto& [session, n] : per_session) std::cout << " " << n;
+  std::cout << "\n";
   for (const auto& [session, n] : per_session) {
     EXPECT_GE(n, 4) << "session " << session;
     EXPECT_LE(n, 6) << "session " << session;
