@@ -353,7 +353,9 @@ int main(int argc, char** argv) {
   daemon::CheckedService checked(&guard, settings.data_dir);
   daemon::LoggingService logged(&checked);
   server.set_service(&logged);
-  if (web) web->set_service(&logged);
+  // The web gateway's requests share the server's bound at the engine (docs/protocol.md,
+  // "Limits"), so that WebSockets cannot queue more there than the sessions can.
+  if (web) web->set_service(server.front_end_service());
   if (auto e = engine.Start(); !e.empty()) {
     std::cerr << "panolocd: " << e << "\n";
     return kExitStartup;

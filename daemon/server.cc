@@ -180,8 +180,9 @@ class Session : public std::enable_shared_from_this<Session> {
     std::weak_ptr<Session> weak = weak_from_this();
     std::weak_ptr<int> alive = server_->alive_;
     Server* server = server_;
-    server_->service_->Handle(id_, request, [weak, alive, server](proto::Reply reply) {
-      asio::post(server->io_, [weak, alive, server, reply = std::move(reply)]() mutable {
+    asio::io_context* io = &server_->io_;
+    server_->service_->Handle(id_, request, [weak, alive, server, io](proto::Reply reply) {
+      asio::post(*io, [weak, alive, server, reply = std::move(reply)]() mutable {
         if (alive.expired()) return;
         server->engine_in_flight_--;
         if (auto self = weak.lock()) self->OnServiceReply(std::move(reply));
@@ -869,6 +870,15 @@ void Server::Stop() {
   auto sessions = sessions_;  // Close() removes from the map
   for (auto& [id, session] : sessions) session->Close();
   sessions_.clear();
+  // The front ends' waiting requests get their one reply.
+  auto front_end = std::move(front_end_);
+  front_end_.clear();
+  for (auto& [id, queue] : front_end) {
+    for (auto& [request, reply] : queue.waiting) {
+      requests_waiting_--;
+      reply(MakeReply(request.id(), proto::Status::UNAVAILABLE, "the daemon is shutting down"));
+    }
+  }
 }
 
 void Server::RemoveSession(uint64_t id) { sessions_.erase(id); }
@@ -877,25 +887,76 @@ void Server::Dispatch() {
   if (dispatching_ || stopped_) return;
   dispatching_ = true;
   while (engine_in_flight_.load() < options_.max_engine_in_flight) {
-    // A session whose next request is cheap first; then the one with the fewest requests at
-    // the service; among equals, the one served the longest ago (never served: the oldest).
-    // A scan: there are at most max_sessions + max_pending sessions.
-    Session* next = nullptr;
+    // A queue whose next request is cheap first; then the one with the fewest requests at the
+    // service; among equals, the one served the longest ago (never served: the oldest). A
+    // scan: there are at most max_sessions + max_pending sessions, and the front ends' own.
+    using Key = std::tuple<bool, size_t, uint64_t>;
+    Session* next_session = nullptr;
+    const uint64_t* next_front_end = nullptr;
+    Key best{};
+    const auto consider = [&](const Key& key) {
+      const bool better = (!next_session && !next_front_end) || key < best;
+      if (better) best = key;
+      return better;
+    };
     for (auto& [id, session] : sessions_) {
       if (!session->ready()) continue;
-      if (!next) {
-        next = session.get();
-        continue;
+      if (consider({!session->next_is_cheap(), session->at_engine(), session->last_dispatch()})) {
+        next_session = session.get();
+        next_front_end = nullptr;
       }
-      const auto key = [](const Session& s) {
-        return std::make_tuple(!s.next_is_cheap(), s.at_engine(), s.last_dispatch());
-      };
-      if (key(*session) < key(*next)) next = session.get();
     }
-    if (!next) break;
-    next->DispatchOne();
+    for (auto& [id, queue] : front_end_) {
+      if (queue.waiting.empty()) continue;
+      if (consider({!IsCheap(queue.waiting.front().first), queue.at_engine, queue.last_dispatch})) {
+        next_session = nullptr;
+        next_front_end = &id;
+      }
+    }
+    if (next_session) {
+      next_session->DispatchOne();
+    } else if (next_front_end) {
+      DispatchFrontEnd(*next_front_end);
+    } else {
+      break;
+    }
   }
   dispatching_ = false;
+}
+
+void Server::HandleFrontEnd(uint64_t session_id, const proto::Request& request, ReplyFn reply) {
+  if (stopped_) {  // nothing dispatches any more: the service answers (or refuses) at once
+    service_->Handle(session_id, request, std::move(reply));
+    return;
+  }
+  front_end_[session_id].waiting.emplace_back(request, std::move(reply));
+  requests_waiting_++;
+  Dispatch();
+}
+
+void Server::DispatchFrontEnd(uint64_t session_id) {
+  FrontEndQueue& queue = front_end_[session_id];
+  auto [request, reply] = std::move(queue.waiting.front());
+  queue.waiting.pop_front();
+  requests_waiting_--;
+  ++queue.at_engine;
+  engine_in_flight_++;
+  queue.last_dispatch = ++dispatch_ticket_;
+  std::weak_ptr<int> alive = alive_;
+  asio::io_context* io = &io_;
+  service_->Handle(
+      session_id, request, [this, io, alive, session_id, reply = std::move(reply)](proto::Reply r) {
+        asio::post(*io, [this, alive, session_id, reply, r = std::move(r)]() {
+          reply(r);  // the front end's own function, whether or not the server is
+          if (alive.expired()) return;
+          engine_in_flight_--;
+          auto it = front_end_.find(session_id);
+          if (it != front_end_.end() && --it->second.at_engine == 0 && it->second.waiting.empty()) {
+            front_end_.erase(it);
+          }
+          Dispatch();
+        });
+      });
 }
 
 void Server::Publish(proto::Event event, uint64_t owner_session) {

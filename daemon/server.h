@@ -7,10 +7,12 @@
 #include <boost/asio/steady_timer.hpp>
 #include <chrono>
 #include <cstdint>
+#include <deque>
 #include <map>
 #include <memory>
 #include <mutex>
 #include <string>
+#include <utility>
 
 #include "daemon/service.h"
 #include "proto/api.pb.h"
@@ -105,6 +107,12 @@ class Server : public EventSink {
 
   void Publish(proto::Event event, uint64_t owner_session) override;
 
+  // A Service for the daemon's other front ends (the web gateway): their requests reach the
+  // service set above through the same bound at the engine as the sessions' requests, each
+  // front-end session id with its own queue, in order. Its Handle must be called on the io
+  // thread; the reply comes from the io thread.
+  Service* front_end_service() { return &front_end_service_; }
+
   // Handshaken sessions (thread-safe).
   size_t session_count() const { return handshaken_sessions_.load(); }
   // Events not delivered because the server's own backlog was full (thread-safe).
@@ -127,6 +135,27 @@ class Server : public EventSink {
   void RemoveSession(uint64_t id);
   // Passes waiting requests to the service while it has fewer than max_engine_in_flight.
   void Dispatch();
+  void HandleFrontEnd(uint64_t session_id, const proto::Request& request, ReplyFn reply);
+  void DispatchFrontEnd(uint64_t session_id);
+  class FrontEndService : public Service {
+   public:
+    explicit FrontEndService(Server* server) : server_(server) {}
+    void Handle(uint64_t session_id, const proto::Request& request, ReplyFn reply) override {
+      server_->HandleFrontEnd(session_id, request, std::move(reply));
+    }
+
+   private:
+    Server* server_;
+  };
+  // A front-end session's requests waiting for a place at the service, and its count there.
+  struct FrontEndQueue {
+    std::deque<std::pair<proto::Request, ReplyFn>> waiting;
+    size_t at_engine = 0;
+    uint64_t last_dispatch = 0;
+  };
+  FrontEndService front_end_service_{this};
+  std::map<uint64_t, FrontEndQueue>
+      front_end_;  // entries with nothing waiting or at the service go
   // Closes the oldest connection not handshaken yet; false when there is none.
   bool EvictOldestPending();
   // Makes room for a new session of `peer`: true when there is room (possibly after closing

@@ -13,6 +13,7 @@
 #include <unistd.h>
 
 #include <atomic>
+#include <boost/asio/executor_work_guard.hpp>
 #include <boost/asio/io_context.hpp>
 #include <boost/asio/post.hpp>
 #include <chrono>
@@ -23,6 +24,7 @@
 #include <future>
 #include <iostream>
 #include <mutex>
+#include <optional>
 #include <sstream>
 #include <thread>
 
@@ -206,6 +208,8 @@ class ServerLimitsTest : public ::testing::Test {
     port_ = server_->port();
     thread_ = std::thread([this] { io_.run(); });
   }
+  // Keeps the io thread running when the server has no work left (after Stop).
+  void KeepIoRunning() { work_.emplace(io_.get_executor()); }
   void TearDown() override {
     if (server_) boost::asio::post(io_, [this] { server_->Stop(); });
     io_.stop();
@@ -247,6 +251,7 @@ class ServerLimitsTest : public ::testing::Test {
   }
 
   boost::asio::io_context io_;
+  std::optional<boost::asio::executor_work_guard<boost::asio::io_context::executor_type>> work_;
   FakeService service_;
   HeldService held_;
   std::unique_ptr<daemon::Server> server_;
@@ -479,6 +484,87 @@ TEST_F(ServerLimitsTest, StatusWaitsBehindABoundedNumberOfRequestsWhileSessionsP
     EXPECT_LE(n, 6) << "session " << session;
   }
   held_.AnswerAll();
+}
+
+// Requests of the other front ends (the web gateway) go through the same bound at the engine,
+// one queue per front-end session: they get their share, do not delay a status more, and each
+// gets exactly one reply, also when the server stops with some still waiting.
+TEST_F(ServerLimitsTest, FrontEndRequestsShareTheBoundAtTheEngine) {
+  constexpr size_t kSessions = 4;
+  constexpr size_t kFrontEnds = 4;
+  constexpr int kFrontEndRequests = 50;
+  constexpr size_t kAtEngine = 4;
+  daemon::ServerOptions options;
+  options.max_engine_in_flight = kAtEngine;
+  StartServer(options, &held_);
+  KeepIoRunning();
+  std::vector<std::unique_ptr<FdConnection>> pipeliners;
+  std::string bytes;
+  for (int i = 0; i < 100; ++i) bytes += Frame(ExportRequest(10 + i));
+  for (size_t i = 0; i < kSessions; ++i) {
+    pipeliners.push_back(std::make_unique<FdConnection>(port_));
+    ASSERT_TRUE(pipeliners.back()->Send(Frame(HelloRequest())));
+    ASSERT_TRUE(pipeliners.back()->ReadReply().has_value());
+    ASSERT_TRUE(pipeliners.back()->Send(bytes));
+  }
+  std::mutex mu;
+  std::map<proto::Status::Code, int> front_end_replies;  // touched on the io thread only
+  boost::asio::post(io_, [&] {
+    for (size_t f = 0; f < kFrontEnds; ++f) {
+      for (int k = 0; k < kFrontEndRequests; ++k) {
+        server_->front_end_service()->Handle(1000 + f, ExportRequest(k + 1), [&](proto::Reply r) {
+          std::lock_guard<std::mutex> lock(mu);
+          ++front_end_replies[r.status().code()];
+        });
+      }
+    }
+  });
+  const size_t queued =
+      kSessions * options.max_in_flight + kFrontEnds * kFrontEndRequests - kAtEngine;
+  ASSERT_TRUE(WaitForServer([&] { return server_->requests_waiting() == queued; }))
+      << server_->requests_waiting() << " requests waiting";
+  ASSERT_TRUE(held_.WaitHeld(kAtEngine));
+
+  FdConnection legit(port_);
+  ASSERT_TRUE(legit.Send(Frame(HelloRequest())));
+  ASSERT_TRUE(legit.ReadReply().has_value());
+  ASSERT_TRUE(legit.Send(Frame(StatusRequest(2))));
+  ASSERT_TRUE(WaitForServer([&] { return server_->requests_waiting() == queued + 1; }));
+  size_t answered_before = 0;
+  while (!held_.AnswerOldest().has_get_status()) {
+    ++answered_before;
+    ASSERT_LE(answered_before, queued) << "the status never came";
+    ASSERT_TRUE(held_.WaitHeld(kAtEngine));
+  }
+  EXPECT_LE(answered_before, kAtEngine);
+  auto status = legit.ReadReply();
+  ASSERT_TRUE(status.has_value());
+  EXPECT_EQ(status->id(), 2u);
+
+  ASSERT_TRUE(held_.WaitHeld(kAtEngine));
+  const size_t start = held_.given().size();
+  constexpr size_t kQueues = kSessions + kFrontEnds;
+  for (size_t i = 0; i < 5 * kQueues; ++i) {
+    held_.AnswerOldest();
+    ASSERT_TRUE(held_.WaitHeld(kAtEngine));
+  }
+  const std::vector<uint64_t> given = held_.given();
+  std::map<uint64_t, int> per_queue;
+  for (size_t i = start; i < given.size(); ++i) ++per_queue[given[i]];
+  EXPECT_EQ(per_queue.size(), kQueues);
+  for (const auto& [session, n] : per_queue) EXPECT_EQ(n, 5) << "session " << session;
+
+  // Stop: the front ends' waiting requests are refused; those at the engine are answered.
+  int given_to_front_ends = 0;
+  for (uint64_t session : given) given_to_front_ends += session >= 1000 ? 1 : 0;
+  boost::asio::post(io_, [this] { server_->Stop(); });
+  held_.AnswerAll();
+  SyncWithServer();
+  SyncWithServer();  // the answers posted by AnswerAll, then the front ends' replies they post
+  std::lock_guard<std::mutex> lock(mu);
+  EXPECT_EQ(front_end_replies[proto::Status::OK], given_to_front_ends);
+  EXPECT_EQ(front_end_replies[proto::Status::UNAVAILABLE],
+            static_cast<int>(kFrontEnds * kFrontEndRequests) - given_to_front_ends);
 }
 
 // A session whose replies are not read gets no place at the engine once its queued replies are
