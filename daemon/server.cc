@@ -946,15 +946,21 @@ void Server::DispatchFrontEnd(uint64_t session_id) {
   asio::io_context* io = &io_;
   service_->Handle(
       session_id, request, [this, io, alive, session_id, reply = std::move(reply)](proto::Reply r) {
-        asio::post(*io, [this, alive, session_id, reply, r = std::move(r)]() {
-          reply(r);  // the front end's own function, whether or not the server is
+        asio::post(*io, [this, io, alive, session_id, reply, r = std::move(r)]() {
+          reply(r);  // the front end's own function, whether or not the server is still there
           if (alive.expired()) return;
-          engine_in_flight_--;
-          auto it = front_end_.find(session_id);
-          if (it != front_end_.end() && --it->second.at_engine == 0 && it->second.waiting.empty()) {
-            front_end_.erase(it);
-          }
-          Dispatch();
+          // The place is free once the front end has handled the reply (its function posts to
+          // this thread, e.g. to encode it as JSON): so that the engine cannot run ahead of it.
+          asio::post(*io, [this, alive, session_id] {
+            if (alive.expired()) return;
+            engine_in_flight_--;
+            auto it = front_end_.find(session_id);
+            if (it != front_end_.end() && --it->second.at_engine == 0 &&
+                it->second.waiting.empty()) {
+              front_end_.erase(it);
+            }
+            Dispatch();
+          });
         });
       });
 }

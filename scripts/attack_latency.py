@@ -13,6 +13,8 @@ Needs only the Python standard library; speaks the wire format (docs/protocol.md
 """
 
 import argparse
+import base64
+import json
 import os
 import resource
 import shutil
@@ -325,6 +327,49 @@ def attack_pipelined_exports_reading(port, sessions=32, requests=2000):
             (attackers.read_bytes - before) / (1 << 20))
 
 
+def websocket(port):
+    """A WebSocket to the web gateway's /ws (docs/web.md), after its HTTP upgrade."""
+    c = Conn(port)
+    key = base64.b64encode(os.urandom(16)).decode()
+    c.send(("GET /ws HTTP/1.1\r\nHost: 127.0.0.1:%d\r\nUpgrade: websocket\r\n"
+            "Connection: Upgrade\r\nSec-WebSocket-Key: %s\r\nSec-WebSocket-Version: 13\r\n\r\n" %
+            (port, key)).encode())
+    while b"\r\n\r\n" not in c.buf:
+        chunk = c.sock.recv(4096)
+        if not chunk:
+            raise ConnectionError("closed by the web gateway")
+        c.buf += chunk
+    head, c.buf = c.buf.split(b"\r\n\r\n", 1)
+    if not head.startswith(b"HTTP/1.1 101"):
+        raise RuntimeError("WebSocket refused: %s" % head.split(b"\r\n")[0].decode())
+    return c
+
+
+def ws_text(payload):
+    """A masked WebSocket text frame (a client's frames are masked)."""
+    mask = os.urandom(4)
+    n = len(payload)
+    head = bytes([0x81]) + (bytes([0x80 | n]) if n < 126 else bytes([0x80 | 126]) + n.to_bytes(2, "big"))
+    return head + mask + bytes(b ^ mask[i % 4] for i, b in enumerate(payload))
+
+
+def attack_web_pipelined_exports(port, web_port, sessions=32, requests=200):
+    conns = []
+    batch = b"".join(ws_text(json.dumps({"id": 10 + i, "exportSpot": {"name": "home"}}).encode())
+                     for i in range(requests))
+    for _ in range(sessions):
+        c = websocket(web_port)
+        c.sock.setblocking(False)
+        try:
+            c.sock.send(batch)  # as much as the socket takes; never read
+        except BlockingIOError:
+            pass
+        conns.append(c)
+    time.sleep(0.2)  # let the gateway read them (this is the attack, not a wait for a result)
+    return conns, "%d WebSockets pipelining %d ExportSpot each without reading" % (sessions,
+                                                                                   requests)
+
+
 def attack_idle_connections(port, n=256):
     return [Conn(port) for _ in range(n)], "%d idle connections (no bytes sent)" % n
 
@@ -338,20 +383,27 @@ ATTACKS = [
     ("pipelined_exports", attack_pipelined_exports, None),
     ("pipelined_exports_reading", attack_pipelined_exports_reading, None),
     ("wrong_tokens", attack_wrong_tokens, None),
+    ("web_pipelined_exports", attack_web_pipelined_exports, None),
 ]
+
+
+def free_port():
+    probe = socket.socket()
+    probe.bind(("127.0.0.1", 0))
+    port = probe.getsockname()[1]
+    probe.close()
+    return port
 
 
 class Daemon:
     def __init__(self, bindir, data_dir, nofile=None):
-        probe = socket.socket()
-        probe.bind(("127.0.0.1", 0))
-        self.port = probe.getsockname()[1]
-        probe.close()
+        self.port, self.web_port = free_port(), free_port()
         config = os.path.join(data_dir, "fast.conf")
         with open(config, "w") as f:
             f.write(FAST_CONFIG)
         cmd = [os.path.join(bindir, "panolocd"), "--data-dir", data_dir, "--listen",
-               "127.0.0.1:%d" % self.port, "--robot", "sim:tiny", "--config", config]
+               "127.0.0.1:%d" % self.port, "--web-port", str(self.web_port), "--robot",
+               "sim:tiny", "--config", config]
         if nofile:
             cmd = ["prlimit", "--nofile=%d:%d" % (nofile, nofile)] + cmd
         self.log = open(os.path.join(data_dir, "..", "panolocd-%d.log" % self.port), "w+")
@@ -411,6 +463,8 @@ def main():
                 daemons.append(target)
             if name.startswith("pipelined_exports"):
                 result = attack(target.port, sessions=args.export_sessions)
+            elif name.startswith("web_"):
+                result = attack(target.port, target.web_port)
             else:
                 result = attack(target.port)
             conns, what = result[0], result[1]
