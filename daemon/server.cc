@@ -53,9 +53,8 @@ bool IsDroppable(const proto::Event& event) {
          event.body_case() != proto::Event::kGoalResult;
 }
 
-// Requests the engine answers at once at a small, fixed cost: they go to the engine before the
-// others waiting (Server::Dispatch), so that a status or a cancel does not wait its turn behind
-// other sessions' exports and imports.
+// Requests the engine answers at once at a small, fixed cost: among sessions otherwise equal for
+// a place at the engine (Server::Dispatch), those with one of these next go first.
 bool IsCheap(const proto::Request& request) {
   switch (request.body_case()) {
     case proto::Request::kGetStatus:
@@ -887,10 +886,11 @@ void Server::Dispatch() {
   if (dispatching_ || stopped_) return;
   dispatching_ = true;
   while (engine_in_flight_.load() < options_.max_engine_in_flight) {
-    // A queue whose next request is cheap first; then the one with the fewest requests at the
-    // service; among equals, the one served the longest ago (never served: the oldest). A
-    // scan: there are at most max_sessions + max_pending sessions, and the front ends' own.
-    using Key = std::tuple<bool, size_t, uint64_t>;
+    // The queue with the fewest requests at the service; among equals, the one served the
+    // longest ago (a new one first); among those, one whose next request is cheap; then the
+    // oldest. Never starves a queue: one served goes behind every other with as few at the
+    // service. A scan: at most max_sessions + max_pending sessions, and the front ends' own.
+    using Key = std::tuple<size_t, uint64_t, bool>;
     Session* next_session = nullptr;
     const uint64_t* next_front_end = nullptr;
     Key best{};
@@ -901,14 +901,14 @@ void Server::Dispatch() {
     };
     for (auto& [id, session] : sessions_) {
       if (!session->ready()) continue;
-      if (consider({!session->next_is_cheap(), session->at_engine(), session->last_dispatch()})) {
+      if (consider({session->at_engine(), session->last_dispatch(), !session->next_is_cheap()})) {
         next_session = session.get();
         next_front_end = nullptr;
       }
     }
     for (auto& [id, queue] : front_end_) {
       if (queue.waiting.empty()) continue;
-      if (consider({!IsCheap(queue.waiting.front().first), queue.at_engine, queue.last_dispatch})) {
+      if (consider({queue.at_engine, queue.last_dispatch, !IsCheap(queue.waiting.front().first)})) {
         next_session = nullptr;
         next_front_end = &id;
       }

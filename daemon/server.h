@@ -47,12 +47,12 @@ struct ServerOptions {
   size_t max_queued_bytes = 1 << 20;
   size_t max_in_flight = 64;  // requests per session awaiting a reply
   // Requests passed to the service (the engine) and not answered yet, over all sessions. The
-  // others wait at the server, one queue per session, in order; each free place goes to a
-  // session whose next request is cheap (GetStatus, GetGoalResult, CancelGoal, SimTruePose),
-  // else to the one with the fewest requests at the engine (the longest unserved among equals).
-  // So a status waits behind at most this many other requests (and other sessions' cheap ones),
-  // however many sessions pipeline. A session whose queued replies are at their bound gets no
-  // place until its client reads.
+  // others wait at the server, one queue per session, in order; each free place goes to the
+  // session with the fewest requests at the engine; among equals, to the one served the longest
+  // ago (a new session first), and among those to one whose next request is cheap (GetStatus,
+  // GetGoalResult, CancelGoal, SimTruePose). So a new session's status waits behind at most
+  // this many other requests, however many sessions pipeline. A session whose queued replies
+  // are at their bound gets no place until its client reads.
   size_t max_engine_in_flight = 16;
   // Handshaken sessions. When full, a new Hello closes the session idle the longest (that has no
   // request in flight, not counting requests held back because its client does not read its

@@ -486,6 +486,44 @@ TEST_F(ServerLimitsTest, StatusWaitsBehindABoundedNumberOfRequestsWhileSessionsP
   held_.AnswerAll();
 }
 
+// Sessions that flood the engine with cheap requests do not starve a session whose requests are
+// not cheap: the places go round the sessions.
+TEST_F(ServerLimitsTest, CheapRequestsDoNotStarveOthers) {
+  constexpr size_t kFlooders = 8;
+  constexpr size_t kAtEngine = 4;
+  daemon::ServerOptions options;
+  options.max_engine_in_flight = kAtEngine;
+  StartServer(options, &held_);
+  std::string statuses;
+  for (int i = 0; i < 100; ++i) statuses += Frame(StatusRequest(10 + i));
+  std::vector<std::unique_ptr<FdConnection>> flooders;
+  for (size_t i = 0; i < kFlooders; ++i) {
+    flooders.push_back(std::make_unique<FdConnection>(port_));
+    ASSERT_TRUE(flooders.back()->Send(Frame(HelloRequest())));
+    ASSERT_TRUE(flooders.back()->ReadReply().has_value());
+    ASSERT_TRUE(flooders.back()->Send(statuses));
+  }
+  FdConnection exporter(port_);
+  ASSERT_TRUE(exporter.Send(Frame(HelloRequest())));
+  ASSERT_TRUE(exporter.ReadReply().has_value());
+  std::string exports;
+  for (int i = 0; i < 100; ++i) exports += Frame(ExportRequest(10 + i));
+  ASSERT_TRUE(exporter.Send(exports));
+  const size_t queued = (kFlooders + 1) * options.max_in_flight - kAtEngine;
+  ASSERT_TRUE(WaitForServer([&] { return server_->requests_waiting() == queued; }))
+      << server_->requests_waiting() << " requests waiting";
+  ASSERT_TRUE(held_.WaitHeld(kAtEngine));
+  int exports_given = 0;
+  for (size_t i = 0; i < 5 * (kFlooders + 1); ++i) {
+    if (held_.AnswerOldest().has_export_spot()) ++exports_given;
+    ASSERT_TRUE(held_.WaitHeld(kAtEngine));
+  }
+  std::cout << "[ measure  ] " << exports_given << " of " << 5 * (kFlooders + 1)
+            << " places to the exporting session beside " << kFlooders << " flooding GetStatus\n";
+  EXPECT_GE(exports_given, 4);
+  held_.AnswerAll();
+}
+
 // Requests of the other front ends (the web gateway) go through the same bound at the engine,
 // one queue per front-end session: they get their share, do not delay a status more, and each
 // gets exactly one reply, also when the server stops with some still waiting.
