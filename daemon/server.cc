@@ -929,7 +929,11 @@ void Server::HandleFrontEnd(uint64_t session_id, const proto::Request& request, 
     service_->Handle(session_id, request, std::move(reply));
     return;
   }
-  front_end_[session_id].waiting.emplace_back(request, std::move(reply));
+  // A new front-end queue counts as served when it starts waiting: an HTTP request is a queue of
+  // its own, and a stream of them must not go before every session.
+  auto [it, created] = front_end_.try_emplace(session_id);
+  if (created) it->second.last_dispatch = dispatch_ticket_;
+  it->second.waiting.emplace_back(request, std::move(reply));
   requests_waiting_++;
   Dispatch();
 }

@@ -147,7 +147,8 @@ class Server : public EventSink {
    private:
     Server* server_;
   };
-  // A front-end session's requests waiting for a place at the service, and its count there.
+  // A front-end session's requests waiting for a place at the service, its count there and the
+  // dispatch_ticket_ of its last request there (or of its first request's arrival).
   struct FrontEndQueue {
     std::deque<std::pair<proto::Request, ReplyFn>> waiting;
     size_t at_engine = 0;
