@@ -208,7 +208,7 @@ class ServerLimitsTest : public ::testing::Test {
     port_ = server_->port();
     thread_ = std::thread([this] { io_.run(); });
   }
-  // Keeps the io thread running when the server has no work left (after Stop).
+  // Keeps the io thread running once the server has stopped and has no work left.
   void KeepIoRunning() { work_.emplace(io_.get_executor()); }
   void TearDown() override {
     if (server_) boost::asio::post(io_, [this] { server_->Stop(); });
