@@ -15,6 +15,7 @@
 #include <iostream>
 #include <mutex>
 #include <sstream>
+#include <tuple>
 
 #include "daemon/access.h"
 
@@ -50,6 +51,20 @@ proto::SubscribeRequest::Topic TopicOf(const proto::Event& event) {
 bool IsDroppable(const proto::Event& event) {
   return event.body_case() != proto::Event::kState &&
          event.body_case() != proto::Event::kGoalResult;
+}
+
+// Requests the engine answers at once at a small, fixed cost: among sessions otherwise equal for
+// a place at the engine (Server::Dispatch), those with one of these next go first.
+bool IsCheap(const proto::Request& request) {
+  switch (request.body_case()) {
+    case proto::Request::kGetStatus:
+    case proto::Request::kGetGoalResult:
+    case proto::Request::kCancelGoal:
+    case proto::Request::kSimTruePose:
+      return true;
+    default:
+      return false;
+  }
 }
 
 // Names the field numbers of a request body this daemon does not know.
@@ -106,6 +121,8 @@ std::string ServerOptions::Validate() const {
   if (max_queued_events < 1) return "server.max_queued_events must be >= 1";
   if (max_queued_replies < 1) return "server.max_queued_replies must be >= 1";
   if (max_in_flight < 1) return "server.max_in_flight must be >= 1";
+  // A MemorizeTarget and a SimAdvance each hold their place until they end (seconds).
+  if (max_engine_in_flight < 4) return "server.max_engine_in_flight must be >= 4";
   if (max_sessions < 1) return "server.max_sessions must be >= 1";
   if (max_sessions_per_peer < 1) return "server.max_sessions_per_peer must be >= 1";
   if (max_pending < 1) return "server.max_pending must be >= 1";
@@ -142,6 +159,36 @@ class Session : public std::enable_shared_from_this<Session> {
   bool active() const { return handshaken_ && !released_ && !closed_ && !closing_; }
   const std::string& peer() const { return peer_; }
   size_t in_flight() const { return in_flight_; }
+  // Has a request at the service, or one waiting for a place there that it would get (not
+  // held back by its own unread replies): such a session is not closed as idle.
+  bool busy() const { return at_engine_ > 0 || (!waiting_.empty() && !RepliesFull()); }
+  // Has a request waiting that may go to the service now.
+  bool ready() const { return !waiting_.empty() && !closed_ && !closing_ && !RepliesFull(); }
+  size_t at_engine() const { return at_engine_; }
+  bool next_is_cheap() const { return !waiting_.empty() && IsCheap(waiting_.front()); }
+  uint64_t last_dispatch() const { return last_dispatch_; }
+
+  // Passes the oldest waiting request to the service.
+  void DispatchOne() {
+    proto::Request request = std::move(waiting_.front());
+    waiting_.pop_front();
+    server_->requests_waiting_--;
+    ++at_engine_;
+    server_->engine_in_flight_++;
+    last_dispatch_ = ++server_->dispatch_ticket_;
+    std::weak_ptr<Session> weak = weak_from_this();
+    std::weak_ptr<int> alive = server_->alive_;
+    Server* server = server_;
+    asio::io_context* io = &server_->io_;
+    server_->service_->Handle(id_, request, [weak, alive, server, io](proto::Reply reply) {
+      asio::post(*io, [weak, alive, server, reply = std::move(reply)]() mutable {
+        if (alive.expired()) return;
+        server->engine_in_flight_--;
+        if (auto self = weak.lock()) self->OnServiceReply(std::move(reply));
+        server->Dispatch();
+      });
+    });
+  }
   std::chrono::steady_clock::time_point last_activity() const { return last_activity_; }
 
   // Closes the session to make room for another, telling the client why.
@@ -195,6 +242,8 @@ class Session : public std::enable_shared_from_this<Session> {
       server_->handshaken_sessions_--;
     }
     AddQueuedBytes(-static_cast<int64_t>(queued_bytes_));
+    server_->requests_waiting_ -= waiting_.size();
+    waiting_.clear();
     error_code ec;
     timer_.cancel();
     sniff_.clear();
@@ -355,10 +404,12 @@ class Session : public std::enable_shared_from_this<Session> {
 
   // Reading pauses while the client has this much to collect (it resumes as replies are
   // written), so that pipelined requests cannot make the queue grow without bound.
-  bool Paused() const {
+  bool Paused() const { return in_flight_ >= server_->options_.max_in_flight || RepliesFull(); }
+
+  // The client has this much to collect: until it reads, its waiting requests stay waiting.
+  bool RepliesFull() const {
     const ServerOptions& o = server_->options_;
-    return in_flight_ >= o.max_in_flight || queued_replies_ >= o.max_queued_replies ||
-           queued_bytes_ >= o.max_queued_bytes;
+    return queued_replies_ >= o.max_queued_replies || queued_bytes_ >= o.max_queued_bytes;
   }
 
   void MaybeResume() {
@@ -373,7 +424,7 @@ class Session : public std::enable_shared_from_this<Session> {
       if (ec || self->closed_ || self->closing_) return;
       const auto timeout = self->server_->options_.idle_timeout;
       const auto idle = std::chrono::steady_clock::now() - self->last_activity_;
-      if (!self->topics_.empty() || self->in_flight_ > 0 || idle < timeout) {
+      if (!self->topics_.empty() || self->busy() || idle < timeout) {
         self->ArmIdleTimer(idle < timeout ? timeout - idle : timeout);
         return;
       }
@@ -503,13 +554,9 @@ class Session : public std::enable_shared_from_this<Session> {
       return;
     }
     ++in_flight_;
-    std::weak_ptr<Session> weak = weak_from_this();
-    asio::io_context* io = &server_->io_;
-    server_->service_->Handle(id_, request, [weak, io](proto::Reply reply) {
-      asio::post(*io, [weak, reply = std::move(reply)]() mutable {
-        if (auto self = weak.lock()) self->OnServiceReply(std::move(reply));
-      });
-    });
+    waiting_.push_back(request);
+    server_->requests_waiting_++;
+    server_->Dispatch();
   }
 
   void HandleHello(const proto::Request& request) {
@@ -582,6 +629,7 @@ class Session : public std::enable_shared_from_this<Session> {
 
   void OnServiceReply(proto::Reply reply) {
     --in_flight_;
+    --at_engine_;
     if (reply.body_case() == proto::Reply::kGetStatus) {
       reply.mutable_get_status()->set_sessions(
           static_cast<uint32_t>(server_->handshaken_sessions_.load()));
@@ -637,6 +685,7 @@ class Session : public std::enable_shared_from_this<Session> {
     batch_ = 0;
     DoWrite();
     MaybeResume();
+    if (ready()) server_->Dispatch();  // written replies may have made room for its requests
   }
 
   Server* server_;
@@ -669,7 +718,11 @@ class Session : public std::enable_shared_from_this<Session> {
   bool writing_ = false;
   size_t queued_droppable_ = 0;
   size_t queued_replies_ = 0;
-  size_t in_flight_ = 0;
+  size_t in_flight_ = 0;  // read and not answered: waiting_ and at the service
+  // Requests read, waiting for a place at the service (Server::Dispatch), oldest first.
+  std::deque<proto::Request> waiting_;
+  size_t at_engine_ = 0;        // passed to the service, not answered yet
+  uint64_t last_dispatch_ = 0;  // the server's dispatch_ticket_ at this session's last request
   uint64_t event_sequence_ = 0;
   uint64_t last_sent_sequence_ = 0;
 };
@@ -764,7 +817,7 @@ bool Server::MakeRoomFor(const std::string& peer, bool close_now) {
   // Close the session idle the longest: of this peer when it is at its own limit, else of all.
   std::shared_ptr<Session> victim;
   for (auto& [id, session] : sessions_) {
-    if (!session->active() || session->in_flight() > 0) continue;
+    if (!session->active() || session->busy()) continue;
     if (peer_full && session->peer() != peer) continue;
     if (!victim || session->last_activity() < victim->last_activity()) victim = session;
   }
@@ -816,9 +869,105 @@ void Server::Stop() {
   auto sessions = sessions_;  // Close() removes from the map
   for (auto& [id, session] : sessions) session->Close();
   sessions_.clear();
+  // The front ends' waiting requests get their one reply.
+  auto front_end = std::move(front_end_);
+  front_end_.clear();
+  for (auto& [id, queue] : front_end) {
+    for (auto& [request, reply] : queue.waiting) {
+      requests_waiting_--;
+      reply(MakeReply(request.id(), proto::Status::UNAVAILABLE, "the daemon is shutting down"));
+    }
+  }
 }
 
 void Server::RemoveSession(uint64_t id) { sessions_.erase(id); }
+
+void Server::Dispatch() {
+  if (dispatching_ || stopped_) return;
+  dispatching_ = true;
+  while (engine_in_flight_.load() < options_.max_engine_in_flight) {
+    // The queue with the fewest requests at the service; among equals, the one served the
+    // longest ago (a new one first); among those, one whose next request is cheap; then the
+    // oldest. Never starves a queue: one served goes behind every other with as few at the
+    // service. A scan: at most max_sessions + max_pending sessions, and the front ends' own.
+    using Key = std::tuple<size_t, uint64_t, bool>;
+    Session* next_session = nullptr;
+    const uint64_t* next_front_end = nullptr;
+    Key best{};
+    const auto consider = [&](const Key& key) {
+      const bool better = (!next_session && !next_front_end) || key < best;
+      if (better) best = key;
+      return better;
+    };
+    for (auto& [id, session] : sessions_) {
+      if (!session->ready()) continue;
+      if (consider({session->at_engine(), session->last_dispatch(), !session->next_is_cheap()})) {
+        next_session = session.get();
+        next_front_end = nullptr;
+      }
+    }
+    for (auto& [id, queue] : front_end_) {
+      if (queue.waiting.empty()) continue;
+      if (consider({queue.at_engine, queue.last_dispatch, !IsCheap(queue.waiting.front().first)})) {
+        next_session = nullptr;
+        next_front_end = &id;
+      }
+    }
+    if (next_session) {
+      next_session->DispatchOne();
+    } else if (next_front_end) {
+      DispatchFrontEnd(*next_front_end);
+    } else {
+      break;
+    }
+  }
+  dispatching_ = false;
+}
+
+void Server::HandleFrontEnd(uint64_t session_id, const proto::Request& request, ReplyFn reply) {
+  if (stopped_) {  // nothing dispatches any more: the service answers (or refuses) at once
+    service_->Handle(session_id, request, std::move(reply));
+    return;
+  }
+  // A new front-end queue counts as served when it starts waiting: an HTTP request is a queue of
+  // its own, and a stream of them must not go before every session.
+  auto [it, created] = front_end_.try_emplace(session_id);
+  if (created) it->second.last_dispatch = dispatch_ticket_;
+  it->second.waiting.emplace_back(request, std::move(reply));
+  requests_waiting_++;
+  Dispatch();
+}
+
+void Server::DispatchFrontEnd(uint64_t session_id) {
+  FrontEndQueue& queue = front_end_[session_id];
+  auto [request, reply] = std::move(queue.waiting.front());
+  queue.waiting.pop_front();
+  requests_waiting_--;
+  ++queue.at_engine;
+  engine_in_flight_++;
+  queue.last_dispatch = ++dispatch_ticket_;
+  std::weak_ptr<int> alive = alive_;
+  asio::io_context* io = &io_;
+  service_->Handle(
+      session_id, request, [this, io, alive, session_id, reply = std::move(reply)](proto::Reply r) {
+        asio::post(*io, [this, io, alive, session_id, reply, r = std::move(r)]() {
+          reply(r);  // the front end's own function, whether or not the server is still there
+          if (alive.expired()) return;
+          // The place is free once the front end has handled the reply (its function posts to
+          // this thread, e.g. to encode it as JSON): so that the engine cannot run ahead of it.
+          asio::post(*io, [this, alive, session_id] {
+            if (alive.expired()) return;
+            engine_in_flight_--;
+            auto it = front_end_.find(session_id);
+            if (it != front_end_.end() && --it->second.at_engine == 0 &&
+                it->second.waiting.empty()) {
+              front_end_.erase(it);
+            }
+            Dispatch();
+          });
+        });
+      });
+}
 
 void Server::Publish(proto::Event event, uint64_t owner_session) {
   // Bound the backlog between the engine thread and the io thread: when the io thread falls

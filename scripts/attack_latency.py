@@ -13,6 +13,8 @@ Needs only the Python standard library; speaks the wire format (docs/protocol.md
 """
 
 import argparse
+import base64
+import json
 import os
 import resource
 import shutil
@@ -262,6 +264,112 @@ def attack_pipelined_exports(port, sessions=32, requests=2000):
                                                                                  requests)
 
 
+class ReadingPipeliners:
+    """Sessions that pipeline requests and read every reply, so that the engine never idles.
+
+    Each session has a writer thread (sends the batch as the daemon reads it) and a reader
+    thread (reads and discards); close() stops both."""
+
+    def __init__(self, port, sessions, batch):
+        self.stop = threading.Event()
+        self.read_bytes = 0
+        self.lock = threading.Lock()
+        self.conns = [handshaken(port) for _ in range(sessions)]
+        self.threads = []
+        for c in self.conns:
+            c.sock.settimeout(0.5)
+            self.threads.append(threading.Thread(target=self._write, args=(c, batch)))
+            self.threads.append(threading.Thread(target=self._read, args=(c,)))
+        for t in self.threads:
+            t.start()
+
+    def _write(self, c, batch):
+        view = memoryview(batch)
+        while view and not self.stop.is_set():
+            try:
+                n = c.sock.send(view)
+            except socket.timeout:
+                continue
+            except OSError:
+                return
+            view = view[n:]
+
+    def _read(self, c):
+        while not self.stop.is_set():
+            try:
+                chunk = c.sock.recv(1 << 20)
+            except socket.timeout:
+                continue
+            except OSError:
+                return
+            if not chunk:
+                return
+            with self.lock:
+                self.read_bytes += len(chunk)
+
+    def close(self):
+        self.stop.set()
+        for t in self.threads:
+            t.join()
+        for c in self.conns:
+            c.close()
+
+
+def attack_pipelined_exports_reading(port, sessions=32, requests=2000):
+    body = field_bytes(1, b"home")
+    batch = b"".join(request(10 + i, EXPORT_SPOT, body) for i in range(requests))
+    attackers = ReadingPipeliners(port, sessions, batch)
+    time.sleep(0.5)  # let the engine get busy with them (the attack, not a wait for a result)
+    with attackers.lock:
+        before = attackers.read_bytes
+    return [attackers], "%d sessions pipelining %d ExportSpot each and reading the replies" % (
+        sessions, requests), lambda: "; %.0f MiB of replies read during the measurement" % (
+            (attackers.read_bytes - before) / (1 << 20))
+
+
+def websocket(port):
+    """A WebSocket to the web gateway's /ws (docs/web.md), after its HTTP upgrade."""
+    c = Conn(port)
+    key = base64.b64encode(os.urandom(16)).decode()
+    c.send(("GET /ws HTTP/1.1\r\nHost: 127.0.0.1:%d\r\nUpgrade: websocket\r\n"
+            "Connection: Upgrade\r\nSec-WebSocket-Key: %s\r\nSec-WebSocket-Version: 13\r\n\r\n" %
+            (port, key)).encode())
+    while b"\r\n\r\n" not in c.buf:
+        chunk = c.sock.recv(4096)
+        if not chunk:
+            raise ConnectionError("closed by the web gateway")
+        c.buf += chunk
+    head, c.buf = c.buf.split(b"\r\n\r\n", 1)
+    if not head.startswith(b"HTTP/1.1 101"):
+        raise RuntimeError("WebSocket refused: %s" % head.split(b"\r\n")[0].decode())
+    return c
+
+
+def ws_text(payload):
+    """A masked WebSocket text frame (a client's frames are masked)."""
+    mask = os.urandom(4)
+    n = len(payload)
+    head = bytes([0x81]) + (bytes([0x80 | n]) if n < 126 else bytes([0x80 | 126]) + n.to_bytes(2, "big"))
+    return head + mask + bytes(b ^ mask[i % 4] for i, b in enumerate(payload))
+
+
+def attack_web_pipelined_exports(port, web_port, sessions=32, requests=200):
+    conns = []
+    batch = b"".join(ws_text(json.dumps({"id": 10 + i, "exportSpot": {"name": "home"}}).encode())
+                     for i in range(requests))
+    for _ in range(sessions):
+        c = websocket(web_port)
+        c.sock.setblocking(False)
+        try:
+            c.sock.send(batch)  # as much as the socket takes; never read
+        except BlockingIOError:
+            pass
+        conns.append(c)
+    time.sleep(0.2)  # let the gateway read them (this is the attack, not a wait for a result)
+    return conns, "%d WebSockets pipelining %d ExportSpot each without reading" % (sessions,
+                                                                                   requests)
+
+
 def attack_idle_connections(port, n=256):
     return [Conn(port) for _ in range(n)], "%d idle connections (no bytes sent)" % n
 
@@ -273,21 +381,29 @@ ATTACKS = [
     ("fd_limit", attack_idle_connections, 128),  # on a daemon started with 128 descriptors
     ("bad_utf8", attack_bad_utf8, None),
     ("pipelined_exports", attack_pipelined_exports, None),
+    ("pipelined_exports_reading", attack_pipelined_exports_reading, None),
     ("wrong_tokens", attack_wrong_tokens, None),
+    ("web_pipelined_exports", attack_web_pipelined_exports, None),
 ]
+
+
+def free_port():
+    probe = socket.socket()
+    probe.bind(("127.0.0.1", 0))
+    port = probe.getsockname()[1]
+    probe.close()
+    return port
 
 
 class Daemon:
     def __init__(self, bindir, data_dir, nofile=None):
-        probe = socket.socket()
-        probe.bind(("127.0.0.1", 0))
-        self.port = probe.getsockname()[1]
-        probe.close()
+        self.port, self.web_port = free_port(), free_port()
         config = os.path.join(data_dir, "fast.conf")
         with open(config, "w") as f:
             f.write(FAST_CONFIG)
         cmd = [os.path.join(bindir, "panolocd"), "--data-dir", data_dir, "--listen",
-               "127.0.0.1:%d" % self.port, "--robot", "sim:tiny", "--config", config]
+               "127.0.0.1:%d" % self.port, "--web-port", str(self.web_port), "--robot",
+               "sim:tiny", "--config", config]
         if nofile:
             cmd = ["prlimit", "--nofile=%d:%d" % (nofile, nofile)] + cmd
         self.log = open(os.path.join(data_dir, "..", "panolocd-%d.log" % self.port), "w+")
@@ -318,7 +434,7 @@ def main():
     parser.add_argument("--bin", default="build/bin", help="where panolocd and panoloc are")
     parser.add_argument("--only", nargs="*", help="run only these attacks")
     parser.add_argument("--export-sessions", type=int, default=32,
-                        help="sessions of the pipelined_exports attack (default 32)")
+                        help="sessions of the pipelined_exports attacks (default 32)")
     args = parser.parse_args()
     soft, hard = resource.getrlimit(resource.RLIMIT_NOFILE)
     resource.setrlimit(resource.RLIMIT_NOFILE, (hard, hard))
@@ -345,15 +461,18 @@ def main():
                 os.mkdir(fd_dir, 0o700)
                 target = Daemon(args.bin, fd_dir, nofile=nofile)
                 daemons.append(target)
-            if name == "pipelined_exports":
-                conns, what = attack(target.port, sessions=args.export_sessions)
+            if name.startswith("pipelined_exports"):
+                result = attack(target.port, sessions=args.export_sessions)
+            elif name.startswith("web_"):
+                result = attack(target.port, target.web_port)
             else:
-                conns, what = attack(target.port)
+                result = attack(target.port)
+            conns, what = result[0], result[1]
             times = [legitimate_status(target.port) for _ in range(5)]
-            extra = ""
+            extra = result[2]() if len(result) > 2 else ""
             if name == "bad_utf8":
                 extra = ", %d protobuf log lines" % target.protobuf_log_lines()
-            print("%-20s %s: status median %.1f ms, slowest %.1f ms; RSS %d KiB%s" %
+            print("%-25s %s: status median %.1f ms, slowest %.1f ms; RSS %d KiB%s" %
                   (name, what, 1000 * statistics.median(times), 1000 * max(times),
                    rss_kib(target.proc.pid), extra))
             sys.stdout.flush()
