@@ -3,6 +3,7 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <string>
@@ -18,11 +19,14 @@ using ::testing::HasSubstr;
 class PanosetManifestTest : public ::testing::Test {
  protected:
   void SetUp() override {
-    dir_ = std::filesystem::temp_directory_path() /
-           ("panoset_test_" +
-            std::string(::testing::UnitTest::GetInstance()->current_test_info()->name()));
-    std::filesystem::remove_all(dir_);
-    std::filesystem::create_directories(dir_);
+    // A directory of its own (mkdtemp), so that runs side by side do not share it.
+    std::string tmpl =
+        (std::filesystem::temp_directory_path() /
+         ("panoset_test_" +
+          std::string(::testing::UnitTest::GetInstance()->current_test_info()->name()) + "_XXXXXX"))
+            .string();
+    ASSERT_NE(::mkdtemp(tmpl.data()), nullptr);
+    dir_ = tmpl;
     Copy("lab.jpg");
   }
   void TearDown() override { std::filesystem::remove_all(dir_); }
