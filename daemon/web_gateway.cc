@@ -138,6 +138,7 @@ class WebSession : public WebSessionBase, public std::enable_shared_from_this<We
       // Drop the oldest queued droppable event that is not being written.
       for (auto it = queue_.begin() + (writing_ ? 1 : 0); it != queue_.end(); ++it) {
         if (it->droppable) {
+          queued_bytes_ -= it->text.size();
           queue_.erase(it);
           --queued_droppable_;
           break;
@@ -174,8 +175,25 @@ class WebSession : public WebSessionBase, public std::enable_shared_from_this<We
       const std::string text = beast::buffers_to_string(self->buffer_.data());
       self->buffer_.consume(self->buffer_.size());
       self->OnMessage(text);
-      self->DoRead();
+      self->ReadOrPause();
     });
+  }
+
+  // The client has this much to collect: reading its requests waits until it has read some.
+  bool Full() const {
+    const WebGatewayOptions& o = gateway_->options_;
+    return queue_.size() >= o.max_queued_replies || queued_bytes_ >= o.max_queued_bytes;
+  }
+
+  void ReadOrPause() {
+    if (closed_) return;
+    if (Full()) {
+      if (!paused_) ++gateway_->reads_paused_;
+      paused_ = true;
+      return;
+    }
+    paused_ = false;
+    DoRead();
   }
 
   void OnMessage(const std::string& text) {
@@ -241,6 +259,7 @@ class WebSession : public WebSessionBase, public std::enable_shared_from_this<We
 
   void Queue(std::string text, bool droppable) {
     if (closed_) return;
+    queued_bytes_ += text.size();
     queue_.push_back({std::move(text), droppable});
     DoWrite();
   }
@@ -252,12 +271,14 @@ class WebSession : public WebSessionBase, public std::enable_shared_from_this<We
     ws_.async_write(asio::buffer(queue_.front().text), [self](const error_code& ec, size_t) {
       self->writing_ = false;
       if (self->queue_.front().droppable) --self->queued_droppable_;
+      self->queued_bytes_ -= self->queue_.front().text.size();
       self->queue_.pop_front();
       if (ec) {
         self->Close();
         return;
       }
       self->DoWrite();
+      if (self->paused_) self->ReadOrPause();  // room again: read the next request
     });
   }
 
@@ -269,6 +290,8 @@ class WebSession : public WebSessionBase, public std::enable_shared_from_this<We
   beast::flat_buffer buffer_;
   std::deque<Out> queue_;
   size_t queued_droppable_ = 0;
+  size_t queued_bytes_ = 0;  // of queue_'s texts
+  bool paused_ = false;      // not reading: the client has too much to collect (Full)
   bool writing_ = false;
   bool closed_ = false;
   size_t in_flight_ = 0;

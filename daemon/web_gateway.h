@@ -39,6 +39,10 @@ struct WebGatewayOptions {
   size_t max_message_bytes = 1 << 20;
   size_t max_queued_events = 256;  // per WebSocket; beyond, the oldest droppable event goes
   size_t max_in_flight = 64;       // requests per WebSocket awaiting a reply
+  // Per WebSocket: while this many replies and events, or this many bytes of them, wait for the
+  // client to read, no more of its requests are read (they wait in the socket).
+  size_t max_queued_replies = 1024;
+  size_t max_queued_bytes = 1 << 20;
   size_t max_sessions = 32;
 };
 
@@ -66,6 +70,8 @@ class WebGateway : public EventSink {
 
   // Thread-safe.
   void Publish(proto::Event event, uint64_t owner_session) override;
+  // How often a WebSocket stopped reading because its client did not read (thread-safe).
+  uint64_t reads_paused() const { return reads_paused_.load(); }
 
  private:
   template <typename Stream>
@@ -86,6 +92,7 @@ class WebGateway : public EventSink {
   uint64_t next_session_id_ = uint64_t{1} << 48;
   std::map<uint64_t, std::weak_ptr<WebSessionBase>> sessions_;
   std::atomic<int64_t> pending_events_{0};
+  std::atomic<uint64_t> reads_paused_{0};
   bool stopped_ = false;
 };
 

@@ -107,6 +107,14 @@ if(PANOLOC_BUILD_TESTS AND TARGET panolocd AND TARGET panoloc)
   add_dependencies(tls_test panolocd panoloc)
 endif()
 
+# The web gateway's bound on replies a WebSocket's client has not collected.
+if(PANOLOC_BUILD_TESTS AND TARGET panoloc_web)
+  panoloc_test(web_limits_test LIBS panoloc_web panoloc_daemon_net TIMEOUT 120)
+  if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+    target_compile_options(web_limits_test PRIVATE -Wno-maybe-uninitialized)  # as watch_token_test
+  endif()
+endif()
+
 # The watch token: read-only sessions on the TCP API and the web gateway, the token files.
 if(PANOLOC_BUILD_TESTS AND TARGET panolocd AND TARGET panoloc_web AND TARGET panoloc_client)
   panoloc_test(watch_token_test LIBS panoloc_web panoloc_daemon_net panoloc_client
