@@ -76,7 +76,8 @@ std::string BearingRefinementOptions::Validate() const {
 }
 
 double WrapRad(double rad) {
-  double r = std::fmod(rad, 2.0 * std::numbers::pi);
+  // fmod returns its argument unchanged within one turn: no call needed there.
+  double r = std::abs(rad) < 2.0 * std::numbers::pi ? rad : std::fmod(rad, 2.0 * std::numbers::pi);
   if (r <= -std::numbers::pi) r += 2.0 * std::numbers::pi;
   if (r > std::numbers::pi) r -= 2.0 * std::numbers::pi;
   return r;

@@ -79,8 +79,8 @@ void HeadingFilter::Predict(double delta_heading_rad) {
   const double f = shift - fl;
   const int k = static_cast<int>(((static_cast<long long>(fl) % n) + n) % n);
   for (int b = 0; b < n; ++b) {
-    const int i0 = (b - k + n) % n;
-    const int i1 = (i0 - 1 + n) % n;
+    const int i0 = b < k ? b - k + n : b - k;  // (b - k) mod n
+    const int i1 = i0 == 0 ? n - 1 : i0 - 1;
     scratch_[b] = (1.0 - f) * belief_[i0] + f * belief_[i1];
   }
   // 2. Blur with the rest of the variance.
@@ -105,9 +105,16 @@ void HeadingFilter::Predict(double delta_heading_rad) {
     }
     for (double& w : kernel_) w /= total;
   }
+  // Bins whose kernel does not wrap read scratch_ directly (the same products and sums).
+  const double* kernel = kernel_.data();
+  const double* in = scratch_.data();
   for (int b = 0; b < n; ++b) {
     double sum = 0.0;
-    for (int j = -half; j <= half; ++j) sum += kernel_[j + half] * scratch_[((b - j) % n + n) % n];
+    if (b >= half && b + half < n) {
+      for (int j = -half; j <= half; ++j) sum += kernel[j + half] * in[b - j];
+    } else {
+      for (int j = -half; j <= half; ++j) sum += kernel[j + half] * in[((b - j) % n + n) % n];
+    }
     belief_[b] = sum;
   }
   Normalize();
@@ -135,13 +142,14 @@ double HeadingFilter::ModesLikelihood(std::span<const BearingMode> modes, double
     // Bins beyond 8 sigma get nothing; with a wide mode that is the whole circle. A bin's
     // lower edge is its predecessor's upper one (unless the wrap lies between them), so each
     // edge's Phi is computed once.
+    const double reach = 8.0 * s + half_bin;
     double prev_delta = 0.0, prev_upper = 0.0;
     bool have_prev = false;
-    for (int b = 0; b < n; ++b) {
+    auto visit = [&](int b) {
       const double delta = WrapRad(b * bin_width_ - mean);
-      if (std::abs(delta) > 8.0 * s + half_bin) {
+      if (std::abs(delta) > reach) {
         have_prev = false;
-        continue;
+        return;
       }
       const double upper = Phi((delta + half_bin) / s);
       const double lower = have_prev && std::abs(delta - prev_delta - bin_width_) < 1e-9
@@ -151,6 +159,21 @@ double HeadingFilter::ModesLikelihood(std::span<const BearingMode> modes, double
       prev_delta = delta;
       prev_upper = upper;
       have_prev = true;
+    };
+    if (!(std::isfinite(mean) && reach + 3.0 * bin_width_ < 0.5 * kTwoPi)) {
+      for (int b = 0; b < n; ++b) visit(b);
+      continue;
+    }
+    // Only the bins within reach and one more on each side (outside it, so that the first
+    // visited bin starts a run as it does in the scan of every bin): the same sums.
+    const double first = std::floor((mean - reach) / bin_width_) - 1.0;
+    const int count = static_cast<int>(std::ceil((mean + reach) / bin_width_) + 1.0 - first) + 1;
+    int b = static_cast<int>(std::fmod(first, static_cast<double>(n)));
+    if (b < 0) b += n;
+    for (int i = 0; i < count; ++i) {
+      if (b == n) b = 0;
+      if (b == 0) have_prev = false;  // the scan of every bin starts here
+      visit(b++);
     }
   }
   double total = 0.0;

@@ -128,7 +128,11 @@ MonteCarloLocalizer::MonteCarloLocalizer(const MclOptions& options)
     throw std::invalid_argument("MonteCarloLocalizer: " + e);
   }
   const size_t n = options_.num_particles;
-  for (auto* v : {&x_, &y_, &theta_, &w_, &loglik_, &nx_, &ny_, &ntheta_}) v->resize(n);
+  for (auto* v : {&x_, &y_, &theta_, &w_, &loglik_, &nx_, &ny_, &ntheta_, &cos_theta_, &sin_theta_,
+                  &rx_, &ry_, &rtheta_, &rratio_, &rll_}) {
+    v->resize(n);
+  }
+  trig_theta_.assign(n, std::numeric_limits<double>::quiet_NaN());  // no heading's
   order_.resize(n);
 }
 
@@ -292,8 +296,14 @@ namespace {
 // code elsewhere).
 using F4 = float __attribute__((vector_size(16)));
 using I4 = int32_t __attribute__((vector_size(16)));
+using D2 = double __attribute__((vector_size(16)));
 
 inline F4 Splat(float v) { return F4{v, v, v, v}; }
+inline F4 Load4(const float* p) {
+  F4 v;
+  std::memcpy(&v, p, sizeof(F4));
+  return v;
+}
 inline F4 Sqrt4(F4 v) {
 #if defined(__SSE__)
   return __builtin_ia32_sqrtps(v);  // one instruction (GCC and Clang)
@@ -302,8 +312,22 @@ inline F4 Sqrt4(F4 v) {
 #endif
 }
 inline F4 Abs4(F4 v) { return reinterpret_cast<F4>(reinterpret_cast<I4>(v) & 0x7fffffff); }
-inline F4 Min4(F4 a, F4 b) { return a < b ? a : b; }
-inline F4 Max4(F4 a, F4 b) { return a > b ? a : b; }
+// a < b ? a : b and a > b ? a : b lane by lane, NaNs and signed zeros included (b where the
+// comparison is false): what SSE's minps and maxps compute.
+inline F4 Min4(F4 a, F4 b) {
+#if defined(__SSE__)
+  return __builtin_ia32_minps(a, b);
+#else
+  return a < b ? a : b;
+#endif
+}
+inline F4 Max4(F4 a, F4 b) {
+#if defined(__SSE__)
+  return __builtin_ia32_maxps(a, b);
+#else
+  return a > b ? a : b;
+#endif
+}
 
 // FastAtan2, lane by lane.
 inline F4 FastAtan2x4(F4 y, F4 x) {
@@ -314,13 +338,74 @@ inline F4 FastAtan2x4(F4 y, F4 x) {
   const F4 zero = Splat(0.0f);
   r = ay > ax ? Splat(static_cast<float>(0.5 * kPi)) - r : r;
   r = x < zero ? Splat(static_cast<float>(kPi)) - r : r;
-  return y < zero ? -r : r;
+  // -r where y < 0: the sign bit flipped.
+  const I4 sign = (y < zero) & static_cast<int32_t>(0x80000000u);
+  return reinterpret_cast<F4>(reinterpret_cast<I4>(r) ^ sign);
+}
+
+// [-80, 160) into [0, 80).
+inline F4 WrapSectors4(F4 v) {
+  const F4 zero = Splat(0.0f);
+  const F4 n = Splat(static_cast<float>(kNumSectors));
+  v += reinterpret_cast<F4>(reinterpret_cast<I4>(v < zero) & reinterpret_cast<I4>(n));
+  return v - reinterpret_cast<F4>(reinterpret_cast<I4>(v >= n) & reinterpret_cast<I4>(n));
+}
+
+// Index and fraction of v in [0, kNumSectors). The index is masked to [0, 128) (a NaN's
+// conversion reads 0): the tables have room to index 128.
+inline void Split4(F4 v, I4* i, F4* f) {
+  const I4 k = __builtin_convertvector(v, I4) & 127;
+  *i = k;
+  *f = v - __builtin_convertvector(k, F4);
+}
+
+// A table t of floats as pairs (t[j], t[j + 1] - t[j]) at pairs[2 j], pairs[2 j + 1]: the
+// interpolation t[j] + f (t[j + 1] - t[j]) of four lanes reads one 8-byte pair per lane.
+inline F4 Interpolate4(const float* pairs, I4 j, F4 f) {
+  const char* base = reinterpret_cast<const char*>(pairs);
+  double p[4];
+  for (int l = 0; l < 4; ++l) std::memcpy(&p[l], base + 8 * static_cast<uint64_t>(j[l]), 8);
+  const F4 lo = reinterpret_cast<F4>(D2{p[0], p[1]});
+  const F4 hi = reinterpret_cast<F4>(D2{p[2], p[3]});
+  const F4 value = __builtin_shufflevector(lo, hi, 0, 2, 4, 6);
+  const F4 slope = __builtin_shufflevector(lo, hi, 1, 3, 5, 7);
+  return value + f * slope;
+}
+
+// Pairs of `table` (Interpolate4) into `pairs`; the last one has slope 0.
+void BuildPairs(const std::vector<float>& table, std::vector<float>* pairs) {
+  const size_t n = table.size();
+  pairs->resize(2 * n);
+  float* out = pairs->data();
+  for (size_t j = 0; j + 1 < n; ++j) {
+    out[2 * j] = table[j];
+    out[2 * j + 1] = table[j + 1] - table[j];
+  }
+  if (n > 0) out[2 * n - 2] = table[n - 1], out[2 * n - 1] = 0.0f;
+}
+
+// The scene point's position from the spot in sector units along four rays: b and c the
+// camera's displacement from the spot along and across each ray, v0 the ray's direction in
+// sector units; the two fixed-point steps of ParallaxLogLikelihood on the spot's depth pairs.
+inline F4 SceneSectors4(F4 b, F4 c, F4 v0, const float* depth_pairs) {
+  const F4 zero = Splat(0.0f);
+  const F4 c2 = c * c;
+  F4 v = v0;
+  for (int it = 0; it < 2; ++it) {
+    I4 i;
+    F4 f;
+    Split4(v, &i, &f);
+    const F4 r = Interpolate4(depth_pairs, i, f);
+    const F4 disc = r * r - c2;
+    const F4 t = disc > zero ? Max4(Sqrt4(Max4(disc, zero)) - b, Splat(0.05f)) : r;
+    v = WrapSectors4(v0 + FastAtan2x4(c, b + t) * static_cast<float>(kSectorsPerRad));
+  }
+  return v;
 }
 
 }  // namespace
 
-// The same, for a measurement read at one scale, four sectors at a time in float; the table
-// look-ups one lane at a time.
+// The same, for a measurement read at one scale, four sectors at a time in float.
 inline double MonteCarloLocalizer::ParallaxLogLikelihood4(const Prepared& m, double x, double y,
                                                           double ct, double st, double tv) const {
   const double dx = x + ct * m.cam_x - st * m.cam_y - m.sx;
@@ -328,56 +413,49 @@ inline double MonteCarloLocalizer::ParallaxLogLikelihood4(const Prepared& m, dou
   const F4 bx = Splat(static_cast<float>(ct * dx + st * dy));
   const F4 by = Splat(static_cast<float>(ct * dy - st * dx));
   const F4 tvv = Splat(static_cast<float>(tv));
-  const F4 n = Splat(static_cast<float>(kNumSectors));
-  const float* depth = &lane_depths_[m.lane_depth];
-  const F4 zero = Splat(0.0f);
-  auto wrap = [&](F4 v) {  // [-80, 160) into [0, 80)
-    v += reinterpret_cast<F4>(reinterpret_cast<I4>(v < zero) & reinterpret_cast<I4>(n));
-    return v - reinterpret_cast<F4>(reinterpret_cast<I4>(v >= n) & reinterpret_cast<I4>(n));
-  };
-  // Index and fraction of v in [0, kNumSectors). The index is masked to [0, 128) (a NaN's
-  // conversion reads 0): the tables have room to index 128.
-  auto split = [](F4 v, I4* i, F4* f) {
-    const I4 k = __builtin_convertvector(v, I4) & 127;
-    *i = k;
-    *f = v - __builtin_convertvector(k, F4);
-  };
-  auto depth_at = [&](F4 v) {
-    I4 i;
-    F4 f;
-    split(v, &i, &f);
-    const F4 d0{depth[i[0]], depth[i[1]], depth[i[2]], depth[i[3]]};
-    const F4 d1{depth[i[0] + 1], depth[i[1] + 1], depth[i[2] + 1], depth[i[3] + 1]};
-    return d0 + f * (d1 - d0);
-  };
+  const float* depth_pairs = &lane_depth_pairs_[2 * static_cast<size_t>(m.lane_depth)];
+  constexpr int kRow = kNumSectors + 1;
+  const I4 lane_row{0, kRow, 2 * kRow, 3 * kRow};
   F4 sum = Splat(0.0f);
   for (int k = m.lane_begin; k < m.lane_end; k += 4) {
-    F4 ca, sa, off;
-    std::memcpy(&ca, &lane_cos_[k], sizeof(F4));
-    std::memcpy(&sa, &lane_sin_[k], sizeof(F4));
-    std::memcpy(&off, &lane_offset_[k], sizeof(F4));
+    const F4 ca = Load4(&lane_cos_[k]), sa = Load4(&lane_sin_[k]);
     const F4 b = ca * bx + sa * by;
     const F4 c = ca * by - sa * bx;
-    const F4 c2 = c * c;
-    const F4 v0 = wrap(tvv + off);
-    F4 v = v0;
-    for (int it = 0; it < 2; ++it) {
-      const F4 r = depth_at(v);
-      const F4 disc = r * r - c2;
-      const F4 t = disc > zero ? Max4(Sqrt4(Max4(disc, zero)) - b, Splat(0.05f)) : r;
-      v = wrap(v0 + FastAtan2x4(c, b + t) * static_cast<float>(kSectorsPerRad));
-    }
+    const F4 v = SceneSectors4(b, c, WrapSectors4(tvv + Load4(&lane_offset_[k])), depth_pairs);
     I4 i;
     F4 f;
-    split(v, &i, &f);
-    constexpr int kRow = kNumSectors + 1;
-    const float* row = &lane_rows_[static_cast<size_t>(k) * kRow];
-    const F4 r0{row[i[0]], row[kRow + i[1]], row[2 * kRow + i[2]], row[3 * kRow + i[3]]};
-    const F4 r1{row[i[0] + 1], row[kRow + i[1] + 1], row[2 * kRow + i[2] + 1],
-                row[3 * kRow + i[3] + 1]};
-    sum += r0 + f * (r1 - r0);
+    Split4(v, &i, &f);
+    sum += Interpolate4(&lane_row_pairs_[2 * static_cast<size_t>(k) * kRow], i + lane_row, f);
   }
   return static_cast<double>(sum[0]) + sum[1] + sum[2] + sum[3];
+}
+
+// ParallaxLogLikelihood4 for four particles at once, one lane each: the same arithmetic lane by
+// lane, its four partial sums kept apart (row r of the measurement adds to partial r mod 4) so
+// that each lane's result is ParallaxLogLikelihood4's to the bit, without its padding rows.
+inline void MonteCarloLocalizer::ParallaxLogLikelihoodLanes(const Prepared& m, const float* bx4,
+                                                            const float* by4, const float* tv4,
+                                                            double* out) const {
+  const F4 bx = Load4(bx4), by = Load4(by4), tvv = Load4(tv4);
+  const float* depth_pairs = &lane_depth_pairs_[2 * static_cast<size_t>(m.lane_depth)];
+  constexpr int kRow = kNumSectors + 1;
+  const int rows = m.row_end - m.row_begin;
+  F4 sum[4] = {Splat(0.0f), Splat(0.0f), Splat(0.0f), Splat(0.0f)};
+  for (int r = 0; r < rows; ++r) {
+    const int k = m.lane_begin + r;
+    const float* ray = &lane_rays_[12 * static_cast<size_t>(k)];  // cos, sin, offset, splat
+    const F4 ca = Load4(ray), sa = Load4(ray + 4);
+    const F4 b = ca * bx + sa * by;
+    const F4 c = ca * by - sa * bx;
+    const F4 v = SceneSectors4(b, c, WrapSectors4(tvv + Load4(ray + 8)), depth_pairs);
+    I4 i;
+    F4 f;
+    Split4(v, &i, &f);
+    sum[r & 3] += Interpolate4(&lane_row_pairs_[2 * static_cast<size_t>(k) * kRow], i, f);
+  }
+  for (int l = 0; l < 4; ++l) {
+    out[l] = static_cast<double>(sum[0][l]) + sum[1][l] + sum[2][l] + sum[3][l];
+  }
 }
 
 inline double MonteCarloLocalizer::LogLikelihood(const Prepared& m, double x, double y,
@@ -411,6 +489,77 @@ double MonteCarloLocalizer::TotalLogLikelihood(double x, double y, double theta)
   return ll;
 }
 
+// TotalLogLikelihood of `count` poses, four at a time (ParallaxLogLikelihoodLanes): the same
+// value for each to the bit. With cos_out and sin_out, the poses' cos and sin of the heading.
+void MonteCarloLocalizer::LogLikelihoods(const double* x, const double* y, const double* theta,
+                                         int count, double* out, double* cos_out,
+                                         double* sin_out) const {
+  for (int i0 = 0; i0 < count; i0 += 4) {
+    // Lanes past the end repeat the last pose.
+    double lx[4], ly[4], lt[4], ct[4], st[4], tv[4], ll[4], par[4];
+    float bx[4], by[4], tvf[4];
+    for (int l = 0; l < 4; ++l) {
+      const int i = std::min(i0 + l, count - 1);
+      lx[l] = x[i];
+      ly[l] = y[i];
+      lt[l] = theta[i];
+      ct[l] = std::cos(lt[l]);
+      st[l] = std::sin(lt[l]);
+      double v = lt[l] * kSectorsPerRad;
+      if (!(v >= -0.5 * kNumSectors && v < 0.5 * kNumSectors)) {
+        v -= kNumSectors * std::floor(v / kNumSectors + 0.5);
+        if (!(v >= -0.5 * kNumSectors && v < 0.5 * kNumSectors)) v = 0.0;  // rounding, NaN
+      }
+      tv[l] = v;
+      tvf[l] = static_cast<float>(v);
+      ll[l] = 0.0;
+    }
+    for (const Prepared& m : prepared_) {
+      if (m.depths == nullptr || m.scaled) {
+        for (int l = 0; l < 4; ++l) {
+          ll[l] += LogLikelihood(m, lx[l], ly[l], lt[l], ct[l], st[l], tv[l]);
+        }
+        continue;
+      }
+      for (int l = 0; l < 4; ++l) {
+        const double dx = lx[l] + ct[l] * m.cam_x - st[l] * m.cam_y - m.sx;
+        const double dy = ly[l] + st[l] * m.cam_x + ct[l] * m.cam_y - m.sy;
+        bx[l] = static_cast<float>(ct[l] * dx + st[l] * dy);
+        by[l] = static_cast<float>(ct[l] * dy - st[l] * dx);
+      }
+      ParallaxLogLikelihoodLanes(m, bx, by, tvf, par);
+      for (int l = 0; l < 4; ++l) {
+        double v = par[l];
+        if (use_confidence_) {
+          double log_conf, var_a;
+          Lookup(m, lx[l], ly[l], &log_conf, &var_a);
+          v += log_conf;
+        }
+        ll[l] += v;
+      }
+    }
+    const int lanes = std::min(4, count - i0);
+    for (int l = 0; l < lanes; ++l) {
+      out[i0 + l] = ll[l];
+      if (cos_out != nullptr) cos_out[i0 + l] = ct[l], sin_out[i0 + l] = st[l];
+    }
+  }
+}
+
+void MonteCarloLocalizer::FillTables(Prepared* p) {
+  const AppearanceModel& model = *p->appearance;
+  const double step = (model.eval_max_distance_m() - p->d_min) / (kTableSize - 1);
+  p->table = static_cast<int>(tables_.size());
+  tables_.resize(tables_.size() + 2 * kTableSize);
+  double* llc = &tables_[p->table];
+  for (int k = 0; k < kTableSize; ++k) {
+    const double d = p->d_min + k * step;
+    llc[k] = model.LogLikelihood(p->confidence, d);
+    const double s = model.BearingSigmaDeg(d) * kDegToRad;
+    llc[kTableSize + k] = s * s;
+  }
+}
+
 // Step 1 of Update: each usable measurement's modes in the map frame, its tables over distance
 // and its parallax rows, into prepared_ and the scratch arrays. Returns whether any was usable.
 bool MonteCarloLocalizer::Prepare(std::span<const MclMeasurement> measurements) {
@@ -428,6 +577,7 @@ bool MonteCarloLocalizer::Prepare(std::span<const MclMeasurement> measurements) 
   lane_offset_.clear();
   lane_rows_.clear();
   lane_depths_.clear();
+  lane_rays_.clear();
   best_measurement_ = -1;
   for (const MclMeasurement& z : measurements) {
     BearingModes(z.offset_log_likelihood, z.snr, options_.bearing, &bearing_modes_);
@@ -442,7 +592,7 @@ bool MonteCarloLocalizer::Prepare(std::span<const MclMeasurement> measurements) 
     p.d_min = model.eval_min_distance_m();
     const double step = (model.eval_max_distance_m() - p.d_min) / (kTableSize - 1);
     p.inv_step = 1.0 / step;
-    p.table = static_cast<int>(tables_.size());
+    p.appearance = &model;
     p.mode_begin = static_cast<int>(modes_.size());
     p.confidence = z.confidence;
     for (const BearingMode& b : bearing_modes_) {
@@ -450,18 +600,13 @@ bool MonteCarloLocalizer::Prepare(std::span<const MclMeasurement> measurements) 
                         b.sigma_rad * b.sigma_rad, b.weight});
     }
     p.mode_end = static_cast<int>(modes_.size());
-    tables_.resize(tables_.size() + 2 * kTableSize);
-    double* llc = &tables_[p.table];
-    for (int k = 0; k < kTableSize; ++k) {
-      const double d = p.d_min + k * step;
-      llc[k] = model.LogLikelihood(z.confidence, d);
-      const double s = model.BearingSigmaDeg(d) * kDegToRad;
-      llc[kTableSize + k] = s * s;
-    }
     const bool parallax =
         z.sector_correlation != nullptr && z.depths != nullptr &&
         z.sector_correlation->cols() == kNumSectors &&
         z.sector_correlation->rows() == static_cast<Eigen::Index>(z.observed_sectors.size());
+    // A parallax term reads the tables only with the confidence term (and the recovery only
+    // the most confident measurement's, filled below).
+    if (!parallax || use_confidence_) FillTables(&p);
     if (parallax) {
       p.depths = z.depths;
       p.frame_rad = WrapRad(z.spot_frame_rad);
@@ -543,6 +688,9 @@ bool MonteCarloLocalizer::Prepare(std::span<const MclMeasurement> measurements) 
           lane_cos_.push_back(static_cast<float>(cos_az_[k]));
           lane_sin_.push_back(static_cast<float>(sin_az_[k]));
           lane_offset_.push_back(static_cast<float>(row_offset_[k]));
+          for (const float v : {lane_cos_.back(), lane_sin_.back(), lane_offset_.back()}) {
+            lane_rays_.insert(lane_rays_.end(), 4, v);
+          }
         }
         if (!lane_rows_.empty()) lane_rows_.resize(lane_rows_.size() - kLanePadding);
         lane_rows_.insert(lane_rows_.end(), rows_.begin() + p.row_begin * (kNumSectors + 1),
@@ -551,6 +699,7 @@ bool MonteCarloLocalizer::Prepare(std::span<const MclMeasurement> measurements) 
           lane_cos_.push_back(1.0f);
           lane_sin_.push_back(0.0f);
           lane_offset_.push_back(0.0f);
+          lane_rays_.resize(lane_rays_.size() + 12, 0.0f);
           lane_rows_.resize(lane_rows_.size() + kNumSectors + 1, 0.0f);
         }
         lane_rows_.resize(lane_rows_.size() + kLanePadding, 0.0f);  // room to index 128
@@ -567,6 +716,11 @@ bool MonteCarloLocalizer::Prepare(std::span<const MclMeasurement> measurements) 
     }
     prepared_.push_back(p);
   }
+  if (best_measurement_ >= 0 && prepared_[best_measurement_].table < 0) {
+    FillTables(&prepared_[best_measurement_]);
+  }
+  BuildPairs(lane_rows_, &lane_row_pairs_);
+  BuildPairs(lane_depths_, &lane_depth_pairs_);
   return !prepared_.empty();
 }
 
@@ -578,9 +732,15 @@ void MonteCarloLocalizer::ScorePoses(std::span<const MclMeasurement> measurement
   }
   use_confidence_ = options_.parallax_keep_confidence;
   if (!Prepare(measurements)) return;
-  for (size_t k = 0; k < poses.size(); ++k) {
-    log_likelihood[k] += TotalLogLikelihood(poses[k].x(), poses[k].y(), poses[k].z());
+  const size_t count = poses.size();
+  std::vector<double> xyt(4 * count);  // x, y, heading, log-likelihood
+  for (size_t k = 0; k < count; ++k) {
+    xyt[k] = poses[k].x();
+    xyt[count + k] = poses[k].y();
+    xyt[2 * count + k] = poses[k].z();
   }
+  LogLikelihoods(&xyt[0], &xyt[count], &xyt[2 * count], static_cast<int>(count), &xyt[3 * count]);
+  for (size_t k = 0; k < count; ++k) log_likelihood[k] += xyt[3 * count + k];
 }
 
 bool MonteCarloLocalizer::Update(std::span<const MclMeasurement> measurements) {
@@ -606,9 +766,11 @@ bool MonteCarloLocalizer::Update(std::span<const MclMeasurement> measurements) {
   }
 
   // 2. Likelihoods, the prior-weighted average and the posterior weights.
+  LogLikelihoods(x_.data(), y_.data(), theta_.data(), n, loglik_.data(), cos_theta_.data(),
+                 sin_theta_.data());
+  trig_theta_ = theta_;  // cos_theta_ and sin_theta_ are these headings'
   double max_ll = -std::numeric_limits<double>::infinity();
   for (int i = 0; i < n; ++i) {
-    loglik_[i] = TotalLogLikelihood(x_[i], y_[i], theta_[i]);
     if (w_[i] > 0.0) max_ll = std::max(max_ll, loglik_[i]);
   }
   double sum = 0.0;
@@ -669,12 +831,12 @@ double MonteCarloLocalizer::DrawRandomParticle(double* x, double* y, double* the
   return 1.0 / (kTwoPi * q);
 }
 
-// Relative to a resampled particle (weight 1 / n): its likelihood over the frame's prior-weighted
-// average, times the importance ratio of its heading.
-double MonteCarloLocalizer::RandomParticleWeight(double x, double y, double theta, double ratio,
-                                                 double log_avg) const {
-  const double rel = std::min(TotalLogLikelihood(x, y, theta) - log_avg, 700.0);
-  return ratio * std::exp(rel) / options_.num_particles;
+void MonteCarloLocalizer::RandomParticleWeights(int count, double log_avg) {
+  LogLikelihoods(rx_.data(), ry_.data(), rtheta_.data(), count, rll_.data());
+  for (int r = 0; r < count; ++r) {
+    const double rel = std::min(rll_[r] - log_avg, 700.0);
+    rll_[r] = rratio_[r] * std::exp(rel) / options_.num_particles;
+  }
 }
 
 void MonteCarloLocalizer::Resample(int num_random, double log_avg) {
@@ -711,9 +873,14 @@ void MonteCarloLocalizer::Resample(int num_random, double log_avg) {
   }
   for (int m = 0; m < draws; ++m) w_[m] = 1.0 / n;
   for (int m = draws; m < n; ++m) {
-    const double ratio = DrawRandomParticle(&nx_[m], &ny_[m], &ntheta_[m]);
-    w_[m] = RandomParticleWeight(nx_[m], ny_[m], ntheta_[m], ratio, log_avg);
+    const int r = m - draws;
+    rratio_[r] = DrawRandomParticle(&nx_[m], &ny_[m], &ntheta_[m]);
+    rx_[r] = nx_[m];
+    ry_[r] = ny_[m];
+    rtheta_[r] = ntheta_[m];
   }
+  RandomParticleWeights(n - draws, log_avg);
+  for (int m = draws; m < n; ++m) w_[m] = rll_[m - draws];
   x_.swap(nx_);
   y_.swap(ny_);
   theta_.swap(ntheta_);
@@ -729,9 +896,13 @@ void MonteCarloLocalizer::ReplaceLightest(int num_random, double log_avg) {
   // Posterior weights are normalised: a resampled particle would have 1 / n.
   for (int r = 0; r < num_random; ++r) {
     const int i = order_[r];
-    const double ratio = DrawRandomParticle(&x_[i], &y_[i], &theta_[i]);
-    w_[i] = RandomParticleWeight(x_[i], y_[i], theta_[i], ratio, log_avg);
+    rratio_[r] = DrawRandomParticle(&x_[i], &y_[i], &theta_[i]);
+    rx_[r] = x_[i];
+    ry_[r] = y_[i];
+    rtheta_[r] = theta_[i];
   }
+  RandomParticleWeights(num_random, log_avg);
+  for (int r = 0; r < num_random; ++r) w_[order_[r]] = rll_[r];
   Normalize();
 }
 
@@ -760,8 +931,18 @@ MclEstimate MonteCarloLocalizer::Estimate() const {
   for (int i = 0; i < n; ++i) {
     mx += w_[i] * x_[i];
     my += w_[i] * y_[i];
-    c += w_[i] * std::cos(theta_[i]);
-    s += w_[i] * std::sin(theta_[i]);
+    // The last Update's cos and sin while the heading is the one they were computed for.
+    const double t = theta_[i];
+    double ct, st;
+    if (trig_theta_[i] == t) {
+      ct = cos_theta_[i];
+      st = sin_theta_[i];
+    } else {
+      ct = std::cos(t);
+      st = std::sin(t);
+    }
+    c += w_[i] * ct;
+    s += w_[i] * st;
   }
   const double mt = std::atan2(s, c);
   Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();

@@ -228,7 +228,8 @@ class MonteCarloLocalizer {
   struct Prepared {
     double sx, sy;           // spot position
     double d_min, inv_step;  // distance grid
-    int table;               // offset of this measurement's tables in tables_
+    int table = -1;          // offset of this measurement's tables in tables_ (-1: none yet)
+    const AppearanceModel* appearance = nullptr;
     int mode_begin, mode_end;
     double confidence;
     // Parallax rows [row_begin, row_end) in rows_ / rel_az_, or empty.
@@ -244,6 +245,8 @@ class MonteCarloLocalizer {
   static constexpr int kTableSize = 64;
 
   bool Prepare(std::span<const MclMeasurement> measurements);
+  // The measurement's tables over distance (log p_conf, sigma_a^2) into tables_.
+  void FillTables(Prepared* p);
   // log p_conf and sigma_a^2 at the particle's distance from the measurement's spot.
   void Lookup(const Prepared& m, double x, double y, double* log_conf, double* var_a) const;
   // The modes' mixture density at map heading theta, widened by var_a.
@@ -255,10 +258,19 @@ class MonteCarloLocalizer {
                                double tv) const;
   double ParallaxLogLikelihood4(const Prepared& m, double x, double y, double ct, double st,
                                 double tv) const;
+  // bx4, by4, tv4: four particles' camera positions relative to the spot in the body frame and
+  // headings in sectors (as ParallaxLogLikelihood4 rounds them to float); their terms into out.
+  void ParallaxLogLikelihoodLanes(const Prepared& m, const float* bx4, const float* by4,
+                                  const float* tv4, double* out) const;
   double TotalLogLikelihood(double x, double y, double theta) const;
+  void LogLikelihoods(const double* x, const double* y, const double* theta, int count, double* out,
+                      double* cos_out = nullptr, double* sin_out = nullptr) const;
   // Draws a recovery particle; returns the uniform heading density over the proposal's.
   double DrawRandomParticle(double* x, double* y, double* theta);
-  double RandomParticleWeight(double x, double y, double theta, double ratio, double log_avg) const;
+  // The weights of the `count` recovery particles in rx_, ry_, rtheta_ with importance ratios
+  // rratio_, relative to a resampled particle (weight 1 / n), into rll_: each one's likelihood
+  // over the frame's prior-weighted average, times the ratio.
+  void RandomParticleWeights(int count, double log_avg);
   void Resample(int num_random, double log_avg);
   void ReplaceLightest(int num_random, double log_avg);
   void Normalize();
@@ -271,6 +283,9 @@ class MonteCarloLocalizer {
   // Scratch, reused across updates.
   std::vector<double> loglik_;
   std::vector<double> nx_, ny_, ntheta_;
+  std::vector<double> rx_, ry_, rtheta_, rratio_, rll_;  // recovery particles
+  // cos and sin of trig_theta_[i], the heading particle i had at the last Update (NaN: none).
+  std::vector<double> cos_theta_, sin_theta_, trig_theta_;
   std::vector<int> order_;
   std::vector<Prepared> prepared_;
   std::vector<Mode> modes_;
@@ -285,6 +300,9 @@ class MonteCarloLocalizer {
   std::vector<double> depth_tables_;  // per parallax measurement: kNumSectors + 1 depths
   // The unscaled measurements' rows in float, padded to whole groups of four (Prepared::lane_*).
   std::vector<float> lane_cos_, lane_sin_, lane_offset_, lane_rows_, lane_depths_;
+  // The same rows' cos, sin and offset, each four times (a lane per particle), and the rows and
+  // depths as pairs of a value and the next one's difference from it.
+  std::vector<float> lane_rays_, lane_row_pairs_, lane_depth_pairs_;
   int best_measurement_ = -1;
   double w_slow_ = 0.0, w_fast_ = 0.0;
   int num_averaged_ = 0;
