@@ -120,7 +120,7 @@ void BearingModes(std::span<const double> curve, std::optional<double> snr,
   // with their log evidence temporarily in `weight` and sigma_L (degrees) in `sigma_rad`.
   double best_log_evidence = -std::numeric_limits<double>::infinity();
   for (int d = 0; d < n; ++d) {
-    const double a = curve[(d + n - 1) % n], m = curve[d], c = curve[(d + 1) % n];
+    const double a = curve[d == 0 ? n - 1 : d - 1], m = curve[d], c = curve[d == n - 1 ? 0 : d + 1];
     if (!(m >= a && m > c)) continue;
     const PeakFitResult p = FitPeak(a, m, c, options.fit);
     const double sigma_l = LaplaceSigmaDeg(p.curvature, options);

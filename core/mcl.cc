@@ -364,7 +364,9 @@ inline void Split4(F4 v, I4* i, F4* f) {
 inline F4 Interpolate4(const float* pairs, I4 j, F4 f) {
   const char* base = reinterpret_cast<const char*>(pairs);
   double p[4];
-  for (int l = 0; l < 4; ++l) std::memcpy(&p[l], base + 8 * static_cast<uint64_t>(j[l]), 8);
+  for (int l = 0; l < 4; ++l) {
+    std::memcpy(&p[l], base + 8 * static_cast<size_t>(static_cast<uint32_t>(j[l])), 8);
+  }
   const F4 lo = reinterpret_cast<F4>(D2{p[0], p[1]});
   const F4 hi = reinterpret_cast<F4>(D2{p[2], p[3]});
   const F4 value = __builtin_shufflevector(lo, hi, 0, 2, 4, 6);
@@ -439,11 +441,9 @@ inline void MonteCarloLocalizer::ParallaxLogLikelihoodLanes(const Prepared& m, c
   const F4 bx = Load4(bx4), by = Load4(by4), tvv = Load4(tv4);
   const float* depth_pairs = &lane_depth_pairs_[2 * static_cast<size_t>(m.lane_depth)];
   constexpr int kRow = kNumSectors + 1;
-  const int rows = m.row_end - m.row_begin;
-  F4 sum[4] = {Splat(0.0f), Splat(0.0f), Splat(0.0f), Splat(0.0f)};
-  for (int r = 0; r < rows; ++r) {
-    const int k = m.lane_begin + r;
-    const float* ray = &lane_rays_[12 * static_cast<size_t>(k)];  // cos, sin, offset, splat
+  const float* ray = &lane_rays_[12 * static_cast<size_t>(m.lane_begin)];  // cos, sin, offset
+  const float* row = &lane_row_pairs_[2 * static_cast<size_t>(m.lane_begin) * kRow];
+  auto term = [&]() {
     const F4 ca = Load4(ray), sa = Load4(ray + 4);
     const F4 b = ca * bx + sa * by;
     const F4 c = ca * by - sa * bx;
@@ -451,11 +451,24 @@ inline void MonteCarloLocalizer::ParallaxLogLikelihoodLanes(const Prepared& m, c
     I4 i;
     F4 f;
     Split4(v, &i, &f);
-    sum[r & 3] += Interpolate4(&lane_row_pairs_[2 * static_cast<size_t>(k) * kRow], i, f);
+    const F4 value = Interpolate4(row, i, f);
+    ray += 12;
+    row += 2 * kRow;
+    return value;
+  };
+  const int rows = m.row_end - m.row_begin;
+  F4 s0 = Splat(0.0f), s1 = s0, s2 = s0, s3 = s0;
+  int r = 0;
+  for (; r + 4 <= rows; r += 4) {
+    s0 += term();
+    s1 += term();
+    s2 += term();
+    s3 += term();
   }
-  for (int l = 0; l < 4; ++l) {
-    out[l] = static_cast<double>(sum[0][l]) + sum[1][l] + sum[2][l] + sum[3][l];
-  }
+  if (r < rows) s0 += term();
+  if (r + 1 < rows) s1 += term();
+  if (r + 2 < rows) s2 += term();
+  for (int l = 0; l < 4; ++l) out[l] = static_cast<double>(s0[l]) + s1[l] + s2[l] + s3[l];
 }
 
 inline double MonteCarloLocalizer::LogLikelihood(const Prepared& m, double x, double y,
@@ -635,8 +648,15 @@ bool MonteCarloLocalizer::Prepare(std::span<const MclMeasurement> measurements) 
           log_corr[b] = kNumPairs * std::log(std::max(corr(i, b), 1e-30f));
         }
       };
+      int num_seen = 0;
+      for (int b = 0; b < kNumSectors; ++b) num_seen += z.depths->seen[b] ? 1 : 0;
+      const bool all_seen = num_seen == kNumSectors;
       auto fill_row = [&](float best, float* dst) {
         for (int b = 0; b < kNumSectors; ++b) dst[b] = std::max(log_corr[b] - best, clip) * scale;
+        if (all_seen) {  // nothing to fill in
+          dst[kNumSectors] = dst[0];
+          return;
+        }
         double mean = 0.0;
         int seen = 0;
         for (int b = 0; b < kNumSectors; ++b) {
@@ -653,8 +673,12 @@ bool MonteCarloLocalizer::Prepare(std::span<const MclMeasurement> measurements) 
         // Relative to the row's best seen sector at the frame's own scale.
         log_row(*z.sector_correlation, i);
         float best = -std::numeric_limits<float>::infinity();
-        for (int b = 0; b < kNumSectors; ++b) {
-          if (z.depths->seen[b]) best = std::max(best, log_corr[b]);
+        if (all_seen) {
+          for (int b = 0; b < kNumSectors; ++b) best = std::max(best, log_corr[b]);
+        } else {
+          for (int b = 0; b < kNumSectors; ++b) {
+            if (z.depths->seen[b]) best = std::max(best, log_corr[b]);
+          }
         }
         if (!std::isfinite(best)) best = 0.0f;
         const size_t base = rows_.size();

@@ -658,6 +658,87 @@ TEST(MclTest, ScorePosesScoresWhatUpdateWouldWithoutTouchingTheParticles) {
   EXPECT_THROW(scorer.ScorePoses(one.parallax(), headings, wrong_size), std::invalid_argument);
 }
 
+// Many poses are scored four at a time (a particle a lane), one pose alone one sector at a
+// time: the two give the same log-likelihood to the bit, for any number of poses (the last
+// group part empty), with the rays from the body or the camera, with and without the
+// confidence term, and with plain, view-scaled and parallax measurements mixed in one frame.
+TEST(MclTest, PosesScoredTogetherScoreAsEachAlone) {
+  ParallaxWorld world;
+  const Eigen::Vector3d truth(0.2, -0.1, 100.0 * kDeg);
+  const ParallaxWorld::Frame frame(world, truth, 0.7);
+  ASSERT_GE(frame.parallax().size(), 3u);
+  std::vector<Eigen::MatrixXf> scaled;
+  for (size_t q = 0; q < kParallaxScales.size(); ++q) {
+    scaled.push_back(frame.parallax()[1].sector_correlation->array().pow(0.6f + 0.2f * q).matrix());
+  }
+  std::vector<Eigen::Vector3d> poses;
+  for (const Eigen::Vector4d& p : RandomPoses(77, 37)) poses.push_back(p.head<3>());
+  poses.push_back({0.7, -0.4, 0.3});  // on a spot
+  poses.push_back({0.1, 0.2, 7.0});   // a heading beyond +-pi
+  int compared = 0;
+  for (const int variant : {0, 1, 2, 3}) {
+    std::vector<MclMeasurement> z = frame.parallax();
+    MclOptions o;
+    if (variant == 1) {
+      for (MclMeasurement& m : z) m.camera_in_body = Eigen::Vector2d(0.135, -0.04);
+    }
+    if (variant == 2) o.parallax_keep_confidence = true;
+    if (variant == 3) {
+      z[1].scaled_correlation = scaled;  // view-scaled
+      z.push_back(frame.plain()[0]);     // the heading measurement
+    }
+    for (const size_t count :
+         {size_t{1}, size_t{2}, size_t{3}, size_t{4}, size_t{5}, poses.size()}) {
+      MonteCarloLocalizer mcl(o);
+      mcl.Initialize(ParallaxRoom());
+      const std::span<const Eigen::Vector3d> some(poses.data(), count);
+      std::vector<double> together(count, 0.0);
+      mcl.ScorePoses(z, some, together);
+      for (size_t k = 0; k < count; ++k) {
+        EXPECT_EQ(together[k], mcl.MeasurementLogLikelihood(poses[k]))
+            << "variant " << variant << " count " << count << " pose " << k;
+        ++compared;
+      }
+    }
+  }
+  std::cout << compared << " poses compared\n";
+}
+
+// Estimate's heading mean uses the cos and sin computed while weighing the particles as long as
+// their headings are those: the same mean as from the particles' own headings, to the bit,
+// after updates that resample and after a prediction that moves every particle.
+TEST(MclTest, EstimateMatchesTheParticlesToTheBit) {
+  ParallaxWorld world;
+  Eigen::Vector3d truth(0.2, -0.1, 100.0 * kDeg);
+  MonteCarloLocalizer mcl;
+  mcl.Initialize(ParallaxRoom());
+  auto check = [&](const char* when) {
+    const std::vector<MclParticle> particles = mcl.Particles();
+    double mx = 0.0, my = 0.0, c = 0.0, s = 0.0;
+    for (const MclParticle& p : particles) {
+      mx += p.weight * p.pose.x();
+      my += p.weight * p.pose.y();
+      c += p.weight * std::cos(p.pose.z());
+      s += p.weight * std::sin(p.pose.z());
+    }
+    const MclEstimate e = mcl.Estimate();
+    EXPECT_EQ(e.pose.x(), mx) << when;
+    EXPECT_EQ(e.pose.y(), my) << when;
+    EXPECT_EQ(e.pose.z(), WrapRad(std::atan2(s, c))) << when;
+  };
+  bool resampled = false;
+  for (int i = 0; i < 6; ++i) {
+    const ParallaxWorld::Frame frame(world, truth, 0.3 * i);
+    ASSERT_TRUE(mcl.Update(frame.parallax()));
+    resampled = resampled || mcl.last_resampled();
+    check("after an update");
+    mcl.Predict(Eigen::Vector3d(0.02, 0.0, 0.05));
+    truth += Eigen::Vector3d(0.02 * std::cos(truth.z()), 0.02 * std::sin(truth.z()), 0.05);
+    check("after a prediction");
+  }
+  EXPECT_TRUE(resampled);
+}
+
 TEST(MclTest, CameraInBodyStartsTheRaysAtTheCamera) {
   // A view from the camera at `camera`: the body is behind it, by the lever arm turned with the
   // heading. With camera_in_body set, a body pose scores what the camera's pose scores without.
