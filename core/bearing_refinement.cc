@@ -111,6 +111,16 @@ RefinedBearing RefineBearing(const AlignmentResult& alignment,
   return RefineBearing(alignment.offset_log_likelihood, alignment.snr, options);
 }
 
+bool HasBearingModes(std::span<const double> curve) {
+  if (!CurveIsUsable(curve)) return false;
+  const int n = kNumSectors;
+  for (int d = 0; d < n; ++d) {
+    const double a = curve[d == 0 ? n - 1 : d - 1], m = curve[d], c = curve[d == n - 1 ? 0 : d + 1];
+    if (m >= a && m > c) return true;  // BearingModes' local maximum
+  }
+  return false;
+}
+
 void BearingModes(std::span<const double> curve, std::optional<double> snr,
                   const BearingRefinementOptions& options, std::vector<BearingMode>* out) {
   out->clear();

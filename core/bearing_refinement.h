@@ -90,6 +90,10 @@ RefinedBearing RefineBearing(const AlignmentResult& alignment,
 void BearingModes(std::span<const double> offset_log_likelihood, std::optional<double> snr,
                   const BearingRefinementOptions& options, std::vector<BearingMode>* out);
 
+// Whether BearingModes finds a mode in the curve (a valid curve with a local maximum), without
+// computing them.
+bool HasBearingModes(std::span<const double> offset_log_likelihood);
+
 // Wraps radians into (-pi, pi].
 double WrapRad(double rad);
 

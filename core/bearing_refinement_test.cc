@@ -4,6 +4,7 @@
 
 #include <cmath>
 #include <iostream>
+#include <limits>
 #include <numbers>
 #include <string>
 #include <vector>
@@ -139,6 +140,38 @@ TEST(BearingRefinementTest, ModesOfASymmetricRoomHaveEqualWeights) {
   EXPECT_NEAR(b, WrapDeg(50.3 * kSectorWidthDeg), 1e-6);  // -133.65
   EXPECT_NEAR(WrapRad(3 * std::numbers::pi), std::numbers::pi, 1e-12);
   EXPECT_NEAR(WrapRad(-std::numbers::pi), std::numbers::pi, 1e-12);
+}
+
+// HasBearingModes says whether BearingModes finds a mode, on curves with one or many peaks,
+// plateaus (at either end of the array too), flat, constant-but-one, non-finite and short ones.
+TEST(BearingRefinementTest, HasBearingModesSaysWhetherBearingModesFindsOne) {
+  std::vector<std::vector<double>> curves;
+  curves.push_back(SampledCurve(12.3, [](double d) { return -d * d; }));
+  curves.push_back(std::vector<double>(kNumSectors, -1.0));  // flat
+  std::vector<double> c(kNumSectors, -1.0);
+  c[0] = 0.0;  // a peak at the first sample
+  curves.push_back(c);
+  c.assign(kNumSectors, -1.0);
+  c[kNumSectors - 1] = 0.0;  // at the last
+  curves.push_back(c);
+  c.assign(kNumSectors, 0.0);
+  c[5] = -1.0;  // one dip: the plateau's end is a maximum
+  curves.push_back(c);
+  for (int k = 0; k < kNumSectors; ++k) c[k] = std::sin(0.7 * k) + 0.01 * k;  // many peaks
+  curves.push_back(c);
+  for (int k = 0; k < kNumSectors; ++k) c[k] = k;  // rising: the wrap makes the last a peak
+  curves.push_back(c);
+  c[3] = std::numeric_limits<double>::quiet_NaN();
+  curves.push_back(c);
+  curves.push_back(std::vector<double>(10, 0.0));  // wrong length
+  int with_modes = 0;
+  std::vector<BearingMode> modes;
+  for (size_t i = 0; i < curves.size(); ++i) {
+    BearingModes(curves[i], std::nullopt, BearingRefinementOptions{}, &modes);
+    EXPECT_EQ(HasBearingModes(curves[i]), !modes.empty()) << "curve " << i;
+    with_modes += modes.empty() ? 0 : 1;
+  }
+  EXPECT_EQ(with_modes, 6);
 }
 
 TEST(BearingRefinementTest, OptionsNameTheBadField) {

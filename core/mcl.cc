@@ -592,10 +592,20 @@ bool MonteCarloLocalizer::Prepare(std::span<const MclMeasurement> measurements) 
   lane_depths_.clear();
   lane_rays_.clear();
   best_measurement_ = -1;
-  for (const MclMeasurement& z : measurements) {
+  // A measurement's bearing modes in the map frame into modes_.
+  auto add_modes = [this](const MclMeasurement& z, Prepared* p) {
     BearingModes(z.offset_log_likelihood, z.snr, options_.bearing, &bearing_modes_);
-    if (bearing_modes_.empty() || !std::isfinite(z.confidence) || !z.spot_position.allFinite() ||
-        !std::isfinite(z.odom_heading_rad)) {
+    p->mode_begin = static_cast<int>(modes_.size());
+    for (const BearingMode& b : bearing_modes_) {
+      modes_.push_back({z.spot_frame_rad + z.odom_heading_rad + b.rotation_rad,
+                        b.sigma_rad * b.sigma_rad, b.weight});
+    }
+    p->mode_end = static_cast<int>(modes_.size());
+  };
+  for (size_t source = 0; source < measurements.size(); ++source) {
+    const MclMeasurement& z = measurements[source];
+    if (!HasBearingModes(z.offset_log_likelihood) || !std::isfinite(z.confidence) ||
+        !z.spot_position.allFinite() || !std::isfinite(z.odom_heading_rad)) {
       continue;
     }
     const AppearanceModel& model = z.appearance ? *z.appearance : default_appearance_;
@@ -606,19 +616,15 @@ bool MonteCarloLocalizer::Prepare(std::span<const MclMeasurement> measurements) 
     const double step = (model.eval_max_distance_m() - p.d_min) / (kTableSize - 1);
     p.inv_step = 1.0 / step;
     p.appearance = &model;
-    p.mode_begin = static_cast<int>(modes_.size());
     p.confidence = z.confidence;
-    for (const BearingMode& b : bearing_modes_) {
-      modes_.push_back({z.spot_frame_rad + z.odom_heading_rad + b.rotation_rad,
-                        b.sigma_rad * b.sigma_rad, b.weight});
-    }
-    p.mode_end = static_cast<int>(modes_.size());
+    p.source = static_cast<int>(source);
     const bool parallax =
         z.sector_correlation != nullptr && z.depths != nullptr &&
         z.sector_correlation->cols() == kNumSectors &&
         z.sector_correlation->rows() == static_cast<Eigen::Index>(z.observed_sectors.size());
-    // A parallax term reads the tables only with the confidence term (and the recovery only
-    // the most confident measurement's, filled below).
+    // A parallax term reads neither the modes nor (without the confidence term) the tables;
+    // the recovery reads the most confident measurement's, added below.
+    if (!parallax) add_modes(z, &p);
     if (!parallax || use_confidence_) FillTables(&p);
     if (parallax) {
       p.depths = z.depths;
@@ -652,7 +658,13 @@ bool MonteCarloLocalizer::Prepare(std::span<const MclMeasurement> measurements) 
       for (int b = 0; b < kNumSectors; ++b) num_seen += z.depths->seen[b] ? 1 : 0;
       const bool all_seen = num_seen == kNumSectors;
       auto fill_row = [&](float best, float* dst) {
-        for (int b = 0; b < kNumSectors; ++b) dst[b] = std::max(log_corr[b] - best, clip) * scale;
+        // std::max(log_corr - best, clip) * scale, four at a time (maxps(clip, v) is clip > v ?
+        // clip : v, as std::max for NaNs too).
+        static_assert(kNumSectors % 4 == 0);
+        for (int b = 0; b < kNumSectors; b += 4) {
+          const F4 v = Max4(Splat(clip), Load4(&log_corr[b]) - best) * scale;
+          std::memcpy(&dst[b], &v, sizeof(F4));
+        }
         if (all_seen) {  // nothing to fill in
           dst[kNumSectors] = dst[0];
           return;
@@ -674,7 +686,12 @@ bool MonteCarloLocalizer::Prepare(std::span<const MclMeasurement> measurements) 
         log_row(*z.sector_correlation, i);
         float best = -std::numeric_limits<float>::infinity();
         if (all_seen) {
-          for (int b = 0; b < kNumSectors; ++b) best = std::max(best, log_corr[b]);
+          // Four running maxima (maxps(v, m) is v > m ? v : m, std::max(m, v) for NaNs too: a
+          // NaN never becomes the maximum), then the largest of them: the same value, as the
+          // row holds no negative zero (kNumPairs log c is +0 at c = 1).
+          F4 m = Splat(best);
+          for (int b = 0; b < kNumSectors; b += 4) m = Max4(Load4(&log_corr[b]), m);
+          for (int l = 0; l < 4; ++l) best = std::max(best, m[l]);
         } else {
           for (int b = 0; b < kNumSectors; ++b) {
             if (z.depths->seen[b]) best = std::max(best, log_corr[b]);
@@ -740,8 +757,10 @@ bool MonteCarloLocalizer::Prepare(std::span<const MclMeasurement> measurements) 
     }
     prepared_.push_back(p);
   }
-  if (best_measurement_ >= 0 && prepared_[best_measurement_].table < 0) {
-    FillTables(&prepared_[best_measurement_]);
+  if (best_measurement_ >= 0) {
+    Prepared& best = prepared_[best_measurement_];
+    if (best.mode_begin < 0) add_modes(measurements[best.source], &best);
+    if (best.table < 0) FillTables(&best);
   }
   BuildPairs(lane_rows_, &lane_row_pairs_);
   BuildPairs(lane_depths_, &lane_depth_pairs_);

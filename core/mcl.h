@@ -230,7 +230,8 @@ class MonteCarloLocalizer {
     double d_min, inv_step;  // distance grid
     int table = -1;          // offset of this measurement's tables in tables_ (-1: none yet)
     const AppearanceModel* appearance = nullptr;
-    int mode_begin, mode_end;
+    int mode_begin = -1, mode_end = -1;  // in modes_ (-1: not computed)
+    int source = 0;                      // index of the measurement
     double confidence;
     // Parallax rows [row_begin, row_end) in rows_ / rel_az_, or empty.
     int row_begin = 0, row_end = 0;
