@@ -160,7 +160,8 @@ double HeadingFilter::ModesLikelihood(std::span<const BearingMode> modes, double
       prev_upper = upper;
       have_prev = true;
     };
-    if (!(std::isfinite(mean) && reach + 3.0 * bin_width_ < 0.5 * kTwoPi)) {
+    // (Within a million radians the bins' positions are known to far better than a bin.)
+    if (!(std::abs(mean) < 1e6 && reach + 3.0 * bin_width_ < 0.5 * kTwoPi)) {
       for (int b = 0; b < n; ++b) visit(b);
       continue;
     }

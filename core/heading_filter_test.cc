@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <numbers>
 #include <vector>
@@ -217,6 +218,66 @@ TEST(HeadingFilterTest, AHigherTemperatureGivesAWiderPosterior) {
     const double s = f.Estimate().mode_sigma_rad;
     EXPECT_GT(s, last) << t;
     last = s;
+  }
+}
+
+// The modes' likelihood summed over every bin, as the filter defines it (the reference that
+// its scan of only the bins within reach must reproduce).
+std::vector<double> EveryBinLikelihood(const std::vector<BearingMode>& modes, double odom, int n) {
+  const double width = 2.0 * std::numbers::pi / n, half = 0.5 * width;
+  auto phi = [](double z) { return 0.5 * std::erfc(-z * std::numbers::sqrt2 / 2.0); };
+  std::vector<double> l(n, 0.0);
+  for (const BearingMode& m : modes) {
+    const double mean = odom + m.rotation_rad, s = std::max(m.sigma_rad, 1e-6);
+    double prev_delta = 0.0, prev_upper = 0.0;
+    bool have_prev = false;
+    for (int b = 0; b < n; ++b) {
+      const double delta = WrapRad(b * width - mean);
+      if (std::abs(delta) > 8.0 * s + half) {
+        have_prev = false;
+        continue;
+      }
+      const double upper = phi((delta + half) / s);
+      const double lower = have_prev && std::abs(delta - prev_delta - width) < 1e-9
+                               ? prev_upper
+                               : phi((delta - half) / s);
+      l[b] += m.weight * (upper - lower);
+      prev_delta = delta;
+      prev_upper = upper;
+      have_prev = true;
+    }
+  }
+  return l;
+}
+
+// An update with narrow and wide modes anywhere on the circle (at the bins' wrap, beyond +-pi,
+// many turns of odometry away) gives the belief the sum over every bin gives, to the bit.
+TEST(HeadingFilterTest, ModesUpdateMatchesTheSumOverEveryBin) {
+  internal::SeededRandom rng(3);
+  const HeadingFilterOptions o;
+  for (int trial = 0; trial < 200; ++trial) {
+    std::vector<BearingMode> modes(1 + trial % 3);
+    for (BearingMode& m : modes) {
+      m.rotation_rad = trial < 8 ? 0.25 * trial * std::numbers::pi : rng.Uniform(-4.0, 4.0);
+      m.sigma_rad = (trial % 5 == 4 ? 0.5 : 0.01) * rng.Uniform(0.1, 2.0);
+      m.weight = rng.Uniform(0.1, 1.0);
+    }
+    const double odom = trial % 7 == 0 ? rng.Uniform(-300.0, 300.0) : rng.Uniform(-3.2, 3.2);
+    HeadingFilter filter(o);
+    ASSERT_TRUE(filter.UpdateWithModes(modes, odom));
+    const std::vector<double> l = EveryBinLikelihood(modes, odom, o.num_bins);
+    double total = 0.0;
+    for (double v : l) total += v;
+    std::vector<double> expected(o.num_bins);
+    double sum = 0.0;
+    for (int b = 0; b < o.num_bins; ++b) {
+      expected[b] = (1.0 / o.num_bins) *
+                    ((1.0 - o.outlier_weight) / total * l[b] + o.outlier_weight / o.num_bins);
+      sum += expected[b];
+    }
+    for (int b = 0; b < o.num_bins; ++b) {
+      ASSERT_EQ(filter.belief()[b], expected[b] * (1.0 / sum)) << "trial " << trial << " bin " << b;
+    }
   }
 }
 
