@@ -76,7 +76,8 @@ std::string BearingRefinementOptions::Validate() const {
 }
 
 double WrapRad(double rad) {
-  double r = std::fmod(rad, 2.0 * std::numbers::pi);
+  // fmod returns its argument unchanged within one turn: no call needed there.
+  double r = std::abs(rad) < 2.0 * std::numbers::pi ? rad : std::fmod(rad, 2.0 * std::numbers::pi);
   if (r <= -std::numbers::pi) r += 2.0 * std::numbers::pi;
   if (r > std::numbers::pi) r -= 2.0 * std::numbers::pi;
   return r;
@@ -110,6 +111,16 @@ RefinedBearing RefineBearing(const AlignmentResult& alignment,
   return RefineBearing(alignment.offset_log_likelihood, alignment.snr, options);
 }
 
+bool HasBearingModes(std::span<const double> curve) {
+  if (!CurveIsUsable(curve)) return false;
+  const int n = kNumSectors;
+  for (int d = 0; d < n; ++d) {
+    const double a = curve[d == 0 ? n - 1 : d - 1], m = curve[d], c = curve[d == n - 1 ? 0 : d + 1];
+    if (m >= a && m > c) return true;  // BearingModes' local maximum
+  }
+  return false;
+}
+
 void BearingModes(std::span<const double> curve, std::optional<double> snr,
                   const BearingRefinementOptions& options, std::vector<BearingMode>* out) {
   out->clear();
@@ -119,7 +130,7 @@ void BearingModes(std::span<const double> curve, std::optional<double> snr,
   // with their log evidence temporarily in `weight` and sigma_L (degrees) in `sigma_rad`.
   double best_log_evidence = -std::numeric_limits<double>::infinity();
   for (int d = 0; d < n; ++d) {
-    const double a = curve[(d + n - 1) % n], m = curve[d], c = curve[(d + 1) % n];
+    const double a = curve[d == 0 ? n - 1 : d - 1], m = curve[d], c = curve[d == n - 1 ? 0 : d + 1];
     if (!(m >= a && m > c)) continue;
     const PeakFitResult p = FitPeak(a, m, c, options.fit);
     const double sigma_l = LaplaceSigmaDeg(p.curvature, options);
