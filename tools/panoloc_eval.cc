@@ -74,6 +74,12 @@ options:
                       the paper), frame (each frame's own statistics), running (averaged
                       over the last 30 frames)
   --manifest CSV      panoset: a panorama set "image,x_m,y_m,yaw_deg" (testdata/panoramas/)
+  --queries CSV       panoset with --manifest: perspective photos as queries as well,
+                      "image,fx,fy,cx,cy,yaw_deg,pitch_deg,x_m,y_m" (each photo's pinhole
+                      camera in its pixels, the world heading of its optical axis, its pitch
+                      up positive, its position); each goes through the robot's pipeline
+                      with its own camera, resampled to the robot camera's pixels per degree
+                      (docs/real-photos.md)
   --learn-at LIST     panoset: the capture points to learn at, comma-separated indices of the
                       manifest's rows from 0 (default 0); each is learned and queried apart,
                       and with several the daemon's engine learns them all as spots and
@@ -151,6 +157,9 @@ void PrintSummary(const json& r) {
       std::printf("%s  (%-42s %6s %9s %9s %6s %8s %7s %5s %5s)\n", m.c_str(), "group", "n",
                   "median", "max", "<=3deg", "sigma", "3sig%", "ambig", "wrong");
       row("all", s);
+      if (s.contains("by_query")) {
+        for (auto& [k, v] : s["by_query"].items()) row("queries: " + k, v);
+      }
       for (const char* part : {"by_distance", "by_light", "by_capture"}) {
         if (!s.contains(part)) continue;
         for (auto& [k, v] : s[part].items()) row(k, v);
@@ -336,6 +345,8 @@ int main(int argc, char** argv) {
           [rate](panoloc::daemon::EngineOptions* e) { e->localization.mcl.mcl.alpha_fast = rate; });
     } else if (a == "--manifest") {
       config.manifest = value();
+    } else if (a == "--queries") {
+      config.queries = value();
     } else if (a == "--illumination") {
       const std::string v = value();
       const auto mode = panoloc::core::ParseIlluminationMode(v);
@@ -420,6 +431,7 @@ int main(int argc, char** argv) {
       Die("--learn-at, --yaw-step, --light and --vertical-fov are panoset options");
     }
     if (!config.manifest.empty()) Die("--manifest is a panoset option");
+    if (!config.queries.empty()) Die("--queries is a panoset option");
   }
   auto progress = [](const std::string& line) { std::fprintf(stderr, "  %s\n", line.c_str()); };
   json result;

@@ -3,18 +3,24 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <numbers>
+#include <sstream>
 #include <string>
 
 #include "sim/image_io.h"
+#include "sim/kinematics.h"
+#include "sim/renderer.h"
 #include "tools/eval/panorama_manifest.h"
 
 namespace panoloc::eval {
 namespace {
 
 using ::testing::HasSubstr;
+using ::testing::Not;
 
 class PanosetManifestTest : public ::testing::Test {
  protected:
@@ -278,6 +284,197 @@ TEST_F(PanosetManifestTest, SeveralLearnPointsScoreTheEnginesPositionEstimate) {
     } else {
       EXPECT_NEAR(s["nearest_spot_m"].get<double>(), 0.5, 1e-9);
     }
+  }
+}
+
+// Perspective photos made from the shipped panorama: what a pinhole camera at the capture point
+// sees with its optical axis at world heading `yaw_deg`, pitched up by `pitch_deg`.
+sim::RgbImage RenderPhoto(const std::shared_ptr<const sim::World>& pano, int width, int height,
+                          double hfov_deg, double yaw_deg, double pitch_deg) {
+  core::CameraIntrinsics intr;
+  intr.width = width;
+  intr.height = height;
+  intr.horizontal_fov_deg = hfov_deg;
+  sim::Renderer renderer(pano, intr);
+  Eigen::Matrix3d axes;
+  axes << 0, 0, 1, -1, 0, 0, 0, -1, 0;  // camera z forward, x right, y down
+  constexpr double kDeg = std::numbers::pi / 180.0;
+  sim::CameraPose pose;
+  pose.world_from_camera = sim::RotZ(yaw_deg * kDeg) * sim::RotY(-pitch_deg * kDeg) * axes;
+  sim::RgbImage out;
+  renderer.RenderRgb(pose, sim::RenderSettings{}, &out);
+  return out;
+}
+
+double FocalOf(int width, double hfov_deg) {
+  return 0.5 * width / std::tan(0.5 * hfov_deg * std::numbers::pi / 180.0);
+}
+
+double MeanAbsDifference(const sim::RgbImage& a, const sim::RgbImage& b) {
+  double sum = 0;
+  for (size_t i = 0; i < a.data.size(); ++i) sum += std::abs(int{a.data[i]} - int{b.data[i]});
+  return sum / a.data.size();
+}
+
+// A photo with twice the target's pixels per degree, a principal point off the centre and
+// non-square pixels comes out as the camera of the target resolution would have seen it.
+TEST_F(PanosetManifestTest, ResamplesAPinholePhotoToTheRobotCamerasPixels) {
+  const auto pano =
+      LoadPanoramaManifest(Write("m.csv", "image,x_m,y_m,yaw_deg\nlab.jpg,0,0,0\n"), 0);
+  const double f = FocalOf(416, 56.9);
+  // 1000 x 600 at twice f, cropped to its columns 100.. (cx = 400) and every row doubled
+  // (fy = 2 fx, cy = 2 x 300).
+  const sim::RgbImage big =
+      RenderPhoto(pano, 1000, 600, 2 * std::atan(500 / (2 * f)) * 180 / std::numbers::pi, 40, 5);
+  sim::RgbImage photo(900, 1200);
+  for (int y = 0; y < 1200; ++y) {
+    for (int x = 0; x < 900; ++x) std::copy_n(big.Pixel(x + 100, y / 2), 3, photo.Pixel(x, y));
+  }
+  core::CameraIntrinsics intr;
+  const sim::RgbImage out =
+      ResamplePinhole(photo, 2 * f, 4 * f, 400, 600, f, kMaxQueryHalfFovDeg, &intr);
+  // The narrower side of the principal point (400 source pixels = 200 target pixels) sets the
+  // width; the height keeps the photo's 300 target pixels either side.
+  EXPECT_NEAR(intr.width, 400, 2);
+  EXPECT_NEAR(intr.height, 300, 2);
+  EXPECT_NEAR(intr.FocalPx(), f, 1e-9);
+  const sim::RgbImage direct =
+      RenderPhoto(pano, intr.width, intr.height, intr.horizontal_fov_deg, 40, 5);
+  EXPECT_LT(MeanAbsDifference(out, direct), 1.0);
+  // The same view one degree further round differs by far more.
+  const sim::RgbImage off =
+      RenderPhoto(pano, intr.width, intr.height, intr.horizontal_fov_deg, 41, 5);
+  EXPECT_GT(MeanAbsDifference(out, off), 4.0);
+}
+
+class PanosetQueryTest : public PanosetManifestTest {
+ protected:
+  // Writes the photo as PNG and returns its query manifest row.
+  std::string Photo(const std::string& name, int width, int height, double hfov_deg, double yaw_deg,
+                    double pitch_deg) {
+    if (!pano_) {
+      pano_ = LoadPanoramaManifest(Write("lab.csv", "image,x_m,y_m,yaw_deg\nlab.jpg,0,0,0\n"), 0);
+    }
+    const sim::RgbImage img = RenderPhoto(pano_, width, height, hfov_deg, yaw_deg, pitch_deg);
+    std::string err;
+    EXPECT_TRUE(sim::SavePng((dir_ / name).string(), img, &err)) << err;
+    const double f = FocalOf(width, hfov_deg);
+    std::ostringstream row;
+    row << name << "," << f << "," << f << "," << 0.5 * width << "," << 0.5 * height << ","
+        << yaw_deg << "," << pitch_deg << ",0,0\n";
+    return row.str();
+  }
+  std::string QueryError(const std::string& manifest) {
+    try {
+      LoadQueryManifest(manifest, FocalOf(416, 56.9));
+    } catch (const sim::WorldError& e) {
+      return e.what();
+    }
+    return "";
+  }
+  std::shared_ptr<const sim::World> pano_;
+};
+
+constexpr const char* kQueryHeader = "image,fx,fy,cx,cy,yaw_deg,pitch_deg,x_m,y_m\n";
+
+// Perspective photos of the lab, learned at its panorama: each photo's bearing, with its own
+// camera (a phone's 66 degrees, a wide 1600-pixel one that is box-averaged first, one pitched
+// up and one down), is within 3 degrees for best and within a sector for the paper's method.
+TEST_F(PanosetQueryTest, PerspectivePhotosGiveTheirBearingAtTheLearnPoint) {
+  std::string csv = kQueryHeader;
+  csv += Photo("phone.png", 640, 480, 66, 0, 0);
+  csv += Photo("wide.png", 1600, 1200, 70, 100, 0);
+  csv += Photo("up.png", 640, 480, 60, -130, 12);
+  csv += Photo("down.png", 500, 500, 60, 215, -8);
+  ExperimentConfig c;
+  c.manifest = (dir_ / "lab.csv").string();
+  c.queries = Write("q.csv", csv);
+  c.methods = {"paper", "best"};
+  c.quick = true;
+  c.yaw_step_deg = 360;
+  c.out_dir = dir_.string();
+  const nlohmann::json r = RunPanoset(c, nullptr);
+  ASSERT_EQ(r["query_photos"].size(), 4u);
+  EXPECT_EQ(r["query_photos"][1]["resampled_width"],
+            2 * static_cast<int>(FocalOf(416, 56.9) * std::tan(35 * std::numbers::pi / 180)));
+  int photos = 0;
+  for (const auto& s : r["samples"]) {
+    if (s["query"] != "photo") continue;
+    ++photos;
+    SCOPED_TRACE(s.dump());
+    ASSERT_TRUE(s["valid"].get<bool>());
+    EXPECT_GT(s["sectors"].get<int>(), 8);
+    EXPECT_EQ(s["distance_m"], 0.0);
+    EXPECT_EQ(s["learn_at"], 0);
+    EXPECT_LT(std::abs(s["error_deg"].get<double>()), s["method"] == "best" ? 3.0 : 4.5);
+    if (s["method"] == "best") {
+      EXPECT_TRUE(s.contains("bearing_sigma_deg"));
+    }
+  }
+  EXPECT_EQ(photos, 8);
+  const auto& best = r["summary"]["best"];
+  EXPECT_EQ(best["by_query"]["photo"]["samples"], 4);
+  EXPECT_EQ(best["by_query"]["rendered"]["samples"], 4);
+  EXPECT_EQ(best["by_distance"]["learn point"]["samples"], 8);
+  EXPECT_EQ(best["by_capture"]["learned at 0, photo wide.png"]["samples"], 1);
+}
+
+TEST_F(PanosetQueryTest, RefusesBadRowsAndImagesNamingTheLineBeforeAnyWork) {
+  const std::string good = Photo("p.png", 320, 240, 60, 0, 0);
+  std::ifstream in(dir_ / "lab.jpg", std::ios::binary);
+  std::string bytes((std::istreambuf_iterator<char>(in)), {});
+  Write("cut.jpg", bytes.substr(0, bytes.size() / 2));
+  const std::string m =
+      Write("q.csv", std::string("\xEF\xBB\xBF") + kQueryHeader + "# a comment\n" + good +
+                         "p.png,0,277,160,120,0,0,0,0\n"
+                         "p.png,277,-1,160,120,0,0,0,0\n"
+                         "p.png,277,277,400,120,0,0,0,0\n"
+                         "p.png,277,277,160,120,1e300,0,0,0\n"
+                         "p.png,277,277,160,120,0,95,0,0\n"
+                         "p.png,277,277,160,120,0,0,nan,0\n"
+                         "p.png,277,277,160\n"
+                         "cut.jpg,277,277,160,120,0,0,0,0\n"
+                         "missing.png,277,277,160,120,0,0,0,0\n"
+                         "\"p.png\",277,277,160,-3,0,0,0,0\n"
+                         "p.png,50000,50000,160,120,0,0,0,0\n");
+  const std::string e = QueryError(m);
+  EXPECT_THAT(e, HasSubstr("q.csv:4: fx: 0 is out of range"));
+  EXPECT_THAT(e, HasSubstr("q.csv:5: fy: -1 is out of range"));
+  EXPECT_THAT(e, HasSubstr("q.csv:6: cx: 400 is outside the image"));
+  EXPECT_THAT(e, HasSubstr("q.csv:7: yaw_deg: 1e300 is out of range"));
+  EXPECT_THAT(e, HasSubstr("q.csv:8: pitch_deg: 95 is out of range"));
+  EXPECT_THAT(e, HasSubstr("q.csv:9: x_m: not a number"));
+  EXPECT_THAT(e, HasSubstr("q.csv:10: expected 9 columns"));
+  EXPECT_THAT(e, HasSubstr("q.csv:11: image: "));
+  EXPECT_THAT(e, HasSubstr("truncated"));
+  EXPECT_THAT(e, HasSubstr("q.csv:12: image: cannot load"));
+  EXPECT_THAT(e, HasSubstr("q.csv:13: cy: -3 is out of range"));
+  EXPECT_THAT(e, HasSubstr("q.csv:14: image: "));
+  EXPECT_THAT(e, HasSubstr("too small a field of view"));
+  EXPECT_THAT(e, Not(HasSubstr("q.csv:3:")));
+  EXPECT_THAT(QueryError(Write("h.csv", "image,fx,fy,cx,cy,yaw_deg,x_m,y_m\n")),
+              HasSubstr("h.csv:1: the header must be"));
+  EXPECT_EQ(QueryError(Write("ok.csv", kQueryHeader + good)), "");
+
+  // RunPanoset refuses it before learning, and --queries without --manifest.
+  ExperimentConfig c;
+  c.manifest = (dir_ / "lab.csv").string();
+  c.queries = m;
+  c.out_dir = dir_.string();
+  bool learned = false;
+  try {
+    RunPanoset(c, [&](const std::string&) { learned = true; });
+    ADD_FAILURE() << "a bad query manifest was accepted";
+  } catch (const sim::WorldError& err) {
+    EXPECT_THAT(err.what(), HasSubstr("q.csv:4:"));
+  }
+  EXPECT_FALSE(learned);
+  c.manifest.clear();
+  try {
+    RunPanoset(c, nullptr);
+    ADD_FAILURE() << "--queries without --manifest was accepted";
+  } catch (const std::invalid_argument& err) {
+    EXPECT_THAT(err.what(), HasSubstr("--queries needs --manifest"));
   }
 }
 

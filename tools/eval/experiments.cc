@@ -725,6 +725,25 @@ bool RenderEquirectangular(std::shared_ptr<const sim::World> world, double x, do
   return sim::SavePng(png_path, out, error);
 }
 
+// best with one frame only: the refined peak of its alignment curve and that peak's width.
+Estimate SingleFrameBest(const core::FrameFeatures& features, const core::PanoramaModel& model) {
+  const core::MatchModel match(model, core::AlignmentOptions{});
+  const core::AlignmentResult a =
+      core::Align(features, match, core::AlignmentOptions{}, /*keep_matrix=*/false);
+  Estimate e;
+  if (!a.valid) return e;
+  const core::RefinedBearing rb = core::RefineBearing(a, BestOrientation::FilterOptions().bearing);
+  if (!rb.valid) return e;
+  e.valid = true;
+  e.heading_deg = core::WrapDeg(rb.rotation_deg);
+  e.sigma_deg = rb.sigma_deg;
+  e.frame_sigma_deg = rb.sigma_deg;
+  e.snr = a.snr;
+  e.confidence = core::ConfidenceFromSnr(a.snr);
+  e.frame = core::MeasureBearingUncertainty(a, core::BearingUncertaintyOptions{});
+  return e;
+}
+
 struct HeadingSession::Impl {
   Setup setup;
   std::vector<std::unique_ptr<OrientationMethod>> methods;
@@ -742,6 +761,48 @@ HeadingSession::HeadingSession(std::shared_ptr<const sim::World> world,
 }
 
 HeadingSession::~HeadingSession() = default;
+
+std::vector<json> HeadingSession::QueryPhoto(const sim::RgbImage& photo,
+                                             const core::CameraIntrinsics& intrinsics,
+                                             double pitch_rad, double heading_rad) {
+  if (photo.width != intrinsics.width || photo.height != intrinsics.height ||
+      photo.data.size() != static_cast<size_t>(photo.width) * photo.height * 3) {
+    throw std::invalid_argument("QueryPhoto: the photo's size does not match its intrinsics");
+  }
+  if (const std::string err = intrinsics.Validate(); !err.empty()) {
+    throw std::invalid_argument("QueryPhoto: " + err);
+  }
+  core::YCbCrImage image(photo.width, photo.height);
+  for (size_t i = 0; i < photo.data.size(); i += 3) {
+    const core::YCbCr c = core::RgbToYCbCr(photo.data[i], photo.data[i + 1], photo.data[i + 2]);
+    image.data[i] = c.y;
+    image.data[i + 1] = c.cb;
+    image.data[i + 2] = c.cr;
+  }
+  core::IlluminationNormalizer normalizer(impl_->setup.runner->options().illumination);
+  normalizer.Normalize(&image);
+  core::JointState joints;
+  joints.head_tilt = pitch_rad;
+  const core::ViewGeometry geometry =
+      core::ViewGeometry::FromJoints(intrinsics, joints, /*body_heading_rad=*/0.0);
+  const core::FrameFeatures features = core::ExtractSectorFeatures(
+      image, impl_->setup.runner->table(), geometry, impl_->setup.runner->options().features);
+  const double truth = core::WrapDeg((heading_rad - impl_->setup.spot_frame_heading) / kDeg);
+  const LearnedSpot& spot = impl_->setup.spot;
+  std::vector<json> out;
+  for (const std::string& m : impl_->config.methods) {
+    Estimate e;
+    if (m == "best") {
+      e = SingleFrameBest(features, spot.corrected_model);
+    } else {
+      e = MakeOrientation(m, spot, /*axial_window=*/0)->Update(features, 0.0);
+    }
+    json j = HeadingSample(m, e, truth);
+    j["sectors"] = features.sectors.size();
+    out.push_back(std::move(j));
+  }
+  return out;
+}
 
 sim::FakeRobot& HeadingSession::robot() { return impl_->setup.runner->robot(); }
 

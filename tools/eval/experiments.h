@@ -13,6 +13,7 @@
 
 #include "core/mcl.h"
 #include "daemon/engine_core.h"
+#include "sim/image_io.h"
 #include "sim/renderer.h"
 #include "tools/eval/runner.h"
 
@@ -49,7 +50,10 @@ struct ExperimentConfig {
   std::map<std::string, daemon::EngineOptions> engine_by_method;
   std::string engine_config;
   // panoset (tools/eval/panoset.h)
-  std::string manifest;             // empty: a synthetic set rendered from `world`
+  std::string manifest;  // empty: a synthetic set rendered from `world`
+  // A query manifest of perspective photos (LoadQueryManifest in tools/eval/panoset.h), each
+  // queried at every learn point as well; needs `manifest`. Empty: none.
+  std::string queries;
   std::string out_dir = ".";        // where a synthetic panorama set is written
   std::vector<int> learn_at = {0};  // capture indices (manifest rows after the header, from 0)
   double yaw_step_deg = 5.0;        // query headings at every capture point
@@ -93,6 +97,20 @@ class HeadingSession {
   // experiments do; returns one sample per method (the heading experiments' sample keys:
   // method, valid, true_deg, estimated_deg, error_deg, snr, confidence, sigma_deg, ...).
   std::vector<nlohmann::json> Query(sim::Pose2 pose);
+  // One photo of another camera as a query, through the robot's pipeline: the RGB photo
+  // converted to YCbCr as the robot's camera delivers it, normalised as the session's frames
+  // are (RunnerOptions::illumination, one frame's statistics), segmented by the learned colour
+  // table and turned into sector features with the photo's own camera (`intrinsics`: square
+  // pixels, principal point at the centre; pitch up positive, no roll), its optical axis the
+  // reference heading. Each method gets this one frame alone: paper the rotation of core::Align
+  // against the learned model; best the sub-sector peak of the same curve against the
+  // drift-corrected model (core::RefineBearing, its sigma_deg; a single frame has no history to
+  // filter or to fit parallax over); warp min-warping on this frame's sectors. Returns one
+  // sample per method as Query does, the truth being `heading_rad`, the world heading of the
+  // optical axis, plus the number of sectors the photo gave ("sectors").
+  std::vector<nlohmann::json> QueryPhoto(const sim::RgbImage& photo,
+                                         const core::CameraIntrinsics& intrinsics, double pitch_rad,
+                                         double heading_rad);
   // The fake robot, for example to change its light after learning.
   sim::FakeRobot& robot();
 

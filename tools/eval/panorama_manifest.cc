@@ -12,6 +12,10 @@ namespace {
 
 constexpr double kMaxPositionM = 1e4;
 constexpr double kMaxYawDeg = 720.0;
+// fx, fy: a focal length of at least a thousandth of a pixel (positive), pixel quantities below
+// 1e5.
+constexpr double kMinFocalPx = 1e-3;
+constexpr double kMaxPixels = 1e5;
 
 }  // namespace
 
@@ -62,8 +66,16 @@ bool SplitCsvLine(const std::string& line, std::vector<std::string>* cells, std:
   return true;
 }
 
-ParsedManifest ParsePanoramaManifest(std::string_view text, const std::string& path) {
-  ParsedManifest out;
+namespace {
+
+// Every non-blank, non-comment line of a manifest split into cells; the first is the header,
+// which must be `header` (else sim::WorldError). `row` gets each later line's number, its
+// "PATH:LINE: " prefix and cells. Returns whether a header was seen.
+template <typename RowFn>
+bool ForEachCsvRow(std::string_view text, const std::string& path,
+                   const std::vector<std::string>& header,
+                   std::vector<std::pair<int, std::string>>* errors, RowFn row) {
+  bool has_header = false;
   int number = 0;
   size_t pos = 0;
   while (pos < text.size()) {
@@ -79,46 +91,122 @@ ParsedManifest ParsePanoramaManifest(std::string_view text, const std::string& p
     std::vector<std::string> cells;
     std::string err;
     if (!SplitCsvLine(line, &cells, &err)) {
-      out.errors.emplace_back(number, where + err);
+      errors->emplace_back(number, where + err);
       continue;
     }
-    if (!out.has_header) {
-      out.has_header = true;
-      if (cells != std::vector<std::string>{"image", "x_m", "y_m", "yaw_deg"}) {
-        throw sim::WorldError(where + "the header must be \"image,x_m,y_m,yaw_deg\", got \"" +
-                              line + "\"");
+    if (!has_header) {
+      has_header = true;
+      if (cells != header) {
+        std::string h;
+        for (const auto& c : header) h += (h.empty() ? "" : ",") + c;
+        throw sim::WorldError(where + "the header must be \"" + h + "\", got \"" + line + "\"");
       }
       continue;
     }
-    if (cells.size() != 4) {
-      out.errors.emplace_back(number, where + "expected 4 columns (image,x_m,y_m,yaw_deg), got " +
-                                          std::to_string(cells.size()));
-      continue;
-    }
-    double v[3];
-    static const char* kNames[] = {"x_m", "y_m", "yaw_deg"};
-    bool ok = true;
-    for (int k = 0; k < 3; ++k) {
-      const double limit = k < 2 ? kMaxPositionM : kMaxYawDeg;
-      if (!ParseNumber(cells[k + 1], &v[k]) || !std::isfinite(v[k])) {
-        out.errors.emplace_back(number,
-                                where + kNames[k] + ": not a number: \"" + cells[k + 1] + "\"");
-        ok = false;
-      } else if (std::abs(v[k]) > limit) {
-        std::ostringstream m;
-        m << where << kNames[k] << ": " << cells[k + 1] << " is out of range (at most " << limit
-          << (k < 2 ? " m" : " degrees") << " either way)";
-        out.errors.emplace_back(number, m.str());
-        ok = false;
-      }
-    }
-    if (cells[0].empty()) {
-      out.errors.emplace_back(number, where + "image: empty");
-      ok = false;
-    }
-    if (!ok) continue;
-    out.rows.push_back({number, cells[0], v[0], v[1], v[2]});
+    row(number, where, cells);
   }
+  return has_header;
+}
+
+// cells[index] as a number within [lo, hi]; else an error "NAME: ..." and false.
+bool NumberCell(const std::vector<std::string>& cells, size_t index, const char* name, double lo,
+                double hi, const char* unit, int number, const std::string& where,
+                std::vector<std::pair<int, std::string>>* errors, double* out) {
+  if (!ParseNumber(cells[index], out) || !std::isfinite(*out)) {
+    errors->emplace_back(number, where + name + ": not a number: \"" + cells[index] + "\"");
+    return false;
+  }
+  if (*out < lo || *out > hi) {
+    std::ostringstream m;
+    m << where << name << ": " << cells[index] << " is out of range (" << lo << " to " << hi << unit
+      << ")";
+    errors->emplace_back(number, m.str());
+    return false;
+  }
+  return true;
+}
+
+}  // namespace
+
+ParsedManifest ParsePanoramaManifest(std::string_view text, const std::string& path) {
+  ParsedManifest out;
+  out.has_header = ForEachCsvRow(
+      text, path, {"image", "x_m", "y_m", "yaw_deg"}, &out.errors,
+      [&](int number, const std::string& where, const std::vector<std::string>& cells) {
+        if (cells.size() != 4) {
+          out.errors.emplace_back(number, where +
+                                              "expected 4 columns (image,x_m,y_m,yaw_deg), got " +
+                                              std::to_string(cells.size()));
+          return;
+        }
+        double v[3];
+        static const char* kNames[] = {"x_m", "y_m", "yaw_deg"};
+        bool ok = true;
+        for (int k = 0; k < 3; ++k) {
+          const double limit = k < 2 ? kMaxPositionM : kMaxYawDeg;
+          if (!ParseNumber(cells[k + 1], &v[k]) || !std::isfinite(v[k])) {
+            out.errors.emplace_back(number,
+                                    where + kNames[k] + ": not a number: \"" + cells[k + 1] + "\"");
+            ok = false;
+          } else if (std::abs(v[k]) > limit) {
+            std::ostringstream m;
+            m << where << kNames[k] << ": " << cells[k + 1] << " is out of range (at most " << limit
+              << (k < 2 ? " m" : " degrees") << " either way)";
+            out.errors.emplace_back(number, m.str());
+            ok = false;
+          }
+        }
+        if (cells[0].empty()) {
+          out.errors.emplace_back(number, where + "image: empty");
+          ok = false;
+        }
+        if (ok) out.rows.push_back({number, cells[0], v[0], v[1], v[2]});
+      });
+  return out;
+}
+
+ParsedQueryManifest ParseQueryManifest(std::string_view text, const std::string& path) {
+  ParsedQueryManifest out;
+  static const std::vector<std::string> kHeader = {"image",   "fx",        "fy",  "cx", "cy",
+                                                   "yaw_deg", "pitch_deg", "x_m", "y_m"};
+  out.has_header = ForEachCsvRow(
+      text, path, kHeader, &out.errors,
+      [&](int number, const std::string& where, const std::vector<std::string>& cells) {
+        if (cells.size() != kHeader.size()) {
+          out.errors.emplace_back(
+              number, where +
+                          "expected 9 columns (image,fx,fy,cx,cy,yaw_deg,pitch_deg,x_m,y_m), got " +
+                          std::to_string(cells.size()));
+          return;
+        }
+        QueryRow r;
+        r.line = number;
+        r.image = cells[0];
+        struct Field {
+          double* value;
+          double lo, hi;
+          const char* unit;
+        };
+        const Field fields[] = {{&r.fx, kMinFocalPx, kMaxPixels, " pixels"},
+                                {&r.fy, kMinFocalPx, kMaxPixels, " pixels"},
+                                {&r.cx, 0.0, kMaxPixels, " pixels"},
+                                {&r.cy, 0.0, kMaxPixels, " pixels"},
+                                {&r.yaw_deg, -kMaxYawDeg, kMaxYawDeg, " degrees"},
+                                {&r.pitch_deg, -90.0, 90.0, " degrees"},
+                                {&r.x_m, -kMaxPositionM, kMaxPositionM, " m"},
+                                {&r.y_m, -kMaxPositionM, kMaxPositionM, " m"}};
+        bool ok = true;
+        for (size_t k = 0; k < std::size(fields); ++k) {
+          const Field& f = fields[k];
+          ok &= NumberCell(cells, k + 1, kHeader[k + 1].c_str(), f.lo, f.hi, f.unit, number, where,
+                           &out.errors, f.value);
+        }
+        if (cells[0].empty()) {
+          out.errors.emplace_back(number, where + "image: empty");
+          ok = false;
+        }
+        if (ok) out.rows.push_back(std::move(r));
+      });
   return out;
 }
 

@@ -36,6 +36,33 @@ struct ParsedManifest {
 // throws sim::WorldError naming the line.
 ParsedManifest ParsePanoramaManifest(std::string_view text, const std::string& path);
 
+// One row of a query manifest (docs/real-photos.md): a perspective photo, its pinhole camera in
+// pixels of that image, the world heading of its optical axis (the panorama manifest's yaw_deg
+// convention), its pitch (up positive) and its capture position.
+struct QueryRow {
+  int line = 0;  // 1-based line of the manifest
+  std::string image;
+  double fx = 0.0, fy = 0.0, cx = 0.0, cy = 0.0;
+  double yaw_deg = 0.0;
+  double pitch_deg = 0.0;
+  double x_m = 0.0;
+  double y_m = 0.0;
+};
+
+struct ParsedQueryManifest {
+  bool has_header = false;
+  std::vector<QueryRow> rows;
+  std::vector<std::pair<int, std::string>> errors;  // as ParsedManifest::errors
+};
+
+// Parses a query manifest "image,fx,fy,cx,cy,yaw_deg,pitch_deg,x_m,y_m" as
+// ParsePanoramaManifest does its manifest. Refused rows (in `errors`): a wrong column count, a
+// number that is not finite, fx or fy not in (0, 1e5] pixels, cx or cy negative or over 1e5,
+// yaw beyond +-720 degrees, pitch beyond +-90, a position beyond 10 km, an empty image name.
+// Whether cx, cy lie inside the image is checked when the image is read (LoadQueryManifest).
+// A bad header throws sim::WorldError naming the line.
+ParsedQueryManifest ParseQueryManifest(std::string_view text, const std::string& path);
+
 // Splits one CSV line into fields (RFC 4180), trimming blanks around each. False with a
 // message on an unterminated quote.
 bool SplitCsvLine(const std::string& line, std::vector<std::string>* cells, std::string* error);

@@ -9,6 +9,7 @@
 #include <numbers>
 #include <sstream>
 #include <stdexcept>
+#include <tuple>
 
 #include "core/alignment.h"
 #include "sim/image_io.h"
@@ -49,6 +50,31 @@ bool IsJpeg(const std::string& path) {
   unsigned char m[2] = {0, 0};
   in.read(reinterpret_cast<char*>(m), 2);
   return m[0] == 0xFF && m[1] == 0xD8;
+}
+
+// The text of a manifest file, at most kMaxManifestBytes. `what` names it in messages.
+std::string ReadManifestText(const std::string& path, const std::string& what) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw sim::WorldError(path + ": cannot open the " + what);
+  std::string text;
+  char buf[1 << 16];
+  while (in.read(buf, sizeof(buf)) || in.gcount() > 0) {
+    text.append(buf, static_cast<size_t>(in.gcount()));
+    if (text.size() > kMaxManifestBytes) {
+      throw sim::WorldError(path + ": larger than " + std::to_string(kMaxManifestBytes >> 20) +
+                            " MiB, too large for a " + what);
+    }
+  }
+  return text;
+}
+
+// The messages of `errors` in the order of their lines, one a line.
+std::string JoinErrors(std::vector<std::pair<int, std::string>> errors) {
+  std::stable_sort(errors.begin(), errors.end(),
+                   [](const auto& a, const auto& b) { return a.first < b.first; });
+  std::string all;
+  for (const auto& e : errors) all += (all.empty() ? "" : "\n") + e.second;
+  return all;
 }
 
 struct Band {
@@ -174,17 +200,7 @@ std::string RenderSyntheticSet(const ExperimentConfig& config, const ProgressFn&
 
 std::shared_ptr<const sim::World> LoadPanoramaManifest(const std::string& path,
                                                        double vertical_fov_deg) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw sim::WorldError(path + ": cannot open the panorama manifest");
-  std::string text;
-  char buf[1 << 16];
-  while (in.read(buf, sizeof(buf)) || in.gcount() > 0) {
-    text.append(buf, static_cast<size_t>(in.gcount()));
-    if (text.size() > kMaxManifestBytes) {
-      throw sim::WorldError(path + ": larger than " + std::to_string(kMaxManifestBytes >> 20) +
-                            " MiB, too large for a panorama manifest");
-    }
-  }
+  const std::string text = ReadManifestText(path, "panorama manifest");
   ParsedManifest parsed = ParsePanoramaManifest(text, path);
   auto world = std::make_shared<sim::World>();
   world->kind = sim::World::Kind::kPanorama;
@@ -248,15 +264,149 @@ std::shared_ptr<const sim::World> LoadPanoramaManifest(const std::string& path,
   if (!parsed.has_header && errors.empty()) {
     throw sim::WorldError(path + ": empty (no header line)");
   }
-  if (!errors.empty()) {
-    std::stable_sort(errors.begin(), errors.end(),
-                     [](const auto& a, const auto& b) { return a.first < b.first; });
-    std::string all;
-    for (const auto& e : errors) all += (all.empty() ? "" : "\n") + e.second;
-    throw sim::WorldError(all);
-  }
+  if (!errors.empty()) throw sim::WorldError(JoinErrors(std::move(errors)));
   if (world->captures.empty()) throw sim::WorldError(path + ": no captures in the manifest");
   return world;
+}
+
+sim::RgbImage ResamplePinhole(const sim::RgbImage& photo, double fx, double fy, double cx,
+                              double cy, double focal_px, double max_half_fov_deg,
+                              core::CameraIntrinsics* intrinsics) {
+  // Box-average first where the photo is much finer than the target.
+  const int kx = std::max(1, static_cast<int>(std::floor(fx / focal_px)));
+  const int ky = std::max(1, static_cast<int>(std::floor(fy / focal_px)));
+  const int bw = photo.width / kx, bh = photo.height / ky;
+  sim::RgbImage boxed;
+  const sim::RgbImage* src = &photo;
+  if (kx > 1 || ky > 1) {
+    boxed = sim::RgbImage(bw, bh);
+    for (int y = 0; y < bh; ++y) {
+      for (int x = 0; x < bw; ++x) {
+        int sum[3] = {0, 0, 0};
+        for (int dy = 0; dy < ky; ++dy) {
+          for (int dx = 0; dx < kx; ++dx) {
+            const uint8_t* p = photo.Pixel(x * kx + dx, y * ky + dy);
+            for (int c = 0; c < 3; ++c) sum[c] += p[c];
+          }
+        }
+        for (int c = 0; c < 3; ++c) {
+          boxed.Pixel(x, y)[c] = static_cast<uint8_t>((sum[c] + kx * ky / 2) / (kx * ky));
+        }
+      }
+    }
+    src = &boxed;
+  }
+  const double sfx = fx / kx, sfy = fy / ky, scx = cx / kx, scy = cy / ky;
+  const double max_tan = std::tan(max_half_fov_deg * kDeg);
+  const double tan_x = std::min({scx / sfx, (src->width - scx) / sfx, max_tan});
+  const double tan_y = std::min({scy / sfy, (src->height - scy) / sfy, max_tan});
+  const int w = 2 * std::max(0, static_cast<int>(std::floor(focal_px * tan_x)));
+  const int h = 2 * std::max(0, static_cast<int>(std::floor(focal_px * tan_y)));
+  intrinsics->width = w;
+  intrinsics->height = h;
+  intrinsics->horizontal_fov_deg = 2.0 * std::atan(0.5 * w / focal_px) / kDeg;
+  sim::RgbImage out(w, h);
+  for (int y = 0; y < h; ++y) {
+    // The continuous source coordinate of the ray through this pixel's centre, then the
+    // source pixel index space (centres at integers).
+    const double v = scy + sfy * (y + 0.5 - 0.5 * h) / focal_px - 0.5;
+    const double vc = std::clamp(v, 0.0, src->height - 1.0);
+    const int r0 = static_cast<int>(vc);
+    const int r1 = std::min(r0 + 1, src->height - 1);
+    const double ty = vc - r0;
+    for (int x = 0; x < w; ++x) {
+      const double u = scx + sfx * (x + 0.5 - 0.5 * w) / focal_px - 0.5;
+      const double uc = std::clamp(u, 0.0, src->width - 1.0);
+      const int c0 = static_cast<int>(uc);
+      const int c1 = std::min(c0 + 1, src->width - 1);
+      const double tx = uc - c0;
+      const uint8_t* p00 = src->Pixel(c0, r0);
+      const uint8_t* p01 = src->Pixel(c1, r0);
+      const uint8_t* p10 = src->Pixel(c0, r1);
+      const uint8_t* p11 = src->Pixel(c1, r1);
+      uint8_t* o = out.Pixel(x, y);
+      for (int c = 0; c < 3; ++c) {
+        const double top = p00[c] + (p01[c] - p00[c]) * tx;
+        const double bottom = p10[c] + (p11[c] - p10[c]) * tx;
+        o[c] = static_cast<uint8_t>(std::lround(std::clamp(top + (bottom - top) * ty, 0.0, 255.0)));
+      }
+    }
+  }
+  return out;
+}
+
+std::vector<QueryPhoto> LoadQueryManifest(const std::string& path, double focal_px) {
+  const std::string text = ReadManifestText(path, "query manifest");
+  ParsedQueryManifest parsed = ParseQueryManifest(text, path);
+  std::vector<std::pair<int, std::string>> errors = std::move(parsed.errors);
+  const std::filesystem::path dir = std::filesystem::path(path).parent_path();
+  std::vector<QueryPhoto> out;
+  for (const QueryRow& row : parsed.rows) {
+    const std::string where = Where(path, row.line) + ": ";
+    auto fail = [&](const std::string& message) { errors.emplace_back(row.line, where + message); };
+    const std::filesystem::path image_path = std::filesystem::path(row.image).is_absolute()
+                                                 ? std::filesystem::path(row.image)
+                                                 : dir / row.image;
+    const std::string ip = image_path.string();
+    sim::RgbImage image;
+    std::string err;
+    if (!sim::LoadImageFile(ip, &image, &err)) {
+      fail("image: cannot load " + ip + ": " + err);
+      continue;
+    }
+    if (IsJpeg(ip) && !JpegIsComplete(ip)) {
+      fail("image: " + ip + " is truncated (no end-of-image marker)");
+      continue;
+    }
+    constexpr int kMinPhoto = 16, kMinResampled = 32;
+    const std::string size = std::to_string(image.width) + " x " + std::to_string(image.height);
+    if (image.width < kMinPhoto || image.height < kMinPhoto) {
+      fail("image: " + ip + " is " + size + ", smaller than 16 x 16");
+      continue;
+    }
+    bool ok = true;
+    for (const auto& [name, value, limit] :
+         {std::tuple{"cx", row.cx, image.width}, std::tuple{"cy", row.cy, image.height}}) {
+      if (!(value > 0 && value < limit)) {
+        std::ostringstream m;
+        m << name << ": " << value << " is outside the image (" << ip << " is " << size << ")";
+        fail(m.str());
+        ok = false;
+      }
+    }
+    if (!ok) continue;
+    QueryPhoto q;
+    q.line = row.line;
+    q.name = image_path.filename().string();
+    q.path = ip;
+    q.source_width = image.width;
+    q.source_height = image.height;
+    q.fx = row.fx;
+    q.fy = row.fy;
+    q.cx = row.cx;
+    q.cy = row.cy;
+    q.yaw_deg = row.yaw_deg;
+    q.pitch_deg = row.pitch_deg;
+    q.x_m = row.x_m;
+    q.y_m = row.y_m;
+    q.image = ResamplePinhole(image, row.fx, row.fy, row.cx, row.cy, focal_px, kMaxQueryHalfFovDeg,
+                              &q.intrinsics);
+    if (q.image.width < kMinResampled || q.image.height < kMinResampled) {
+      std::ostringstream m;
+      m << "image: " << ip << " covers too small a field of view: at the robot camera's "
+        << focal_px << " pixels focal length it is " << q.image.width << " x " << q.image.height
+        << " pixels, less than 32 x 32";
+      fail(m.str());
+      continue;
+    }
+    out.push_back(std::move(q));
+  }
+  if (!parsed.has_header && errors.empty()) {
+    throw sim::WorldError(path + ": empty (no header line)");
+  }
+  if (!errors.empty()) throw sim::WorldError(JoinErrors(std::move(errors)));
+  if (out.empty()) throw sim::WorldError(path + ": no photos in the query manifest");
+  return out;
 }
 
 sim::LightChange ParseLightChange(const std::string& spec, const sim::World* world) {
@@ -473,6 +623,15 @@ json RunPanoset(const ExperimentConfig& config, const ProgressFn& progress) {
       }
     }
   }
+  std::vector<QueryPhoto> photos;
+  if (!config.queries.empty()) {
+    if (config.manifest.empty()) {
+      throw std::invalid_argument(
+          "--queries needs --manifest: the photos' positions are in the frame of a panorama "
+          "set");
+    }
+    photos = LoadQueryManifest(config.queries, config.runner.robot.intrinsics.FocalPx());
+  }
   std::vector<std::pair<std::string, sim::LightChange>> lights = {{"as learned", {}}};
   if (!config.light_spec.empty()) {
     std::shared_ptr<const sim::World> named = world;
@@ -510,6 +669,28 @@ json RunPanoset(const ExperimentConfig& config, const ProgressFn& progress) {
                         {"yaw_deg", c.yaw_rad / kDeg}});
   }
   out["captures"] = captures;
+  if (!photos.empty()) {
+    out["config"]["queries"] = config.queries;
+    json qs = json::array();
+    for (const QueryPhoto& q : photos) {
+      qs.push_back({{"image", q.name},
+                    {"line", q.line},
+                    {"width", q.source_width},
+                    {"height", q.source_height},
+                    {"fx", q.fx},
+                    {"fy", q.fy},
+                    {"cx", q.cx},
+                    {"cy", q.cy},
+                    {"yaw_deg", q.yaw_deg},
+                    {"pitch_deg", q.pitch_deg},
+                    {"x_m", q.x_m},
+                    {"y_m", q.y_m},
+                    {"resampled_width", q.intrinsics.width},
+                    {"resampled_height", q.intrinsics.height},
+                    {"resampled_horizontal_fov_deg", q.intrinsics.horizontal_fov_deg}});
+    }
+    out["query_photos"] = qs;
+  }
   out["samples"] = json::array();
   const double yaw_step = config.quick ? 90.0 : config.yaw_step_deg;
   for (const int li : config.learn_at) {
@@ -526,6 +707,7 @@ json RunPanoset(const ExperimentConfig& config, const ProgressFn& progress) {
               j["bearing_sigma_deg"] = std::hypot(j["sigma_deg"].get<double>(),
                                                   j["frame_spread_sigma_deg"].get<double>());
             }
+            j["query"] = "rendered";
             j["learn_at"] = li;
             j["capture"] = ci;
             j["image"] = captures[ci]["image"];
@@ -544,6 +726,30 @@ json RunPanoset(const ExperimentConfig& config, const ProgressFn& progress) {
       }
     }
     session.robot().SetLightChange({});
+    for (const QueryPhoto& q : photos) {
+      for (json& j :
+           session.QueryPhoto(q.image, q.intrinsics, q.pitch_deg * kDeg, q.yaw_deg * kDeg)) {
+        if (j.contains("sigma_deg") && j.contains("frame_spread_sigma_deg")) {
+          j["bearing_sigma_deg"] =
+              std::hypot(j["sigma_deg"].get<double>(), j["frame_spread_sigma_deg"].get<double>());
+        }
+        j["query"] = "photo";
+        j["learn_at"] = li;
+        j["image"] = q.name;
+        j["query_line"] = q.line;
+        j["x_m"] = q.x_m;
+        j["y_m"] = q.y_m;
+        j["yaw_deg"] = q.yaw_deg;
+        j["pitch_deg"] = q.pitch_deg;
+        j["distance_m"] = std::hypot(q.x_m - learn.x_m, q.y_m - learn.y_m);
+        j["light"] = "as photographed";
+        out["samples"].push_back(std::move(j));
+      }
+    }
+    if (progress && !photos.empty()) {
+      progress("learned at " + std::to_string(li) + ": " + std::to_string(photos.size()) +
+               " query photos");
+    }
   }
   if (config.learn_at.size() > 1) {
     out["positions"] = RunPanosetPositions(
@@ -553,14 +759,19 @@ json RunPanoset(const ExperimentConfig& config, const ProgressFn& progress) {
   // band and light.
   for (const auto& m : config.methods) {
     std::vector<const json*> all;
-    std::map<std::string, std::vector<const json*>> by_capture, by_band, by_light;
+    std::map<std::string, std::vector<const json*>> by_capture, by_band, by_light, by_query;
     for (const json& s : out["samples"]) {
       if (s["method"] != m) continue;
       all.push_back(&s);
       const std::string lp = "learned at " + std::to_string(s["learn_at"].get<int>());
-      by_capture[lp + ", capture " + std::to_string(s["capture"].get<int>()) + " (" +
-                 s["image"].get<std::string>() + ")"]
-          .push_back(&s);
+      if (s["query"] == "photo") {
+        by_capture[lp + ", photo " + s["image"].get<std::string>()].push_back(&s);
+      } else {
+        by_capture[lp + ", capture " + std::to_string(s["capture"].get<int>()) + " (" +
+                   s["image"].get<std::string>() + ")"]
+            .push_back(&s);
+      }
+      by_query[s["query"].get<std::string>()].push_back(&s);
       const double d = s["distance_m"];
       for (const Band& b : kBands) {
         if (d > b.lo && d <= b.hi) by_band[b.name].push_back(&s);
@@ -571,6 +782,9 @@ json RunPanoset(const ExperimentConfig& config, const ProgressFn& progress) {
     for (const auto& [k, v] : by_capture) sm["by_capture"][k] = Summarise(v);
     for (const Band& b : kBands) {
       if (by_band.count(b.name)) sm["by_distance"][b.name] = Summarise(by_band[b.name]);
+    }
+    if (!photos.empty()) {
+      for (const auto& [k, v] : by_query) sm["by_query"][k] = Summarise(v);
     }
     if (lights.size() > 1) {
       for (const auto& [name, l] : lights) {
