@@ -5,11 +5,22 @@
 #include <array>
 #include <cmath>
 #include <cstddef>
+#include <cstring>
 #include <limits>
 #include <numeric>
+#include <optional>
 #include <sstream>
 #include <stdexcept>
 #include <utility>
+
+#include "core/internal/color_segment.h"
+
+// Segment's SSSE3 path: x86 with GCC or Clang, chosen at run time (the build's baseline is SSE2).
+#if (defined(__x86_64__) || defined(__i386__)) && defined(__GNUC__)
+#define PANOLOC_SEGMENT_SSSE3 1
+#else
+#define PANOLOC_SEGMENT_SSSE3 0
+#endif
 
 namespace panoloc::core {
 namespace {
@@ -585,29 +596,133 @@ std::vector<uint8_t> ColorTable::Segment(const YCbCrImage& image) const {
                                 std::to_string(image.width) + " x " + std::to_string(image.height));
   }
   const size_t pixels = image.data.size() / 3;
-  // Classify's index per channel from a table, four pixels an iteration: about a third of the
-  // instructions of shifting each channel by a run-time amount.
-  const int s = 8 - bits_;
-  std::array<uint32_t, 256> ty, tcb, tcr;
-  for (uint32_t v = 0; v < 256; ++v) {
-    ty[v] = (v >> s) << (2 * bits_);
-    tcb[v] = (v >> s) << bits_;
-    tcr[v] = v >> s;
-  }
-  std::vector<uint8_t> classes(pixels);
+  // Each chunk's classes go to a buffer on the stack and are appended, so that the output is
+  // written once (a std::vector of the frame's size would first be filled with zeros). 2048
+  // bytes stay below the size from which glibc's memcpy copies byte by byte (rep movsb).
+  constexpr size_t kChunk = 2048;
+  std::array<uint8_t, kChunk> buffer;
+  std::vector<uint8_t> classes;
+  classes.reserve(pixels);
+  const bool simd = internal::HasSimdSegment(bits_);
+  std::optional<internal::ChannelIndex> index;
+  if (!simd) index.emplace(bits_);
   const uint8_t* p = image.data.data();
-  const uint8_t* table = table_.data();
-  uint8_t* out = classes.data();
+  const uint8_t* end = p + image.data.size();
+  for (size_t i = 0; i < pixels; i += kChunk, p += 3 * kChunk) {
+    const size_t n = std::min(kChunk, pixels - i);
+    if (simd) {
+      internal::SegmentPixelsSimd(p, n, end, bits_, table_.data(), buffer.data());
+    } else {
+      internal::SegmentPixelsScalar(p, n, *index, table_.data(), buffer.data());
+    }
+    classes.insert(classes.end(), buffer.begin(), buffer.begin() + static_cast<ptrdiff_t>(n));
+  }
+  return classes;
+}
+
+namespace internal {
+
+ChannelIndex::ChannelIndex(int bits) {
+  const int s = 8 - bits;
+  for (uint32_t v = 0; v < 256; ++v) {
+    y[v] = (v >> s) << (2 * bits);
+    cb[v] = (v >> s) << bits;
+    cr[v] = v >> s;
+  }
+}
+
+void SegmentPixelsScalar(const uint8_t* p, size_t n, const ChannelIndex& index,
+                         const uint8_t* table, uint8_t* out) {
+  // Four pixels an iteration: about a third of the instructions of shifting each channel by a
+  // run-time amount.
+  const uint32_t* ty = index.y.data();
+  const uint32_t* tcb = index.cb.data();
+  const uint32_t* tcr = index.cr.data();
   size_t i = 0;
-  for (; i + 4 <= pixels; i += 4, p += 12) {
+  for (; i + 4 <= n; i += 4, p += 12) {
     out[i] = table[ty[p[0]] | tcb[p[1]] | tcr[p[2]]];
     out[i + 1] = table[ty[p[3]] | tcb[p[4]] | tcr[p[5]]];
     out[i + 2] = table[ty[p[6]] | tcb[p[7]] | tcr[p[8]]];
     out[i + 3] = table[ty[p[9]] | tcb[p[10]] | tcr[p[11]]];
   }
-  for (; i < pixels; ++i, p += 3) out[i] = table[ty[p[0]] | tcb[p[1]] | tcr[p[2]]];
-  return classes;
+  for (; i < n; ++i, p += 3) out[i] = table[ty[p[0]] | tcb[p[1]] | tcr[p[2]]];
 }
+
+#if PANOLOC_SEGMENT_SSSE3
+
+namespace {
+
+// GCC / Clang vector types for the SSSE3 builtins (the same as <tmmintrin.h>'s).
+using I8x16 = char __attribute__((vector_size(16)));
+using I16x8 = short __attribute__((vector_size(16)));
+using I32x4 = int __attribute__((vector_size(16)));
+
+bool CpuHasSsse3() {
+  static const bool has = __builtin_cpu_supports("ssse3");
+  return has;
+}
+
+}  // namespace
+
+bool HasSimdSegment(int bits) { return bits >= 1 && bits <= 6 && CpuHasSsse3(); }
+
+__attribute__((target("ssse3"))) void SegmentPixelsSimd(const uint8_t* p, size_t n,
+                                                        const uint8_t* end, int bits,
+                                                        const uint8_t* table, uint8_t* out) {
+  // With m(v) = v with its low s = 8 - bits bits cleared, i.e. 2^s (v >> s):
+  //   2^s index = m(Cr) + m(Cb) 2^bits + m(Y) 2^(2 bits).
+  // pshufb puts pixel k's bytes as (Cr, Cb, Y, 0) in 32-bit lane k, pmaddubsw makes the 16-bit
+  // pair (m(Cr) + m(Cb) 2^bits, m(Y)) (at most 255 + 255 * 64: no saturation for bits <= 6),
+  // pmaddwd the lane's sum with weights (1, 2^(2 bits)).
+  const int s = 8 - bits;
+  const char low = static_cast<char>((0xFF << s) & 0xFF);
+  const I8x16 keep = {low, low, low, low, low, low, low, low,
+                      low, low, low, low, low, low, low, low};
+  constexpr char kZero = static_cast<char>(0x80);  // pshufb: this byte becomes 0
+  const I8x16 order = {2, 1, 0, kZero, 5, 4, 3, kZero, 8, 7, 6, kZero, 11, 10, 9, kZero};
+  const char cb = static_cast<char>(1 << bits);
+  const I8x16 cr_cb = {1, cb, 1, 0, 1, cb, 1, 0, 1, cb, 1, 0, 1, cb, 1, 0};
+  const short y = static_cast<short>(1 << (2 * bits));
+  const I16x8 weights = {1, y, 1, y, 1, y, 1, y};
+  alignas(16) uint32_t index[16];
+  // Sixteen pixels an iteration: four 16-byte loads of which 12 bytes are used, the last one
+  // reading 4 bytes past the group, so a group ends at least 4 bytes before `end`.
+  const size_t readable = static_cast<size_t>(end - p);
+  const size_t groups_end = readable >= 4 ? std::min(n, (readable - 4) / 3) : 0;
+  size_t i = 0;
+  for (; i + 16 <= groups_end; i += 16) {
+    const uint8_t* q = p + 3 * i;
+    for (int g = 0; g < 4; ++g) {
+      I8x16 v;
+      std::memcpy(&v, q + 12 * g, 16);
+      const I8x16 lanes = __builtin_ia32_pshufb128(v & keep, order);
+      const I32x4 sum =
+          __builtin_ia32_pmaddwd128(__builtin_ia32_pmaddubsw128(lanes, cr_cb), weights);
+      const I32x4 cell = sum >> s;  // the sum is below 2^31
+      std::memcpy(index + 4 * g, &cell, 16);
+    }
+    // Read the indices back from memory: one load each, fewer instructions than taking the
+    // lanes out of the registers, which the compiler would otherwise do.
+    __asm__ volatile("" : : "r"(index) : "memory");
+    for (int k = 0; k < 16; ++k) out[i + k] = table[index[k]];
+  }
+  for (; i < n; ++i) {
+    const uint8_t* q = p + 3 * i;
+    out[i] = table[((q[0] >> s) << (2 * bits)) | ((q[1] >> s) << bits) | (q[2] >> s)];
+  }
+}
+
+#else
+
+bool HasSimdSegment(int) { return false; }
+
+void SegmentPixelsSimd(const uint8_t*, size_t, const uint8_t*, int, const uint8_t*, uint8_t*) {
+  throw std::logic_error("SegmentPixelsSimd: not available on this machine");
+}
+
+#endif
+
+}  // namespace internal
 
 std::string AutoShutterOptions::Validate() const {
   if (clip_low < 0 || clip_low > 255) {

@@ -15,6 +15,7 @@
 #include <vector>
 
 #include "core/image.h"
+#include "core/internal/color_segment.h"
 
 namespace panoloc::core {
 namespace {
@@ -399,6 +400,45 @@ TEST(ColorTableTest, SegmentClassifiesEveryPixelAsClassify) {
       }
     }
   }
+}
+
+// Each of Segment's pixel loops (the scalar one everywhere, the SIMD one where the CPU has it)
+// gives what Classify gives, at every table resolution, for pixel counts around the SIMD
+// group of 16, with extreme channel values, reading a buffer that ends with the last pixel.
+TEST(ColorTableTest, EverySegmentPathClassifiesEveryPixelAsClassify) {
+  std::mt19937 rng(11);
+  int simd_runs = 0;
+  for (int bits = 1; bits <= 8; ++bits) {
+    std::vector<uint8_t> cells(size_t{1} << (3 * bits));
+    for (auto& c : cells) c = static_cast<uint8_t>(rng() % 10);
+    const ColorTable table(bits, 10, cells);
+    const internal::ChannelIndex index(bits);
+    for (size_t n : {size_t{0}, size_t{1}, size_t{15}, size_t{16}, size_t{17}, size_t{18},
+                     size_t{33}, size_t{2048}, size_t{2053}}) {
+      std::vector<uint8_t> ycbcr(3 * n);  // exactly the pixels: no slack after the last one
+      for (size_t i = 0; i < ycbcr.size(); ++i) {
+        ycbcr[i] = i % 7 == 0 ? 255 : i % 11 == 0 ? 0 : static_cast<uint8_t>(rng());
+      }
+      std::vector<uint8_t> expected(n);
+      for (size_t i = 0; i < n; ++i) {
+        expected[i] = table.Classify(ycbcr[3 * i], ycbcr[3 * i + 1], ycbcr[3 * i + 2]);
+      }
+      std::vector<uint8_t> scalar(n, 255);
+      internal::SegmentPixelsScalar(ycbcr.data(), n, index, table.table().data(), scalar.data());
+      EXPECT_EQ(scalar, expected) << bits << " bits, " << n << " pixels";
+      if (internal::HasSimdSegment(bits)) {
+        std::vector<uint8_t> simd(n, 255);
+        internal::SegmentPixelsSimd(ycbcr.data(), n, ycbcr.data() + ycbcr.size(), bits,
+                                    table.table().data(), simd.data());
+        EXPECT_EQ(simd, expected) << bits << " bits, " << n << " pixels";
+        ++simd_runs;
+      }
+    }
+  }
+  // Tables of more than 6 bits per channel always take the scalar loop.
+  EXPECT_FALSE(internal::HasSimdSegment(7));
+  EXPECT_FALSE(internal::HasSimdSegment(8));
+  if (simd_runs == 0) GTEST_SKIP() << "this CPU has no SIMD segmentation (SSSE3)";
 }
 
 TEST(ColorTableTest, EveryCellMapsToNearestMeanForEqualIsotropicClasses) {
