@@ -56,39 +56,77 @@ MatchModel::MatchModel(const PanoramaModel& model, const AlignmentOptions& optio
   }
 }
 
-void MatchModel::LogCorrelationAll(const SectorSignature& sig, float* out) const {
-  // The rows of the pairs outside bin 0, then the 80 sums in blocks of 16 held in registers
-  // (GCC / Clang vector types: SSE on x86, NEON on ARM, scalar code elsewhere).
-  std::array<const float*, kNumPairs> rows;
+namespace {
+
+// GCC / Clang vector types: SSE on x86, NEON on ARM, scalar code elsewhere.
+using V4 = float __attribute__((vector_size(16)));
+
+// The pairs of `sig` outside bin 0, as offsets of their rows ([pair][bin], kNumSectors floats
+// each) in MatchModel's delta table, in pair order. Returns how many.
+int NonZeroRows(const SectorSignature& sig, uint32_t* rows) {
   int n = 0;
-  for (int p = 0; p < kNumPairs; ++p) {
-    if (sig[p] != 0)
-      rows[n++] = &delta_[(static_cast<size_t>(p) * kNumBins + sig[p]) * kNumSectors];
-  }
-  using V4 = float __attribute__((vector_size(16)));
-  static_assert(kNumSectors % 16 == 0);
-  for (int s = 0; s < kNumSectors; s += 16) {
-    V4 a0, a1, a2, a3;
-    std::memcpy(&a0, &base_[s], 16);
-    std::memcpy(&a1, &base_[s + 4], 16);
-    std::memcpy(&a2, &base_[s + 8], 16);
-    std::memcpy(&a3, &base_[s + 12], 16);
-    for (int j = 0; j < n; ++j) {
-      const float* r = rows[j] + s;
-      V4 r0, r1, r2, r3;
-      std::memcpy(&r0, r, 16);
-      std::memcpy(&r1, r + 4, 16);
-      std::memcpy(&r2, r + 8, 16);
-      std::memcpy(&r3, r + 12, 16);
-      a0 += r0;
-      a1 += r1;
-      a2 += r2;
-      a3 += r3;
+#if defined(__SSE2__)
+  // Sixteen bins at a time: one compare and a byte mask, then one step per non-empty pair.
+  using I8x16 = char __attribute__((vector_size(16)));
+  const I8x16 zero = {};
+  auto take = [&](uint32_t mask, int first) {
+    for (; mask != 0; mask &= mask - 1) {
+      const int p = first + __builtin_ctz(mask);
+      rows[n++] = static_cast<uint32_t>((p * kNumBins + sig[p]) * kNumSectors);
     }
-    std::memcpy(out + s, &a0, 16);
-    std::memcpy(out + s + 4, &a1, 16);
-    std::memcpy(out + s + 8, &a2, 16);
-    std::memcpy(out + s + 12, &a3, 16);
+  };
+  auto nonzero = [&](int first) {
+    I8x16 v;
+    std::memcpy(&v, sig.data() + first, 16);
+    return ~static_cast<uint32_t>(__builtin_ia32_pmovmskb128((I8x16)(v == zero))) & 0xFFFFu;
+  };
+  static_assert(kNumPairs == 100);
+  for (int first = 0; first < 96; first += 16) take(nonzero(first), first);
+  take(nonzero(84) >> 12, 96);  // bins 96..99: the last 4 of the 16 from bin 84
+#else
+  for (int p = 0; p < kNumPairs; ++p) {
+    if (sig[p] != 0) rows[n++] = static_cast<uint32_t>((p * kNumBins + sig[p]) * kNumSectors);
+  }
+#endif
+  return n;
+}
+
+using D2 = double __attribute__((vector_size(16)));
+
+// x[0], x[1] as doubles; reads x[0..3].
+inline D2 TwoToDouble(const float* x) {
+#if defined(__SSE2__)
+  V4 v;
+  std::memcpy(&v, x, 16);
+  return __builtin_ia32_cvtps2pd(v);  // cvtps2pd from memory (GCC and Clang)
+#else
+  return D2{x[0], x[1]};
+#endif
+}
+
+}  // namespace
+
+void MatchModel::LogCorrelationAll(const SectorSignature& sig, float* out) const {
+  // The rows of the pairs outside bin 0 added to the bin-0 sums, in pair order, in two halves
+  // of 40 sums held in registers (ten vectors of four).
+  std::array<uint32_t, kNumPairs> rows;
+  const int n = NonZeroRows(sig, rows.data());
+  const float* delta = static_cast<const float*>(__builtin_assume_aligned(delta_.data(), 16));
+  constexpr int kHalf = kNumSectors / 2;
+  constexpr int kVectors = kHalf / 4;
+  static_assert(kNumSectors % 8 == 0);
+  for (int s = 0; s < kNumSectors; s += kHalf) {
+    V4 a[kVectors];
+    for (int k = 0; k < kVectors; ++k) std::memcpy(&a[k], &base_[s + 4 * k], 16);
+    for (int j = 0; j < n; ++j) {
+      const float* r = static_cast<const float*>(__builtin_assume_aligned(delta + rows[j] + s, 16));
+      for (int k = 0; k < kVectors; ++k) {
+        V4 v;
+        std::memcpy(&v, r + 4 * k, 16);
+        a[k] += v;
+      }
+    }
+    for (int k = 0; k < kVectors; ++k) std::memcpy(out + s + 4 * k, &a[k], 16);
   }
 }
 
@@ -106,39 +144,59 @@ AlignmentResult Align(const FrameFeatures& features, const MatchModel& model,
   AlignmentResult r;
   const int m = static_cast<int>(features.sectors.size());
   if (m == 0 || model.empty()) return r;
-  // Row-major: each row is one LogCorrelationAll.
-  Eigen::Matrix<float, Eigen::Dynamic, kNumSectors, Eigen::RowMajor> log_corr(m, kNumSectors);
+  // Row-major: each row is one LogCorrelationAll, written twice (columns 0..79 and again 80..159)
+  // so that the diagonal of offset d reads row i at column observed_sectors[i] + d without a wrap;
+  // 4 more columns for the last vector load of a row.
+  constexpr int kColumns = 2 * kNumSectors + 4;
+  Eigen::Matrix<float, Eigen::Dynamic, kColumns, Eigen::RowMajor> log_corr(m, kColumns);
+  log_corr.rightCols<4>().setZero();
   r.observed_sectors.reserve(m);
   for (int i = 0; i < m; ++i) {
-    model.LogCorrelationAll(features.sectors[i].bins, log_corr.row(i).data());
+    float* row = log_corr.row(i).data();
+    model.LogCorrelationAll(features.sectors[i].bins, row);
+    std::memcpy(row + kNumSectors, row, kNumSectors * sizeof(float));
     r.observed_sectors.push_back(features.sectors[i].sector);
   }
-  // The curve: for each row, the diagonal's columns o + d wrap once, at d = 80 - o.
+  // The curve: curve[d] = sum over rows, in row order, of row i at column o_i + d, in double.
+  // Sixteen offsets at a time in registers (eight pairs of doubles).
   r.offset_log_likelihood.assign(kNumSectors, 0.0);
   double* curve = r.offset_log_likelihood.data();
-  for (int i = 0; i < m; ++i) {
-    const int o = r.observed_sectors[i];
-    for (int d = 0; d < kNumSectors - o; ++d) curve[d] += log_corr(i, o + d);
-    for (int d = kNumSectors - o; d < kNumSectors; ++d)
-      curve[d] += log_corr(i, o + d - kNumSectors);
+  constexpr int kBlock = 16;
+  static_assert(kNumSectors % kBlock == 0);
+  for (int d = 0; d < kNumSectors; d += kBlock) {
+    D2 sum[kBlock / 2] = {};
+    for (int i = 0; i < m; ++i) {
+      const float* x = &log_corr(i, r.observed_sectors[i] + d);
+      for (int k = 0; k < kBlock / 2; ++k) sum[k] += TwoToDouble(x + 2 * k);
+    }
+    std::memcpy(curve + d, sum, sizeof(sum));
   }
   const auto& ll = r.offset_log_likelihood;
   r.offset_sectors = static_cast<int>(std::max_element(ll.begin(), ll.end()) - ll.begin());
+  // The noise path: the best offset (the first on a tie) at a circular distance of at least
+  // `separation` from the best one, i.e. in [best + separation, best + 80 - separation] modulo
+  // 80: two ranges, taken in increasing order.
+  const int separation = options.noise_min_separation_sectors;
+  const int lo = r.offset_sectors + separation;
+  const int hi = r.offset_sectors + kNumSectors - separation;
   double best_noise = -std::numeric_limits<double>::infinity();
-  for (int d = 0; d < kNumSectors; ++d) {
-    int sep = std::abs(d - r.offset_sectors);
-    sep = std::min(sep, kNumSectors - sep);
-    if (sep >= options.noise_min_separation_sectors && ll[d] > best_noise) {
-      best_noise = ll[d];
-      r.noise_offset_sectors = d;
+  auto search = [&](int first, int last) {
+    for (int d = first; d <= last; ++d) {
+      if (ll[d] > best_noise) {
+        best_noise = ll[d];
+        r.noise_offset_sectors = d;
+      }
     }
-  }
+  };
+  search(std::max(0, lo - kNumSectors), hi - kNumSectors);
+  search(lo, std::min(kNumSectors - 1, hi));
   auto column = [&](int i, int offset) {
     const int c = r.observed_sectors[i] + offset;
     return c >= kNumSectors ? c - kNumSectors : c;
   };
   if (keep_matrix) {
-    r.matrix = (log_corr / static_cast<float>(kNumPairs)).array().exp().matrix();
+    r.matrix =
+        (log_corr.leftCols<kNumSectors>() / static_cast<float>(kNumPairs)).array().exp().matrix();
     for (int i = 0; i < m; ++i) {
       r.path_correlation += r.matrix(i, column(i, r.offset_sectors));
       r.noise_correlation += r.matrix(i, column(i, r.noise_offset_sectors));

@@ -39,8 +39,9 @@ class MatchModel {
   bool empty() const { return base_.empty(); }
 
  private:
-  std::vector<float> base_;   // per learned sector: the sum of every pair's bin-0 log p
-  std::vector<float> delta_;  // [pair][bin][sector]: log p(bin) - log p(bin 0)
+  std::vector<float> base_;  // per learned sector: the sum of every pair's bin-0 log p
+  // [pair][bin][sector]: log p(bin) - log p(bin 0); 16-byte aligned (rows of 80 floats).
+  std::vector<float, Eigen::aligned_allocator<float>> delta_;
 };
 
 struct AlignmentResult {

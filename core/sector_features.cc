@@ -47,10 +47,62 @@ int FrequencyBin(double freq, const SectorFeatureOptions& options) {
 
 namespace {
 
+// Pair counts of one sector, entry prev * kNumClasses + c. A pair whose first sample has no
+// class (the first sample of a scan-line, or one after a sample outside the classes) goes to the
+// kNumClasses entries after the pairs, which are ignored: the inner loop has no branch for it.
+// 32-bit counts do not overflow (a frame has fewer samples), so they saturate at 65535 only when
+// they become a SectorObservation; its samples is their sum. The counts are zeroed when the sector
+// gets its first scan-line.
 struct SectorAccumulator {
   int scanlines = 0;
-  int samples = 0;
-  std::array<uint16_t, kNumPairs> counts{};
+  std::array<uint32_t, kNumPairs + kNumClasses> counts;
+};
+constexpr int kNoPrevious = kNumPairs;  // the row of pairs without a first class
+
+// Counts the pairs of one scan-line's n samples at (fx, fy) + k (dfx, dfy) (32.32 fixed point).
+// pixels.Column(x) and pixels.ClassAt(column, y) give the class of pixel (x, y); a class >=
+// kNumClasses ends the current run. kVertical: dfx == 0, the column is fixed.
+template <bool kVertical, typename Pixels>
+void CountScanline(const Pixels& pixels, int64_t fx, int64_t fy, int64_t dfx, int64_t dfy, int n,
+                   uint32_t* counts) {
+  size_t row = kNoPrevious;
+  const auto column = pixels.Column(static_cast<int>(fx >> 32));
+  for (int k = n; k > 0; --k, fy += dfy) {
+    int c;
+    if constexpr (kVertical) {
+      c = pixels.ClassAt(column, static_cast<int>(fy >> 32));
+    } else {
+      c = pixels.ClassAt(pixels.Column(static_cast<int>(fx >> 32)), static_cast<int>(fy >> 32));
+      fx += dfx;
+    }
+    if (c >= kNumClasses) {
+      row = kNoPrevious;
+      continue;
+    }
+    ++counts[row + static_cast<size_t>(c)];
+    row = static_cast<size_t>(c) * kNumClasses;
+  }
+}
+
+// The class image (ExtractSectorFeatures from classes).
+struct ClassImagePixels {
+  const uint8_t* classes;
+  size_t width;
+  const uint8_t* Column(int x) const { return classes + x; }
+  int ClassAt(const uint8_t* column, int y) const { return column[static_cast<size_t>(y) * width]; }
+};
+
+// A YCbCr frame classified on the fly: ColorTable::Classify's index per channel from a table.
+struct YCbCrPixels {
+  const uint8_t* data;
+  size_t row_bytes;
+  const uint32_t* channel;  // [3][256]: Y, Cb, Cr
+  const uint8_t* table;
+  const uint8_t* Column(int x) const { return data + 3 * static_cast<size_t>(x); }
+  int ClassAt(const uint8_t* column, int y) const {
+    const uint8_t* p = column + static_cast<size_t>(y) * row_bytes;
+    return table[channel[p[0]] | channel[256 + p[1]] | channel[512 + p[2]]];
+  }
 };
 
 // Clips the ray origin + t * dir, t >= 0, to the open image rectangle; returns false if it misses.
@@ -77,8 +129,8 @@ bool ClipToImage(const Eigen::Vector2d& origin, const Eigen::Vector2d& dir, doub
   return hi > lo;
 }
 
-template <typename ClassAt>
-FrameFeatures Extract(ClassAt class_at, const ViewGeometry& geometry,
+template <typename Pixels>
+FrameFeatures Extract(const Pixels& pixels, const ViewGeometry& geometry,
                       const SectorFeatureOptions& options) {
   FrameFeatures out;
   const auto horizon = geometry.ComputeHorizon();
@@ -103,7 +155,7 @@ FrameFeatures Extract(ClassAt class_at, const ViewGeometry& geometry,
     s_max = std::max(s_max, s);
   }
 
-  std::array<SectorAccumulator, kNumSectors> acc{};
+  std::array<SectorAccumulator, kNumSectors> acc;  // counts zeroed on first use
   const double step = options.sample_step_px;
   const double half = 0.5 * options.scanline_spacing_px;
   for (double s = s_min + half; s < s_max; s += options.scanline_spacing_px) {
@@ -125,48 +177,39 @@ FrameFeatures Extract(ClassAt class_at, const ViewGeometry& geometry,
     const Eigen::Vector2d mid = origin + (0.5 * (t0 + t1)) * horizon->up;
     const int sector = SectorOfAzimuth(geometry.Azimuth(mid.x(), mid.y()));
     SectorAccumulator& a = acc[sector];
-    ++a.scanlines;
-    int prev = -1;
+    if (a.scanlines++ == 0) a.counts.fill(0);
     // The samples origin + (t0 + (k + 0.5) step) up in 32.32 fixed point: within 1e-7 px of
     // the exact positions over a scan-line (non-negative inside the image, so the shift
     // truncates as the cast of the exact position would).
     constexpr double kOne = 4294967296.0;
     const Eigen::Vector2d q0 = origin + (t0 + 0.5 * step) * horizon->up;
-    int64_t fx = static_cast<int64_t>(std::floor(q0.x() * kOne));
-    int64_t fy = static_cast<int64_t>(std::floor(q0.y() * kOne));
+    const int64_t fx = static_cast<int64_t>(std::floor(q0.x() * kOne));
+    const int64_t fy = static_cast<int64_t>(std::floor(q0.y() * kOne));
     const int64_t dfx = std::llround(step * horizon->up.x() * kOne);
     const int64_t dfy = std::llround(step * horizon->up.y() * kOne);
-    for (int k = 0; k < n; ++k, fx += dfx, fy += dfy) {
-      const int x = static_cast<int>(fx >> 32);
-      const int y = static_cast<int>(fy >> 32);
-      const int c = class_at(x, y);
-      if (c >= kNumClasses) {
-        prev = -1;
-        continue;
-      }
-      if (prev >= 0) {
-        uint16_t& cnt = a.counts[prev * kNumClasses + c];
-        if (cnt < 65535) ++cnt;
-        ++a.samples;
-      }
-      prev = c;
+    if (dfx == 0) {
+      CountScanline<true>(pixels, fx, fy, dfx, dfy, n, a.counts.data());
+    } else {
+      CountScanline<false>(pixels, fx, fy, dfx, dfy, n, a.counts.data());
     }
   }
 
   for (int k = 0; k < kNumSectors; ++k) {
     const SectorAccumulator& a = acc[k];
-    if (a.scanlines < options.min_scanlines_per_sector ||
-        a.samples < options.min_samples_per_sector) {
-      continue;
-    }
+    if (a.scanlines == 0 || a.scanlines < options.min_scanlines_per_sector) continue;
+    int samples = 0;
+    for (int p = 0; p < kNumPairs; ++p) samples += static_cast<int>(a.counts[p]);
+    if (samples < options.min_samples_per_sector) continue;
     SectorObservation obs;
     obs.sector = k;
     obs.scanlines = a.scanlines;
-    obs.samples = a.samples;
-    obs.counts = a.counts;
-    const double scale = 100.0 / a.samples;
+    obs.samples = samples;
     for (int p = 0; p < kNumPairs; ++p) {
-      obs.bins[p] = static_cast<uint8_t>(FrequencyBin(a.counts[p] * scale, options));
+      obs.counts[p] = static_cast<uint16_t>(std::min<uint32_t>(a.counts[p], 65535));
+    }
+    const double scale = 100.0 / samples;
+    for (int p = 0; p < kNumPairs; ++p) {
+      obs.bins[p] = static_cast<uint8_t>(FrequencyBin(obs.counts[p] * scale, options));
     }
     out.sectors.push_back(obs);
   }
@@ -202,8 +245,7 @@ FrameFeatures ExtractSectorFeatures(const std::vector<uint8_t>& classes,
   if (classes.size() != static_cast<size_t>(w) * geometry.intrinsics().height) {
     throw std::invalid_argument("class image size does not match the camera intrinsics");
   }
-  return Extract([&](int x, int y) { return classes[static_cast<size_t>(y) * w + x]; }, geometry,
-                 options);
+  return Extract(ClassImagePixels{classes.data(), static_cast<size_t>(w)}, geometry, options);
 }
 
 FrameFeatures ExtractSectorFeatures(const YCbCrImage& image, const ColorTable& table,
@@ -216,8 +258,6 @@ FrameFeatures ExtractSectorFeatures(const YCbCrImage& image, const ColorTable& t
                                 std::to_string(geometry.intrinsics().width) + "x" +
                                 std::to_string(geometry.intrinsics().height));
   }
-  const int w = image.width;
-  const uint8_t* d = image.data.data();
   // ColorTable::Classify's index per channel from a table.
   const int bits = table.bits_per_channel(), shift = 8 - bits;
   std::array<uint32_t, 3 * 256> channel;
@@ -226,13 +266,9 @@ FrameFeatures ExtractSectorFeatures(const YCbCrImage& image, const ColorTable& t
     channel[256 + v] = (v >> shift) << bits;
     channel[512 + v] = v >> shift;
   }
-  const uint8_t* classes = table.table().data();
-  return Extract(
-      [&](int x, int y) {
-        const uint8_t* p = d + (static_cast<size_t>(y) * w + x) * 3;
-        return classes[channel[p[0]] | channel[256 + p[1]] | channel[512 + p[2]]];
-      },
-      geometry, options);
+  const YCbCrPixels pixels{image.data.data(), 3 * static_cast<size_t>(image.width), channel.data(),
+                           table.table().data()};
+  return Extract(pixels, geometry, options);
 }
 
 }  // namespace panoloc::core

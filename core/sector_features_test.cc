@@ -2,8 +2,16 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <array>
 #include <cmath>
+#include <cstdint>
 #include <numbers>
+#include <optional>
+#include <random>
+#include <vector>
+
+#include "core/color_calibration.h"
 
 namespace panoloc::core {
 namespace {
@@ -11,6 +19,194 @@ namespace {
 constexpr double kDeg = std::numbers::pi / 180.0;
 
 int Pair(int i, int j) { return i * kNumClasses + j; }
+
+// The sector features as equation (1) reads: the same scan-lines and sample positions as
+// ExtractSectorFeatures (clipped to the image, bisected at the maximum elevation, samples in
+// 32.32 fixed point), each sample's class read from the class image, each pair counted as it
+// comes in 16-bit counts that saturate, the samples counted one by one.
+FrameFeatures DirectSectorFeatures(const std::vector<uint8_t>& classes,
+                                   const ViewGeometry& geometry,
+                                   const SectorFeatureOptions& options) {
+  FrameFeatures out;
+  const auto horizon = geometry.ComputeHorizon();
+  if (!horizon) return out;
+  const CameraIntrinsics& cam = geometry.intrinsics();
+  const double w = cam.width, h = cam.height;
+  const double f = cam.FocalPx();
+  const Eigen::Vector3d up_cam = geometry.camera_to_world().transpose() * Eigen::Vector3d::UnitZ();
+  const double sin_max = std::sin(options.max_elevation_deg * std::numbers::pi / 180.0);
+  auto sin_elevation = [&](const Eigen::Vector2d& q) {
+    const Eigen::Vector3d ray((q.x() - cam.Cx()) / f, (q.y() - cam.Cy()) / f, 1.0);
+    return up_cam.dot(ray) / ray.norm();
+  };
+  auto clip = [&](const Eigen::Vector2d& origin, const Eigen::Vector2d& dir, double* t0,
+                  double* t1) {
+    double lo = 0.0, hi = 1e9;
+    for (int axis = 0; axis < 2; ++axis) {
+      const double o = origin[axis], d = dir[axis];
+      const double max = (axis == 0 ? w : h) - 1e-6;
+      if (std::abs(d) < 1e-12) {
+        if (o < 0 || o > max) return false;
+        continue;
+      }
+      double a = (0 - o) / d, b = (max - o) / d;
+      if (a > b) std::swap(a, b);
+      lo = std::max(lo, a);
+      hi = std::min(hi, b);
+    }
+    *t0 = lo;
+    *t1 = hi;
+    return hi > lo;
+  };
+  double s_min = 1e18, s_max = -1e18;
+  for (const Eigen::Vector2d& corner : {Eigen::Vector2d(0, 0), Eigen::Vector2d(w, 0),
+                                        Eigen::Vector2d(0, h), Eigen::Vector2d(w, h)}) {
+    const double s = (corner - horizon->point).dot(horizon->direction);
+    s_min = std::min(s_min, s);
+    s_max = std::max(s_max, s);
+  }
+  std::vector<SectorObservation> acc(kNumSectors);
+  const double step = options.sample_step_px;
+  for (double s = s_min + 0.5 * options.scanline_spacing_px; s < s_max;
+       s += options.scanline_spacing_px) {
+    const Eigen::Vector2d origin = horizon->point + s * horizon->direction;
+    double t0, t1;
+    if (!clip(origin, horizon->up, &t0, &t1)) continue;
+    if (sin_elevation(origin + t1 * horizon->up) > sin_max) {
+      double lo = t0, hi = t1;
+      if (sin_elevation(origin + lo * horizon->up) >= sin_max) continue;
+      for (int it = 0; it < 30; ++it) {
+        const double mid = 0.5 * (lo + hi);
+        (sin_elevation(origin + mid * horizon->up) > sin_max ? hi : lo) = mid;
+      }
+      t1 = lo;
+    }
+    const int n = static_cast<int>((t1 - t0) / step);
+    if (n < 2) continue;
+    const Eigen::Vector2d mid = origin + (0.5 * (t0 + t1)) * horizon->up;
+    SectorObservation& a = acc[SectorOfAzimuth(geometry.Azimuth(mid.x(), mid.y()))];
+    ++a.scanlines;
+    constexpr double kOne = 4294967296.0;
+    const Eigen::Vector2d q0 = origin + (t0 + 0.5 * step) * horizon->up;
+    int64_t fx = static_cast<int64_t>(std::floor(q0.x() * kOne));
+    int64_t fy = static_cast<int64_t>(std::floor(q0.y() * kOne));
+    const int64_t dfx = std::llround(step * horizon->up.x() * kOne);
+    const int64_t dfy = std::llround(step * horizon->up.y() * kOne);
+    int prev = -1;
+    for (int k = 0; k < n; ++k, fx += dfx, fy += dfy) {
+      const int c = classes[static_cast<size_t>(fy >> 32) * cam.width + (fx >> 32)];
+      if (c >= kNumClasses) {
+        prev = -1;
+        continue;
+      }
+      if (prev >= 0) {
+        uint16_t& count = a.counts[prev * kNumClasses + c];
+        if (count < 65535) ++count;
+        ++a.samples;
+      }
+      prev = c;
+    }
+  }
+  for (int k = 0; k < kNumSectors; ++k) {
+    SectorObservation& a = acc[k];
+    if (a.scanlines < options.min_scanlines_per_sector ||
+        a.samples < options.min_samples_per_sector) {
+      continue;
+    }
+    a.sector = k;
+    for (int p = 0; p < kNumPairs; ++p) {
+      a.bins[p] = static_cast<uint8_t>(FrequencyBin(a.counts[p] * 100.0 / a.samples, options));
+    }
+    out.sectors.push_back(a);
+  }
+  return out;
+}
+
+void ExpectSameFeatures(const FrameFeatures& a, const FrameFeatures& b) {
+  ASSERT_EQ(a.sectors.size(), b.sectors.size());
+  for (size_t i = 0; i < a.sectors.size(); ++i) {
+    const SectorObservation& x = a.sectors[i];
+    const SectorObservation& y = b.sectors[i];
+    EXPECT_EQ(x.sector, y.sector);
+    EXPECT_EQ(x.scanlines, y.scanlines) << "sector " << x.sector;
+    EXPECT_EQ(x.samples, y.samples) << "sector " << x.sector;
+    EXPECT_EQ(x.counts, y.counts) << "sector " << x.sector;
+    EXPECT_EQ(x.bins, y.bins) << "sector " << x.sector;
+  }
+}
+
+// Both ExtractSectorFeatures give what the direct formulation gives, count for count: class
+// images in random runs with classes outside the 10 (which break a run), a frame classified on
+// the fly by a colour table, head poses that tilt and roll the horizon (scan-lines that are
+// not vertical), several scan-line spacings and sample steps.
+TEST(SectorFeaturesTest, ExtractionMatchesTheDirectFormulation) {
+  std::mt19937 rng(5);
+  CameraIntrinsics cam;
+  std::vector<uint8_t> cells(size_t{1} << 18);
+  for (auto& c : cells) c = static_cast<uint8_t>(rng() % 12);
+  const ColorTable table(6, 12, cells);
+  JointState level, tilted, rolled, turned;
+  tilted.neck_tilt = -0.3;
+  tilted.head_tilt = 0.2;
+  rolled.body_roll = 0.12;
+  turned.head_pan = 0.9;
+  turned.head_tilt = 0.35;
+  turned.body_pitch = -0.05;
+  SectorFeatureOptions dense, sparse;
+  dense.scanline_spacing_px = 0.5;
+  dense.sample_step_px = 0.5;
+  sparse.scanline_spacing_px = 3.3;
+  sparse.sample_step_px = 1.7;
+  sparse.max_elevation_deg = 12.0;
+  int sectors = 0;
+  for (const JointState& joints : {level, tilted, rolled, turned}) {
+    const ViewGeometry g = ViewGeometry::FromJoints(cam, joints, 0.4);
+    for (const SectorFeatureOptions& options : {SectorFeatureOptions{}, dense, sparse}) {
+      // Runs of random length and colour, row by row.
+      YCbCrImage image(cam.width, cam.height);
+      for (size_t i = 0; i < image.data.size();) {
+        const uint8_t y = static_cast<uint8_t>(rng()), cb = static_cast<uint8_t>(rng()),
+                      cr = static_cast<uint8_t>(rng());
+        for (size_t run = 1 + rng() % 40; run > 0 && i < image.data.size(); --run, i += 3) {
+          image.data[i] = y;
+          image.data[i + 1] = cb;
+          image.data[i + 2] = cr;
+        }
+      }
+      const std::vector<uint8_t> classes = table.Segment(image);
+      const FrameFeatures direct = DirectSectorFeatures(classes, g, options);
+      ExpectSameFeatures(ExtractSectorFeatures(classes, g, options), direct);
+      ExpectSameFeatures(ExtractSectorFeatures(image, table, g, options), direct);
+      sectors += static_cast<int>(direct.sectors.size());
+    }
+  }
+  EXPECT_GT(sectors, 100);
+}
+
+// A sector with more than 65535 pairs of one kind: its count saturates at 65535, its samples
+// are all the pairs, as in the direct formulation.
+TEST(SectorFeaturesTest, CountsSaturateAndSamplesCountEveryPair) {
+  CameraIntrinsics cam;
+  cam.width = 1600;
+  cam.height = 1200;
+  cam.horizontal_fov_deg = 12.0;
+  std::vector<uint8_t> classes(static_cast<size_t>(cam.width) * cam.height, 4);
+  const ViewGeometry g = ViewGeometry::FromJoints(cam, JointState{}, 0.0);
+  SectorFeatureOptions options;
+  options.scanline_spacing_px = 0.5;
+  options.sample_step_px = 0.5;
+  const FrameFeatures f = ExtractSectorFeatures(classes, g, options);
+  ASSERT_FALSE(f.sectors.empty());
+  bool saturated = false;
+  for (const SectorObservation& s : f.sectors) {
+    if (s.samples > 65535) {
+      saturated = true;
+      EXPECT_EQ(s.counts[Pair(4, 4)], 65535);
+    }
+  }
+  EXPECT_TRUE(saturated);
+  ExpectSameFeatures(f, DirectSectorFeatures(classes, g, options));
+}
 
 TEST(SectorFeaturesTest, SectorOfAzimuthWrapsAround) {
   EXPECT_EQ(SectorOfAzimuth(0.0), 0);
