@@ -93,12 +93,16 @@ int NonZeroRows(const SectorSignature& sig, uint32_t* rows) {
 
 using D2 = double __attribute__((vector_size(16)));
 
-// x[0], x[1] as doubles; reads x[0..3].
+// x[0], x[1] as doubles; reads x[0..3] (on x86, one cvtps2pd from memory).
 inline D2 TwoToDouble(const float* x) {
-#if defined(__SSE2__)
+#if defined(__clang__)
   V4 v;
   std::memcpy(&v, x, 16);
-  return __builtin_ia32_cvtps2pd(v);  // cvtps2pd from memory (GCC and Clang)
+  return __builtin_convertvector(__builtin_shufflevector(v, v, 0, 1), D2);
+#elif defined(__SSE2__)
+  V4 v;
+  std::memcpy(&v, x, 16);
+  return __builtin_ia32_cvtps2pd(v);
 #else
   return D2{x[0], x[1]};
 #endif
