@@ -658,7 +658,10 @@ using I16x8 = short __attribute__((vector_size(16)));
 using I32x4 = int __attribute__((vector_size(16)));
 
 bool CpuHasSsse3() {
-  static const bool has = __builtin_cpu_supports("ssse3");
+  static const bool has = [] {
+    __builtin_cpu_init();  // in case this runs before the runtime's own initialisation
+    return __builtin_cpu_supports("ssse3") != 0;
+  }();
   return has;
 }
 
